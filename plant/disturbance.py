@@ -1,0 +1,88 @@
+"""The paper's friction and external torque (Section 4), one function of (t, q, dq).
+
+For joint i (N m):
+    f_ri(dq_i) + tau_di(t) = 0.1 sign(dq_i) + 2 dq_i + a_i sin(10 t - 20) dq_i + c_i q_i^3
+with a = (2.5, 2.3, 3.5) and c = (-2.2, -4.2, 3.2). The plant applies
+    tau_applied = tau - scale * (f_r + tau_d),
+which is Eq. (1) with the disturbance moved to the right-hand side. sign(0) = 0, as the
+paper defines it (Section 2.2). The printed terms are odd in dq except the q^3 term,
+which the paper lists under tau_d although it depends on the position: we keep it as printed.
+
+For arms with other than three joints the same per-joint form applies with coefficient
+vectors given explicitly (`PaperDisturbance(coulomb=..., ...)`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PaperDisturbance:
+    """Friction + external torque of Section 4, scaled by `scale` (1 = the paper).
+
+    Coefficients are per joint; `__call__(t, q, dq)` returns f_r + tau_d (N m), shape (n,).
+    """
+
+    coulomb_nm: tuple[float, ...] = (0.1, 0.1, 0.1)
+    viscous_nms: tuple[float, ...] = (2.0, 2.0, 2.0)
+    modulated_nms: tuple[float, ...] = (2.5, 2.3, 3.5)
+    cubic_nm: tuple[float, ...] = (-2.2, -4.2, 3.2)
+    omega_rps: float = 10.0
+    phase_rad: float = -20.0
+    scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        n = len(self.coulomb_nm)
+        for name in ("viscous_nms", "modulated_nms", "cubic_nm"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(
+                    f"disturbance coefficient {name} has {len(getattr(self, name))} entries, "
+                    f"coulomb_nm has {n}: one per joint is needed"
+                )
+        for name in ("coulomb_nm", "viscous_nms", "modulated_nms", "cubic_nm"):
+            vals = tuple(float(v) for v in getattr(self, name))
+            if not all(math.isfinite(v) for v in vals):
+                raise ValueError(f"disturbance coefficient {name} must be finite, got {vals}")
+            object.__setattr__(self, name, vals)
+        for name in ("omega_rps", "phase_rad", "scale"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v):
+                raise ValueError(f"disturbance {name} must be finite, got {v}")
+            object.__setattr__(self, name, v)
+        if self.scale < 0.0:
+            raise ValueError(f"disturbance scale must be >= 0, got {self.scale}")
+        # Arrays for the hot path (the dataclass fields stay hashable tuples).
+        object.__setattr__(self, "_c", np.array(self.coulomb_nm))
+        object.__setattr__(self, "_v", np.array(self.viscous_nms))
+        object.__setattr__(self, "_m", np.array(self.modulated_nms))
+        object.__setattr__(self, "_k", np.array(self.cubic_nm))
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.coulomb_nm)
+
+    def __call__(self, t: float, q, dq) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        dq = np.asarray(dq, dtype=float)
+        if q.shape != (self.n_dof,) or dq.shape != (self.n_dof,):
+            raise ValueError(
+                f"disturbance expects q and dq of shape ({self.n_dof},), got {q.shape}, {dq.shape}"
+            )
+        s = math.sin(self.omega_rps * t + self.phase_rad)
+        d = self._c * np.sign(dq) + (self._v + self._m * s) * dq + self._k * q**3
+        return self.scale * d
+
+
+def paper_disturbance(scale: float = 1.0) -> PaperDisturbance:
+    """The Section 4 disturbance for the 3-DOF arm, times `scale`."""
+    return PaperDisturbance(scale=scale)
+
+
+def no_disturbance(n_dof: int) -> PaperDisturbance:
+    """A disturbance that is identically zero (for open-loop checks)."""
+    z = (0.0,) * n_dof
+    return PaperDisturbance(z, z, z, z, scale=0.0)

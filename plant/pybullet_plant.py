@@ -1,0 +1,270 @@
+"""Torque-controlled PyBullet plant (DIRECT mode) for a fixed-base serial arm.
+
+Interface (shared with `plant.reference_plant.ReferencePlant`):
+    reset(q0, dq0, t0=0)              joint positions (rad), velocities (rad/s), time (s)
+    step(tau, h, substeps)            hold tau (N m) for h seconds over `substeps` internal steps
+    q, dq, t                          state after the last step (copies)
+    last_ddq                          (substeps, n) true joint accelerations (rad/s^2), one per
+                                      internal step: pin.aba(q_k, v_k, tau_applied_k)
+    last_tau_applied                  (substeps, n) torque that acted on each internal step
+Only tau and the disturbance act: tau_applied = tau - disturbance(t_k, q_k, dq_k).
+
+PyBullet's defaults are wrong for this use in several ways. Each is handled below and named
+in `WORKAROUNDS`; tests switch one off at a time to show that it matters:
+    fixed_base           useFixedBase=True (else the arm falls as a free body)
+    inertia_from_file    URDF_USE_INERTIA_FROM_FILE (else inertia comes from collision shapes)
+    motors_off           default velocity motors disabled (VELOCITY_CONTROL with force 0)
+    zero_damping         linear/angular/joint damping set to 0 on every link (default 0.04)
+    gravity              gravity set explicitly (PyBullet's default is 0)
+    torque_every_step    TORQUE_CONTROL re-sent before every internal step (it lasts one step)
+    max_joint_velocity   maxJointVelocity raised (silently capped at 100 rad/s)
+    no_self_collision    no self-collision, and every link's collision mask cleared
+    list_arguments       calculateMassMatrix / calculateInverseDynamics get Python lists of
+                         floats (numpy arrays can crash the process)
+    ee_from_com          tool position read from the zero-offset `ee` link's CoM (double
+                         precision), not its link-frame pose (single precision, ~1e-7 m)
+PyBullet integrates by semi-implicit Euler (first order), hence `substeps`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pybullet as pb
+
+from plant._common import (
+    Disturbance,
+    PlantInputError,
+    check_step,
+    check_vector,
+    load_pinocchio,
+)
+from plant.robot import GRAVITY_MPS2
+
+WORKAROUNDS = frozenset(
+    {
+        "fixed_base",
+        "inertia_from_file",
+        "motors_off",
+        "zero_damping",
+        "gravity",
+        "torque_every_step",
+        "max_joint_velocity",
+        "no_self_collision",
+        "list_arguments",
+        "ee_from_com",
+    }
+)
+
+_MAX_JOINT_VELOCITY_RPS = 1e6
+
+
+def _floats(x) -> list[float]:
+    return [float(v) for v in np.asarray(x, dtype=float).reshape(-1)]
+
+
+class PyBulletPlant:
+    """A PyBullet DIRECT-mode plant; one physics client per instance (instances are independent).
+
+    urdf_path: URDF file of a fixed-base serial arm with revolute joints and an `ee` link.
+    disturbance: f(t, q, dq) -> f_r + tau_d (N m), or None for no disturbance.
+    workarounds: which pitfall handlings are active (default: all). Only tests remove any.
+    """
+
+    def __init__(
+        self,
+        urdf_path: str | Path,
+        *,
+        disturbance: Disturbance | None = None,
+        gravity_mps2: float = GRAVITY_MPS2,
+        workarounds: frozenset[str] = WORKAROUNDS,
+    ) -> None:
+        unknown = set(workarounds) - WORKAROUNDS
+        if unknown:
+            raise ValueError(f"unknown workarounds {sorted(unknown)}; known: {sorted(WORKAROUNDS)}")
+        self._w = frozenset(workarounds)
+        self.urdf_path = Path(urdf_path)
+        if not self.urdf_path.is_file():
+            raise FileNotFoundError(f"URDF not found: {self.urdf_path}")
+        self._model = load_pinocchio(self.urdf_path, gravity_mps2)
+        self._data = self._model.createData()
+        self.n_dof = self._model.nv
+        self.disturbance = disturbance
+        self._gravity = float(gravity_mps2)
+
+        self._cid = pb.connect(pb.DIRECT)
+        if self._cid < 0:
+            raise RuntimeError("could not start a PyBullet DIRECT client")
+        flags = pb.URDF_USE_INERTIA_FROM_FILE if "inertia_from_file" in self._w else 0
+        if "no_self_collision" not in self._w:
+            flags |= pb.URDF_USE_SELF_COLLISION
+        self._body = pb.loadURDF(
+            str(self.urdf_path),
+            useFixedBase="fixed_base" in self._w,
+            flags=flags,
+            physicsClientId=self._cid,
+        )
+        self._joints: list[int] = []
+        self._ee_link: int | None = None
+        for j in range(pb.getNumJoints(self._body, physicsClientId=self._cid)):
+            info = pb.getJointInfo(self._body, j, physicsClientId=self._cid)
+            if info[2] == pb.JOINT_REVOLUTE:
+                self._joints.append(j)
+            elif info[2] != pb.JOINT_FIXED:
+                raise ValueError(f"joint {info[1].decode()} is neither revolute nor fixed")
+            if info[12].decode() == "ee":
+                self._ee_link = j
+        if len(self._joints) != self.n_dof:
+            raise ValueError(
+                f"PyBullet sees {len(self._joints)} revolute joints, pinocchio {self.n_dof}"
+            )
+        if self._ee_link is None:
+            raise ValueError(f"{self.urdf_path} has no link named 'ee'")
+
+        c = self._cid
+        pb.setGravity(0, 0, -self._gravity if "gravity" in self._w else 0.0, physicsClientId=c)
+        for link in [-1, *range(pb.getNumJoints(self._body, physicsClientId=c))]:
+            if "zero_damping" in self._w:
+                pb.changeDynamics(self._body, link, linearDamping=0.0, angularDamping=0.0,
+                                  jointDamping=0.0, physicsClientId=c)
+            if "max_joint_velocity" in self._w:
+                pb.changeDynamics(self._body, link, maxJointVelocity=_MAX_JOINT_VELOCITY_RPS,
+                                  physicsClientId=c)
+            if "no_self_collision" in self._w:
+                pb.setCollisionFilterGroupMask(self._body, link, 0, 0, physicsClientId=c)
+        if "motors_off" in self._w:
+            pb.setJointMotorControlArray(self._body, self._joints, pb.VELOCITY_CONTROL,
+                                         forces=[0.0] * self.n_dof, physicsClientId=c)
+        self._h_internal: float | None = None
+        self._torque_sent = False
+        self.t = 0.0
+        self.last_ddq = np.zeros((0, self.n_dof))
+        self.last_tau_applied = np.zeros((0, self.n_dof))
+        self.reset(np.zeros(self.n_dof), np.zeros(self.n_dof))
+
+    # -- state -------------------------------------------------------------------------
+    def reset(self, q0, dq0, t0: float = 0.0) -> None:
+        q0 = check_vector("q0", q0, self.n_dof)
+        dq0 = check_vector("dq0", dq0, self.n_dof)
+        for j, qi, vi in zip(self._joints, q0, dq0, strict=True):
+            pb.resetJointState(self._body, j, float(qi), float(vi), physicsClientId=self._cid)
+        self.t = float(t0)
+        self._read_state()
+
+    def _read_state(self) -> None:
+        states = pb.getJointStates(self._body, self._joints, physicsClientId=self._cid)
+        self._q = np.array([s[0] for s in states])
+        self._dq = np.array([s[1] for s in states])
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._q.copy()
+
+    @property
+    def dq(self) -> np.ndarray:
+        return self._dq.copy()
+
+    # -- integration -------------------------------------------------------------------
+    def step(self, tau, h: float, substeps: int = 1) -> None:
+        """Hold `tau` (N m) for `h` s, integrated in `substeps` semi-implicit Euler steps."""
+        tau = check_vector("tau", tau, self.n_dof)
+        h, substeps = check_step(h, substeps)
+        dt = h / substeps
+        c = self._cid
+        if dt != self._h_internal:
+            pb.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, physicsClientId=c)
+            self._h_internal = dt
+        ddq = np.empty((substeps, self.n_dof))
+        applied = np.empty((substeps, self.n_dof))
+        for k in range(substeps):
+            t_k = self.t + k * dt
+            tau_k = tau if self.disturbance is None else tau - self.disturbance(
+                t_k, self._q, self._dq)
+            if not np.all(np.isfinite(tau_k)):
+                raise PlantInputError(
+                    f"the disturbance at t = {t_k} s gave a non-finite torque {tau_k}"
+                )
+            applied[k] = tau_k
+            ddq[k] = pin.aba(self._model, self._data, self._q, self._dq, tau_k)
+            if "torque_every_step" in self._w or not self._torque_sent:
+                pb.setJointMotorControlArray(self._body, self._joints, pb.TORQUE_CONTROL,
+                                             forces=_floats(tau_k), physicsClientId=c)
+                self._torque_sent = True
+            pb.stepSimulation(physicsClientId=c)
+            self._read_state()
+        self.t += h
+        self.last_ddq = ddq
+        self.last_tau_applied = applied
+
+    # -- model queries (PyBullet's own computation) --------------------------------------
+    def _args(self, x):
+        return _floats(x) if "list_arguments" in self._w else np.asarray(x, dtype=float)
+
+    def mass_matrix(self, q) -> np.ndarray:
+        q = check_vector("q", q, self.n_dof)
+        m = pb.calculateMassMatrix(self._body, self._args(q), physicsClientId=self._cid)
+        return np.array(m)
+
+    def inverse_dynamics(self, q, dq, ddq) -> np.ndarray:
+        """tau = M(q) ddq + C(q, dq) dq + G(q), computed by PyBullet (N m)."""
+        q = check_vector("q", q, self.n_dof)
+        dq = check_vector("dq", dq, self.n_dof)
+        ddq = check_vector("ddq", ddq, self.n_dof)
+        tau = pb.calculateInverseDynamics(self._body, self._args(q), self._args(dq),
+                                          self._args(ddq), physicsClientId=self._cid)
+        return np.array(tau)
+
+    def gravity(self, q) -> np.ndarray:
+        z = [0.0] * self.n_dof
+        return self.inverse_dynamics(q, z, z)
+
+    def ee_position(self, q=None) -> np.ndarray:
+        """Tool-point position in the world (m) at q (default: the current state).
+
+        Sets the joint positions temporarily when q is given; the state is restored.
+        """
+        if q is not None:
+            q = check_vector("q", q, self.n_dof)
+            saved = (self._q.copy(), self._dq.copy())
+            for j, qi in zip(self._joints, q, strict=True):
+                pb.resetJointState(self._body, j, float(qi), 0.0, physicsClientId=self._cid)
+        ls = pb.getLinkState(self._body, self._ee_link, computeForwardKinematics=True,
+                             physicsClientId=self._cid)
+        pos = np.array(ls[0] if "ee_from_com" in self._w else ls[4])
+        if q is not None:
+            for j, qi, vi in zip(self._joints, *saved, strict=True):
+                pb.resetJointState(self._body, j, float(qi), float(vi), physicsClientId=self._cid)
+            self._read_state()
+        return pos
+
+    def contact_count(self) -> int:
+        pb.performCollisionDetection(physicsClientId=self._cid)
+        return len(pb.getContactPoints(self._body, physicsClientId=self._cid))
+
+    def base_position(self) -> np.ndarray:
+        return np.array(pb.getBasePositionAndOrientation(self._body, physicsClientId=self._cid)[0])
+
+    def close(self) -> None:
+        if self._cid is not None and self._cid >= 0:
+            try:
+                pb.disconnect(physicsClientId=self._cid)
+            except pb.error:
+                pass
+            self._cid = -1
+
+    def __enter__(self) -> PyBulletPlant:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+__all__ = ["PyBulletPlant", "WORKAROUNDS", "PlantInputError"]
