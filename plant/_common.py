@@ -36,7 +36,7 @@ def check_vector(name: str, value, n: int) -> np.ndarray:
     bad = ~np.isfinite(arr)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise PlantInputError(f"{name}[{i + 1}] is {arr[i]!r}: every entry must be finite")
+        raise PlantInputError(f"{name}[{i + 1}] is {float(arr[i])}: every entry must be finite")
     return arr
 
 

@@ -83,7 +83,9 @@ class ReferencePlant:
             q = q + dt / 6.0 * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
             v = v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            raise FloatingPointError(f"the reference plant's state became non-finite at t = {self.t + h} s")
+            raise FloatingPointError(
+                f"the reference plant's state became non-finite at t = {self.t + h} s"
+            )
         self._q, self._dq = q, v
         self.t += h
         self.last_ddq = ddq

@@ -123,7 +123,9 @@ class SerialArm:
             )
         names = [self.base.name, *(lk.name for lk in self.links), *(j.name for j in self.joints)]
         if len(set(names)) != len(names) or "ee" in names:
-            raise RobotDescriptionError(f"link and joint names must be unique (and not 'ee'): {names}")
+            raise RobotDescriptionError(
+                f"link and joint names must be unique (and not 'ee'): {names}"
+            )
         object.__setattr__(self, "tool_offset_m", _vec3("tool_offset_m", self.tool_offset_m))
         g = float(self.gravity_mps2)
         if not math.isfinite(g) or g < 0.0:
@@ -139,10 +141,12 @@ class SerialArm:
         return tuple(j.name for j in self.joints)
 
 
-MM = 1e-3
+def _mm(x: float) -> float:
+    return x / 1000.0  # division keeps 700 mm -> 0.7 exactly (700 * 1e-3 is not)
+
 
 # Table 2 of the paper (mm converted to m).
-L1_M, L2_M, L3_M = 250 * MM, 700 * MM, 600 * MM
+L1_M, L2_M, L3_M = _mm(250), _mm(700), _mm(600)
 
 TABLE2_ARM = SerialArm(
     name="arm3",
@@ -152,9 +156,9 @@ TABLE2_ARM = SerialArm(
         RevoluteJoint("joint3", (L2_M, 0.0, 0.0), (0.0, 1.0, 0.0)),
     ),
     links=(
-        Link("link1", 33.429, (0.0, 0.0, -74.610 * MM), (0.7486, 0.5518, 0.5570)),
-        Link("link2", 34.129, (347.7 * MM, 0.0, 0.0), (0.3080, 2.4655, 2.3938)),
-        Link("link3", 15.612, (314.2 * MM, 0.0, 0.0), (0.0446, 0.7092, 0.7207)),
+        Link("link1", 33.429, (0.0, 0.0, _mm(-74.610)), (0.7486, 0.5518, 0.5570)),
+        Link("link2", 34.129, (_mm(347.7), 0.0, 0.0), (0.3080, 2.4655, 2.3938)),
+        Link("link3", 15.612, (_mm(314.2), 0.0, 0.0), (0.0446, 0.7092, 0.7207)),
     ),
     tool_offset_m=(L3_M, 0.0, 0.0),
 )

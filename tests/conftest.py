@@ -1,0 +1,25 @@
+"""Shared fixtures: generated URDFs live in a per-session temporary directory."""
+
+from __future__ import annotations
+
+import pytest
+
+from plant.robot import TABLE2_ARM, generic_arm
+from plant.urdf import write_urdf, write_urdf_file
+
+PAPER_Q0 = (-1.6, -1.0, -0.5)
+
+
+@pytest.fixture(scope="session")
+def arm3_urdf(tmp_path_factory):
+    return write_urdf_file(TABLE2_ARM, tmp_path_factory.mktemp("robot") / "arm3.urdf")
+
+
+@pytest.fixture(scope="session")
+def arm3_urdf_text():
+    return write_urdf(TABLE2_ARM)
+
+
+@pytest.fixture(scope="session")
+def arm6_urdf(tmp_path_factory):
+    return write_urdf_file(generic_arm(6), tmp_path_factory.mktemp("robot6") / "arm6.urdf")
