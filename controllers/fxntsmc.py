@@ -86,6 +86,26 @@ def psi2(d0, omega):
     return 0.5 * cs.sign(d0) + 2 * omega * d0 + 1.5 * omega**2 * sig(d0, 2)
 
 
+def observer_update(v2_hat, delta_hat, v2, a_nominal, h, kappa1, kappa2, omega):
+    """One explicit-Euler step of Eq. 24 over h. a_nominal = Z u + A (rad/s^2)."""
+    d0 = v2_hat - v2
+    v2_next = v2_hat + h * (a_nominal + delta_hat - kappa1 * psi1(d0, omega))
+    delta_next = delta_hat - h * kappa2 * psi2(d0, omega)
+    return v2_next, delta_next
+
+
+def observer_function(n: int) -> cs.Function:
+    """The FxDO alone: (v2_hat, delta_hat, v2, a_nominal, h, kappa1, kappa2, omega)
+    -> (v2_hat_next, delta_hat_next); the same expressions the law uses."""
+    args = [cs.SX.sym(name, n) for name in ("v2_hat", "delta_hat", "v2", "a_nominal")]
+    h = cs.SX.sym("h")
+    gains = [cs.SX.sym(name, n) for name in ("kappa1", "kappa2", "omega")]
+    out = observer_update(*args, h, *gains)
+    return cs.Function("FxDO_step", [*args, h, *gains], list(out),
+                       ["v2_hat", "delta_hat", "v2", "a_nominal", "h", "kappa1", "kappa2",
+                        "omega"], ["v2_hat_next", "delta_hat_next"])
+
+
 def build(nominal) -> LawFunctions:
     n = nominal.n_dof
     nx = 2 * n
@@ -101,9 +121,8 @@ def build(nominal) -> LawFunctions:
     a_cmd = sym.ddq_d - f - delta_hat - p["K"] * sig(s, p["beta"]) - switching
     tau = computed_torque(nominal, sym.q, sym.dq, p["uncertainty_scale"], a_cmd)
 
-    d0 = v2_hat - sym.dq
-    v2_next = v2_hat + sym.h * (a_cmd + delta_hat - p["kappa1"] * psi1(d0, p["omega"]))
-    delta_next = delta_hat - sym.h * p["kappa2"] * psi2(d0, p["omega"])
+    v2_next, delta_next = observer_update(v2_hat, delta_hat, sym.dq, a_cmd, sym.h,
+                                          p["kappa1"], p["kappa2"], p["omega"])
     x_next = cs.vertcat(v2_next, delta_next)
     diag = cs.vertcat(s, v2_hat, delta_hat, a_cmd)
 

@@ -10,6 +10,10 @@ import argparse
 import sys
 from pathlib import Path
 
+LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+PARAM_SETS = ("paper", "equal-gain")
+VIAS = ("python",)
+
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
@@ -50,7 +54,135 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Write the paper's Table 2 arm as a URDF (deterministic text).")
     p.add_argument("--out", required=True, metavar="PATH", help="URDF file to write")
     p.set_defaults(func=_cmd_urdf)
+    p = sub.add_parser(
+        "run", help="simulate one closed-loop run and record it to MCAP",
+        description="Simulate one closed-loop run (law + plant + reference + disturbance) and "
+                    "record every signal to an MCAP file. Defaults: the paper's scenario.")
+    p.add_argument("--law", default="FxNTSMC", choices=LAWS)
+    p.add_argument("--params", default="paper", choices=PARAM_SETS,
+                   help="named parameter set (default: paper = Table 3, beta = 2.5)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one parameter of the set, e.g. --set beta=3 (repeatable)")
+    p.add_argument("--ic", default="paper", choices=("paper", "on-path"),
+                   help="initial position: the paper's p(0) = (-1.6, -1, -0.5) rad, or on the "
+                        "reference path")
+    p.add_argument("--q0", metavar="A,B,C", help="initial joint positions in rad (overrides --ic)")
+    p.add_argument("--scale", type=float, default=0.2, metavar="S",
+                   help="uncertainty scale s: nominal model = (1 - s) x true (default 0.2)")
+    p.add_argument("--disturbance-scale", type=float, default=1.0, metavar="D",
+                   help="factor on the paper's friction + external torque (default 1)")
+    p.add_argument("--duration", type=float, default=20.0, metavar="T", help="seconds (20)")
+    p.add_argument("--step", type=float, default=1e-3, metavar="H",
+                   help="communication step in s (0.001)")
+    p.add_argument("--substeps", type=int, default=10, metavar="N",
+                   help="plant steps per communication step (10)")
+    p.add_argument("--plant", default="pybullet", choices=("pybullet", "reference"))
+    p.add_argument("--via", default="python", choices=VIAS,
+                   help="python: the CasADi step in process")
+    p.add_argument("--out", required=True, metavar="RUN.mcap", help="MCAP file to write")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "metrics", help="print a recording's Table 4 metrics as JSON",
+        description="Compute Table 4's RMSE (over [2, 20] s), settling times, peak torque, "
+                    "chattering and observer error from an MCAP recording; print one JSON "
+                    "object.")
+    p.add_argument("mcap", metavar="RUN.mcap")
+    p.add_argument("--window", default="2,20", metavar="T0,T1",
+                   help="RMSE window in s (default 2,20 as in Table 4)")
+    p.set_defaults(func=_cmd_metrics)
     return parser
+
+
+def _floats(option: str, text: str, n: int | None = None) -> list[float]:
+    import math
+
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise UsageError(f"{option} {text!r}: expected comma-separated numbers") from None
+    if n is not None and len(vals) != n:
+        raise UsageError(f"{option} {text!r}: expected {n} numbers, got {len(vals)}")
+    if not all(math.isfinite(v) for v in vals):
+        raise UsageError(f"{option} {text!r}: every value must be finite")
+    return vals
+
+
+def _scenario_from_args(args: argparse.Namespace):
+    from controllers import ParameterError
+    from cosim.scenario import Scenario, ScenarioError
+
+    overrides = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE, e.g. --set beta=3")
+        overrides[name.strip()] = _floats(f"--set {name}", value, 1)[0]
+    kw = dict(law=args.law, params=args.params, param_overrides=overrides, ic=args.ic,
+              uncertainty_scale=args.scale, disturbance_scale=args.disturbance_scale,
+              duration_s=args.duration, step_s=args.step, substeps=args.substeps,
+              plant=args.plant, via=args.via)
+    if args.q0 is not None:
+        kw.update(ic="custom", q0_rad=tuple(_floats("--q0", args.q0, 3)))
+    try:
+        scenario = Scenario(**kw)
+    except ScenarioError as exc:
+        flag = {"uncertainty_scale": "--scale", "disturbance_scale": "--disturbance-scale",
+                "duration_s": "--duration", "step_s": "--step", "substeps": "--substeps",
+                "q0_rad": "--q0"}
+        msgs = []
+        for prob in exc.problems:
+            key, _, rule = prob.partition(":")
+            msgs.append(f"{flag.get(key, '--' + key)}:{rule}")
+        raise UsageError("; ".join(msgs)) from None
+    try:
+        from cosim.loop import law_params
+
+        law_params(scenario, 3)
+    except ParameterError as exc:
+        raise UsageError(f"--params/--set/--scale: {exc}") from None
+    return scenario
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from cosim.loop import run_scenario
+
+    out = Path(args.out)
+    if out.is_dir():
+        raise UsageError(f"--out {out} is a directory; give a file such as {out}/run.mcap")
+    if out.suffix != ".mcap":
+        raise UsageError(f"--out {out}: the file name must end in .mcap")
+    scenario = _scenario_from_args(args)
+    result = run_scenario(scenario, out, progress=False if args.no_progress else None)
+    rate = scenario.duration_s / result.wall_s if result.wall_s > 0 else float("inf")
+    if not result.completed:
+        print(f"fxsmc run: {scenario.law} diverged: {result.reason}; partial run written to "
+              f"{out}", file=sys.stderr)
+        return EXIT_DIVERGED
+    print(f"wrote {out}: {scenario.law} ({scenario.params}), {scenario.n_steps} steps in "
+          f"{result.wall_s:.2f} s ({rate:.1f}x real time)")
+    return EXIT_OK
+
+
+def _cmd_metrics(args: argparse.Namespace) -> int:
+    import json
+
+    from cosim.recorder import RecordingError
+    from reports.metrics import MetricsError, metrics_from_mcap
+
+    window = _floats("--window", args.window, 2)
+    if not window[0] < window[1]:
+        raise UsageError(f"--window {args.window!r}: need T0 < T1")
+    path = Path(args.mcap)
+    if not path.is_file():
+        raise UsageError(f"{path}: no such file")
+    try:
+        m = metrics_from_mcap(path, (window[0], window[1]))
+    except (RecordingError, MetricsError) as exc:
+        raise UsageError(str(exc)) from None
+    print(json.dumps(m, indent=2))
+    return EXIT_OK
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -563,3 +563,42 @@ def on_path_initial_state() -> FloatArray:
     ṗ_d(0) is not zero (`paper_reference().at(0.0)[1]`): starting at rest still leaves e2(0).
     """
     return paper_reference().on_path_initial_state()
+
+
+class JointSineReference:
+    """A joint-space reference for any n: q_d,i(t) = c_i + a_i sin(w_i t + phi_i).
+
+    For arms without a Cartesian path (the n-DOF checks); same `sample`/`at` interface as
+    `JointReference`, with exact derivatives.
+    """
+
+    def __init__(self, center_rad, amplitude_rad, omega_rps, phase_rad=None) -> None:
+        self.center = np.asarray(center_rad, dtype=float)
+        n = self.center.shape[0]
+        self.amplitude = np.broadcast_to(np.asarray(amplitude_rad, dtype=float), (n,)).copy()
+        self.omega = np.broadcast_to(np.asarray(omega_rps, dtype=float), (n,)).copy()
+        phase = 0.0 if phase_rad is None else phase_rad
+        self.phase = np.broadcast_to(np.asarray(phase, dtype=float), (n,)).copy()
+        for name in ("center", "amplitude", "omega", "phase"):
+            v = getattr(self, name)
+            if not np.all(np.isfinite(v)):
+                raise ValueError(f"JointSineReference {name} must be finite, got {v}")
+
+    @property
+    def n_dof(self) -> int:
+        return self.center.shape[0]
+
+    def sample(self, t: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        t = np.asarray(t, dtype=float).reshape(-1, 1)
+        arg = self.omega * t + self.phase
+        q = self.center + self.amplitude * np.sin(arg)
+        dq = self.amplitude * self.omega * np.cos(arg)
+        ddq = -self.amplitude * self.omega**2 * np.sin(arg)
+        return q, dq, ddq
+
+    def at(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        q, dq, ddq = self.sample(np.array([float(t)]))
+        return q[0], dq[0], ddq[0]
+
+    def on_path_initial_state(self) -> FloatArray:
+        return self.at(0.0)[0]

@@ -1,0 +1,330 @@
+"""The closed loop: law + plant + reference + disturbance, recorded to MCAP.
+
+One communication step k (t_k = k h):
+    1. measure q_k, dq_k from the plant; reference q_d, dq_d, ddq_d at t_k
+    2. the controller gives tau_k (held over [t_k, t_k + h]) and its diagnostics
+    3. the plant integrates h in `substeps` internal steps with tau_k - (f_r + tau_d)
+    4. record: the state and reference at t_k, tau_k, s_k, the observer estimate used for
+       tau_k, the true lumped uncertainty delta_k = ddq_k - (Z u + A)_k with ddq_k the
+       plant's true acceleration at t_k (pin.aba on the applied torque), the tool position.
+A run stops early, with status "diverged" and a reason, when the torque or the state becomes
+non-finite or |dq| exceeds the scenario's bound; what was simulated until then is recorded.
+
+The controller is anything with `reset(q0, dq0)` and `step(t, q, dq, q_d, dq_d, ddq_d) ->
+(tau, diag)`: `PythonController` calls the CasADi step function in process; the FMU
+master (cosim/master.py) supplies one that drives an FMU.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from controllers import build_law, named_params
+from cosim.scenario import Scenario
+from plant._common import PlantInputError, load_pinocchio
+from plant.disturbance import PaperDisturbance
+from plant.robot import TABLE2_ARM, SerialArm, generic_arm
+from plant.trajectory import JointReference, JointSineReference, paper_reference
+from plant.urdf import write_urdf
+
+STATUS_COMPLETED = "completed"
+STATUS_DIVERGED = "diverged"
+
+# Packages whose versions go into every recording's metadata.
+PROVENANCE_PACKAGES = ("fxsmc", "numpy", "pandas", "pybullet", "pin", "casadi", "adam-robotics",
+                       "fmpy", "mcap", "zstandard")
+
+
+def robot_for(scenario: Scenario) -> SerialArm:
+    n = int(scenario.robot[3:])
+    return TABLE2_ARM if scenario.robot == "arm3" else generic_arm(n)
+
+
+def reference_for(scenario: Scenario, robot: SerialArm):
+    if scenario.reference == "circle":
+        return paper_reference() if scenario.duration_s <= 20.0 else JointReference(
+            t1_s=scenario.duration_s)
+    n = robot.n_dof
+    return JointSineReference(center_rad=np.linspace(0.3, -0.3, n), amplitude_rad=0.4,
+                              omega_rps=np.linspace(0.5, 1.2, n))
+
+
+def disturbance_for(scenario: Scenario, n: int) -> PaperDisturbance:
+    """The paper's per-joint coefficients; for n != 3 joint i takes joint (i mod 3)'s."""
+    base = PaperDisturbance()
+    pick = [i % 3 for i in range(n)]
+    return PaperDisturbance(
+        coulomb_nm=tuple(base.coulomb_nm[i] for i in pick),
+        viscous_nms=tuple(base.viscous_nms[i] for i in pick),
+        modulated_nms=tuple(base.modulated_nms[i] for i in pick),
+        cubic_nm=tuple(base.cubic_nm[i] for i in pick),
+        scale=scenario.disturbance_scale,
+    )
+
+
+def law_params(scenario: Scenario, n: int):
+    """The scenario's parameter set: the named set, its overrides, the scenario's s."""
+    from dataclasses import fields
+
+    from controllers import PARAM_CLASSES, ParameterError
+
+    cls = PARAM_CLASSES[scenario.law]
+    known = {f.name for f in fields(cls)}
+    overrides: dict[str, Any] = {}
+    for name, value in scenario.param_overrides.items():
+        if name not in known or name == "uncertainty_scale":
+            raise ParameterError(
+                f"{scenario.law} has no parameter {name!r} to override (known: "
+                f"{', '.join(sorted(known - {'uncertainty_scale'}))}; the uncertainty scale "
+                f"is the scenario's own)")
+        overrides[name] = (float(value),) * n if name in cls.per_joint else float(value)
+    overrides["uncertainty_scale"] = scenario.uncertainty_scale
+    return named_params(scenario.law, scenario.params, n_dof=n, **overrides)
+
+
+class PythonController:
+    """The law's CasADi step function called in process (the `--via python` path)."""
+
+    def __init__(self, law: str, urdf_text: str, params, step_s: float) -> None:
+        self.functions = build_law(law, urdf_text)
+        self.theta = np.array(params.to_vector())
+        self.h = float(step_s)
+        self.n = self.functions.n_dof
+        self.x = np.zeros(self.functions.nx)
+        self.diag_names = self.functions.diag_names
+
+    def reset(self, q0, dq0) -> None:
+        self.x = np.asarray(self.functions.init(q0, dq0, self.theta)).reshape(-1)
+
+    def step(self, t, q, dq, q_d, dq_d, ddq_d):
+        x_next, tau, diag = self.functions.step(self.x, q, dq, q_d, dq_d, ddq_d, t, self.h,
+                                                self.theta)
+        self.x = np.asarray(x_next).reshape(-1)
+        return np.asarray(tau).reshape(-1), np.asarray(diag).reshape(-1)
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass
+class RunResult:
+    """What a run produced (also what the MCAP file holds)."""
+
+    scenario: Scenario
+    status: str
+    reason: str
+    t: np.ndarray
+    signals: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (K, width)
+    wall_s: float = 0.0
+
+    @property
+    def completed(self) -> bool:
+        return self.status == STATUS_COMPLETED
+
+
+def channels_for(n: int, has_observer: bool):
+    from cosim.recorder import Channel
+
+    chans = [
+        Channel("/joint_state", {"q": n, "dq": n}, "measured joint state",
+                {"q": "rad", "dq": "rad/s"}),
+        Channel("/reference", {"q_d": n, "dq_d": n, "ddq_d": n}, "joint reference",
+                {"q_d": "rad", "dq_d": "rad/s", "ddq_d": "rad/s^2"}),
+        Channel("/control", {"tau": n, "s": n, "a_cmd": n},
+                "torque held over the step, sliding variable, commanded nominal acceleration",
+                {"tau": "N m", "a_cmd": "rad/s^2"}),
+        Channel("/uncertainty", {"delta": n, "ddq": n},
+                "true lumped uncertainty delta = ddq - (Z u + A) and the true acceleration",
+                {"delta": "rad/s^2", "ddq": "rad/s^2"}),
+        Channel("/ee", {"x": 3, "x_d": 3}, "tool-point position and its reference",
+                {"x": "m", "x_d": "m"}),
+    ]
+    if has_observer:
+        chans.insert(3, Channel("/observer", {"v2_hat": n, "delta_hat": n},
+                                "FxDO estimates used for the torque at t",
+                                {"v2_hat": "rad/s", "delta_hat": "rad/s^2"}))
+    return chans
+
+
+def _ee_positions(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    data = model.createData()
+    fid = model.getFrameId("ee")
+    out = np.empty((q.shape[0], 3))
+    for k, qk in enumerate(q):
+        pin.framesForwardKinematics(model, data, qk)
+        out[k] = data.oMf[fid].translation
+    return out
+
+
+def make_plant(scenario: Scenario, urdf_path: Path, disturbance):
+    if scenario.plant == "pybullet":
+        from plant.pybullet_plant import PyBulletPlant
+
+        return PyBulletPlant(urdf_path, disturbance=disturbance)
+    from plant.reference_plant import ReferencePlant
+
+    return ReferencePlant(urdf_path, disturbance=disturbance)
+
+
+def simulate(scenario: Scenario, *, controller=None, progress: bool | None = None) -> RunResult:
+    """Run the closed loop of `scenario` in memory. `controller` defaults to the in-process law."""
+    robot = robot_for(scenario)
+    n = robot.n_dof
+    urdf_text = write_urdf(robot)
+    params = law_params(scenario, n)
+    ref = reference_for(scenario, robot)
+    h, K = scenario.step_s, scenario.n_steps
+    t = np.arange(K) * h
+    q_d, dq_d, ddq_d = ref.sample(t)
+    q0 = np.array(scenario.initial_position(ref.on_path_initial_state()), dtype=float)
+    if q0.shape != (n,):
+        raise ValueError(f"scenario q0_rad has {q0.shape[0]} entries; robot {scenario.robot} "
+                         f"has {n} joints")
+    dq0 = np.zeros(n) if scenario.dq0_rps is None else np.array(scenario.dq0_rps, dtype=float)
+    if dq0.shape != (n,):
+        raise ValueError(f"scenario dq0_rps has {dq0.shape[0]} entries; need {n}")
+    if controller is None:
+        controller = PythonController(scenario.law, urdf_text, params, h)
+    has_observer = scenario.law == "FxNTSMC"
+
+    qs, dqs, taus = np.empty((K, n)), np.empty((K, n)), np.empty((K, n))
+    diags = np.empty((K, len(controller.diag_names)))
+    ddqs = np.empty((K, n))
+    status, reason = STATUS_COMPLETED, ""
+    wall0 = time.perf_counter()
+    bar = _progress(K, scenario, progress)
+    with tempfile.TemporaryDirectory(prefix="fxsmc-") as tmp:
+        urdf_path = Path(tmp) / f"{robot.name}.urdf"
+        urdf_path.write_text(urdf_text, encoding="utf-8")
+        plant = make_plant(scenario, urdf_path, disturbance_for(scenario, n))
+        try:
+            plant.reset(q0, dq0)
+            controller.reset(q0, dq0)
+            k_done = 0
+            for k in range(K):
+                q, dq = plant.q, plant.dq
+                tau, diag = controller.step(t[k], q, dq, q_d[k], dq_d[k], ddq_d[k])
+                if not np.all(np.isfinite(tau)):
+                    status, reason = STATUS_DIVERGED, (
+                        f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")
+                    break
+                try:
+                    plant.step(tau, h, scenario.substeps)
+                except (PlantInputError, FloatingPointError) as exc:
+                    status, reason = STATUS_DIVERGED, f"plant failed at t = {t[k]:.6g} s: {exc}"
+                    break
+                qs[k], dqs[k], taus[k], diags[k] = q, dq, tau, diag
+                ddqs[k] = plant.last_ddq[0]
+                k_done = k + 1
+                q_next, dq_next = plant.q, plant.dq
+                if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(dq_next))):
+                    status, reason = STATUS_DIVERGED, (
+                        f"non-finite state at t = {t[k] + h:.6g} s")
+                    break
+                vmax = float(np.max(np.abs(dq_next)))
+                if vmax > scenario.max_velocity_rps:
+                    status, reason = STATUS_DIVERGED, (
+                        f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = "
+                        f"{scenario.max_velocity_rps:g} at t = {t[k] + h:.6g} s")
+                    break
+                if bar is not None and k % 200 == 0:
+                    bar.update(min(200, K - bar.n))
+            else:
+                k_done = K
+        finally:
+            plant.close()
+            controller.close()
+            if bar is not None:
+                bar.close()
+    wall = time.perf_counter() - wall0
+
+    sl = slice(0, k_done)
+    names = list(controller.diag_names)
+    idx = {nm: i for i, nm in enumerate(names)}
+
+    def diag_block(base: str) -> np.ndarray:
+        return diags[sl][:, [idx[f"{base}[{i + 1}]"] for i in range(n)]]
+
+    model = load_pinocchio(urdf_text, robot.gravity_mps2)
+    a_cmd = diag_block("a_cmd")
+    signals = {
+        "q": qs[sl], "dq": dqs[sl], "q_d": q_d[sl], "dq_d": dq_d[sl], "ddq_d": ddq_d[sl],
+        "tau": taus[sl], "s": diag_block("s"), "a_cmd": a_cmd,
+        "delta": ddqs[sl] - a_cmd, "ddq": ddqs[sl],
+        "x": _ee_positions(model, qs[sl]), "x_d": _ee_positions(model, q_d[sl]),
+    }
+    if has_observer:
+        signals["v2_hat"] = diag_block("v2_hat")
+        signals["delta_hat"] = diag_block("delta_hat")
+    return RunResult(scenario, status, reason, t[sl], signals, wall)
+
+
+def _progress(total: int, scenario: Scenario, progress: bool | None):
+    if progress is None:
+        progress = sys.stderr.isatty()
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="step", unit_scale=True, file=sys.stderr, leave=False,
+                desc=f"{scenario.law} {scenario.params} via {scenario.via}")
+
+
+def run_metadata(scenario: Scenario, repo_dir: Path | None = None) -> dict[str, Any]:
+    from cosim.recorder import git_commit, package_versions
+
+    repo = repo_dir or Path(__file__).resolve().parents[1]
+    return {
+        "scenario": scenario.to_dict(),
+        "versions": package_versions(PROVENANCE_PACKAGES),
+        "git_commit": git_commit(repo),
+        "format": "fxsmc.run/1",
+    }
+
+
+def write_run(result: RunResult, path: str | Path, *, host=None) -> Path:
+    """Record `result` to an MCAP file (atomically); the status goes into the metadata."""
+    from cosim.recorder import RunRecorder
+
+    s = result.signals
+    n = s["q"].shape[1]
+    has_observer = "v2_hat" in s
+    meta = run_metadata(result.scenario)
+    meta["status"] = {"status": result.status, "reason": result.reason,
+                      "steps": int(result.t.shape[0]),
+                      "t_end_s": float(result.t[-1]) if result.t.size else 0.0}
+    groups = {
+        "/joint_state": ("q", "dq"), "/reference": ("q_d", "dq_d", "ddq_d"),
+        "/control": ("tau", "s", "a_cmd"), "/uncertainty": ("delta", "ddq"),
+        "/ee": ("x", "x_d"),
+    }
+    if has_observer:
+        groups["/observer"] = ("v2_hat", "delta_hat")
+    with RunRecorder(path, channels_for(n, has_observer), meta, host=host) as rec:
+        for k, tk in enumerate(result.t.tolist()):
+            for topic, names in groups.items():
+                rec.write(topic, tk, **{nm: s[nm][k] for nm in names})
+    return Path(path)
+
+
+def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
+                 progress: bool | None = None) -> RunResult:
+    """Simulate `scenario` (via python or via the FMU) and record it to `out` if given."""
+    controller = None
+    if scenario.via == "fmu":
+        from cosim.master import fmu_controller
+
+        controller = fmu_controller(scenario)
+    result = simulate(scenario, controller=controller, progress=progress)
+    if out is not None:
+        write_run(result, out)
+    return result
+

@@ -1,0 +1,160 @@
+"""A run's full description, typed and validated; unknown keys are errors.
+
+    Scenario(law="FxNTSMC", params="paper", ic="paper", uncertainty_scale=0.2, ...)
+    Scenario.from_dict({...})      # from config / JSON; one message per problem
+    scenario.to_dict()             # JSON-ready, round-trips through from_dict
+
+Units are in the field names. The defaults are the paper's experiment (Section 4): s = 0.2,
+p(0) = (-1.6, -1, -0.5) rad, dp(0) = 0, 20 s, h = 1 ms, 10 plant substeps.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+PARAM_SETS = ("paper", "equal-gain")
+ICS = ("paper", "on-path", "custom")
+PLANTS = ("pybullet", "reference")
+VIAS = ("python", "fmu")
+REFERENCES = ("circle", "joint-sine")
+PAPER_Q0_RAD = (-1.6, -1.0, -0.5)
+
+
+class ScenarioError(ValueError):
+    """Invalid scenario; `problems` lists one message per problem (key path and rule)."""
+
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__("; ".join(self.problems))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    law: str = "FxNTSMC"
+    params: str = "paper"
+    robot: str = "arm3"                          # arm3 (Table 2) | arm<N> (generated, N >= 1)
+    reference: str = "circle"                    # circle (Section 4; arm3 only) | joint-sine
+    # Overrides of single parameters of the named set, e.g. {"beta": 3.0}.
+    param_overrides: dict[str, float] = field(default_factory=dict)
+    ic: str = "paper"                            # paper | on-path | custom (then q0_rad)
+    q0_rad: tuple[float, ...] | None = None
+    dq0_rps: tuple[float, ...] | None = None     # default zeros (the paper's dp(0) = 0)
+    uncertainty_scale: float = 0.2               # s of the nominal model (1 - s) M
+    disturbance_scale: float = 1.0               # factor on f_r + tau_d
+    duration_s: float = 20.0
+    step_s: float = 1e-3                         # communication step h
+    substeps: int = 10                           # plant steps per communication step
+    plant: str = "pybullet"
+    via: str = "python"
+    max_velocity_rps: float = 1e3                # |dq| beyond this stops the run as diverged
+    seed: int = 0                                # nothing is random yet; kept for sweeps
+
+    def __post_init__(self) -> None:
+        problems = _problems(self)
+        if problems:
+            raise ScenarioError(problems)
+        object.__setattr__(self, "param_overrides",
+                           {k: float(v) for k, v in sorted(self.param_overrides.items())})
+        if self.q0_rad is not None:
+            object.__setattr__(self, "q0_rad", tuple(float(x) for x in self.q0_rad))
+        if self.dq0_rps is not None:
+            object.__setattr__(self, "dq0_rps", tuple(float(x) for x in self.dq0_rps))
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s / self.step_s))
+
+    def initial_position(self, reference_q0) -> tuple[float, ...]:
+        if self.ic == "paper":
+            return PAPER_Q0_RAD
+        if self.ic == "on-path":
+            return tuple(float(x) for x in reference_q0)
+        assert self.q0_rad is not None
+        return self.q0_rad
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        for k in ("q0_rad", "dq0_rps"):
+            if d[k] is not None:
+                d[k] = list(d[k])
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, where: str = "scenario") -> Scenario:
+        if not isinstance(data, dict):
+            raise ScenarioError([f"{where}: must be a mapping, got {type(data).__name__}"])
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        problems = [f"{where}.{k}: unknown key (known: {', '.join(sorted(known))})"
+                    for k in unknown]
+        if problems:
+            raise ScenarioError(problems)
+        try:
+            return cls(**data)
+        except ScenarioError as exc:
+            raise ScenarioError([f"{where}.{p}" for p in exc.problems]) from None
+        except TypeError as exc:
+            raise ScenarioError([f"{where}: {exc}"]) from None
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _problems(s: Scenario) -> list[str]:
+    p: list[str] = []
+
+    def choice(name, options):
+        v = getattr(s, name)
+        if v not in options:
+            p.append(f"{name}: {v!r} is not one of {', '.join(options)}")
+
+    choice("law", LAWS)
+    choice("params", PARAM_SETS)
+    choice("ic", ICS)
+    choice("plant", PLANTS)
+    choice("via", VIAS)
+    choice("reference", REFERENCES)
+    if not (isinstance(s.robot, str) and re.fullmatch(r"arm[1-9][0-9]?", s.robot)):
+        p.append(f"robot: {s.robot!r} is not arm3 or arm<N> (a generated N-joint arm)")
+    elif s.reference == "circle" and s.robot != "arm3":
+        p.append(f"reference: 'circle' needs robot arm3 (closed-form IK), got {s.robot!r}")
+    if not isinstance(s.param_overrides, dict):
+        p.append("param_overrides: must be a mapping of parameter name to number")
+    else:
+        for k, v in s.param_overrides.items():
+            if not _is_number(v):
+                p.append(f"param_overrides.{k}: must be a finite number, got {v!r}")
+    for name, lo_incl, lo, hi in (("uncertainty_scale", True, 0.0, 1.0),
+                                  ("disturbance_scale", True, 0.0, math.inf)):
+        v = getattr(s, name)
+        if not _is_number(v):
+            p.append(f"{name}: must be a finite number, got {v!r}")
+        elif not (lo <= v < hi):
+            p.append(f"{name}: {v!r} must satisfy {lo:g} <= {name} < {hi:g}")
+    for name in ("duration_s", "step_s", "max_velocity_rps"):
+        v = getattr(s, name)
+        if not _is_number(v) or v <= 0:
+            p.append(f"{name}: must be a finite number > 0, got {v!r}")
+    if (_is_number(s.duration_s) and _is_number(s.step_s) and s.step_s > 0
+            and s.duration_s > 0 and s.step_s > s.duration_s):
+        p.append(f"step_s: {s.step_s!r} is longer than duration_s {s.duration_s!r}")
+    if isinstance(s.substeps, bool) or not isinstance(s.substeps, int) or s.substeps < 1:
+        p.append(f"substeps: must be an integer >= 1, got {s.substeps!r}")
+    if isinstance(s.seed, bool) or not isinstance(s.seed, int):
+        p.append(f"seed: must be an integer, got {s.seed!r}")
+    for name in ("q0_rad", "dq0_rps"):
+        v = getattr(s, name)
+        if v is None:
+            continue
+        if not isinstance(v, list | tuple) or not v or not all(_is_number(x) for x in v):
+            p.append(f"{name}: must be a list of finite numbers (rad or rad/s), got {v!r}")
+    if s.ic == "custom" and s.q0_rad is None:
+        p.append("q0_rad: required when ic is 'custom'")
+    if s.ic != "custom" and s.q0_rad is not None:
+        p.append(f"q0_rad: given but ic is {s.ic!r}; use ic: custom")
+    return p

@@ -1,0 +1,124 @@
+"""Table 4 and the other run metrics, computed from a recording (never from memory).
+
+    metrics_from_mcap(path) -> dict      (JSON-ready; the `fxsmc metrics` output)
+
+Keys (units; per-joint values are lists in joint order):
+    rmse_ex, rmse_ey, rmse_ez   RMSE of the tool-point error x - x_d over the window (m)
+    rmse_e1 ... rmse_en         RMSE of the joint error q - q_d over the window (rad)
+    settle_s                    per joint: the time the joint error enters |e| <= 1e-3 rad and
+                                stays there to the end (s); null if it never does
+    peak_tau                    per joint: max |tau| over the whole run (N m)
+    chattering                  per joint: total variation of tau per second after the
+                                window start, sum |tau_k+1 - tau_k| / (t_end - t_start) (N m/s);
+                                a smooth torque scores its own slope, a switching one ~ 2 A f
+    observer_rmse               per joint: RMSE of delta_hat - delta over the window (rad/s^2),
+                                null for laws without an observer
+    window_s                    [t_start, t_end] actually used (Table 4: [2, 20] s)
+    status, reason              "completed", or "diverged" and why; for a diverged run every
+                                numeric key is null (its partial data is not a result)
+    law, params, ic, scale      from the recording's scenario
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SETTLE_TOL_RAD = 1e-3
+TABLE4_WINDOW_S = (2.0, 20.0)
+
+
+class MetricsError(ValueError):
+    """The recording cannot give the requested metrics (e.g. shorter than the window)."""
+
+
+def _rmse(x: np.ndarray) -> list[float]:
+    return [float(v) for v in np.sqrt(np.mean(x**2, axis=0))]
+
+
+def settle_times(t: np.ndarray, err: np.ndarray, tol: float = SETTLE_TOL_RAD) -> list[float | None]:
+    """Per column: first time after which |err| <= tol for every later sample, else None."""
+    out: list[float | None] = []
+    for j in range(err.shape[1]):
+        outside = np.flatnonzero(np.abs(err[:, j]) > tol)
+        if outside.size == 0:
+            out.append(float(t[0]))
+        elif outside[-1] == err.shape[0] - 1:
+            out.append(None)
+        else:
+            out.append(float(t[outside[-1] + 1]))
+    return out
+
+
+def compute_metrics(frames: dict, scenario: dict, status: dict,
+                    window_s: tuple[float, float] = TABLE4_WINDOW_S) -> dict[str, Any]:
+    js = frames["/joint_state"]
+    n = sum(1 for c in js.columns if c.startswith("q["))
+    base: dict[str, Any] = {
+        "law": scenario.get("law"), "params": scenario.get("params"),
+        "ic": scenario.get("ic"), "scale": scenario.get("uncertainty_scale"),
+        "status": status.get("status", "unknown"), "reason": status.get("reason", ""),
+    }
+    keys = ["rmse_ex", "rmse_ey", "rmse_ez", *[f"rmse_e{i + 1}" for i in range(n)],
+            "settle_s", "peak_tau", "chattering", "observer_rmse"]
+    if base["status"] != "completed":
+        return {**base, **{k: None for k in keys}, "window_s": None}
+
+    t = js["t"].to_numpy()
+    q = js[[f"q[{i + 1}]" for i in range(n)]].to_numpy()
+    ref = frames["/reference"]
+    q_d = ref[[f"q_d[{i + 1}]" for i in range(n)]].to_numpy()
+    ee = frames["/ee"]
+    x = ee[[f"x[{i + 1}]" for i in range(3)]].to_numpy()
+    x_d = ee[[f"x_d[{i + 1}]" for i in range(3)]].to_numpy()
+    tau = frames["/control"][[f"tau[{i + 1}]" for i in range(n)]].to_numpy()
+
+    t0 = float(window_s[0])
+    t1 = min(float(window_s[1]), float(t[-1]))
+    win = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
+    if win.sum() < 2:
+        raise MetricsError(
+            f"the run covers t = {t[0]:g} .. {t[-1]:g} s, which holds fewer than two samples of "
+            f"the metrics window [{window_s[0]:g}, {window_s[1]:g}] s; run longer or pass a "
+            f"window that fits")
+    e = q - q_d
+    ex = x - x_d
+    out = dict(base)
+    rx = _rmse(ex[win])
+    out.update(rmse_ex=rx[0], rmse_ey=rx[1], rmse_ez=rx[2])
+    for i, v in enumerate(_rmse(e[win])):
+        out[f"rmse_e{i + 1}"] = v
+    out["settle_s"] = settle_times(t, e)
+    out["peak_tau"] = [float(v) for v in np.max(np.abs(tau), axis=0)]
+    span = float(t[win][-1] - t[win][0])
+    tv = np.sum(np.abs(np.diff(tau[win], axis=0)), axis=0)
+    out["chattering"] = [float(v / span) for v in tv]
+    if "/observer" in frames:
+        dh = frames["/observer"][[f"delta_hat[{i + 1}]" for i in range(n)]].to_numpy()
+        d = frames["/uncertainty"][[f"delta[{i + 1}]" for i in range(n)]].to_numpy()
+        out["observer_rmse"] = _rmse((dh - d)[win])
+    else:
+        out["observer_rmse"] = None
+    out["window_s"] = [float(t[win][0]), float(t[win][-1])]
+    return out
+
+
+def metrics_from_mcap(path: str | Path,
+                      window_s: tuple[float, float] = TABLE4_WINDOW_S) -> dict[str, Any]:
+    """Metrics of one recording (see the module docstring)."""
+    from cosim.recorder import read_metadata, read_run
+
+    meta = read_metadata(path)["fxsmc.run"]
+    scenario = meta.get("scenario", {})
+    status = meta.get("status", {"status": "unknown"})
+    if not isinstance(scenario, dict) or not isinstance(status, dict):
+        raise MetricsError(f"{path}: metadata 'fxsmc.run' lacks a scenario/status record")
+    frames = read_run(path)
+    return compute_metrics(frames, scenario, status, window_s)
+
+
+def is_number(x) -> bool:
+    return isinstance(x, int | float) and math.isfinite(x)

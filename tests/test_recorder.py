@@ -1,0 +1,640 @@
+"""MCAP recorder: exact round trip, file validity, atomicity, corruption, determinism."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap.records import Chunk, Header, Message
+from mcap.stream_reader import StreamReader
+
+from cosim.recorder import (
+    HOST_RECORD,
+    INTEGER,
+    RUN_RECORD,
+    SCALAR,
+    Channel,
+    RecordingError,
+    RunRecorder,
+    git_commit,
+    package_versions,
+    read_metadata,
+    read_run,
+)
+
+H = 1e-3  # communication step [s]
+FIXED_HOST = {"wall_clock_utc": "2000-01-01T00:00:00.000+00:00", "hostname": "test"}
+RUN_META: dict[str, Any] = {
+    "scenario": {"law": "FxTSMC", "duration_s": 0.05, "gains": {"beta": 2.5}, "ic": [0.1, -0.2]},
+    "git_commit": "0" * 40,
+    "versions": {"numpy": "2.4.6", "mcap": "1.6.0"},
+}
+
+
+def channels() -> list[Channel]:
+    return [
+        Channel("/joint_state", {"q": 3, "dq": 3}, "joint state", {"q": "rad", "dq": "rad/s"}),
+        Channel("/wide", {"x": 7}, "a 7-vector"),
+        Channel("/status", {"code": INTEGER, "s": SCALAR, "e": 3}, "mixed kinds"),
+    ]
+
+
+def awkward_floats(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Random bit patterns (every exponent, subnormals) mixed with normals and signed zeros."""
+    bits = rng.integers(0, 2**64, size=shape, dtype=np.uint64, endpoint=False)
+    values = bits.view(np.float64).copy()
+    bad = ~np.isfinite(values)
+    values[bad] = rng.standard_normal(int(bad.sum()))
+    flat = values.reshape(-1)
+    flat[::5] = rng.standard_normal(flat[::5].shape)
+    flat[1::11] = -0.0
+    flat[2::13] = 5e-324
+    return values
+
+
+def make_data(seed: int, steps: int) -> dict[str, list[dict[str, Any]]]:
+    rng = np.random.default_rng(seed)
+    return {
+        "/joint_state": [
+            {"q": awkward_floats(rng, (3,)), "dq": rng.standard_normal(3).tolist()}
+            for _ in range(steps)
+        ],
+        "/wide": [{"x": awkward_floats(rng, (7,))} for _ in range(steps)],
+        "/status": [
+            {
+                "code": int(rng.integers(-5, 5)),
+                "s": float(awkward_floats(rng, (1,))[0]),
+                "e": awkward_floats(rng, (3,)),
+            }
+            for _ in range(steps)
+        ],
+    }
+
+
+def record(
+    path: Path,
+    data: dict[str, list[dict[str, Any]]],
+    host: dict[str, str] | None = FIXED_HOST,
+    **kwargs: Any,
+) -> Path:
+    steps = len(next(iter(data.values())))
+    with RunRecorder(path, channels(), RUN_META, host=host, **kwargs) as rec:
+        for k in range(steps):
+            for topic, rows in data.items():
+                rec.write(topic, k * H, **rows[k])
+    return path
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    data = make_data(seed=1, steps=200)
+    path = record(tmp_path_factory.mktemp("rec") / "run.mcap", data)
+    return path, data
+
+
+def bits(a: Any) -> np.ndarray:
+    return np.asarray(a, dtype=np.float64).view(np.uint64)
+
+
+# --------------------------------------------------------------------------- round trip
+
+
+def test_round_trip_is_bit_exact(recording: tuple[Path, dict]) -> None:
+    path, data = recording
+    frames = read_run(path)
+    assert list(frames) == ["/joint_state", "/wide", "/status"]
+    steps = len(data["/joint_state"])
+    for ch in channels():
+        df = frames[ch.topic]
+        assert list(df.columns) == ch.columns
+        assert len(df) == steps
+        # t as written: k*h, not a value recomputed from the nanosecond log time
+        np.testing.assert_array_equal(bits(df["t"]), bits([k * H for k in range(steps)]))
+        for name, kind in ch.fields.items():
+            written = [row[name] for row in data[ch.topic]]
+            if kind == INTEGER:
+                assert df[name].dtype == np.int64
+                assert df[name].tolist() == written
+            elif kind == SCALAR:
+                np.testing.assert_array_equal(bits(df[name]), bits(written))
+            else:
+                got = df[[f"{name}[{i}]" for i in range(1, kind + 1)]].to_numpy()
+                np.testing.assert_array_equal(bits(got), bits(np.array(written)))
+    assert frames["/joint_state"].attrs["units"] == {"q": "rad", "dq": "rad/s"}
+    assert frames["/wide"].attrs["description"] == "a 7-vector"
+
+
+def test_metadata_round_trip(recording: tuple[Path, dict]) -> None:
+    path, _ = recording
+    meta = read_metadata(path)
+    assert meta == {RUN_RECORD: RUN_META, HOST_RECORD: FIXED_HOST}
+
+
+def test_default_host_record_describes_the_host(tmp_path: Path) -> None:
+    path = record(tmp_path / "run.mcap", make_data(2, 3), host=None)
+    host = read_metadata(path)[HOST_RECORD]
+    assert {"wall_clock_utc", "hostname", "python", "platform"} <= host.keys()
+
+
+def test_read_selected_topics_and_empty_channels(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunRecorder(path, channels(), RUN_META, host=FIXED_HOST) as rec:
+        rec.write("/wide", 0.0, x=np.zeros(7))
+    frames = read_run(path)
+    assert len(frames["/wide"]) == 1
+    assert len(frames["/joint_state"]) == 0
+    assert list(frames["/joint_state"].columns) == channels()[0].columns
+    assert list(read_run(path, topics=["/wide"])) == ["/wide"]
+    with pytest.raises(RecordingError, match="no topic"):
+        read_run(path, topics=["/nope"])
+
+
+# --------------------------------------------------------------------------- file validity
+
+
+def test_file_is_valid_mcap(recording: tuple[Path, dict]) -> None:
+    path, data = recording
+    raw = path.read_bytes()
+    n_written = {topic: len(rows) for topic, rows in data.items()}
+
+    # A linear pass validates the data-section CRC and every chunk CRC.
+    records = list(StreamReader(io.BytesIO(raw), validate_crcs=True, emit_chunks=True).records)
+    header = records[0]
+    assert isinstance(header, Header) and header.library.startswith("fxsmc.recorder/1 ")
+    chunks = [r for r in records if isinstance(r, Chunk)]
+    assert chunks and {c.compression for c in chunks} == {"zstd"}
+    list(StreamReader(io.BytesIO(raw), validate_crcs=True).records)  # chunk CRCs
+
+    reader = make_reader(io.BytesIO(raw), validate_crcs=True)
+    summary = reader.get_summary()
+    assert summary is not None and summary.statistics is not None
+    stats = summary.statistics
+    assert stats.message_count == sum(n_written.values())
+    assert stats.schema_count == stats.channel_count == len(channels())
+    assert stats.metadata_count == 2
+    assert stats.chunk_count == len(summary.chunk_indexes) == len(chunks)
+    assert {ci.compression for ci in summary.chunk_indexes} == {"zstd"}
+    counts = {summary.channels[cid].topic: n for cid, n in stats.channel_message_counts.items()}
+    assert counts == n_written
+    assert stats.message_start_time == 0
+    assert stats.message_end_time == round((len(data["/wide"]) - 1) * H * 1e9)
+    assert {m.name for m in reader.iter_metadata()} == {RUN_RECORD, HOST_RECORD}
+
+    validators = {}
+    for cid, ch in summary.channels.items():
+        schema = summary.schemas[ch.schema_id]
+        assert schema.encoding == "jsonschema" and ch.message_encoding == "json"
+        doc = json.loads(schema.data)
+        jsonschema.Draft202012Validator.check_schema(doc)
+        assert doc["type"] == "object"  # Foxglove requires an object schema
+        assert_no_type_lists(doc)  # Foxglove rejects "type": [...]
+        validators[cid] = jsonschema.Draft202012Validator(doc)
+
+    sequences: dict[int, list[int]] = {cid: [] for cid in summary.channels}
+    for _schema, channel, message in reader.iter_messages(log_time_order=False):
+        assert isinstance(message, Message)
+        msg = json.loads(message.data)
+        validators[channel.id].validate(msg)
+        assert message.log_time == message.publish_time == round(msg["t"] * 1e9)
+        # compact, canonical JSON: what json.dumps would write
+        assert message.data == json.dumps(msg, separators=(",", ":")).encode()
+        sequences[channel.id].append(message.sequence)
+    for seq in sequences.values():
+        assert seq == list(range(len(seq)))
+
+
+def assert_no_type_lists(node: Any) -> None:
+    if isinstance(node, dict):
+        assert not isinstance(node.get("type"), list)
+        for value in node.values():
+            assert_no_type_lists(value)
+    elif isinstance(node, list):
+        for value in node:
+            assert_no_type_lists(value)
+
+
+@pytest.mark.skipif(shutil.which("mcap") is None, reason="mcap CLI not installed")
+def test_mcap_cli_doctor(recording: tuple[Path, dict]) -> None:
+    path, _ = recording
+    proc = subprocess.run(["mcap", "doctor", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+# --------------------------------------------------------------------------- atomicity
+
+
+def test_exception_leaves_no_file(tmp_path: Path) -> None:
+    path = tmp_path / "runs" / "run.mcap"
+    with pytest.raises(RuntimeError, match="diverged"):
+        with RunRecorder(path, channels(), RUN_META, host=FIXED_HOST) as rec:
+            rec.write("/wide", 0.0, x=np.ones(7))
+            temps = list(path.parent.iterdir())
+            assert [p.name.startswith(".run.mcap.tmp-") for p in temps] == [True]
+            assert not path.exists()
+            raise RuntimeError("diverged")
+    assert list(path.parent.iterdir()) == []
+
+
+def test_exception_keeps_existing_file(tmp_path: Path) -> None:
+    path = record(tmp_path / "run.mcap", make_data(3, 5))
+    before = path.read_bytes()
+    with pytest.raises(KeyboardInterrupt):
+        with RunRecorder(path, channels(), {"other": "run"}, host=FIXED_HOST) as rec:
+            rec.write("/wide", 0.0, x=np.ones(7))
+            raise KeyboardInterrupt
+    assert path.read_bytes() == before
+    assert list(tmp_path.iterdir()) == [path]
+
+
+def test_failing_close_leaves_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    path = tmp_path / "run.mcap"
+    rec = RunRecorder(path, channels(), RUN_META, host=FIXED_HOST)
+    rec.write("/wide", 0.0, x=np.ones(7))
+
+    def disk_full() -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rec._writer, "finish", disk_full)
+    with pytest.raises(OSError, match="No space"):
+        rec.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_abort_and_close_without_with(tmp_path: Path) -> None:
+    rec = RunRecorder(tmp_path / "a.mcap", channels(), RUN_META, host=FIXED_HOST)
+    rec.abort()
+    assert list(tmp_path.iterdir()) == []
+    rec = RunRecorder(tmp_path / "b.mcap", channels(), RUN_META, host=FIXED_HOST)
+    rec.close()
+    rec.close()  # idempotent
+    assert [p.name for p in tmp_path.iterdir()] == ["b.mcap"]
+    with pytest.raises(ValueError, match="closed"):
+        rec.write("/wide", 0.0, x=np.ones(7))
+    mode = (tmp_path / "b.mcap").stat().st_mode & 0o777
+    umask = os.umask(0)
+    os.umask(umask)
+    assert mode == 0o666 & ~umask  # not mkstemp's 0600
+
+
+def test_recorder_never_closed_leaves_no_file_at_exit(tmp_path: Path) -> None:
+    script = (
+        "import numpy as np\n"
+        "from cosim.recorder import Channel, RunRecorder\n"
+        f"rec = RunRecorder({str(tmp_path / 'run.mcap')!r}, [Channel('/a', {{'x': 2}})], {{}})\n"
+        "rec.write('/a', 0.0, x=np.zeros(2))\n"
+        "print('written')\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    proc = subprocess.run(
+        [sys.executable, "-c", script], cwd=root, capture_output=True, text=True, timeout=60
+    )
+    assert proc.stdout.strip() == "written", proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- damaged files
+
+
+@pytest.mark.parametrize("keep", ["half", "all_but_one", "header_only", "empty"])
+def test_truncated_file_is_rejected(recording: tuple[Path, dict], tmp_path: Path, keep: str):
+    raw = recording[0].read_bytes()
+    cut = {"half": len(raw) // 2, "all_but_one": len(raw) - 1, "header_only": 40, "empty": 0}
+    bad = tmp_path / "cut.mcap"
+    bad.write_bytes(raw[: cut[keep]])
+    for read in (read_run, read_metadata):
+        with pytest.raises(RecordingError, match=str(bad)):
+            read(bad)
+
+
+def first_chunk(path: Path) -> tuple[int, int]:
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    ci = summary.chunk_indexes[0]
+    return ci.chunk_start_offset, ci.chunk_length
+
+
+def test_corrupted_chunk_byte_is_rejected(recording: tuple[Path, dict], tmp_path: Path) -> None:
+    path = recording[0]
+    raw = bytearray(path.read_bytes())
+    start, length = first_chunk(path)
+    raw[start + length // 2] ^= 0x01
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(raw)
+    with pytest.raises(RecordingError, match=str(bad)):
+        read_run(bad)
+
+
+def test_corrupted_chunk_without_data_crc_is_caught_by_chunk_crc(
+    recording: tuple[Path, dict], tmp_path: Path
+) -> None:
+    """Defence in depth: with the data-section CRC zeroed ("not computed"), the library's
+    chunk CRC (or zstd) must still catch the damage."""
+    path = recording[0]
+    raw = bytearray(path.read_bytes())
+    summary_start = struct.unpack_from("<Q", raw, len(raw) - 8 - 29 + 9)[0]
+    data_end = summary_start - 13
+    assert raw[data_end] == 0x0F
+    raw[data_end + 9 : data_end + 13] = b"\0\0\0\0"
+    start, length = first_chunk(path)
+    raw[start + length // 2] ^= 0x01
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(raw)
+    with pytest.raises(RecordingError, match=str(bad)):
+        read_run(bad)
+
+
+def test_any_flipped_byte_is_rejected(tmp_path: Path) -> None:
+    """Every byte is under some CRC (data section, chunk, summary) or checked (magic)."""
+    path = record(tmp_path / "run.mcap", make_data(4, 20))
+    raw = path.read_bytes()
+    bad = tmp_path / "bad.mcap"
+    offsets = sorted(
+        {*range(0, len(raw), max(1, len(raw) // 250)), *range(len(raw) - 64, len(raw))}
+    )
+    for offset in offsets:
+        damaged = bytearray(raw)
+        damaged[offset] ^= 0xFF
+        bad.write_bytes(damaged)
+        for read in (read_run, read_metadata):
+            with pytest.raises(RecordingError, match=str(bad)):
+                read(bad)
+
+
+def test_statistics_disagreeing_with_messages_is_rejected(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    rec = RunRecorder(path, channels(), RUN_META, host=FIXED_HOST)
+    rec.write("/wide", 0.0, x=np.ones(7))
+    # A consistent file (all CRCs right) whose statistics claim a message that is not there.
+    rec._writer._Writer__statistics.channel_message_counts[2] += 1  # type: ignore[attr-defined]
+    rec.close()
+    with pytest.raises(RecordingError, match="the summary says 2"):
+        read_run(path)
+
+
+def test_foreign_schemaless_file_is_rejected(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    path = tmp_path / "foreign.mcap"
+    with path.open("wb") as f:
+        w = Writer(f, enable_data_crcs=True)
+        w.start()
+        cid = w.register_channel("/x", "json", schema_id=0)
+        w.add_message(cid, 0, b'{"t":0}', 0)
+        w.finish()
+    with pytest.raises(RecordingError, match="jsonschema"):
+        read_run(path)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.fixture
+def rec(tmp_path: Path):
+    r = RunRecorder(tmp_path / "run.mcap", channels(), RUN_META, host=FIXED_HOST)
+    yield r
+    r.abort()
+
+
+@pytest.mark.parametrize(
+    ("topic", "fields", "field"),
+    [
+        ("/joint_state", {"q": [0.0, math.nan, 0.0], "dq": np.zeros(3)}, "q"),
+        ("/joint_state", {"q": np.zeros(3), "dq": np.array([0.0, 0.0, -np.inf])}, "dq"),
+        ("/status", {"code": 0, "s": math.inf, "e": np.zeros(3)}, "s"),
+        ("/wide", {"x": np.full(7, np.nan)}, "x"),
+    ],
+)
+def test_nonfinite_is_refused_naming_topic_and_field(rec, topic, fields, field) -> None:
+    with pytest.raises(ValueError, match=f"^{topic}: field '{field}' at t=0.0 .*JSON has no NaN"):
+        rec.write(topic, 0.0, **fields)
+
+
+def test_nonfinite_message_text(rec) -> None:
+    with pytest.raises(ValueError) as info:
+        rec.write("/joint_state", 0.5, q=[0.0, math.nan, 0.0], dq=np.zeros(3))
+    assert str(info.value).startswith("/joint_state: field 'q' at t=0.5")
+    assert "q[2]=nan" in str(info.value)
+
+
+def test_rejected_write_leaves_recorder_usable(tmp_path: Path) -> None:
+    """A diverged run stops at the first non-finite state and still closes a valid file."""
+    path = tmp_path / "run.mcap"
+    with RunRecorder(path, channels(), RUN_META, host=FIXED_HOST) as rec:
+        rec.write("/wide", 0.0, x=np.ones(7))
+        with pytest.raises(ValueError):
+            rec.write("/wide", H, x=np.full(7, np.inf))
+        rec.write("/wide", H, x=np.zeros(7))  # the same time is still free
+    df = read_run(path)["/wide"]
+    assert df["t"].tolist() == [0.0, H]
+
+
+def test_nonfinite_null_opt_in(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunRecorder(path, channels(), RUN_META, host=FIXED_HOST, nonfinite="null") as rec:
+        rec.write("/joint_state", 0.0, q=[1.0, math.nan, -math.inf], dq=[0.1, 0.2, 0.3])
+        rec.write("/status", 0.0, code=1, s=math.nan, e=[1e308, 1e308, 1e308])  # sum overflows
+    frames = read_run(path)
+    js, status = frames["/joint_state"], frames["/status"]
+    assert js["q[1]"][0] == 1.0 and math.isnan(js["q[2]"][0]) and math.isnan(js["q[3]"][0])
+    assert math.isnan(status["s"][0]) and status["e[1]"][0] == 1e308
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        payloads = {ch.topic: m.data for _s, ch, m in reader.iter_messages()}
+        summary = reader.get_summary()
+    assert payloads["/joint_state"] == b'{"t":0.0,"q":[1.0,null,null],"dq":[0.1,0.2,0.3]}'
+    assert payloads["/status"] == b'{"t":0.0,"code":1,"s":null,"e":[1e+308,1e+308,1e+308]}'
+    assert summary is not None
+    assert {ch.metadata["nonfinite"] for ch in summary.channels.values()} == {"null"}
+
+
+@pytest.mark.parametrize(
+    ("topic", "t", "fields", "pattern"),
+    [
+        ("/joint_state", 0.0, {"q": np.zeros(4), "dq": np.zeros(3)}, r"/joint_state: field 'q'"),
+        ("/joint_state", 0.0, {"q": np.zeros(3), "dq": [0.0, 0.0]}, r"/joint_state: field 'dq'"),
+        ("/joint_state", 0.0, {"q": np.zeros((3, 1)), "dq": np.zeros(3)}, r"field 'q'.*\(3, 1\)"),
+        ("/wide", 0.0, {"x": 1.0}, r"/wide: field 'x'"),
+        ("/wide", 0.0, {"x": ["a"] * 7}, r"/wide: field 'x'"),
+        ("/joint_state", 0.0, {"q": np.zeros(3)}, r"/joint_state: missing field\(s\) \['dq'\]"),
+        ("/wide", 0.0, {"x": np.zeros(7), "y": 1}, r"/wide: unknown field\(s\) \['y'\]"),
+        ("/status", 0.0, {"code": 1.5, "s": 0.0, "e": np.zeros(3)}, r"/status: field 'code'"),
+        ("/status", 0.0, {"code": 2**63, "s": 0.0, "e": np.zeros(3)}, r"field 'code'.*int64"),
+        ("/status", 0.0, {"code": 1, "s": "0.5", "e": np.zeros(3)}, r"/status: field 's'"),
+        ("/status", 0.0, {"code": 1, "s": [0.5], "e": np.zeros(3)}, r"/status: field 's'"),
+        ("/nope", 0.0, {"x": np.zeros(7)}, r"unknown topic '/nope'"),
+        ("/wide", math.nan, {"x": np.zeros(7)}, r"/wide: time t=nan"),
+        ("/wide", -1.0, {"x": np.zeros(7)}, r"/wide: time t=-1.0 is negative"),
+    ],
+)
+def test_bad_write_is_refused(rec, topic, t, fields, pattern) -> None:
+    with pytest.raises(ValueError, match=pattern):
+        rec.write(topic, t, **fields)
+
+
+def test_time_must_increase_per_topic(rec) -> None:
+    rec.write("/wide", 1.0, x=np.zeros(7))
+    rec.write("/joint_state", 0.5, q=np.zeros(3), dq=np.zeros(3))  # other topics are separate
+    for t in (1.0, 0.999, 1.0 + 1e-12):  # the last rounds to the same nanosecond
+        with pytest.raises(ValueError, match="/wide: time .* does not increase"):
+            rec.write("/wide", t, x=np.zeros(7))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "pattern"),
+    [
+        ({"topic": "joint_state", "fields": {"q": 3}}, "topic"),
+        ({"topic": "/a.b", "fields": {"q": 3}}, "topic"),
+        ({"topic": "/a", "fields": {}}, "at least one field"),
+        ({"topic": "/a", "fields": {"t": 3}}, "field name 't'"),
+        ({"topic": "/a", "fields": {"q[1]": 3}}, "field name"),
+        ({"topic": "/a", "fields": {"q": 0}}, "kind 0"),
+        ({"topic": "/a", "fields": {"q": True}}, "kind True"),
+        ({"topic": "/a", "fields": {"q": "vector"}}, "kind 'vector'"),
+        ({"topic": "/a", "fields": {"q": 3}, "units": {"p": "m"}}, "unknown field 'p'"),
+    ],
+)
+def test_bad_channel_is_refused(kwargs, pattern) -> None:
+    with pytest.raises(ValueError, match=pattern):
+        Channel(**kwargs)
+
+
+def test_bad_recorder_arguments_create_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    bad: list[tuple[dict[str, Any], type[Exception], str]] = [
+        ({"channels": channels() * 2}, ValueError, "duplicate"),
+        ({"metadata": {"n": 3}}, TypeError, "key 'n'.*str or dict"),
+        ({"metadata": {"s": "{not json}"}}, ValueError, "key 's'.*'\\{'"),
+        ({"metadata": {"d": {"x": math.nan}}}, ValueError, "key 'd'"),
+        ({"metadata": {"d": {"x": object()}}}, TypeError, "key 'd'"),
+        ({"nonfinite": "zero"}, ValueError, "nonfinite"),
+    ]
+    for override, exc, pattern in bad:
+        kwargs: dict[str, Any] = {"channels": channels(), "metadata": RUN_META, **override}
+        with pytest.raises(exc, match=pattern):
+            RunRecorder(path, host=FIXED_HOST, **kwargs)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_metadata_accepts_numpy_values(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    meta = {"scenario": {"n": np.int64(3), "x0": np.array([0.5, 1.0]), "s": np.float64(0.2)}}
+    with RunRecorder(path, channels(), meta, host=FIXED_HOST):
+        pass
+    assert read_metadata(path)[RUN_RECORD] == {"scenario": {"n": 3, "x0": [0.5, 1.0], "s": 0.2}}
+
+
+# --------------------------------------------------------------------------- determinism
+
+
+def message_payloads(path: Path) -> list[tuple[str, int, bytes]]:
+    with path.open("rb") as f:
+        return [
+            (ch.topic, m.log_time, m.data)
+            for _s, ch, m in make_reader(f).iter_messages(log_time_order=False)
+        ]
+
+
+def test_identical_runs_give_identical_files(tmp_path: Path) -> None:
+    data = make_data(seed=5, steps=100)
+    a = record(tmp_path / "a.mcap", data)
+    b = record(tmp_path / "b.mcap", make_data(seed=5, steps=100))
+    assert a.read_bytes() == b.read_bytes()
+    # With the real host record (wall clock) only that record may differ.
+    c = record(tmp_path / "c.mcap", data, host=None)
+    assert message_payloads(c) == message_payloads(a)
+    assert read_metadata(c)[RUN_RECORD] == read_metadata(a)[RUN_RECORD]
+
+
+def test_metadata_key_order_does_not_matter(tmp_path: Path) -> None:
+    data = make_data(seed=6, steps=3)
+    reordered = {k: RUN_META[k] for k in reversed(RUN_META)}
+    reordered["scenario"] = {k: RUN_META["scenario"][k] for k in reversed(RUN_META["scenario"])}
+    a = record(tmp_path / "a.mcap", data)
+    with RunRecorder(tmp_path / "b.mcap", channels(), reordered, host=FIXED_HOST) as rec:
+        for k in range(3):
+            for topic, rows in data.items():
+                rec.write(topic, k * H, **rows[k])
+    assert a.read_bytes() == (tmp_path / "b.mcap").read_bytes()
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def test_package_versions() -> None:
+    versions = package_versions(["numpy", "mcap", "surely-not-a-package-fxsmc"])
+    assert versions["numpy"] == np.__version__
+    assert versions["surely-not-a-package-fxsmc"] == "not installed"
+
+
+def test_git_commit_outside_a_repository(tmp_path: Path) -> None:
+    assert git_commit(tmp_path) == "unknown"
+    assert git_commit(tmp_path / "missing") == "unknown"
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git not installed")
+def test_git_commit_clean_and_dirty(tmp_path: Path) -> None:
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(tmp_path), "-c", "user.name=t", "-c", "user.email=t@t", *args],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+
+    git("init", "-q")
+    (tmp_path / "a.txt").write_text("1\n")
+    git("add", "a.txt")
+    git("commit", "-q", "-m", "init")
+    head = git("rev-parse", "HEAD")
+    assert git_commit(tmp_path) == head
+    (tmp_path / "a.txt").write_text("2\n")
+    assert git_commit(tmp_path) == head + "+dirty"
+    git("checkout", "-q", "a.txt")
+    (tmp_path / "new.py").write_text("")
+    assert git_commit(tmp_path) == head + "+dirty"  # untracked files count
+
+
+# --------------------------------------------------------------------------- benchmark
+
+
+def test_write_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Printed, not asserted: the cost of one 8-channel, n = 3 step."""
+    n_steps, n_channels = 2000, 8
+    chans = [Channel(f"/c{i}", {"a": 3, "b": 3}) for i in range(n_channels)]
+    topics = [c.topic for c in chans]
+    values = np.random.default_rng(0).standard_normal((n_steps, n_channels, 2, 3))
+    path = tmp_path / "bench.mcap"
+    start = time.perf_counter()
+    with RunRecorder(path, chans, {"bench": "1"}, host=FIXED_HOST) as rec:
+        for k in range(n_steps):
+            t = k * H
+            row = values[k]
+            for i, topic in enumerate(topics):
+                rec.write(topic, t, a=row[i, 0], b=row[i, 1])
+    elapsed = time.perf_counter() - start
+    start = time.perf_counter()
+    read_run(path)
+    read_s = time.perf_counter() - start
+    per_msg = elapsed / (n_steps * n_channels)
+    with capsys.disabled():
+        print(
+            f"\n[recorder] write: {per_msg * 1e6:.1f} us/message, "
+            f"{per_msg * n_channels * 1e6:.0f} us per 8-channel step "
+            f"(~{per_msg * n_channels * 20_000:.1f} s per 20 000 steps); "
+            f"read: {read_s / (n_steps * n_channels) * 1e6:.1f} us/message; "
+            f"{path.stat().st_size / (n_steps * n_channels):.0f} B/message on disk"
+        )
