@@ -129,8 +129,7 @@ def _problems(s: Scenario) -> list[str]:
         for k, v in s.param_overrides.items():
             if not _is_number(v):
                 p.append(f"param_overrides.{k}: must be a finite number, got {v!r}")
-    for name, lo_incl, lo, hi in (("uncertainty_scale", True, 0.0, 1.0),
-                                  ("disturbance_scale", True, 0.0, math.inf)):
+    for name, lo, hi in (("uncertainty_scale", 0.0, 1.0), ("disturbance_scale", 0.0, math.inf)):
         v = getattr(s, name)
         if not _is_number(v):
             p.append(f"{name}: must be a finite number, got {v!r}")
