@@ -1,0 +1,17 @@
+# fxsmc: reproduce the FxNTSMC + FxDO paper and the studies beyond it.
+#   snakemake --cores all                                          # the default sweep
+#   snakemake --cores 2 --configfile workflows/smoke.yaml          # two short runs (CI)
+# The rules live in workflows/rules/; this file includes them and names the default target
+# (Snakemake takes the default target only from the main Snakefile).
+
+include: "workflows/rules/common.smk"
+include: "workflows/rules/robot.smk"
+include: "workflows/rules/simulate.smk"
+include: "workflows/rules/report.smk"
+
+
+rule all:
+    input:
+        f"{RES}/report/report.html",
+        f"{RES}/tables/table4.csv",
+        f"{RES}/tables/table4.md",

@@ -1,0 +1,40 @@
+"""Workflow steps that simulate (called by workflows/scripts/*.py, one function per rule).
+
+Each step writes its outputs atomically and its messages to the rule's log file.
+A run that diverges is not a failed job: its recording is written with the status and
+reason in the metadata, so the sweep goes on and the report lists it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from cosim.scenario import Scenario
+
+
+def _log(log_path: str | Path, text: str) -> None:
+    Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "a", encoding="utf-8") as fh:
+        fh.write(text.rstrip("\n") + "\n")
+
+
+def simulate_step(scenario_json: str, out: str | Path, log: str | Path) -> None:
+    from cosim.loop import run_scenario
+
+    scenario = Scenario.from_dict(json.loads(scenario_json))
+    _log(log, f"scenario: {scenario_json}")
+    t0 = time.perf_counter()
+    result = run_scenario(scenario, out, progress=False)
+    _log(log, f"status: {result.status} {result.reason}".rstrip())
+    _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, "
+              f"total {time.perf_counter() - t0:.2f} s -> {out}")
+
+
+def urdf_step(out: str | Path, log: str | Path) -> None:
+    from plant.robot import TABLE2_ARM
+    from plant.urdf import write_urdf_file
+
+    write_urdf_file(TABLE2_ARM, out)
+    _log(log, f"wrote {out} (Table 2 arm, {TABLE2_ARM.n_dof} joints)")

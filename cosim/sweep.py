@@ -1,0 +1,164 @@
+"""From the workflow's config to the list of runs: studies x laws x sets x ICs x scales.
+
+A config (workflows/config.yaml, schema workflows/config.schema.yaml) has
+    defaults:             scenario fields shared by every run (duration_s, step_s, ...)
+    gains:                per-law parameter overrides applied to every run of that law
+    initial_conditions:   named ICs besides the built-in `paper` and `on-path`:
+                          NAME: {offset_rad: [..]}, q0 = p_d(0) + offset
+    studies:              NAME: {laws, params, ics, scales, overrides?}
+                          overrides: a list of parameter dicts, one variant each
+Each run is identified by its path results/runs/<law>/<params>/<ic>/s<scale>/run.mcap;
+<params> is the set name, followed by `-name<value>` for each override that differs from
+the set (e.g. `paper-beta3`). Runs that several studies share are simulated once; two
+studies asking for the same path with different scenarios is an error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.scenario import Scenario, ScenarioError
+
+BUILTIN_ICS = ("paper", "on-path")
+
+
+class SweepError(ValueError):
+    def __init__(self, problems: list[str]):
+        self.problems = list(problems)
+        super().__init__("; ".join(self.problems))
+
+
+def scale_label(s: float) -> str:
+    return f"s{float(s):g}"
+
+
+def _value_label(v: float) -> str:
+    return f"{float(v):g}"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    law: str
+    params_label: str
+    ic: str
+    scale: float
+    scenario: Scenario
+    studies: tuple[str, ...] = field(default=())
+
+    @property
+    def key(self) -> str:
+        return f"{self.law}/{self.params_label}/{self.ic}/{scale_label(self.scale)}"
+
+    def path(self, results: str | Path = "results") -> Path:
+        return Path(results) / "runs" / self.key / "run.mcap"
+
+
+def _effective(law: str, pset: str, overrides: dict[str, float]) -> dict[str, float]:
+    """The overrides that change the named set (an override equal to the set's value is no
+    override: the run is the same run and is simulated once)."""
+    from controllers import PARAM_SETS, named_params
+
+    if law not in ("FxNTSMC", "NFTSMC1", "NFTSMC2") or pset not in PARAM_SETS:
+        return dict(overrides)  # the scenario check reports the bad name
+    base = named_params(law, pset).as_dict()
+    out = {}
+    for name, value in overrides.items():
+        ref = base.get(name)
+        ref = ref[0] if isinstance(ref, tuple) else ref
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            out[name] = value
+        elif ref is None or float(ref) != float(value):
+            out[name] = value
+    return out
+
+
+def _override_label(pset: str, overrides: dict[str, float]) -> str:
+    return "-".join([pset, *(f"{k}{_value_label(overrides[k])}" for k in sorted(overrides))])
+
+
+def _reference_q0():
+    from plant.trajectory import paper_reference
+
+    return paper_reference().on_path_initial_state()
+
+
+def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
+    """All runs of the config, keyed by `RunSpec.key` (ordered as the studies list them)."""
+    problems: list[str] = []
+    defaults = dict(config.get("defaults", {}))
+    gains = config.get("gains", {}) or {}
+    ics = config.get("initial_conditions", {}) or {}
+    for name in ics:
+        if name in BUILTIN_ICS:
+            problems.append(f"initial_conditions.{name}: '{name}' is built in; pick another name")
+    q_ref = None
+    runs: dict[str, RunSpec] = {}
+    for study, spec in (config.get("studies") or {}).items():
+        variants = spec.get("overrides") or [{}]
+        for law in spec["laws"]:
+            for pset in spec["params"]:
+                for variant_i, variant in enumerate(variants):
+                    overrides = _effective(law, pset, {**(gains.get(law) or {}), **variant})
+                    for ic in spec["ics"]:
+                        for scale in spec["scales"]:
+                            where = (f"studies.{study}" + (f".overrides[{variant_i}]"
+                                     if spec.get("overrides") else ""))
+                            kw = dict(defaults, law=law, params=pset,
+                                      param_overrides=overrides,
+                                      uncertainty_scale=float(scale))
+                            if ic in BUILTIN_ICS:
+                                kw["ic"] = ic
+                            elif ic in ics:
+                                if q_ref is None:
+                                    q_ref = _reference_q0()
+                                off = ics[ic]["offset_rad"]
+                                if len(off) != len(q_ref):
+                                    problems.append(f"initial_conditions.{ic}.offset_rad: "
+                                                    f"needs {len(q_ref)} entries")
+                                    continue
+                                kw["ic"] = "custom"
+                                kw["q0_rad"] = tuple(float(a) + float(b)
+                                                     for a, b in zip(q_ref, off, strict=True))
+                            else:
+                                problems.append(f"{where}.ics: unknown initial condition "
+                                                f"{ic!r} (define it under initial_conditions)")
+                                continue
+                            try:
+                                scenario = Scenario.from_dict(kw, where=where)
+                                _check_params(scenario)
+                            except ScenarioError as exc:
+                                problems += exc.problems
+                                continue
+                            except ValueError as exc:
+                                problems.append(f"{where}: {exc}")
+                                continue
+                            label = _override_label(pset, overrides)
+                            rs = RunSpec(law, label, ic, float(scale), scenario, (study,))
+                            old = runs.get(rs.key)
+                            if old is None:
+                                runs[rs.key] = rs
+                            elif old.scenario != scenario:
+                                problems.append(f"{where}: run {rs.key} is also defined by "
+                                                f"{', '.join(old.studies)} with another scenario")
+                            else:
+                                runs[rs.key] = RunSpec(old.law, old.params_label, old.ic,
+                                                       old.scale, old.scenario,
+                                                       old.studies + (study,))
+    if problems:
+        raise SweepError(sorted(set(problems), key=problems.index))
+    return runs
+
+
+def _check_params(scenario: Scenario) -> None:
+    from cosim.loop import law_params, robot_for
+
+    law_params(scenario, robot_for(scenario).n_dof)
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    import yaml
+
+    with open(path, encoding="utf-8") as fh:
+        return yaml.safe_load(fh)

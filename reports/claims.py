@@ -1,0 +1,201 @@
+"""Verdicts on the claims of the paper's abstract, computed from the sweep's Table 4 frame.
+
+Each verdict is "holds", "partly" or "does not hold", with the evidence (numbers from the
+runs) and the figure that shows it. The rules are stated next to each claim; nothing here
+is written with the result in mind: the same code gives the other verdict on other data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+HOLDS, PARTLY, FAILS, UNKNOWN = "holds", "partly", "does not hold", "not tested"
+
+
+@dataclass(frozen=True)
+class Verdict:
+    claim: str
+    verdict: str
+    evidence: str
+    figure: str  # anchor of the figure in the report
+
+
+def _row(df, law, params="paper", ic="paper", scale=0.2):
+    r = df[(df["law"] == law) & (df["params"] == params) & (df["ic"] == ic)
+           & (np.isclose(df["scale"], scale))]
+    return None if r.empty else r.iloc[0]
+
+
+def _joint_norm(r) -> float:
+    return float(math.sqrt(sum(float(r[f"rmse_e{i}"]) ** 2 for i in (1, 2, 3))))
+
+
+def _settle(r) -> float | None:
+    cols = [c for c in r.index if str(c).startswith("settle_s_")]
+    vals = [r[c] for c in cols]
+    if r["status"] != "completed" or any(v is None or (isinstance(v, float) and math.isnan(v))
+                                         for v in vals):
+        return None
+    return float(max(vals))
+
+
+def _sum(r, prefix) -> float:
+    return float(sum(float(r[c]) for c in r.index if str(c).startswith(prefix)))
+
+
+def claim_convergence(df: pd.DataFrame, bound_s: float) -> Verdict:
+    """Rule: holds if every FxNTSMC run of the initial-condition study and the paper case,
+    with the paper's gains, settles (|e| <= 1e-3 rad) and the settling times stay below one
+    constant (Eq. 23's bound + 2 s for the reaching phase); partly if that is true only with
+    the equal-gain set; otherwise does not hold."""
+    claim = ("The FxNTSM surface makes the control errors converge quickly, within a fixed "
+             "time, without singularity.")
+    limit = bound_s + 2.0
+    out = {}
+    for pset in ("paper", "equal-gain"):
+        runs = df[(df["law"] == "FxNTSMC") & (df["params"] == pset)
+                  & (np.isclose(df["scale"], 0.2))]
+        times = [_settle(r) for _, r in runs.iterrows()]
+        out[pset] = (len(times), sum(t is None for t in times),
+                     max((t for t in times if t is not None), default=None))
+    finite = bool((df[df["law"] == "FxNTSMC"]["status"] == "completed").all())
+
+    def txt(pset):
+        n, never, worst = out[pset]
+        w = "—" if worst is None else f"{worst:.2f} s"
+        return f"{pset}: {n - never}/{n} runs settle, slowest {w}"
+
+    ev = (f"{txt('paper')}; {txt('equal-gain')} (limit used: Eq. 23 bound "
+          f"{bound_s:.2f} s + 2 s). No FxNTSMC run produced a non-finite torque: "
+          f"{'true' if finite else 'false'}.")
+    ok = {p: out[p][0] > 0 and out[p][1] == 0 and out[p][2] is not None and out[p][2] <= limit
+          for p in out}
+    verdict = HOLDS if ok["paper"] else (PARTLY if ok["equal-gain"] else FAILS)
+    if out["paper"][0] == 0:
+        verdict = UNKNOWN
+    return Verdict(claim, verdict, ev, "fig-settle")
+
+
+def claim_observer(df: pd.DataFrame, delta_rms: dict[str, float]) -> Verdict:
+    """Rule: holds if the FxDO's RMSE over [2, 20] s is below 5 % of the RMS of the true
+    lumped uncertainty on every joint in the paper case (paper gains); partly if below 25 %."""
+    claim = "The FxDO accurately approximates the lumped uncertainty within a fixed time."
+    r = _row(df, "FxNTSMC")
+    if r is None or r["status"] != "completed" or not delta_rms:
+        return Verdict(claim, UNKNOWN, "the paper case of FxNTSMC was not run", "fig4")
+    ratios = [float(r[f"observer_rmse_{i}"]) / delta_rms[f"paper/{i}"] for i in (1, 2, 3)]
+    r2 = _row(df, "FxNTSMC", "equal-gain")
+    extra = ""
+    if r2 is not None and r2["status"] == "completed" and "equal-gain/1" in delta_rms:
+        ratios2 = [float(r2[f"observer_rmse_{i}"]) / delta_rms[f"equal-gain/{i}"]
+                   for i in (1, 2, 3)]
+        extra = (f"; with equal-gain {max(ratios2):.1%} (the 13.1 rad/s² switching makes the "
+                 f"true δ chatter through its 0.2·M·p̈ part, which no smooth estimate follows)")
+    worst = max(ratios)
+    verdict = HOLDS if worst < 0.05 else (PARTLY if worst < 0.25 else FAILS)
+    ev = (f"observer RMSE / RMS(δ) over [2, 20] s, worst joint: {worst:.1%} with the paper's "
+          f"gains{extra}. Alone on a synthetic plant its settling time stays below 0.5 s for "
+          f"initial errors from 1e-2 to 1e3 (tests/test_controllers.py).")
+    return Verdict(claim, verdict, ev, "fig4")
+
+
+def claim_chattering(df: pd.DataFrame) -> Verdict:
+    """Rule: holds if FxNTSMC's chattering index (sum over joints) is below 10 % of both
+    baselines' at the paper's gains AND at equal switching gain; partly if only at the
+    paper's gains; does not hold otherwise."""
+    claim = "The observer-based law significantly reduces chattering."
+    vals = {}
+    for pset in ("paper", "equal-gain"):
+        rows = {law: _row(df, law, pset) for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")}
+        if any(v is None or v["status"] != "completed" for v in rows.values()):
+            continue
+        vals[pset] = {law: _sum(v, "chattering_") for law, v in rows.items()}
+    if "paper" not in vals:
+        return Verdict(claim, UNKNOWN, "the paper case was not run for all laws", "fig8")
+
+    def ratio(p):
+        v = vals[p]
+        return v["FxNTSMC"] / min(v["NFTSMC1"], v["NFTSMC2"])
+
+    ok_paper = ratio("paper") < 0.1
+    ok_equal = "equal-gain" in vals and ratio("equal-gain") < 0.1
+    ev = (f"total variation of τ per second after 2 s, FxNTSMC / best baseline: "
+          f"{ratio('paper'):.3g} with the paper's gains (B = 0.1 vs q̄ + B = 13.1)")
+    if "equal-gain" in vals:
+        ev += f", {ratio('equal-gain'):.3g} at equal switching gain 13.1"
+    verdict = HOLDS if ok_paper and ok_equal else (PARTLY if ok_paper else FAILS)
+    if verdict == PARTLY:
+        ev += ": the reduction comes with the smaller switching gain, not from the law itself"
+    return Verdict(claim, verdict, ev + ".", "fig8")
+
+
+def claim_fixed_time_bound(df: pd.DataFrame, e0_norm: dict[str, float], bound_s: float
+                           ) -> Verdict:
+    """Rule: holds if, for FxNTSMC with the paper's gains, every run of the initial-condition
+    study settles and the settling time does not grow with ||e1(0)|| (largest-error run
+    settles within 1.5x the smallest-error run + 1 s); partly if that holds at equal gain."""
+    claim = ("Global fixed-time stability: the convergence time is bounded independently of the "
+             "initial condition and can be pre-computed from the design constants.")
+    res = {}
+    for pset in ("paper", "equal-gain"):
+        rows = df[(df["law"] == "FxNTSMC") & (df["params"] == pset)
+                  & df["ic"].isin(list(e0_norm)) & np.isclose(df["scale"], 0.2)]
+        pts = sorted((e0_norm[r["ic"]], _settle(r)) for _, r in rows.iterrows())
+        res[pset] = pts
+    if len(res["paper"]) < 2:
+        return Verdict(claim, UNKNOWN, "the initial-condition study was not run", "fig-settle")
+
+    def ok(pts):
+        if any(t is None for _, t in pts):
+            return False
+        return pts[-1][1] <= 1.5 * pts[0][1] + 1.0
+
+    def fmt(pts):
+        return ", ".join(f"{e:.2g} rad → {'never' if t is None else f'{t:.2f} s'}"
+                         for e, t in pts)
+
+    ev = (f"settling time by ‖e1(0)‖, paper gains: {fmt(res['paper'])}; equal-gain: "
+          f"{fmt(res['equal-gain'])}. The reaching-time bound of Eq. 35 depends on "
+          f"Φ = Γ|e2|^(γ−1), which tends to 0 as e2 → 0 for γ = η/q > 1, so it is not a "
+          f"constant of the design; only the sliding phase has one (Eq. 23: {bound_s:.2f} s).")
+    verdict = HOLDS if ok(res["paper"]) else (PARTLY if ok(res["equal-gain"]) else FAILS)
+    return Verdict(claim, verdict, ev, "fig-settle")
+
+
+def claim_accuracy(df: pd.DataFrame) -> Verdict:
+    """Rule: holds if FxNTSMC's joint RMSE (norm over joints) in the paper case is below both
+    baselines' with the paper's gains; partly if only at equal switching gain."""
+    claim = ("The proposed controller gives the highest tracking accuracy of the three "
+             "(Table 4).")
+    out = {}
+    for pset in ("paper", "equal-gain"):
+        rows = {law: _row(df, law, pset) for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")}
+        if all(v is not None and v["status"] == "completed" for v in rows.values()):
+            out[pset] = {law: _joint_norm(v) for law, v in rows.items()}
+    if "paper" not in out:
+        return Verdict(claim, UNKNOWN, "the paper case was not run for all laws", "fig7")
+
+    def best(p):
+        v = out[p]
+        return v["FxNTSMC"] < min(v["NFTSMC1"], v["NFTSMC2"])
+
+    def fmt(p):
+        return ", ".join(f"{k} {v:.3g}" for k, v in out[p].items())
+
+    ev = f"‖RMSE(e1..e3)‖ in rad, paper gains: {fmt('paper')}"
+    if "equal-gain" in out:
+        ev += f"; equal-gain: {fmt('equal-gain')}"
+    ev += ". The paper reports about 1.6e-8 rad per joint for FxNTSMC."
+    verdict = HOLDS if best("paper") else (
+        PARTLY if "equal-gain" in out and best("equal-gain") else FAILS)
+    return Verdict(claim, verdict, ev, "fig7")
+
+
+def all_verdicts(df, e0_norm, bound_s, delta_rms) -> list[Verdict]:
+    return [claim_convergence(df, bound_s), claim_observer(df, delta_rms),
+            claim_chattering(df), claim_fixed_time_bound(df, e0_norm, bound_s),
+            claim_accuracy(df)]

@@ -1,0 +1,77 @@
+"""Every place where this reproduction interprets, corrects or completes the paper.
+
+Each entry: (topic, what the paper says, what we do, why). The report lists them all.
+"""
+
+from __future__ import annotations
+
+DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
+    ("β (Eq. 30)", "β > 2, value not given.",
+     "β = 2.5; β ∈ {2.2, 2.5, 3} in the sensitivity study.",
+     "The paper's Table 3 omits it; 2.5 lies inside the admissible range."),
+    ("γ at |e1i| = 1 (Eq. 12)",
+     "γ = 0.5(η/q + q/η) + 0.5(−η/q + q/η) sign(|e1i| − 1); the note under it says "
+     "γ = η/q for |e1i| ≤ 1.",
+     "γ = η/q at |e1i| = 1 exactly.",
+     "With sign(0) = 0 the formula gives the mean of both exponents, which neither case of "
+     "the proof uses; the note is unambiguous."),
+    ("Odd/even powers (Eqs. 11, 29, 30)",
+     "e2^γ, e2^(γ−1), e2^(2−γ) written as plain powers.",
+     "sig(e2)^γ and sig(e2)^(2−γ) (odd real powers), |e2|^(γ−1) (γ − 1 has an even "
+     "numerator).",
+     "η, q odd make these real for negative e2; the parity of each numerator decides."),
+    ("F term (Eq. 30)", "F as printed.",
+     "F derived from γΦF = dζ/dt; identical to the print with e2^(2−γ) read as sig(e2)^(2−γ). "
+     "A test checks it against a numerical derivative of s.",
+     "The design asks to derive every surface derivative."),
+    ("sign(Φ s) (Eq. 30)", "B sign(Φ s).",
+     "B sign(s)·[Φ > 0], [Φ > 0] = (γ < 1 or e2 ≠ 0); Φ itself is never formed.",
+     "Φ = Γ|e2|^(γ−1) is infinite at e2 = 0 when γ < 1; the law must stay finite."),
+    ("Observer discretisation (Eq. 24)", "Continuous-time observer.",
+     "Explicit Euler at the communication step h = 1 ms with the torque of that step; "
+     "v̂2(0) = measured dq(0), δ̂(0) = 0; Zu + A computed as the commanded nominal "
+     "acceleration (no matrix inverse).",
+     "The paper does not say how the observer is discretised; this is the simplest "
+     "causal scheme. It leaves a chattering floor of about κ2·h/2 in δ̂."),
+    ("Eq. 38, second derivative term", "2ϕ2θ2 … (ϕ2, the power-term gain).",
+     "2φ2θ2 … (φ2, the linear-term gain), as the derivation of d/dt[a(e)e] gives.",
+     "A typo by derivation; with Table 3's φ2 = ϕ2 = 5 both give the same numbers."),
+    ("|e|^(ω−1) in Eqs. 37, 38", "Infinite at e = 0.",
+     "Evaluated at max(|e|, 10⁻⁹ rad).",
+     "The printed laws are undefined at e = 0; the floor changes them only for |e| < 1 nrad."),
+    ("Sigmoid numerics (Eq. 38)", "E/(1 + E)² with E = exp(…).",
+     "L(1 − L) with L a logistic function.",
+     "Same value; no inf/inf = NaN for large |e|."),
+    ("Lumped-uncertainty bound λ (Eq. 28)", "λ = max q̄i, q̄i not given for the FxDO.",
+     "λ = 13, the baselines' q̄ of Table 3, used only to check κ1, κ2 (they satisfy Eq. 28 "
+     "for λ < 89.5).",
+     "The only bound on δ̇ the paper states."),
+    ("Reference trajectory's IK branch", "Not stated.",
+     "The IK branch nearest to p(0) at t = 0 (shoulder 'back', elbow up), followed "
+     "continuously: p_d(0) = (−2.9105, −1.9718, −1.1606) rad, e1(0) = (1.31, 0.97, 0.66) rad.",
+     "This gives |e11| > 1 and |e12|, |e13| ≤ 1, the mix the paper says it tests."),
+    ("Robot model", "Simscape model from SOLIDWORKS (Table 2).",
+     "URDF generated from Table 2: joint 1 about z at 0.25 m, joints 2, 3 about y, links "
+     "along x; principal inertias about the CoM with axes parallel to the link frames; "
+     "g = 9.81 m/s².",
+     "Table 2 gives no frames or products of inertia; the design fixes these kinematics."),
+    ("Disturbance", "f_r + τ_d per joint (Section 4), including a q³ term.",
+     "Exactly as printed, sign(0) = 0, evaluated at every plant substep; applied as "
+     "τ − (f_r + τ_d).", "—"),
+    ("Nominal model", "ΔM = 0.2 M, ΔC = 0.2 C, ΔG = 0.2 G.",
+     "M̂ = (1 − s)M, Ĉ = (1 − s)C, Ĝ = (1 − s)G with s = 0.2 (and 0 … 0.4 in the study).",
+     "M = M̂ + ΔM with ΔM = sM."),
+    ("Initial velocity", "Not stated.", "ṗ(0) = 0.", "The arm starts at rest."),
+    ("Solver", "Simulink/Simscape, solver and step not stated.",
+     "PyBullet, semi-implicit Euler at 0.1 ms (10 substeps per 1 ms control step); the RK4 "
+     "reference plant checks it (Table 4 metrics agree within 25 %).",
+     "The design's plant; a sampled controller at 1 ms is what an FMU runs."),
+    ("Table 4 e_x of the baselines", "0.6241 and 0.6240 m.",
+     "Reported as computed.",
+     "A 0.62 m error along x is incompatible with the same runs' sub-millimetre e_y, e_z and "
+     "sub-milliradian joint errors; the printed values cannot be right."),
+    ("equal-gain set", "Not in the paper.",
+     "The proposed law's B = 13.1, the baselines' q̄ + B.",
+     "The paper compares laws at switching gains 0.1 vs 13.1; this separates the effect "
+     "of the gain from that of the law."),
+)

@@ -1,0 +1,126 @@
+"""The self-contained HTML report: paper vs reproduced Table 4, figures, deviations,
+failed runs, provenance and a verdict on each claim of the abstract.
+
+Everything is read from files the workflow wrote (table4.csv, the figures, the paper-case
+MCAP recordings); nothing is simulated here.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+import pandas as pd
+
+from reports.atomic import atomic_write_text
+from reports.claims import all_verdicts
+from reports.deviations import DEVIATIONS
+from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS
+
+FIGURES: tuple[tuple[str, str, str], ...] = (
+    ("fig3", "Figure 3", "Measured joint velocity and the FxDO's estimate v̂2 (FxNTSMC, paper "
+     "gains, paper case). The paper: the observed velocity coincides with the measured one."),
+    ("fig4", "Figure 4", "True lumped uncertainty δ = p̈ − (Zu + A), from the plant's true "
+     "acceleration, and the FxDO's estimate δ̂ (FxNTSMC, paper gains)."),
+    ("fig5", "Figure 5", "Reference circle and the tool paths of the three laws from p(0) = "
+     "(−1.6, −1, −0.5) rad (paper gains)."),
+    ("fig6", "Figure 6", "Tool-point errors e_x, e_y, e_z of the three laws (paper gains); "
+     "right: Table 4's window on a symmetric log scale."),
+    ("fig7", "Figure 7", "Joint errors of the three laws (paper gains); right: Table 4's window."),
+    ("fig8", "Figure 8", "Control torques of the three laws (paper gains) with a 100 ms zoom "
+     "that shows the switching (chattering) of each law."),
+    ("fig5_equal-gain", "Figure 5, equal gain", "As Figure 5 with the equal-gain set "
+     "(FxNTSMC's B = 13.1)."),
+    ("fig7_equal-gain", "Figure 7, equal gain", "As Figure 7 with the equal-gain set."),
+    ("fig8_equal-gain", "Figure 8, equal gain", "As Figure 8 with the equal-gain set."),
+    ("rmse_vs_scale", "Uncertainty study", "RMSE over [2, 20] s against the uncertainty scale "
+     "s (nominal model (1 − s) × true; the paper uses s = 0.2), paper gains."),
+    ("settle_vs_ic", "Initial-condition study", "Settling time (all joints within 1e-3 rad "
+     "for good) against the initial joint error, with Eq. 23's sliding-phase bound; open "
+     "markers: never settled within the run."),
+    ("beta_sensitivity", "β sensitivity", "FxNTSMC's RMSE and chattering for β ∈ {2.2, 2.5, 3} "
+     "(the paper gives only β > 2)."),
+)
+
+_TEMPLATE = Path(__file__).with_name("templates") / "report.html.j2"
+
+
+def _fmt(x: Any) -> str:
+    if x is None:
+        return "—"
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return html.escape(str(x))
+    if math.isnan(v):
+        return "—"
+    return f"{v:.4g}"
+
+
+def _img(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def table4_rows(df: pd.DataFrame) -> list[dict]:
+    rows = []
+    case = df[(df["ic"] == "paper") & np.isclose(df["scale"], 0.2)]
+    for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
+        rows.append({"law": law, "source": "paper (Table 4)",
+                     "values": [_fmt(v) for v in TABLE4[law]], "cls": "paper"})
+        for pset in ("paper", "equal-gain"):
+            r = case[(case["law"] == law) & (case["params"] == pset)]
+            if r.empty:
+                continue
+            r = r.iloc[0]
+            if r["status"] != "completed":
+                vals = [f"{r['status']}"] * len(TABLE4_COLUMNS)
+            else:
+                vals = [_fmt(r[c]) for c in TABLE4_COLUMNS]
+            rows.append({"law": law, "source": f"ours, {pset}", "values": vals, "cls": pset})
+    return rows
+
+
+def metrics_rows(df: pd.DataFrame) -> list[dict]:
+    cols = [c for c in df.columns if c.startswith(("settle_s_", "peak_tau_", "chattering_",
+                                                  "observer_rmse_"))]
+    out = []
+    for _, r in df.iterrows():
+        out.append({"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
+                    "status": r["status"],
+                    "values": [_fmt(r[c]) for c in TABLE4_COLUMNS] + [_fmt(r[c]) for c in cols]})
+    return out, cols
+
+
+def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: dict,
+                 e0_norm: dict[str, float], bound_s: float, delta_rms: dict[str, float],
+                 config: dict, out_html: str | Path) -> Path:
+    df = pd.read_csv(table_csv)
+    figures_dir = Path(figures_dir)
+    figs = []
+    for stem, title, caption in FIGURES:
+        src = _img(figures_dir / f"{stem}.png")
+        if src is not None:
+            figs.append({"id": stem.replace("_", "-"), "title": title, "caption": caption,
+                         "src": src})
+    verdicts = all_verdicts(df, e0_norm, bound_s, delta_rms)
+    failed = df[df["status"] != "completed"]
+    mrows, mcols = metrics_rows(df)
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
+                             autoescape=jinja2.select_autoescape(["html", "j2"]))
+    text = env.get_template(_TEMPLATE.name).render(
+        table4_header=[f"RMSE({c[5:]}) [{u}]" for c, u in zip(TABLE4_COLUMNS, TABLE4_UNITS,
+                                                                strict=True)],
+        table4=table4_rows(df), figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
+        failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
+                 "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
+        n_runs=len(df), metrics=mrows, metrics_cols=list(TABLE4_COLUMNS) + mcols,
+        provenance=provenance, config=config, bound_s=bound_s,
+    )
+    return atomic_write_text(out_html, text)

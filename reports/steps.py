@@ -1,0 +1,138 @@
+"""Workflow steps that read recordings (metrics, tables, figures, report); none simulates."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from reports.atomic import atomic_write_text
+
+
+def _log(log_path, text: str) -> None:
+    Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "a", encoding="utf-8") as fh:
+        fh.write(text.rstrip("\n") + "\n")
+
+
+def metrics_step(mcap: str, out: str, log: str) -> None:
+    """Metrics of one recording. A run too short for Table 4's window uses its last 80 %
+    (said in the log and in window_s); a broken recording fails the job with the reason."""
+    from reports.metrics import MetricsError, metrics_from_mcap
+
+    try:
+        m = metrics_from_mcap(mcap)
+    except MetricsError as exc:
+        from cosim.recorder import read_metadata
+
+        dur = float(read_metadata(mcap)["fxsmc.run"]["scenario"]["duration_s"])
+        window = (0.2 * dur, dur)
+        _log(log, f"{exc}; using the window {window[0]:g}..{window[1]:g} s instead")
+        m = metrics_from_mcap(mcap, window)
+    atomic_write_text(out, json.dumps(m, indent=1, allow_nan=False) + "\n")
+    _log(log, f"{m['status']}: wrote {out}")
+
+
+def tables_step(metrics_files: list[str], runs_json: str, csv: str, md: str, log: str) -> None:
+    from reports.tables import write_tables
+
+    df = write_tables(metrics_files, csv, md, json.loads(runs_json))
+    _log(log, f"{len(df)} runs -> {csv}, {md}")
+
+
+def _frames(path):
+    from cosim.recorder import read_run
+
+    return read_run(path)
+
+
+def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
+    """Figures 3-8 from the paper-case recordings; mcaps: '<law>/<set>' -> path."""
+    from reports import figures as F
+
+    out = Path(outdir)
+    for pset in ("paper", "equal-gain"):
+        runs = {law: _frames(mcaps[f"{law}/{pset}"]) for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+                if f"{law}/{pset}" in mcaps}
+        if not runs:
+            continue
+        suffix = "" if pset == "paper" else "_equal-gain"
+        if "FxNTSMC" in runs and pset == "paper":
+            F.fig3_velocity(runs["FxNTSMC"], out / "fig3")
+            F.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
+        F.fig5_path3d(runs, out / f"fig5{suffix}")
+        F.fig6_cartesian_errors(runs, out / f"fig6{suffix}")
+        F.fig7_joint_errors(runs, out / f"fig7{suffix}")
+        F.fig8_torques(runs, out / f"fig8{suffix}")
+        _log(log, f"figures 5-8 for {pset}: {sorted(runs)}")
+
+
+def initial_error_norms(config: dict) -> dict[str, float]:
+    """||e1(0)|| (rad) of each named initial condition of the config."""
+    from plant.trajectory import PAPER_INITIAL_STATE_RAD, paper_reference
+
+    qd0 = paper_reference().on_path_initial_state()
+    out = {"on-path": 0.0,
+           "paper": float(np.linalg.norm(np.array(PAPER_INITIAL_STATE_RAD) - qd0))}
+    for name, spec in (config.get("initial_conditions") or {}).items():
+        out[name] = float(np.linalg.norm(spec["offset_rad"]))
+    return out
+
+
+def sliding_bound(config: dict) -> float:
+    from controllers import bounds, named_params
+
+    p = named_params("FxNTSMC", "paper")
+    return bounds.sliding_time_bound(p.Gamma, p.q, p.eta)
+
+
+def study_figures_step(table_csv: str, config: dict, outdir: str, log: str) -> None:
+    import pandas as pd
+
+    from reports import figures as F
+
+    df = pd.read_csv(table_csv)
+    out = Path(outdir)
+    F.rmse_vs_scale(df, out / "rmse_vs_scale")
+    e0 = initial_error_norms(config)
+    dur = float(config["defaults"].get("duration_s", 20.0))
+    F.settle_vs_initial_error(df[np.isclose(df["scale"], 0.2)], e0, out / "settle_vs_ic",
+                              bound_s=sliding_bound(config), duration_s=dur)
+    F.beta_sensitivity(df, out / "beta_sensitivity")
+    _log(log, f"study figures from {len(df)} runs")
+
+
+def _delta_rms(mcaps: dict[str, str], window=(2.0, 20.0)) -> dict[str, float]:
+    out = {}
+    for pset in ("paper", "equal-gain"):
+        key = f"FxNTSMC/{pset}"
+        if key not in mcaps:
+            continue
+        un = _frames(mcaps[key])["/uncertainty"]
+        t = un["t"].to_numpy()
+        w = (t >= window[0]) & (t <= window[1])
+        if w.sum() < 2:
+            w = t >= 0.2 * t[-1]
+        for i in range(1, 4):
+            d = un[f"delta[{i}]"].to_numpy()[w]
+            out[f"{pset}/{i}"] = float(math.sqrt(float(np.mean(d**2))))
+    return out
+
+
+def report_step(table_csv: str, figures_dir: str, mcaps: dict[str, str], config: dict,
+                out_html: str, log: str) -> None:
+    from cosim.recorder import read_metadata
+    from reports.report import build_report
+
+    any_run = next(iter(mcaps.values()))
+    meta = read_metadata(any_run)
+    run, host = meta["fxsmc.run"], meta.get("fxsmc.host", {})
+    provenance = {"git_commit": run.get("git_commit", "unknown"),
+                  "versions": run.get("versions", {}),
+                  "host": ", ".join(f"{k}={v}" for k, v in sorted(host.items()))}
+    build_report(table_csv=table_csv, figures_dir=figures_dir, provenance=provenance,
+                 e0_norm=initial_error_norms(config), bound_s=sliding_bound(config),
+                 delta_rms=_delta_rms(mcaps), config=config, out_html=out_html)
+    _log(log, f"wrote {out_html}")

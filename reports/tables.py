@@ -1,0 +1,97 @@
+"""Table 4 from the per-run metrics files: results/tables/table4.csv and table4.md.
+
+table4.csv has one row per run: law, params, ic, scale, rmse_ex, rmse_ey, rmse_ez, rmse_e1,
+rmse_e2, rmse_e3 (the contract), then the other metrics flattened per joint (settle_s_1,
+peak_tau_1, chattering_1, observer_rmse_1, ...), status, reason, studies, path.
+table4.md puts the paper's Table 4 beside ours for the paper case (s = 0.2, p(0) of the
+paper, both parameter sets).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from reports.atomic import atomic_write_text
+from reports.paper_values import TABLE4, TABLE4_COLUMNS
+
+KEY_COLUMNS = ["law", "params", "ic", "scale"]
+LAW_ORDER = {"NFTSMC1": 0, "NFTSMC2": 1, "FxNTSMC": 2}
+
+
+def _flatten(m: dict) -> dict:
+    row = {k: m.get(k) for k in (*KEY_COLUMNS, *TABLE4_COLUMNS)}
+    for key in ("settle_s", "peak_tau", "chattering", "observer_rmse"):
+        vals = m.get(key)
+        if isinstance(vals, list):
+            for i, v in enumerate(vals):
+                row[f"{key}_{i + 1}"] = v
+    row["status"] = m.get("status")
+    row["reason"] = m.get("reason", "")
+    return row
+
+
+def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> pd.DataFrame:
+    """One row per metrics file. `runs` maps a run key (law/params/ic/s<scale>) to studies."""
+    rows = []
+    for path in metrics_files:
+        m = json.loads(Path(path).read_text(encoding="utf-8"))
+        row = _flatten(m)
+        key = Path(path).parent.relative_to(Path(path).parents[4]).as_posix()
+        row["params"] = key.split("/")[1]  # the run's label (set plus overrides)
+        row["ic"] = key.split("/")[2]
+        row["studies"] = ",".join(runs[key]) if runs and key in runs else ""
+        row["path"] = str(Path(path).parent / "run.mcap")
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    if df.empty:
+        return df
+    df["_order"] = df["law"].map(LAW_ORDER)
+    df = df.sort_values(["_order", "params", "ic", "scale"]).drop(columns="_order")
+    return df.reset_index(drop=True)
+
+
+def _fmt(x) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    return f"{x:.4g}"
+
+
+def table4_markdown(df: pd.DataFrame) -> str:
+    """The paper's Table 4 next to ours for the paper case, one block per parameter set."""
+    head = "| law | source | " + " | ".join(
+        c.replace("rmse_", "RMSE(") + ")" for c in TABLE4_COLUMNS) + " |"
+    sep = "|" + "---|" * (len(TABLE4_COLUMNS) + 2)
+    lines = ["# Table 4: RMSE over [2, 20] s (m for e_x, e_y, e_z; rad for e_1, e_2, e_3)", "",
+             "Paper case: s = 0.2, p(0) = (-1.6, -1, -0.5) rad, 20 s, h = 1 ms.", ""]
+    case = df[(df["ic"] == "paper") & (df["scale"] == 0.2)]
+    for pset in ("paper", "equal-gain"):
+        lines += [f"## Parameter set `{pset}`", "", head, sep]
+        for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
+            paper = TABLE4[law]
+            lines.append(f"| {law} | paper | " + " | ".join(_fmt(v) for v in paper) + " |")
+            row = case[(case["law"] == law) & (case["params"] == pset)]
+            if row.empty:
+                lines.append(f"| {law} | ours | " + " | ".join("not run" for _ in paper) + " |")
+            elif row.iloc[0]["status"] != "completed":
+                lines.append(f"| {law} | ours | {row.iloc[0]['status']}: "
+                             f"{row.iloc[0]['reason']} |")
+            else:
+                r = row.iloc[0]
+                lines.append(f"| {law} | ours | " + " | ".join(_fmt(r[c]) for c in TABLE4_COLUMNS)
+                             + " |")
+        lines.append("")
+    lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
+              "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]
+    return "\n".join(lines)
+
+
+def write_tables(metrics_files: list[str | Path], csv_path: str | Path, md_path: str | Path,
+                 runs: dict | None = None) -> pd.DataFrame:
+    df = table4_frame(metrics_files, runs)
+    atomic_write_text(csv_path, df.to_csv(index=False))
+    atomic_write_text(md_path, table4_markdown(df))
+    return df

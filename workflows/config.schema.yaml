@@ -1,0 +1,65 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: >-
+  The fxsmc sweep configuration. Every run's scenario is `defaults` + the study's law,
+  parameter set, initial condition and uncertainty scale (+ overrides); the typed
+  cosim.scenario.Scenario checks the combination again before any job starts.
+type: object
+additionalProperties: false
+required: [results, defaults, studies]
+$defs:
+  law: {type: string, enum: [FxNTSMC, NFTSMC1, NFTSMC2]}
+  overrides:
+    type: object
+    description: "parameter name -> value (e.g. beta = 3.0); names are checked against the law"
+    additionalProperties: {type: number}
+properties:
+  results: {type: string, description: "output directory (relative to the working dir)"}
+  defaults:
+    type: object
+    additionalProperties: false
+    properties:
+      duration_s: {type: number, exclusiveMinimum: 0}
+      step_s: {type: number, exclusiveMinimum: 0}
+      substeps: {type: integer, minimum: 1}
+      plant: {type: string, enum: [pybullet, reference]}
+      via: {type: string, enum: [python, fmu]}
+      disturbance_scale: {type: number, minimum: 0}
+      max_velocity_rps: {type: number, exclusiveMinimum: 0}
+      seed: {type: integer}
+  gains:
+    type: object
+    additionalProperties: false
+    properties:
+      FxNTSMC: {$ref: "#/$defs/overrides"}
+      NFTSMC1: {$ref: "#/$defs/overrides"}
+      NFTSMC2: {$ref: "#/$defs/overrides"}
+  initial_conditions:
+    type: object
+    description: named initial conditions, q0 = p_d(0) + offset_rad
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [offset_rad]
+      properties:
+        offset_rad: {type: array, items: {type: number}, minItems: 1}
+  studies:
+    type: object
+    minProperties: 1
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      required: [laws, params, ics, scales]
+      properties:
+        laws: {type: array, items: {$ref: "#/$defs/law"}, minItems: 1, uniqueItems: true}
+        params:
+          type: array
+          items: {type: string, enum: [paper, equal-gain]}
+          minItems: 1
+          uniqueItems: true
+        ics: {type: array, items: {type: string}, minItems: 1, uniqueItems: true}
+        scales:
+          type: array
+          items: {type: number, minimum: 0, exclusiveMaximum: 1}
+          minItems: 1
+          uniqueItems: true
+        overrides: {type: array, items: {$ref: "#/$defs/overrides"}, minItems: 1}

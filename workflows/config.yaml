@@ -1,0 +1,58 @@
+# The default sweep: the paper's experiment and the studies that go past it.
+# Every key maps onto cosim.scenario.Scenario (units in the names); the schema is
+# workflows/config.schema.yaml. Runs land in results/runs/<law>/<params>/<ic>/s<scale>/.
+
+results: results
+
+# Scenario fields shared by every run (the paper's Section 4 values).
+defaults:
+  duration_s: 20.0
+  step_s: 0.001
+  substeps: 10
+  plant: pybullet
+  via: python
+  disturbance_scale: 1.0
+
+# Per-law parameter overrides applied to every run of that law (empty = the named set).
+gains:
+  FxNTSMC: {}
+  NFTSMC1: {}
+  NFTSMC2: {}
+
+# Initial conditions besides the built-in `paper` (p(0) = (-1.6, -1, -0.5) rad) and
+# `on-path` (p_d(0)): q0 = p_d(0) + offset_rad, dq0 = 0.
+initial_conditions:
+  err0.3: {offset_rad: [0.3, -0.3, 0.3]}
+  err0.8: {offset_rad: [0.8, -0.8, 0.8]}
+  err1.5: {offset_rad: [1.5, -1.5, 1.5]}
+  err2.5: {offset_rad: [2.5, -2.5, 2.5]}
+  err4: {offset_rad: [4.0, -4.0, 4.0]}
+
+studies:
+  paper_case:
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    params: [paper, equal-gain]
+    ics: [paper]
+    scales: [0.2]
+  uncertainty:
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    params: [paper]
+    ics: [paper]
+    scales: [0.0, 0.1, 0.2, 0.3, 0.4]
+  initial_condition:
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    params: [paper]
+    ics: [on-path, err0.3, err0.8, err1.5, err2.5, err4]
+    scales: [0.2]
+  # The baselines' equal-gain set is their paper set, so only the proposed law varies.
+  initial_condition_equal_gain:
+    laws: [FxNTSMC]
+    params: [equal-gain]
+    ics: [on-path, err0.3, err0.8, err1.5, err2.5, err4]
+    scales: [0.2]
+  beta:
+    laws: [FxNTSMC]
+    params: [paper, equal-gain]
+    ics: [paper]
+    scales: [0.2]
+    overrides: [{beta: 2.2}, {beta: 2.5}, {beta: 3.0}]

@@ -1,0 +1,64 @@
+# Configuration, its validation, and the table of runs every other rule draws from.
+import json
+
+from snakemake.utils import validate
+
+from cosim.sweep import expand as expand_sweep
+
+
+# The default sweep, unless --configfile names another (which then replaces it: Snakemake
+# would otherwise merge the two, and the smoke config would inherit the default studies).
+if not config:
+
+    configfile: "workflows/config.yaml"
+
+
+validate(config, schema="../config.schema.yaml")
+
+RES = config["results"]
+RUNS = expand_sweep(config)  # typed scenarios; a bad combination stops here, before any job
+LAWS_RUN = sorted({r.law for r in RUNS.values()})
+
+
+def run_key(wc):
+    return f"{wc.law}/{wc.params}/{wc.ic}/s{wc.scale}"
+
+
+def scenario_json(wc):
+    return json.dumps(RUNS[run_key(wc)].scenario.to_dict(), sort_keys=True)
+
+
+def all_mcaps():
+    return [str(r.path(RES)) for r in RUNS.values()]
+
+
+def all_metrics():
+    return [str(r.path(RES).with_name("metrics.json")) for r in RUNS.values()]
+
+
+def paper_case_mcaps():
+    """'<law>/<set>' -> recording, for the runs of the paper case (p(0) of the paper, s=0.2)."""
+    out = {}
+    for r in RUNS.values():
+        if r.ic == "paper" and r.scale == 0.2 and r.params_label in ("paper", "equal-gain"):
+            out[f"{r.law}/{r.params_label}"] = str(r.path(RES))
+    return out
+
+
+wildcard_constraints:
+    law="[A-Za-z0-9]+",
+    params="[A-Za-z0-9.+-]+",
+    ic="[A-Za-z0-9.+-]+",
+    scale="[0-9.e+-]+",
+
+
+
+def paper_figure_names():
+    """Figures 3-8 for the paper set; 5-8 again for equal-gain when the config runs it."""
+    sets = {key.split("/")[1] for key in paper_case_mcaps()}
+    names = []
+    if "paper" in sets:
+        names += ["fig3", "fig4", "fig5", "fig6", "fig7", "fig8"]
+    if "equal-gain" in sets:
+        names += ["fig5_equal-gain", "fig6_equal-gain", "fig7_equal-gain", "fig8_equal-gain"]
+    return names

@@ -1,0 +1,73 @@
+# From the per-run metrics and recordings to Table 4, the figures and the HTML report.
+
+
+rule tables:
+    input:
+        all_metrics(),
+    output:
+        csv=f"{RES}/tables/table4.csv",
+        md=f"{RES}/tables/table4.md",
+    params:
+        runs=json.dumps({k: list(r.studies) for k, r in RUNS.items()}, sort_keys=True),
+    log:
+        f"{RES}/logs/tables.log",
+    script:
+        "../scripts/tables.py"
+
+
+rule paper_figures:
+    input:
+        list(paper_case_mcaps().values()),
+    output:
+        report(
+            expand(f"{RES}/figures/{{name}}.{{ext}}", name=paper_figure_names(),
+                   ext=["png", "svg"]),
+            caption="../report/paper_figures.rst",
+            category="Figures 3-8 (paper case)",
+        ),
+    params:
+        mcaps=paper_case_mcaps(),
+        outdir=f"{RES}/figures",
+    log:
+        f"{RES}/logs/paper_figures.log",
+    script:
+        "../scripts/paper_figures.py"
+
+
+rule study_figures:
+    input:
+        csv=f"{RES}/tables/table4.csv",
+    output:
+        report(
+            expand(f"{RES}/figures/{{name}}.{{ext}}",
+                   name=["rmse_vs_scale", "settle_vs_ic", "beta_sensitivity"],
+                   ext=["png", "svg"]),
+            caption="../report/study_figures.rst",
+            category="Studies beyond the paper",
+        ),
+    params:
+        config=config,
+        outdir=f"{RES}/figures",
+    log:
+        f"{RES}/logs/study_figures.log",
+    script:
+        "../scripts/study_figures.py"
+
+
+rule report:
+    input:
+        csv=f"{RES}/tables/table4.csv",
+        figures=rules.paper_figures.output,
+        studies=rules.study_figures.output,
+        mcaps=list(paper_case_mcaps().values()),
+    output:
+        report(f"{RES}/report/report.html", caption="../report/report.rst",
+               category="Report"),
+    params:
+        mcaps=paper_case_mcaps(),
+        config=config,
+        figures_dir=f"{RES}/figures",
+    log:
+        f"{RES}/logs/report.log",
+    script:
+        "../scripts/report.py"

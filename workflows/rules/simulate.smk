@@ -1,0 +1,26 @@
+# One job per run: simulate and record to MCAP, then its metrics (from the file).
+
+
+rule simulate:
+    input:
+        urdf=f"{RES}/robot/arm3.urdf",
+    output:
+        mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
+    params:
+        scenario=scenario_json,
+    log:
+        f"{RES}/logs/simulate/{{law}}/{{params}}/{{ic}}/s{{scale}}.log",
+    threads: 1
+    script:
+        "../scripts/simulate.py"
+
+
+rule metrics:
+    input:
+        mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
+    output:
+        json=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/metrics.json",
+    log:
+        f"{RES}/logs/metrics/{{law}}/{{params}}/{{ic}}/s{{scale}}.log",
+    script:
+        "../scripts/metrics.py"

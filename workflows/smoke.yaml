@@ -1,0 +1,18 @@
+# The same pipeline on two short runs, for CI:
+#   snakemake --cores 2 --configfile workflows/smoke.yaml
+results: results
+defaults:
+  duration_s: 2.5
+  step_s: 0.001
+  substeps: 10
+  plant: pybullet
+  via: python
+  disturbance_scale: 1.0
+gains: {FxNTSMC: {}, NFTSMC1: {}, NFTSMC2: {}}
+initial_conditions: {}
+studies:
+  paper_case:
+    laws: [FxNTSMC, NFTSMC2]
+    params: [paper]
+    ics: [paper]
+    scales: [0.2]
