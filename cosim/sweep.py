@@ -25,9 +25,13 @@ BUILTIN_ICS = ("paper", "on-path")
 
 
 class SweepError(ValueError):
+    """A bad sweep configuration; one line per problem, each naming its key path."""
+
     def __init__(self, problems: list[str]):
         self.problems = list(problems)
-        super().__init__("; ".join(self.problems))
+        n = len(self.problems)
+        super().__init__(f"{n} problem{'s' if n != 1 else ''} in the configuration:\n  - "
+                         + "\n  - ".join(self.problems))
 
 
 def scale_label(s: float) -> str:
@@ -155,6 +159,28 @@ def _check_params(scenario: Scenario) -> None:
     from cosim.loop import law_params, robot_for
 
     law_params(scenario, robot_for(scenario).n_dof)
+
+
+def schema_problems(config: Any, schema_path: str | Path) -> list[str]:
+    """Every JSON-schema violation of the config, one message each, with its key path."""
+    import jsonschema
+    import yaml
+
+    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    validator = jsonschema.Draft202012Validator(schema)
+    out = []
+    for err in sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.path))):
+        where = ".".join(str(p) for p in err.absolute_path) or "(top level)"
+        out.append(f"config {where}: {err.message}")
+    return out
+
+
+def check_config(config: Any, schema_path: str | Path) -> dict[str, RunSpec]:
+    """Schema first (all problems at once), then the typed scenarios; the runs if all is well."""
+    problems = schema_problems(config, schema_path)
+    if problems:
+        raise SweepError(problems)
+    return expand(config)
 
 
 def load_config(path: str | Path) -> dict[str, Any]:

@@ -210,8 +210,9 @@ def settle_vs_initial_error(table: pd.DataFrame, e0_norm: Mapping[str, float], s
     Runs that never settle are drawn at the top edge (open markers). bound_s: Eq. 23's
     sliding-phase bound for FxNTSMC (the reaching phase has no constant bound, Eq. 35).
     """
-    fig, ax = plt.subplots(figsize=(7.5, 4))
+    fig, ax = plt.subplots(figsize=(7.5, 4.4))
     settle_cols = [c for c in table.columns if c.startswith("settle_s_")]
+    band = 0
     for law in LAWS:
         for pset, marker, ls in (("paper", "o", "-"), ("equal-gain", "s", ":")):
             r = table[(table["law"] == law) & (table["params"] == pset)
@@ -221,24 +222,30 @@ def settle_vs_initial_error(table: pd.DataFrame, e0_norm: Mapping[str, float], s
             xs = np.array([e0_norm[ic] for ic in r["ic"]])
             vals = r[settle_cols].to_numpy(dtype=float)
             never = np.isnan(vals).any(axis=1) | (r["status"] != "completed").to_numpy()
-            ys = np.where(never, duration_s, np.nanmax(np.nan_to_num(vals, nan=0.0), axis=1))
+            # never-settled runs sit in a band above the run's end, one row per law and set
+            ys = np.where(never, duration_s + 1.0 + 0.8 * band,
+                          np.nanmax(np.nan_to_num(vals, nan=0.0), axis=1))
+            band += 1
             order = np.argsort(xs)
-            ax.plot(xs[order], ys[order], ls=ls, color=COLORS[law], lw=1.0)
-            ax.scatter(xs[~never], ys[~never], marker=marker, color=COLORS[law],
-                       label=f"{law} ({pset})")
+            ok = ~never[order]
+            ax.plot(xs[order][ok], ys[order][ok], ls=ls, color=COLORS[law], lw=1.0)
+            if (~never).any():
+                ax.scatter(xs[~never], ys[~never], marker=marker, color=COLORS[law],
+                           label=f"{law} ({pset})")
             if never.any():
                 ax.scatter(xs[never], ys[never], marker=marker, facecolors="none",
-                           edgecolors=COLORS[law])
+                           edgecolors=COLORS[law],
+                           label=None if (~never).any() else f"{law} ({pset}), never")
     if bound_s is not None:
         ax.axhline(bound_s, color="k", ls="--", lw=1)
         ax.text(ax.get_xlim()[0], bound_s, f"  Eq. 23 sliding-phase bound {bound_s:.2f} s",
                 va="bottom", fontsize=8)
     ax.axhline(duration_s, color="grey", lw=0.8)
-    ax.text(ax.get_xlim()[0], duration_s, "  never settled within the run (open markers)",
+    ax.text(ax.get_xlim()[0], duration_s, "  end of run; above: never settled (open markers)",
             va="top", fontsize=8, color="grey")
     ax.set_xlabel("initial joint error ‖e_1(0)‖ (rad)")
     ax.set_ylabel("settling time, max over joints (s)")
-    ax.legend(fontsize=7, ncol=2, loc="center right")
+    ax.legend(fontsize=7, ncol=2, loc="center right", framealpha=0.9)
     ax.set_title("Settling time (|e_i| ≤ 1e-3 rad for good) against the initial error")
     return save(fig, stem)
 

@@ -1,9 +1,10 @@
 # Configuration, its validation, and the table of runs every other rule draws from.
 import json
+import os
 
 from snakemake.utils import validate
 
-from cosim.sweep import expand as expand_sweep
+from cosim.sweep import check_config
 
 
 # The default sweep, unless --configfile names another (which then replaces it: Snakemake
@@ -13,10 +14,12 @@ if not config:
     configfile: "workflows/config.yaml"
 
 
+# Every problem at once (schema, then the typed scenarios), before any job starts; then
+# Snakemake's own validation of the same schema.
+RUNS = check_config(config, workflow.source_path("../config.schema.yaml"))
 validate(config, schema="../config.schema.yaml")
 
 RES = config["results"]
-RUNS = expand_sweep(config)  # typed scenarios; a bad combination stops here, before any job
 LAWS_RUN = sorted({r.law for r in RUNS.values()})
 
 

@@ -9,6 +9,8 @@ rule tables:
         md=f"{RES}/tables/table4.md",
     params:
         runs=json.dumps({k: list(r.studies) for k, r in RUNS.items()}, sort_keys=True),
+    conda:
+        "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/tables.log",
     script:
@@ -27,7 +29,9 @@ rule paper_figures:
         ),
     params:
         mcaps=paper_case_mcaps(),
-        outdir=f"{RES}/figures",
+        outdir=lambda wildcards, output: os.path.dirname(output[0]),
+    conda:
+        "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/paper_figures.log",
     script:
@@ -47,7 +51,9 @@ rule study_figures:
         ),
     params:
         config=config,
-        outdir=f"{RES}/figures",
+        outdir=lambda wildcards, output: os.path.dirname(output[0]),
+    conda:
+        "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/study_figures.log",
     script:
@@ -66,7 +72,9 @@ rule report:
     params:
         mcaps=paper_case_mcaps(),
         config=config,
-        figures_dir=f"{RES}/figures",
+        figures_dir=lambda wildcards, input: os.path.dirname(input.figures[0]),
+    conda:
+        "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/report.log",
     script:

@@ -4,6 +4,8 @@
 rule urdf:
     output:
         f"{RES}/robot/arm3.urdf",
+    conda:
+        "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/urdf.log",
     script:

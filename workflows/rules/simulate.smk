@@ -8,6 +8,8 @@ rule simulate:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
     params:
         scenario=scenario_json,
+    conda:
+        "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/simulate/{{law}}/{{params}}/{{ic}}/s{{scale}}.log",
     threads: 1
@@ -20,6 +22,8 @@ rule metrics:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
     output:
         json=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/metrics.json",
+    conda:
+        "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/metrics/{{law}}/{{params}}/{{ic}}/s{{scale}}.log",
     script:

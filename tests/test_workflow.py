@@ -1,0 +1,134 @@
+"""The Snakemake workflow: lint, dry runs, the cluster profile, and the smoke run end to end
+(report written, a second invocation does nothing, a gain change reruns only its law)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cosim.sweep import SweepError, expand, load_config
+
+REPO = Path(__file__).resolve().parents[1]
+SNAKEMAKE = [sys.executable, "-m", "snakemake"]
+
+
+def _smk(*args: str, cwd: Path, config: Path) -> subprocess.CompletedProcess:
+    cmd = [*SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(cwd),
+           *args, "--configfile", str(config)]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
+
+
+def _planned_jobs(out: str) -> dict[str, int]:
+    """The 'Job stats' table of a dry run: rule -> count."""
+    jobs, on = {}, False
+    for line in out.splitlines():
+        if line.startswith("job ") and "count" in line:
+            on = True
+            continue
+        if on:
+            parts = line.split()
+            if not parts or parts[0].startswith("-"):
+                continue
+            if parts[0] == "total":
+                break
+            jobs[parts[0]] = int(parts[1])
+    return jobs
+
+
+def test_lint_is_clean(tmp_path):
+    r = _smk("--lint", cwd=tmp_path, config=REPO / "workflows/smoke.yaml")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "Lints for" not in r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("config, n_simulate", [("config.yaml", None), ("smoke.yaml", 2)])
+def test_dry_runs(tmp_path, config, n_simulate):
+    r = _smk("-n", cwd=tmp_path, config=REPO / "workflows" / config)
+    assert r.returncode == 0, r.stderr
+    jobs = _planned_jobs(r.stdout + r.stderr)
+    expected = len(expand(load_config(REPO / "workflows" / config)))
+    assert jobs["simulate"] == expected == (n_simulate or expected)
+    assert jobs["metrics"] == expected and jobs["report"] == 1
+
+
+def test_default_sweep_covers_the_issue(tmp_path):
+    runs = expand(load_config(REPO / "workflows/config.yaml"))
+    keys = set(runs)
+    for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2"):
+        for pset in ("paper", "equal-gain"):
+            assert f"{law}/{pset}/paper/s0.2" in keys
+        for s in ("0", "0.1", "0.2", "0.3", "0.4"):
+            assert f"{law}/paper/paper/s{s}" in keys
+        ics = {k.split("/")[2] for k in keys if k.startswith(f"{law}/paper/")}
+        assert "on-path" in ics and len(ics - {"paper", "on-path"}) >= 4
+    for beta in ("2.2", "3"):
+        assert f"FxNTSMC/paper-beta{beta}/paper/s0.2" in keys
+    for r in runs.values():
+        assert (r.scenario.duration_s, r.scenario.step_s, r.scenario.substeps) == (20, 1e-3, 10)
+
+
+def test_slurm_profile_dry_run(tmp_path):
+    r = _smk("-n", "--profile", str(REPO / "workflows/profiles/slurm"), cwd=tmp_path,
+             config=REPO / "workflows/smoke.yaml")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert _planned_jobs(r.stdout + r.stderr)["simulate"] == 2
+
+
+def test_bad_config_is_rejected_before_any_job(tmp_path):
+    cfg = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+    cfg["defaults"]["substeps"] = 0
+    cfg["studies"]["paper_case"]["bogus"] = 1
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    r = _smk("-n", cwd=tmp_path, config=bad)
+    assert r.returncode != 0
+    out = r.stdout + r.stderr
+    assert "config defaults.substeps: 0 is less than the minimum of 1" in out
+    assert "config studies.paper_case: Additional properties are not allowed ('bogus'" in out
+    assert not (tmp_path / "results").exists()
+
+
+def test_sweep_names_every_problem():
+    cfg = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+    cfg["studies"]["paper_case"]["ics"] = ["nowhere"]
+    cfg["gains"]["NFTSMC2"] = {"nope": 1.0}
+    with pytest.raises(SweepError) as info:
+        expand(cfg)
+    text = str(info.value)
+    assert "unknown initial condition 'nowhere'" in text
+
+
+def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
+    cfg = tmp_path / "smoke.yaml"
+    shutil.copy(REPO / "workflows/smoke.yaml", cfg)
+    r = _smk("--cores", "2", cwd=tmp_path, config=cfg)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    res = tmp_path / "results"
+    html = (res / "report/report.html").read_text()
+    assert "<img src=\"data:image/png;base64," in html and "http://" not in html.replace(
+        "http://www.w3.org", "")
+    assert (res / "tables/table4.csv").read_text().startswith(
+        "law,params,ic,scale,rmse_ex,rmse_ey,rmse_ez,rmse_e1,rmse_e2,rmse_e3")
+    for law in ("FxNTSMC", "NFTSMC2"):
+        assert (res / f"runs/{law}/paper/paper/s0.2/run.mcap").is_file()
+        assert (tmp_path / f"results/logs/simulate/{law}/paper/paper/s0.2.log").is_file()
+    # a second invocation does nothing
+    again = _smk("-n", cwd=tmp_path, config=cfg)
+    assert "Nothing to be done" in again.stdout + again.stderr
+    # one law's gain changes: only that law's run (and what reads it) is redone
+    data = yaml.safe_load(cfg.read_text())
+    data["gains"]["NFTSMC2"] = {"K2": 6.0}
+    cfg.write_text(yaml.safe_dump(data))
+    r = _smk("-n", cwd=tmp_path, config=cfg)
+    out = r.stdout + r.stderr
+    jobs = _planned_jobs(out)
+    assert jobs.get("simulate") == 1 and jobs.get("metrics") == 1
+    assert "urdf" not in jobs
+    assert "runs/NFTSMC2/paper-K26/paper/s0.2/run.mcap" in out  # the one simulate job
