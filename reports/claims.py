@@ -69,15 +69,16 @@ def claim_convergence(df: pd.DataFrame, bound_s: float) -> Verdict:
         w = "—" if worst is None else f"{worst:.2f} s"
         return f"{pset}: {n - never}/{n} runs settle, slowest {w}"
 
+    sing = ("every FxNTSMC run stayed finite (no singularity)" if finite else
+            "some FxNTSMC run stopped (see Failed runs)")
     ev = (f"{txt('paper')}; {txt('equal-gain')} (limit used: Eq. 23 bound "
-          f"{bound_s:.2f} s + 2 s). No FxNTSMC run produced a non-finite torque: "
-          f"{'true' if finite else 'false'}.")
+          f"{bound_s:.2f} s + 2 s); {sing}.")
     ok = {p: out[p][0] > 0 and out[p][1] == 0 and out[p][2] is not None and out[p][2] <= limit
           for p in out}
     verdict = HOLDS if ok["paper"] else (PARTLY if ok["equal-gain"] else FAILS)
     if out["paper"][0] == 0:
         verdict = UNKNOWN
-    return Verdict(claim, verdict, ev, "fig-settle")
+    return Verdict(claim, verdict, ev, "settle-vs-ic")
 
 
 def claim_observer(df: pd.DataFrame, delta_rms: dict[str, float]) -> Verdict:
@@ -136,23 +137,25 @@ def claim_chattering(df: pd.DataFrame) -> Verdict:
 def claim_fixed_time_bound(df: pd.DataFrame, e0_norm: dict[str, float], bound_s: float
                            ) -> Verdict:
     """Rule: holds if, for FxNTSMC with the paper's gains, every run of the initial-condition
-    study settles and the settling time does not grow with ||e1(0)|| (largest-error run
-    settles within 1.5x the smallest-error run + 1 s); partly if that holds at equal gain."""
+    study settles and the settling time saturates with the initial error (a fixed-time law's
+    settling time is bounded; a finite-time law's grows without bound): from the
+    second-largest to the largest ||e1(0)|| it grows by less than 15 %. Partly if that is true
+    only with the equal-gain set; otherwise does not hold."""
     claim = ("Global fixed-time stability: the convergence time is bounded independently of the "
              "initial condition and can be pre-computed from the design constants.")
     res = {}
     for pset in ("paper", "equal-gain"):
         rows = df[(df["law"] == "FxNTSMC") & (df["params"] == pset)
                   & df["ic"].isin(list(e0_norm)) & np.isclose(df["scale"], 0.2)]
-        pts = sorted((e0_norm[r["ic"]], _settle(r)) for _, r in rows.iterrows())
-        res[pset] = pts
-    if len(res["paper"]) < 2:
-        return Verdict(claim, UNKNOWN, "the initial-condition study was not run", "fig-settle")
+        res[pset] = sorted((e0_norm[r["ic"]], _settle(r)) for _, r in rows.iterrows())
+    if len(res["paper"]) < 3:
+        return Verdict(claim, UNKNOWN, "the initial-condition study was not run", "settle-vs-ic")
 
     def ok(pts):
-        if any(t is None for _, t in pts):
+        if len(pts) < 3 or any(t is None for _, t in pts):
             return False
-        return pts[-1][1] <= 1.5 * pts[0][1] + 1.0
+        (_, t_a), (_, t_b) = pts[-2], pts[-1]
+        return t_b <= 1.15 * t_a
 
     def fmt(pts):
         return ", ".join(f"{e:.2g} rad → {'never' if t is None else f'{t:.2f} s'}"
@@ -163,7 +166,7 @@ def claim_fixed_time_bound(df: pd.DataFrame, e0_norm: dict[str, float], bound_s:
           f"Φ = Γ|e2|^(γ−1), which tends to 0 as e2 → 0 for γ = η/q > 1, so it is not a "
           f"constant of the design; only the sliding phase has one (Eq. 23: {bound_s:.2f} s).")
     verdict = HOLDS if ok(res["paper"]) else (PARTLY if ok(res["equal-gain"]) else FAILS)
-    return Verdict(claim, verdict, ev, "fig-settle")
+    return Verdict(claim, verdict, ev, "settle-vs-ic")
 
 
 def claim_accuracy(df: pd.DataFrame) -> Verdict:

@@ -65,3 +65,20 @@ def paper_figure_names():
     if "equal-gain" in sets:
         names += ["fig5_equal-gain", "fig6_equal-gain", "fig7_equal-gain", "fig8_equal-gain"]
     return names
+
+
+def _code(*patterns):
+    """Source files a rule's results depend on: editing them reruns the rule (Snakemake's
+    own code trigger only sees the rule's script, not the packages it calls)."""
+    from glob import glob
+
+    root = os.path.dirname(workflow.main_snakefile)
+    return sorted({f for p in patterns for f in glob(os.path.join(root, p))})
+
+
+SIM_CODE = _code("plant/*.py", "controllers/*.py", "fmus/*.py", "fmus/c/*",
+                 "cosim/loop.py", "cosim/scenario.py", "cosim/recorder.py", "cosim/master.py",
+                 "cosim/steps.py")
+METRICS_CODE = _code("reports/metrics.py", "cosim/recorder.py")
+FIGURE_CODE = _code("reports/figures.py", "reports/steps.py", "reports/atomic.py")
+REPORT_CODE = _code("reports/*.py", "reports/templates/*", "controllers/bounds.py")

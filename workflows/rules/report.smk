@@ -3,7 +3,8 @@
 
 rule tables:
     input:
-        all_metrics(),
+        metrics=all_metrics(),
+        code=_code("reports/tables.py", "reports/atomic.py"),
     output:
         csv=f"{RES}/tables/table4.csv",
         md=f"{RES}/tables/table4.md",
@@ -19,7 +20,8 @@ rule tables:
 
 rule paper_figures:
     input:
-        list(paper_case_mcaps().values()),
+        mcaps=list(paper_case_mcaps().values()),
+        code=FIGURE_CODE,
     output:
         report(
             expand(f"{RES}/figures/{{name}}.{{ext}}", name=paper_figure_names(),
@@ -41,6 +43,7 @@ rule paper_figures:
 rule study_figures:
     input:
         csv=f"{RES}/tables/table4.csv",
+        code=FIGURE_CODE,
     output:
         report(
             expand(f"{RES}/figures/{{name}}.{{ext}}",
@@ -66,6 +69,7 @@ rule report:
         figures=rules.paper_figures.output,
         studies=rules.study_figures.output,
         mcaps=list(paper_case_mcaps().values()),
+        code=REPORT_CODE,
     output:
         report(f"{RES}/report/report.html", caption="../report/report.rst",
                category="Report"),

@@ -4,6 +4,7 @@
 rule simulate:
     input:
         urdf=f"{RES}/robot/arm3.urdf",
+        code=SIM_CODE,
     output:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
     params:
@@ -20,6 +21,7 @@ rule simulate:
 rule metrics:
     input:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
+        code=METRICS_CODE,
     output:
         json=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/metrics.json",
     conda:
