@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import pandas as pd
 
 HOLDS, PARTLY, FAILS, UNKNOWN = "holds", "partly", "does not hold", "not tested"
@@ -24,9 +23,18 @@ class Verdict:
     figure: str  # anchor of the figure in the report
 
 
-def _row(df, law, params="paper", ic="paper", scale=0.2):
-    r = df[(df["law"] == law) & (df["params"] == params) & (df["ic"] == ic)
-           & (np.isclose(df["scale"], scale))]
+def _study(df, *studies):
+    from reports.tables import in_study
+
+    return pd.concat([in_study(df, s) for s in studies]).drop_duplicates(subset=["law",
+                                                                               "params", "ic",
+                                                                               "scale"])
+
+
+def _row(df, law, pset="paper"):
+    """The paper-case run of `law` with the named set `pset`."""
+    case = _study(df, "paper_case")
+    r = case[(case["law"] == law) & (case["param_set"] == pset)]
     return None if r.empty else r.iloc[0]
 
 
@@ -56,9 +64,9 @@ def claim_convergence(df: pd.DataFrame, bound_s: float) -> Verdict:
              "time, without singularity.")
     limit = bound_s + 2.0
     out = {}
+    ic_runs = _study(df, "paper_case", "initial_condition", "initial_condition_equal_gain")
     for pset in ("paper", "equal-gain"):
-        runs = df[(df["law"] == "FxNTSMC") & (df["params"] == pset)
-                  & (np.isclose(df["scale"], 0.2))]
+        runs = ic_runs[(ic_runs["law"] == "FxNTSMC") & (ic_runs["param_set"] == pset)]
         times = [_settle(r) for _, r in runs.iterrows()]
         out[pset] = (len(times), sum(t is None for t in times),
                      max((t for t in times if t is not None), default=None))
@@ -144,9 +152,10 @@ def claim_fixed_time_bound(df: pd.DataFrame, e0_norm: dict[str, float], bound_s:
     claim = ("Global fixed-time stability: the convergence time is bounded independently of the "
              "initial condition and can be pre-computed from the design constants.")
     res = {}
+    ic_runs = _study(df, "paper_case", "initial_condition", "initial_condition_equal_gain")
     for pset in ("paper", "equal-gain"):
-        rows = df[(df["law"] == "FxNTSMC") & (df["params"] == pset)
-                  & df["ic"].isin(list(e0_norm)) & np.isclose(df["scale"], 0.2)]
+        rows = ic_runs[(ic_runs["law"] == "FxNTSMC") & (ic_runs["param_set"] == pset)
+                       & ic_runs["ic"].isin(list(e0_norm))]
         res[pset] = sorted((e0_norm[r["ic"]], _settle(r)) for _, r in rows.iterrows())
     if len(res["paper"]) < 3:
         return Verdict(claim, UNKNOWN, "the initial-condition study was not run", "settle-vs-ic")

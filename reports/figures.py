@@ -182,8 +182,10 @@ def _joint_rmse_norm(df: pd.DataFrame) -> pd.Series:
 
 def rmse_vs_scale(table: pd.DataFrame, stem) -> list[Path]:
     """RMSE (joint-error norm and tool-point norm) against the uncertainty scale s."""
-    d = table[(table["ic"] == "paper") & (table["params"] == "paper")
-              & (table["status"] == "completed")].copy()
+    from reports.tables import in_study
+
+    d = in_study(table, "uncertainty")
+    d = d[d["status"] == "completed"].copy()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
     for law in LAWS:
         r = d[d["law"] == law].sort_values("scale")
@@ -215,7 +217,8 @@ def settle_vs_initial_error(table: pd.DataFrame, e0_norm: Mapping[str, float], s
     band = 0
     for law in LAWS:
         for pset, marker, ls in (("paper", "o", "-"), ("equal-gain", "s", ":")):
-            r = table[(table["law"] == law) & (table["params"] == pset)
+            set_col = "param_set" if "param_set" in table else "params"
+            r = table[(table["law"] == law) & (table[set_col] == pset)
                       & table["ic"].isin(list(e0_norm))]
             if r.empty:
                 continue
@@ -251,8 +254,11 @@ def settle_vs_initial_error(table: pd.DataFrame, e0_norm: Mapping[str, float], s
 
 
 def beta_sensitivity(table: pd.DataFrame, stem) -> list[Path]:
-    d = table[(table["law"] == "FxNTSMC") & (table["ic"] == "paper")
-              & (table["scale"] == 0.2)].copy()
+    from reports.tables import in_study
+
+    d = pd.concat([in_study(table, "beta"), in_study(table, "paper_case")])
+    d = d.drop_duplicates(subset=["law", "params", "ic", "scale"])
+    d = d[(d["law"] == "FxNTSMC") & (d["status"] == "completed")].copy()
 
     def beta_of(label: str) -> float:
         for part in label.split("-"):

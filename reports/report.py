@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import jinja2
-import numpy as np
 import pandas as pd
 
 from reports.atomic import atomic_write_text
@@ -69,21 +68,24 @@ def _img(path: Path) -> str | None:
 
 
 def table4_rows(df: pd.DataFrame) -> list[dict]:
+    from reports.tables import in_study
+
     rows = []
-    case = df[(df["ic"] == "paper") & np.isclose(df["scale"], 0.2)]
+    case = in_study(df, "paper_case")
     for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
         rows.append({"law": law, "source": "paper (Table 4)",
                      "values": [_fmt(v) for v in TABLE4[law]], "cls": "paper"})
         for pset in ("paper", "equal-gain"):
-            r = case[(case["law"] == law) & (case["params"] == pset)]
+            r = case[(case["law"] == law) & (case["param_set"] == pset)]
             if r.empty:
                 continue
             r = r.iloc[0]
+            label = r["params"]
             if r["status"] != "completed":
                 vals = [f"{r['status']}"] * len(TABLE4_COLUMNS)
             else:
                 vals = [_fmt(r[c]) for c in TABLE4_COLUMNS]
-            rows.append({"law": law, "source": f"ours, {pset}", "values": vals, "cls": pset})
+            rows.append({"law": law, "source": f"ours, {label}", "values": vals, "cls": pset})
     return rows
 
 

@@ -20,10 +20,14 @@ def _log(log_path, text: str) -> None:
 def metrics_step(mcap: str, out: str, log: str) -> None:
     """Metrics of one recording. A run too short for Table 4's window uses its last 80 %
     (said in the log and in window_s); a broken recording fails the job with the reason."""
+    from cosim.recorder import RecordingError
     from reports.metrics import MetricsError, metrics_from_mcap
 
     try:
         m = metrics_from_mcap(mcap)
+    except RecordingError as exc:
+        _log(log, f"FAILED: {exc}")  # never metrics from a partial or damaged recording
+        raise
     except MetricsError as exc:
         from cosim.recorder import read_metadata
 
@@ -48,25 +52,61 @@ def _frames(path):
     return read_run(path)
 
 
+def _completed(path) -> bool:
+    from cosim.recorder import read_metadata
+
+    status = read_metadata(path)["fxsmc.run"].get("status", {})
+    return isinstance(status, dict) and status.get("status") == "completed"
+
+
 def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
     """Figures 3-8 from the paper-case recordings; mcaps: '<law>/<set>' -> path."""
     from reports import figures as F
 
     out = Path(outdir)
     for pset in ("paper", "equal-gain"):
-        runs = {law: _frames(mcaps[f"{law}/{pset}"]) for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")
-                if f"{law}/{pset}" in mcaps}
+        keys = [f"{law}/{pset}" for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+                if f"{law}/{pset}" in mcaps]
+        skipped = [k for k in keys if not _completed(mcaps[k])]
+        if skipped:
+            _log(log, f"left out of the figures (did not complete): {skipped}")
+        runs = {k.split("/")[0]: _frames(mcaps[k]) for k in keys if k not in skipped}
         if not runs:
+            _placeholder_figures(out, pset, skipped)
             continue
         suffix = "" if pset == "paper" else "_equal-gain"
-        if "FxNTSMC" in runs and pset == "paper":
-            F.fig3_velocity(runs["FxNTSMC"], out / "fig3")
-            F.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
+        if pset == "paper":
+            if "FxNTSMC" in runs:
+                F.fig3_velocity(runs["FxNTSMC"], out / "fig3")
+                F.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
+            else:
+                _placeholder_figures_named(out, ["fig3", "fig4"], "FxNTSMC/paper")
         F.fig5_path3d(runs, out / f"fig5{suffix}")
         F.fig6_cartesian_errors(runs, out / f"fig6{suffix}")
         F.fig7_joint_errors(runs, out / f"fig7{suffix}")
         F.fig8_torques(runs, out / f"fig8{suffix}")
         _log(log, f"figures 5-8 for {pset}: {sorted(runs)}")
+
+
+def _placeholder_figures_named(out: Path, names: list[str], what: str) -> None:
+    import matplotlib.pyplot as plt
+
+    from reports import figures as F
+
+    for name in names:
+        fig, ax = plt.subplots(figsize=(6, 1.5))
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"no completed run of {what} to plot (see Failed runs)",
+                ha="center", va="center", fontsize=9)
+        F.save(fig, out / name)
+
+
+def _placeholder_figures(out: Path, pset: str, skipped: list[str]) -> None:
+    """Every run of a set failed: the figure files still appear (Snakemake expects them),
+    saying so instead of plotting partial data."""
+    names = ["fig3", "fig4", "fig5", "fig6", "fig7", "fig8"] if pset == "paper" else [
+        f"fig{i}_equal-gain" for i in (5, 6, 7, 8)]
+    _placeholder_figures_named(out, names, ", ".join(skipped))
 
 
 def initial_error_norms(config: dict) -> dict[str, float]:
@@ -98,7 +138,12 @@ def study_figures_step(table_csv: str, config: dict, outdir: str, log: str) -> N
     F.rmse_vs_scale(df, out / "rmse_vs_scale")
     e0 = initial_error_norms(config)
     dur = float(config["defaults"].get("duration_s", 20.0))
-    F.settle_vs_initial_error(df[np.isclose(df["scale"], 0.2)], e0, out / "settle_vs_ic",
+    from reports.tables import in_study
+
+    ic_df = pd.concat([in_study(df, s) for s in ("paper_case", "initial_condition",
+                                                 "initial_condition_equal_gain")])
+    ic_df = ic_df.drop_duplicates(subset=["law", "params", "ic", "scale"])
+    F.settle_vs_initial_error(ic_df, e0, out / "settle_vs_ic",
                               bound_s=sliding_bound(config), duration_s=dur)
     F.beta_sensitivity(df, out / "beta_sensitivity")
     _log(log, f"study figures from {len(df)} runs")
@@ -108,7 +153,7 @@ def _delta_rms(mcaps: dict[str, str], window=(2.0, 20.0)) -> dict[str, float]:
     out = {}
     for pset in ("paper", "equal-gain"):
         key = f"FxNTSMC/{pset}"
-        if key not in mcaps:
+        if key not in mcaps or not _completed(mcaps[key]):
             continue
         un = _frames(mcaps[key])["/uncertainty"]
         t = un["t"].to_numpy()

@@ -41,6 +41,7 @@ def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> p
         m = json.loads(Path(path).read_text(encoding="utf-8"))
         row = _flatten(m)
         key = Path(path).parent.relative_to(Path(path).parents[4]).as_posix()
+        row["param_set"] = m.get("params")  # the named set
         row["params"] = key.split("/")[1]  # the run's label (set plus overrides)
         row["ic"] = key.split("/")[2]
         row["studies"] = ",".join(runs[key]) if runs and key in runs else ""
@@ -52,6 +53,14 @@ def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> p
     df["_order"] = df["law"].map(LAW_ORDER)
     df = df.sort_values(["_order", "params", "ic", "scale"]).drop(columns="_order")
     return df.reset_index(drop=True)
+
+
+def in_study(df: pd.DataFrame, study: str) -> pd.DataFrame:
+    """The rows of the runs that belong to `study` (the studies column is comma-separated)."""
+    if df.empty or "studies" not in df:
+        return df.iloc[0:0]
+    mask = df["studies"].fillna("").astype(str).str.split(",").apply(lambda s: study in s)
+    return df[mask]
 
 
 def _fmt(x) -> str:
@@ -66,23 +75,24 @@ def table4_markdown(df: pd.DataFrame) -> str:
         c.replace("rmse_", "RMSE(") + ")" for c in TABLE4_COLUMNS) + " |"
     sep = "|" + "---|" * (len(TABLE4_COLUMNS) + 2)
     lines = ["# Table 4: RMSE over [2, 20] s (m for e_x, e_y, e_z; rad for e_1, e_2, e_3)", "",
-             "Paper case: s = 0.2, p(0) = (-1.6, -1, -0.5) rad, 20 s, h = 1 ms.", ""]
-    case = df[(df["ic"] == "paper") & (df["scale"] == 0.2)]
+             "Paper case (the `paper_case` study): s = 0.2, p(0) = (-1.6, -1, -0.5) rad, "
+             "20 s, h = 1 ms.", ""]
+    case = in_study(df, "paper_case")
     for pset in ("paper", "equal-gain"):
         lines += [f"## Parameter set `{pset}`", "", head, sep]
         for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
             paper = TABLE4[law]
             lines.append(f"| {law} | paper | " + " | ".join(_fmt(v) for v in paper) + " |")
-            row = case[(case["law"] == law) & (case["params"] == pset)]
+            row = case[(case["law"] == law) & (case["param_set"] == pset)]
             if row.empty:
                 lines.append(f"| {law} | ours | " + " | ".join("not run" for _ in paper) + " |")
             elif row.iloc[0]["status"] != "completed":
-                lines.append(f"| {law} | ours | {row.iloc[0]['status']}: "
-                             f"{row.iloc[0]['reason']} |")
+                lines.append(f"| {law} | ours ({row.iloc[0]['params']}) | "
+                             f"{row.iloc[0]['status']}: {row.iloc[0]['reason']} |")
             else:
                 r = row.iloc[0]
-                lines.append(f"| {law} | ours | " + " | ".join(_fmt(r[c]) for c in TABLE4_COLUMNS)
-                             + " |")
+                lines.append(f"| {law} | ours ({r['params']}) | "
+                             + " | ".join(_fmt(r[c]) for c in TABLE4_COLUMNS) + " |")
         lines.append("")
     lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
               "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]

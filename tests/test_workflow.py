@@ -132,3 +132,28 @@ def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
     assert jobs.get("simulate") == 1 and jobs.get("metrics") == 1
     assert "urdf" not in jobs
     assert "runs/NFTSMC2/paper-K26/paper/s0.2/run.mcap" in out  # the one simulate job
+
+
+def test_a_diverging_run_is_reported_and_the_sweep_goes_on(tmp_path):
+    """NFTSMC2 with K2 = 5000 at h = 1 ms is unstable (K2 h = 5 > 2): it must stop cleanly,
+    be recorded with its status, listed in the report, and not stop the workflow."""
+    cfg = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+    cfg["defaults"]["duration_s"] = 2.2
+    cfg["gains"]["NFTSMC2"] = {"K2": 5000.0}
+    path = tmp_path / "diverge.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    r = _smk("--cores", "2", cwd=tmp_path, config=path)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    res = tmp_path / "results"
+    import json
+
+    m = json.loads((res / "runs/NFTSMC2/paper-K25000/paper/s0.2/metrics.json").read_text())
+    assert m["status"] == "diverged" and "exceeds max_velocity_rps" in m["reason"]
+    assert m["rmse_e1"] is None
+    table = (res / "tables/table4.csv").read_text()
+    assert "diverged" in table
+    html = (res / "report/report.html").read_text()
+    failed = html[html.index('id="failed"'):html.index('id="deviations"')]
+    assert "NFTSMC2/paper-K25000/paper/s0.2" in failed and "exceeds" in failed
+    log = (res / "logs/paper_figures.log").read_text()
+    assert "did not complete" in log

@@ -40,11 +40,11 @@ def all_metrics():
 
 
 def paper_case_mcaps():
-    """'<law>/<set>' -> recording, for the runs of the paper case (p(0) of the paper, s=0.2)."""
+    """'<law>/<set>' -> recording, for the runs of the paper_case study."""
     out = {}
     for r in RUNS.values():
-        if r.ic == "paper" and r.scale == 0.2 and r.params_label in ("paper", "equal-gain"):
-            out[f"{r.law}/{r.params_label}"] = str(r.path(RES))
+        if "paper_case" in r.studies:
+            out[f"{r.law}/{r.scenario.params}"] = str(r.path(RES))
     return out
 
 
