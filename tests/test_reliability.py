@@ -90,7 +90,8 @@ def test_every_config_is_accepted_and_runnable_or_rejected_with_messages(cfg):
 @pytest.mark.parametrize("mutate, fragment", [
     (lambda c: c["defaults"].update(step_s=-0.001), "config defaults.step_s"),
     (lambda c: c["defaults"].update(substeps=0), "config defaults.substeps"),
-    (lambda c: c["studies"]["paper_case"].update(scales=[1.0]), "config studies.paper_case.scales.0"),
+    (lambda c: c["studies"]["paper_case"].update(scales=[1.0]),
+     "config studies.paper_case.scales.0"),
     (lambda c: c["gains"].update(FxNTSMC={"eta": 4.0}), "eta must be a positive odd integer"),
     (lambda c: c["gains"].update(FxNTSMC={"q": 5.0, "eta": 3.0}), "1 < eta/q < 2"),
     (lambda c: c["gains"].update(FxNTSMC={"beta": 2.0}), "beta > 2"),
