@@ -12,7 +12,7 @@ from pathlib import Path
 
 LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
 PARAM_SETS = ("paper", "equal-gain")
-VIAS = ("python",)
+VIAS = ("python", "fmu")
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -92,6 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--window", default="2,20", metavar="T0,T1",
                    help="RMSE window in s (default 2,20 as in Table 4)")
     p.set_defaults(func=_cmd_metrics)
+
+    import fmus.cli
+
+    fmus.cli.register(sub)
     return parser
 
 

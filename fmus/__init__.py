@@ -1,0 +1,9 @@
+"""Native FMI 2.0 co-simulation FMUs of the control laws (see fmus/README.md).
+
+    from fmus.build import build_fmu        # build_fmu(law, urdf_text, "out/FxNTSMC.fmu")
+    from fmus.validate import check_fmu     # fmpy's validation plus run-time checks
+    from fmus.session import FMUSession     # one instance, its log captured
+
+The package imports nothing heavy at import time: `cosim.cli` imports `fmus.cli` for every
+command.
+"""

@@ -1,0 +1,331 @@
+"""The FMU path of the closed loop: a controller that drives the law's FMU through fmpy.
+
+    controller = fmu_controller(scenario)     # builds (or reuses) the FMU, instantiates it
+    controller.reset(q0, dq0)                 # parameters, initial inputs, initialization
+    tau, diag = controller.step(t, q, dq, q_d, dq_d, ddq_d)
+    controller.close()
+
+The protocol is `cosim.loop.PythonController`'s, and so are the torques, bit for bit. The
+FMU is a sampled controller with direct feedthrough (fmus/README.md); one communication
+step k is
+
+    fmi2SetReal(inputs = q_k, dq_k, q_d, dq_d, ddq_d at t_k)
+    fmi2GetReal(tau, diag)          -> tau_k, computed from the inputs at t_k: the torque
+                                       the loop holds over [t_k, t_k + h]
+    fmi2DoStep(t_k, h)              -> the observer advances to x_{k+1} with these inputs
+
+which is PythonController.step: (x_{k+1}, tau_k, diag_k) = step(x_k, u_k, t_k, h; theta).
+The initial observer state x_0 = init(q0, dq0; theta) is formed at
+fmi2ExitInitializationMode from the q0, dq0 that `reset` sets in initialization mode.
+
+One FMU instance per controller (extracted once, instantiated once; `reset` re-initialises
+it with fmi2Reset). Value references are resolved once, and each step makes exactly one
+fmi2SetReal, one fmi2GetReal and one fmi2DoStep call on preallocated ctypes buffers.
+
+The FMU for a scenario is built on demand into a cache, keyed on everything it is made of
+(URDF text, gravity, law, the named parameter set's values, the code-generator version,
+the glue sources and flags, CasADi's version): `$FXSMC_FMU_CACHE` or
+`<repo>/results/fmus/cache`, one directory `<key>/` per FMU holding `<Law>.fmu`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from cosim.scenario import Scenario
+
+CACHE_ENV = "FXSMC_FMU_CACHE"
+
+
+class FMUError(RuntimeError):
+    """An FMI call failed; the message carries what the FMU logged."""
+
+
+def default_cache_dir() -> Path:
+    env = os.environ.get(CACHE_ENV)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[1] / "results" / "fmus" / "cache"
+
+
+def fmu_cache_key(law: str, urdf_text: str, params, gravity_mps2: float) -> str:
+    """The cache key of an FMU: a hash of everything that goes into it."""
+    import casadi
+
+    from fmus.build import CFLAGS, glue_fingerprint
+    from fmus.spec import CODEGEN_VERSION
+
+    blob = json.dumps({
+        "law": law, "urdf": urdf_text, "gravity_mps2": float(gravity_mps2),
+        "params": type(params).__name__, "theta": [float(v) for v in params.to_vector()],
+        "codegen": CODEGEN_VERSION, "glue": glue_fingerprint(), "cflags": list(CFLAGS),
+        "casadi": casadi.__version__,
+    }, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float = 9.81,
+               cache_dir: str | Path | None = None) -> Path:
+    """The FMU of `law` on this arm with `params` as start values, built if not cached."""
+    from fmus.build import build_fmu
+
+    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    path = root / fmu_cache_key(law, urdf_text, params, gravity_mps2) / f"{law}.fmu"
+    if not path.is_file():
+        # build_fmu writes a temporary file and renames it: concurrent builders are safe
+        build_fmu(law, urdf_text, path, params=params, gravity_mps2=gravity_mps2)
+    return path
+
+
+def fmu_for_scenario(scenario: Scenario, *, cache_dir: str | Path | None = None) -> Path:
+    """The (cached) FMU of the scenario's law and named parameter set, for its robot."""
+    from controllers import named_params
+    from cosim.loop import robot_for
+    from plant.urdf import write_urdf
+
+    robot = robot_for(scenario)
+    params = named_params(scenario.law, scenario.params, n_dof=robot.n_dof)
+    return cached_fmu(scenario.law, write_urdf(robot), params,
+                      gravity_mps2=robot.gravity_mps2, cache_dir=cache_dir)
+
+
+def fmu_controller(scenario: Scenario, *, cache_dir: str | Path | None = None) -> FMUController:
+    """A controller for `cosim.loop.simulate` that runs the scenario's law as an FMU.
+
+    The parameters are the scenario's (`cosim.loop.law_params`: the named set, its
+    overrides and the scenario's uncertainty scale), set at every `reset`.
+    """
+    from cosim.loop import law_params, robot_for
+
+    robot = robot_for(scenario)
+    params = law_params(scenario, robot.n_dof)
+    return FMUController(fmu_for_scenario(scenario, cache_dir=cache_dir), params,
+                         scenario.step_s)
+
+
+def _names(base: str, n: int) -> list[str]:
+    return [f"{base}[{i + 1}]" for i in range(n)]
+
+
+class FMUController:
+    """One instance of a control-law FMU behind the closed loop's controller protocol.
+
+    fmu_path   an FMU built by fmus.build_fmu (any law, any arm)
+    params     the law's parameter dataclass; its values are set at every reset
+    step_s     the fixed communication step h (s)
+    """
+
+    INPUTS = ("q", "dq", "q_d", "dq_d", "ddq_d")
+
+    def __init__(self, fmu_path: str | Path, params, step_s: float, *,
+                 instance_name: str = "controller", logging_on: bool = False) -> None:
+        from fmpy import read_model_description
+
+        from fmus.session import FMUSession
+        from fmus.spec import PARAMETER_RENAMES
+
+        self.h = float(step_s)
+        if not (self.h > 0.0 and np.isfinite(self.h)):
+            raise ValueError(f"step_s = {step_s!r} must be a finite number > 0")
+        md = read_model_description(str(fmu_path))
+        self.model_description = md
+        variables = {v.name: v for v in md.modelVariables}
+        outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        n = sum(1 for name in outputs if name.startswith("tau["))
+        self.n = n
+        if outputs[:n] != _names("tau", n):
+            raise FMUError(f"{fmu_path}: the first outputs must be tau[1..{n}], got {outputs}")
+        self.diag_names = tuple(outputs[n:])
+        try:
+            self.input_vrs = [variables[name].valueReference
+                              for base in self.INPUTS for name in _names(base, n)]
+        except KeyError as exc:
+            raise FMUError(f"{fmu_path}: input {exc.args[0]} missing") from None
+        self.output_vrs = [variables[name].valueReference for name in outputs]
+        param_names = []
+        for name in params.names():
+            base, bracket, rest = name.partition("[")
+            param_names.append(PARAMETER_RENAMES.get(base, base) + bracket + rest)
+        missing = [p for p in param_names if p not in variables]
+        if missing:
+            raise FMUError(f"{fmu_path}: no parameters {missing} (a {md.modelName} FMU?)")
+        self.param_vrs = [variables[p].valueReference for p in param_names]
+        self.theta = np.array(params.to_vector(), dtype=float)
+
+        # ctypes buffers, allocated once; numpy views fill and read them without copies
+        vr_t, real_t = ctypes.c_uint, ctypes.c_double
+        self._vr_in = (vr_t * len(self.input_vrs))(*self.input_vrs)
+        self._vr_out = (vr_t * len(self.output_vrs))(*self.output_vrs)
+        self._u = np.zeros(len(self.input_vrs))
+        self._y = np.zeros(len(self.output_vrs))
+        self._u_ptr = self._u.ctypes.data_as(ctypes.POINTER(real_t))
+        self._y_ptr = self._y.ctypes.data_as(ctypes.POINTER(real_t))
+
+        self.session = FMUSession(fmu_path, instance_name=instance_name,
+                                  logging_on=logging_on, model_description=md)
+        self.fmu = self.session.fmu
+        self.messages = self.session.messages
+        self._initialised = False
+        self._closed = False
+        self._c = self.fmu.component
+        self._set_real = self.fmu.fmi2SetReal
+        self._get_real = self.fmu.fmi2GetReal
+        self._do_step = self.fmu.fmi2DoStep
+        self._n_in, self._n_out = len(self.input_vrs), len(self.output_vrs)
+
+    # -- the controller protocol -------------------------------------------------------
+    def reset(self, q0, dq0) -> None:
+        """(Re-)initialise: parameters, inputs q0, dq0 (reference 0), x0 = init(q0, dq0)."""
+        fmu = self.fmu
+        if self._initialised:
+            self._call(fmu.reset)
+        self._call(fmu.setupExperiment, startTime=0.0)
+        self._call(fmu.setReal, self.param_vrs, self.theta.tolist())
+        self._call(fmu.enterInitializationMode)
+        n = self.n
+        u = np.zeros(5 * n)
+        u[:n], u[n:2 * n] = np.asarray(q0, dtype=float), np.asarray(dq0, dtype=float)
+        self._call(fmu.setReal, self.input_vrs, u.tolist())
+        self._call(fmu.exitInitializationMode)
+        self._initialised = True
+
+    def step(self, t, q, dq, q_d, dq_d, ddq_d):
+        """tau_k (n,) from the inputs at t_k, and the diagnostics; then advance the FMU."""
+        np.concatenate((q, dq, q_d, dq_d, ddq_d), out=self._u)
+        try:
+            self._set_real(self._c, self._vr_in, self._n_in, self._u_ptr)
+            self._get_real(self._c, self._vr_out, self._n_out, self._y_ptr)
+            self._do_step(self._c, float(t), self.h, 1)
+        except Exception as exc:
+            raise self._error(exc) from None
+        y = self._y.copy()
+        return y[:self.n], y[self.n:]
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._initialised:
+                try:
+                    self.fmu.terminate()
+                except Exception:  # an FMU in an error state may refuse; freeing is enough
+                    pass
+        finally:
+            self.session.close()
+
+    # -- helpers -----------------------------------------------------------------------
+    def _call(self, fn, *args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as exc:
+            raise self._error(exc) from None
+
+    def _error(self, exc: Exception) -> FMUError:
+        return FMUError(f"{self.model_description.modelName} FMU: {exc}: "
+                        f"{self.session.last_message()}")
+
+    def __enter__(self) -> FMUController:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# ---------------------------------------------------------------------------------------
+# benchmark
+
+
+def bench_step_cost(law: str = "FxNTSMC", steps: int = 20_000, *,
+                    cache_dir: str | Path | None = None) -> dict[str, float]:
+    """Per-step cost in microseconds of the FMU path and of the in-process CasADi call.
+
+    fmu_step       FMUController.step: pack inputs, fmi2SetReal, fmi2GetReal, fmi2DoStep
+    fmu_calls      the three FMI calls alone (ctypes, preallocated buffers)
+    fmu_set_get    fmi2SetReal + fmi2GetReal (the law is evaluated here, lazily)
+    fmu_do_step    fmi2DoStep alone, no getReal in between: it evaluates the law itself
+    python_step    PythonController.step: the CasADi step function plus numpy conversions
+    casadi_call    the CasADi Function call alone, numpy arguments
+    Inputs: the paper scenario's reference with a decaying error, no plant.
+    """
+    import time
+
+    from controllers import build_law
+    from cosim.loop import PythonController, law_params, reference_for, robot_for
+    from plant.urdf import write_urdf
+
+    scenario = Scenario(law=law)
+    robot = robot_for(scenario)
+    n = robot.n_dof
+    h = scenario.step_s
+    t = np.arange(steps) * h
+    q_d, dq_d, ddq_d = reference_for(scenario, robot).sample(t)
+    err = 0.5 * np.exp(-t)[:, None] * np.ones(n)
+    q, dq = q_d + err, dq_d - err
+    params = law_params(scenario, n)
+    out: dict[str, float] = {}
+
+    def per_step(fn) -> float:
+        t0 = time.perf_counter()
+        fn()
+        return (time.perf_counter() - t0) / steps * 1e6
+
+    fmu = fmu_controller(scenario, cache_dir=cache_dir)
+    try:
+        fmu.reset(q[0], dq[0])
+        out["fmu_step"] = per_step(lambda: [fmu.step(t[k], q[k], dq[k], q_d[k], dq_d[k],
+                                                     ddq_d[k]) for k in range(steps)])
+        fmu.reset(q[0], dq[0])
+        c, set_, get_, do_ = fmu._c, fmu._set_real, fmu._get_real, fmu._do_step
+        vi, vo, ni, no, up, yp = (fmu._vr_in, fmu._vr_out, fmu._n_in, fmu._n_out, fmu._u_ptr,
+                                  fmu._y_ptr)
+        ts = t.tolist()
+
+        def calls():  # (every fmi2SetReal invalidates the FMU's cached evaluation)
+            for k in range(steps):
+                set_(c, vi, ni, up)
+                get_(c, vo, no, yp)
+                do_(c, ts[k], h, 1)
+        out["fmu_calls"] = per_step(calls)
+        fmu.reset(q[0], dq[0])
+
+        def set_get():
+            for _ in range(steps):
+                set_(c, vi, ni, up)
+                get_(c, vo, no, yp)
+        out["fmu_set_get"] = per_step(set_get)
+        fmu.reset(q[0], dq[0])
+        set_(c, vi, ni, up)
+        get_(c, vo, no, yp)
+
+        def do_steps():
+            for k in range(steps):
+                do_(c, ts[k], h, 1)
+        out["fmu_do_step"] = per_step(do_steps)
+    finally:
+        fmu.close()
+
+    py = PythonController(law, write_urdf(robot), params, h)
+    py.reset(q[0], dq[0])
+    out["python_step"] = per_step(lambda: [py.step(t[k], q[k], dq[k], q_d[k], dq_d[k],
+                                                   ddq_d[k]) for k in range(steps)])
+    f = build_law(law, write_urdf(robot)).step
+    x = py.x
+    theta = py.theta
+    out["casadi_call"] = per_step(lambda: [f(x, q[k], dq[k], q_d[k], dq_d[k], ddq_d[k], t[k], h,
+                                             theta) for k in range(steps)])
+    return out
+
+
+if __name__ == "__main__":  # python -m cosim.master: the benchmark
+    from controllers import LAWS
+
+    for name in LAWS:
+        costs = bench_step_cost(name)
+        print(f"{name}: " + ", ".join(f"{k} {v:.1f} us" for k, v in costs.items()))

@@ -1,0 +1,195 @@
+"""Build a native FMI 2.0 co-simulation FMU of a control law.
+
+    build_fmu("FxNTSMC", urdf_text, "out/FxNTSMC.fmu", params="paper") -> Path
+
+The steps: the law's CasADi functions for the arm (`controllers.build_law`), the FMU's
+variables from them and the parameter dataclass (`fmus.spec`), C from CasADi's code
+generator plus our tables and checks (`fmus.codegen`), modelDescription.xml
+(`fmus.model_description`), the system C compiler, a deterministic zip written to a
+temporary file next to the target and renamed into place: a failed build never leaves a
+half-written FMU.
+
+Compiler: $CC, else cc, gcc or clang on PATH, with `CFLAGS` below. -O2 without fast-math
+and without FMA contraction keeps the binary bit-identical to CasADi's own evaluation.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+from controllers import PARAM_CLASSES, LawParams, build_law, named_params
+from controllers.params import ParameterError
+from fmus.codegen import FMI2_HEADERS, GLUE_DIR, GLUE_FILES, casadi_source, write_sources
+from fmus.model_description import documentation_html, model_description_xml
+from fmus.spec import CODEGEN_VERSION, FMUSpec, make_spec
+
+CFLAGS = ("-std=c99", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC",
+          "-fvisibility=hidden", "-Wall", "-Wextra", "-Wno-unused-parameter")
+LDFLAGS = ("-shared", "-Wl,-z,defs")
+LIBS = ("-lm",)
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+class FMUBuildError(RuntimeError):
+    """The FMU could not be built; the message says why in one line (plus compiler output)."""
+
+
+def find_compiler(cc: str | None = None) -> str:
+    """The C compiler to use: `cc`, $CC, or the first of cc, gcc, clang on PATH."""
+    candidates = [cc] if cc else ([os.environ["CC"]] if os.environ.get("CC") else
+                                  ["cc", "gcc", "clang"])
+    for name in candidates:
+        path = shutil.which(name)
+        if path:
+            return path
+    raise FMUBuildError(f"no C compiler found (tried {', '.join(candidates)}); install gcc "
+                        f"or set CC")
+
+
+def binary_platform() -> tuple[str, str]:
+    """(FMI 2.0 platform directory, shared-library extension) for this machine."""
+    import fmpy
+
+    if fmpy.platform not in ("linux64", "linux32", "darwin64"):
+        raise FMUBuildError(
+            f"building the binary is supported on Linux and macOS, not {fmpy.platform}; "
+            f"build an FMU here and rebuild it there with `fmpy compile`")
+    return fmpy.platform, fmpy.sharedLibraryExtension
+
+
+def glue_fingerprint() -> str:
+    """A hash of everything hand-written that goes into an FMU (glue, headers, flags)."""
+    from fmus.codegen import fmi2_header_dir
+
+    h = hashlib.sha256(CODEGEN_VERSION.encode())
+    for path in [GLUE_DIR / f for f in GLUE_FILES] + [fmi2_header_dir() / f
+                                                      for f in FMI2_HEADERS]:
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    h.update(" ".join(CFLAGS + LDFLAGS + LIBS).encode())
+    return h.hexdigest()
+
+
+def robot_name_of(urdf_text: str) -> str:
+    try:
+        return ET.fromstring(urdf_text).get("name") or "robot"
+    except ET.ParseError:
+        return "robot"
+
+
+def resolve_params(law: str, params: str | LawParams, n_dof: int) -> LawParams:
+    if isinstance(params, str):
+        return named_params(law, params, n_dof=n_dof)
+    if not isinstance(params, PARAM_CLASSES[law]):
+        raise ParameterError(f"{law} takes {PARAM_CLASSES[law].__name__}, got "
+                             f"{type(params).__name__}")
+    return params
+
+
+def compile_binary(src_dir: Path, ident: str, out_lib: Path, cc: str | None = None) -> None:
+    compiler = find_compiler(cc)
+    out_lib.parent.mkdir(parents=True, exist_ok=True)
+    # relative source path, run in sources/: no temporary path ends up in the binary
+    cmd = [compiler, *CFLAGS, *LDFLAGS, "-I.", "-o", str(out_lib.resolve()), f"{ident}.c",
+           *LIBS]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=src_dir)
+    if proc.returncode != 0:
+        detail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[:20])
+        raise FMUBuildError(f"compiling {ident}.c failed ({Path(compiler).name} exit "
+                            f"{proc.returncode})" + (f":\n{detail}" if detail else ""))
+
+
+def _guid(*parts: str) -> str:
+    h = hashlib.sha256()
+    for p in parts:
+        h.update(hashlib.sha256(p.encode("utf-8")).digest())
+    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
+
+
+def _zip_dir(root: Path, target: Path) -> None:
+    files = sorted(p for p in root.rglob("*") if p.is_file())
+    files.sort(key=lambda p: p.relative_to(root).as_posix() != "modelDescription.xml")
+    with zipfile.ZipFile(target, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for path in files:
+            info = zipfile.ZipInfo(path.relative_to(root).as_posix(), date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            mode = 0o755 if "binaries" in path.relative_to(root).parts else 0o644
+            info.external_attr = (0o100000 | mode) << 16
+            zf.writestr(info, path.read_bytes())
+
+
+def build_spec(law: str, urdf_text: str, params: str | LawParams = "paper", *,
+               gravity_mps2: float = 9.81):
+    """(law functions, FMUSpec) without writing anything."""
+    functions = build_law(law, urdf_text, gravity_mps2=gravity_mps2)
+    p = resolve_params(law, params, functions.n_dof)
+    return functions, make_spec(functions, p, robot_name_of(urdf_text))
+
+
+def build_fmu(law: str, urdf_text: str, out: str | Path, *, params: str | LawParams = "paper",
+              gravity_mps2: float = 9.81, cc: str | None = None) -> Path:
+    """Build `out` (a .fmu file) for `law` on the arm of `urdf_text`; returns its path.
+
+    `params`: a named set ("paper", "equal-gain") or a parameter dataclass instance; its
+    values become the parameters' start values. Raises ParameterError / NominalModelError
+    for bad input and FMUBuildError when compiling fails; `out` is then untouched.
+    """
+    out = Path(out)
+    if out.suffix != ".fmu":
+        raise FMUBuildError(f"{out}: an FMU file name must end in .fmu")
+    functions, spec = build_spec(law, urdf_text, params, gravity_mps2=gravity_mps2)
+    plat, ext = binary_platform()
+    find_compiler(cc)  # fail before any work
+    ident = spec.model_identifier
+    casadi_text = casadi_source(functions, f"{ident}_casadi.c")
+    tool = generation_tool()
+    version = _package_version()
+    probe = model_description_xml(spec, "{GUID}", [f"{ident}.c"], generation_tool=tool,
+                                  version=version)
+    guid = _guid(probe, casadi_text, glue_fingerprint())
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"fxsmc-fmu-{ident}-") as tmp:
+        root = Path(tmp) / "fmu"
+        sources = write_sources(spec, functions, guid, casadi_text, root / "sources")
+        xml = model_description_xml(spec, guid, sources, generation_tool=tool, version=version)
+        (root / "modelDescription.xml").write_text(xml, encoding="utf-8")
+        (root / "documentation").mkdir()
+        (root / "documentation" / "index.html").write_text(documentation_html(spec, guid),
+                                                           encoding="utf-8")
+        compile_binary(root / "sources", ident, root / "binaries" / plat / f"{ident}{ext}", cc)
+        fd, part = tempfile.mkstemp(prefix=f".{out.name}.tmp-", dir=out.parent)
+        os.close(fd)
+        try:
+            _zip_dir(root, Path(part))
+            os.replace(part, out)
+        except BaseException:
+            Path(part).unlink(missing_ok=True)
+            raise
+    return out
+
+
+def generation_tool() -> str:
+    import casadi
+
+    return f"fxsmc.fmus {CODEGEN_VERSION} (CasADi {casadi.__version__})"
+
+
+def _package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("fxsmc")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "0"
+
+
+__all__ = ["CFLAGS", "FMUBuildError", "FMUSpec", "build_fmu", "build_spec", "compile_binary",
+           "find_compiler", "glue_fingerprint"]

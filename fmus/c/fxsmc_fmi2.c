@@ -1,0 +1,827 @@
+/* fxsmc_fmi2.c - FMI 2.0 co-simulation interface of one fxsmc control law.
+ *
+ * Written for this project (fmus/ of the fxsmc reproduction). It is not compiled on its
+ * own: the generated <modelIdentifier>.c first defines the law and its tables
+ *
+ *   FX_LAW, FX_GUID, FX_NU, FX_NY, FX_NP, FX_NX, FX_NX1, FX_VR_U, FX_VR_Y, FX_VR_P, FX_NV,
+ *   FX_DEFAULT_STEP, fx_var_names[], fx_start[], fx_state_names[],
+ *   fx_eval_step(), fx_eval_init(), fx_check_params()
+ *
+ * and then includes this file, so the FMU is a single translation unit in which only the
+ * fmi2* functions are exported.
+ *
+ * Step convention (fmus/README.md): a sampled controller with direct feedthrough.
+ *   - The outputs at communication point t_k are g(x_k, u(t_k); theta): computed from the
+ *     inputs set at t_k, lazily, by the first fmi2GetReal of an output after a change.
+ *     tau is the torque to hold over [t_k, t_k + h].
+ *   - fmi2DoStep(t_k, h) advances the internal state, x_{k+1} = f(x_k, u(t_k), h; theta),
+ *     with the inputs held over the step (the law's explicit-Euler observer update).
+ *   - x_0 = init(q, dq; theta) at fmi2ExitInitializationMode, from the inputs set by then.
+ * A master that sets u(t_k), gets the outputs and then calls fmi2DoStep(t_k, h) obtains
+ * exactly the torque sequence of the in-process step function.
+ *
+ * Failure behaviour: a refused call returns fmi2Error, logs why (category logStatusError,
+ * always sent) and changes nothing, so the FMU stays in the state it was in (a master may
+ * also restore a saved FMU state or call fmi2Reset, as FMI 2.0 prescribes after an error).
+ */
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+
+/* ---- modes of the FMI 2.0 co-simulation state machine (bit set, for "allowed in") ---- */
+#define M_INSTANTIATED 1
+#define M_INIT 2
+#define M_STEP 4
+#define M_TERMINATED 8
+#define M_ANY (M_INSTANTIATED | M_INIT | M_STEP | M_TERMINATED)
+
+#define FX_STATE_MAGIC 0x46585354u /* "FXST" */
+#define FX_SERIAL_MAGIC "FXSMCST1"
+#define FX_LOG_LEN 1024
+
+/* Everything an FMU state holds: the mode, time, every variable and the observer state. */
+typedef struct {
+    int mode;
+    int x_valid;      /* x holds the state established at fmi2ExitInitializationMode */
+    double time;      /* current communication point */
+    double h_last;    /* step of the last fmi2DoStep: the h outputs are pre-evaluated with */
+    double vars[FX_NV]; /* by value reference: inputs | outputs | parameters */
+    double x[FX_NX1];
+} fx_data;
+
+typedef struct {
+    unsigned magic;
+    fx_data d;
+} fx_snapshot;
+
+typedef struct {
+    fx_data d;
+    /* cache of the last evaluation of the step function at (x, u, theta) with h = eval_h */
+    int eval_valid;
+    double eval_h;
+    double x_next[FX_NX1];
+    double y[FX_NY];
+    double x0[FX_NX1];
+    /* environment */
+    char* name;
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory alloc;
+    fmi2CallbackFreeMemory dealloc;
+    fmi2ComponentEnvironment env;
+    int log_calls;
+    int log_warnings;
+} fx_inst;
+
+/* ---------------------------------------------------------------------------------------
+ * logging */
+
+static void fx_log(fx_inst* c, fmi2Status status, const char* category, const char* fmt, ...) {
+    char msg[FX_LOG_LEN], esc[2 * FX_LOG_LEN];
+    va_list ap;
+    size_t i, j;
+    if (!c || !c->logger) return;
+    if (strcmp(category, "logCalls") == 0 && !c->log_calls) return;
+    if (strcmp(category, "logStatusWarning") == 0 && !c->log_warnings) return;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    /* the logger's message is a printf format: pass the text with '%' doubled */
+    for (i = 0, j = 0; msg[i] && j + 2 < sizeof esc; i++) {
+        if (msg[i] == '%') esc[j++] = '%';
+        esc[j++] = msg[i];
+    }
+    esc[j] = 0;
+    c->logger(c->env, c->name, status, category, esc);
+}
+
+#define FX_ERROR(c, ...) fx_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+#define FX_CALL(c, ...)                                                                    \
+    do {                                                                                   \
+        if ((c)->log_calls) fx_log((c), fmi2OK, "logCalls", __VA_ARGS__);                  \
+    } while (0)
+
+static const char* fx_mode_name(int mode) {
+    switch (mode) {
+    case M_INSTANTIATED: return "the instantiated state";
+    case M_INIT: return "initialization mode";
+    case M_STEP: return "step mode";
+    case M_TERMINATED: return "the terminated state";
+    default: return "an unknown state";
+    }
+}
+
+static void fx_allowed_names(int allowed, char* buf, size_t size) {
+    static const int modes[4] = {M_INSTANTIATED, M_INIT, M_STEP, M_TERMINATED};
+    static const char* names[4] = {"instantiated", "initialization mode", "step mode",
+                                   "terminated"};
+    int k, first = 1;
+    buf[0] = 0;
+    for (k = 0; k < 4; k++) {
+        if (allowed & modes[k]) {
+            strncat(buf, first ? "" : ", ", size - strlen(buf) - 1);
+            strncat(buf, names[k], size - strlen(buf) - 1);
+            first = 0;
+        }
+    }
+}
+
+static int fx_allowed(fx_inst* c, const char* fn, int allowed) {
+    char buf[128];
+    if (c->d.mode & allowed) return 1;
+    fx_allowed_names(allowed, buf, sizeof buf);
+    FX_ERROR(c, "%s: illegal call in %s (allowed in: %s)", fn, fx_mode_name(c->d.mode), buf);
+    return 0;
+}
+
+#define FX_ENTER(fn, allowed)                                                              \
+    fx_inst* c = (fx_inst*)comp;                                                           \
+    if (!c) return fmi2Error;                                                              \
+    if (!fx_allowed(c, fn, allowed)) return fmi2Error
+
+static const char* fx_num(double x, char* buf, size_t size) {
+    if (isnan(x)) snprintf(buf, size, "nan");
+    else if (isinf(x)) snprintf(buf, size, x > 0 ? "inf" : "-inf");
+    else snprintf(buf, size, "%.17g", x);
+    return buf;
+}
+
+/* ---------------------------------------------------------------------------------------
+ * the law */
+
+static void fx_defaults(fx_inst* c) {
+    memset(&c->d, 0, sizeof c->d);
+    memcpy(c->d.vars, fx_start, sizeof c->d.vars);
+    c->d.mode = M_INSTANTIATED;
+    c->d.h_last = FX_DEFAULT_STEP;
+    c->eval_valid = 0;
+}
+
+static int fx_check_finite(fx_inst* c, const char* fn, const double* v, int n,
+                           const char* const* names, const char* what) {
+    char b[32];
+    int i;
+    for (i = 0; i < n; i++) {
+        if (!isfinite(v[i])) {
+            FX_ERROR(c, "%s: %s %s = %s is not finite; the call is refused and the outputs keep "
+                     "their last finite values", fn, what, names[i],
+                     fx_num(v[i], b, sizeof b));
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Evaluate the step function at the current (x, u, theta) with step h; on success the
+ * outputs are updated and x_next cached. On failure nothing changes. */
+static fmi2Status fx_evaluate(fx_inst* c, double h, const char* fn) {
+    const double* u = c->d.vars + FX_VR_U;
+    const double* p = c->d.vars + FX_VR_P;
+    const double* x = c->d.x;
+    char b[32];
+    int i;
+    if (!fx_check_finite(c, fn, u, FX_NU, fx_var_names + FX_VR_U, "input")) return fmi2Error;
+    if (!c->d.x_valid) { /* initialization mode: the state x0 the current inputs would give */
+        if (fx_eval_init(u, p, c->x0) != 0) {
+            FX_ERROR(c, "%s: evaluating %s_init failed", fn, FX_LAW);
+            return fmi2Error;
+        }
+        x = c->x0;
+    }
+    if (fx_eval_step(x, u, c->d.time, h, p, c->x_next, c->y) != 0) {
+        FX_ERROR(c, "%s: evaluating %s_step failed", fn, FX_LAW);
+        return fmi2Error;
+    }
+    for (i = 0; i < FX_NY; i++) {
+        if (!isfinite(c->y[i])) {
+            FX_ERROR(c, "%s: the law's output %s = %s is not finite for finite inputs at t = %g; "
+                     "the call is refused and the outputs keep their last finite values", fn,
+                     fx_var_names[FX_VR_Y + i], fx_num(c->y[i], b, sizeof b), c->d.time);
+            return fmi2Error;
+        }
+    }
+    for (i = 0; i < FX_NX; i++) {
+        if (!isfinite(c->x_next[i])) {
+            FX_ERROR(c, "%s: the law's next state %s = %s is not finite for finite inputs at "
+                     "t = %g; the call is refused and the outputs keep their last finite values",
+                     fn, fx_state_names[i], fx_num(c->x_next[i], b, sizeof b), c->d.time);
+            return fmi2Error;
+        }
+    }
+    memcpy(c->d.vars + FX_VR_Y, c->y, sizeof c->y);
+    c->eval_valid = 1;
+    c->eval_h = h;
+    return fmi2OK;
+}
+
+typedef struct {
+    fx_inst* c;
+    const char* fn;
+} fx_report_ctx;
+
+static void fx_report(void* ctx, int is_error, const char* message) {
+    fx_report_ctx* r = (fx_report_ctx*)ctx;
+    if (is_error) fx_log(r->c, fmi2Error, "logStatusError", "%s: %s", r->fn, message);
+    else fx_log(r->c, fmi2Warning, "logStatusWarning", "%s: %s", r->fn, message);
+}
+
+/* The parameter rules of controllers/params.py: returns fmi2OK, fmi2Warning or fmi2Error. */
+static fmi2Status fx_validate(fx_inst* c, const double* theta, const char* fn) {
+    fx_report_ctx r;
+    int n_warn = 0, n_err;
+    r.c = c;
+    r.fn = fn;
+    n_err = fx_check_params(theta, fx_report, &r, &n_warn);
+    if (n_err) return fmi2Error;
+    return n_warn ? fmi2Warning : fmi2OK;
+}
+
+/* ---------------------------------------------------------------------------------------
+ * creation and destruction */
+
+const char* fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char* fmi2GetVersion(void) { return fmi2Version; }
+
+static void* fx_calloc(size_t n, size_t size) { return calloc(n, size); }
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions* functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    fx_inst tmp, *c;
+    const char* name = instanceName ? instanceName : "";
+    (void)fmuResourceLocation; /* the FMU has no resources */
+    (void)visible;
+    memset(&tmp, 0, sizeof tmp);
+    tmp.name = (char*)name;
+    tmp.logger = functions ? functions->logger : NULL;
+    tmp.env = functions ? functions->componentEnvironment : NULL;
+    tmp.log_warnings = 1;
+    if (!instanceName || !instanceName[0]) {
+        FX_ERROR(&tmp, "fmi2Instantiate: instanceName must be a non-empty string");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        FX_ERROR(&tmp, "fmi2Instantiate: %s is a co-simulation FMU only (fmuType = %d, expected "
+                 "fmi2CoSimulation)", FX_LAW, (int)fmuType);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, FX_GUID) != 0) {
+        FX_ERROR(&tmp, "fmi2Instantiate: GUID %s does not match this binary's %s (a "
+                 "modelDescription.xml from another build?)", fmuGUID ? fmuGUID : "(null)",
+                 FX_GUID);
+        return NULL;
+    }
+    tmp.alloc = functions && functions->allocateMemory ? functions->allocateMemory : fx_calloc;
+    tmp.dealloc = functions && functions->freeMemory ? functions->freeMemory : free;
+    c = (fx_inst*)tmp.alloc(1, sizeof(fx_inst));
+    if (!c) {
+        FX_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    *c = tmp;
+    c->name = (char*)c->alloc(strlen(name) + 1, 1);
+    if (!c->name) {
+        FX_ERROR(&tmp, "fmi2Instantiate: out of memory");
+        c->dealloc(c);
+        return NULL;
+    }
+    strcpy(c->name, name);
+    c->log_calls = loggingOn ? 1 : 0;
+    fx_defaults(c);
+    FX_CALL(c, "fmi2Instantiate(instanceName = %s, loggingOn = %d): %s, %d inputs, %d outputs, "
+            "%d parameters", name, (int)loggingOn, FX_LAW, FX_NU, FX_NY, FX_NP);
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component comp) {
+    fx_inst* c = (fx_inst*)comp;
+    fmi2CallbackFreeMemory dealloc;
+    if (!c) return;
+    FX_CALL(c, "fmi2FreeInstance()");
+    dealloc = c->dealloc;
+    dealloc(c->name);
+    dealloc(c);
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    size_t i;
+    int calls, warnings;
+    FX_ENTER("fmi2SetDebugLogging", M_ANY);
+    if (nCategories == 0) {
+        c->log_calls = loggingOn ? 1 : 0;
+        return fmi2OK;
+    }
+    calls = c->log_calls;
+    warnings = c->log_warnings;
+    for (i = 0; i < nCategories; i++) {
+        const char* cat = categories ? categories[i] : NULL;
+        if (cat && strcmp(cat, "logCalls") == 0) calls = loggingOn ? 1 : 0;
+        else if (cat && strcmp(cat, "logStatusWarning") == 0) warnings = loggingOn ? 1 : 0;
+        else if (cat && strcmp(cat, "logStatusError") == 0) continue; /* always on */
+        else {
+            FX_ERROR(c, "fmi2SetDebugLogging: unknown log category %s (known: logStatusError, "
+                     "logStatusWarning, logCalls)", cat ? cat : "(null)");
+            return fmi2Error;
+        }
+    }
+    c->log_calls = calls;
+    c->log_warnings = warnings;
+    return fmi2OK;
+}
+
+/* ---------------------------------------------------------------------------------------
+ * initialization, termination, reset */
+
+fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    FX_ENTER("fmi2SetupExperiment", M_INSTANTIATED);
+    (void)toleranceDefined; /* a discrete-time law: there is nothing to tolerate */
+    (void)tolerance;
+    FX_CALL(c, "fmi2SetupExperiment(startTime = %g, stopTimeDefined = %d, stopTime = %g)",
+            startTime, (int)stopTimeDefined, stopTime);
+    if (!isfinite(startTime)) {
+        FX_ERROR(c, "fmi2SetupExperiment: startTime = %g is not finite", startTime);
+        return fmi2Error;
+    }
+    c->d.time = startTime;
+    c->eval_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
+    FX_ENTER("fmi2EnterInitializationMode", M_INSTANTIATED);
+    FX_CALL(c, "fmi2EnterInitializationMode()");
+    c->d.mode = M_INIT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
+    static const char* fn = "fmi2ExitInitializationMode";
+    const double* u;
+    const double* p;
+    fmi2Status status;
+    FX_ENTER(fn, M_INIT);
+    FX_CALL(c, "fmi2ExitInitializationMode()");
+    u = c->d.vars + FX_VR_U;
+    p = c->d.vars + FX_VR_P;
+    status = fx_validate(c, p, fn);
+    if (status == fmi2Error) {
+        FX_ERROR(c, "%s: invalid parameters (see above); the FMU stays in initialization mode",
+                 fn);
+        return fmi2Error;
+    }
+    if (!fx_check_finite(c, fn, u, FX_NU, fx_var_names + FX_VR_U, "input")) return fmi2Error;
+    if (fx_eval_init(u, p, c->x0) != 0 ||
+        !fx_check_finite(c, fn, c->x0, FX_NX, fx_state_names, "initial state")) {
+        FX_ERROR(c, "%s: the initial state init(q, dq; theta) could not be evaluated", fn);
+        return fmi2Error;
+    }
+    memcpy(c->d.x, c->x0, sizeof c->d.x);
+    c->d.x_valid = 1;
+    c->d.mode = M_STEP;
+    c->eval_valid = 0;
+    return status;
+}
+
+fmi2Status fmi2Terminate(fmi2Component comp) {
+    FX_ENTER("fmi2Terminate", M_STEP);
+    FX_CALL(c, "fmi2Terminate()");
+    c->d.mode = M_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component comp) {
+    FX_ENTER("fmi2Reset", M_ANY);
+    FX_CALL(c, "fmi2Reset()");
+    fx_defaults(c);
+    return fmi2OK;
+}
+
+/* ---------------------------------------------------------------------------------------
+ * variables */
+
+static int fx_check_vrs(fx_inst* c, const char* fn, const fmi2ValueReference vr[], size_t nvr) {
+    size_t i;
+    if (nvr > 0 && !vr) {
+        FX_ERROR(c, "%s: vr is NULL", fn);
+        return 0;
+    }
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= (fmi2ValueReference)FX_NV) {
+            FX_ERROR(c, "%s: value reference %u does not exist (this FMU has 0..%d)", fn,
+                     (unsigned)vr[i], FX_NV - 1);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    static const char* fn = "fmi2GetReal";
+    fmi2Status status = fmi2OK;
+    size_t i;
+    FX_ENTER(fn, M_INIT | M_STEP | M_TERMINATED);
+    if (!fx_check_vrs(c, fn, vr, nvr)) return fmi2Error;
+    if (nvr > 0 && !value) {
+        FX_ERROR(c, "%s: value is NULL", fn);
+        return fmi2Error;
+    }
+    if (!c->eval_valid) {
+        for (i = 0; i < nvr; i++) {
+            if (vr[i] >= FX_VR_Y && vr[i] < FX_VR_P) {
+                status = fx_evaluate(c, c->d.h_last, fn);
+                break;
+            }
+        }
+    }
+    for (i = 0; i < nvr; i++) value[i] = c->d.vars[vr[i]];
+    FX_CALL(c, "fmi2GetReal(nvr = %u)", (unsigned)nvr);
+    return status;
+}
+
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    static const char* fn = "fmi2SetReal";
+    double theta[FX_NP];
+    int params_changed = 0;
+    fmi2Status status = fmi2OK;
+    size_t i;
+    FX_ENTER(fn, M_INSTANTIATED | M_INIT | M_STEP);
+    if (!fx_check_vrs(c, fn, vr, nvr)) return fmi2Error;
+    if (nvr > 0 && !value) {
+        FX_ERROR(c, "%s: value is NULL", fn);
+        return fmi2Error;
+    }
+    FX_CALL(c, "fmi2SetReal(nvr = %u)", (unsigned)nvr);
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= FX_VR_Y && vr[i] < FX_VR_P) {
+            FX_ERROR(c, "%s: %s is an output and cannot be set", fn, fx_var_names[vr[i]]);
+            return fmi2Error;
+        }
+        if (vr[i] >= FX_VR_P) params_changed = 1;
+    }
+    if (params_changed && c->d.mode == M_STEP) {
+        /* tunable parameters: the new set must pass the rules before it replaces the old */
+        memcpy(theta, c->d.vars + FX_VR_P, sizeof theta);
+        for (i = 0; i < nvr; i++)
+            if (vr[i] >= FX_VR_P) theta[vr[i] - FX_VR_P] = value[i];
+        status = fx_validate(c, theta, fn);
+        if (status == fmi2Error) {
+            FX_ERROR(c, "%s: the new parameter values are refused; the previous ones stay in "
+                     "effect", fn);
+            return fmi2Error;
+        }
+    }
+    for (i = 0; i < nvr; i++) c->d.vars[vr[i]] = value[i];
+    c->eval_valid = 0;
+    return status;
+}
+
+static fmi2Status fx_no_variables(fx_inst* c, const char* fn, const char* type, size_t nvr) {
+    if (nvr == 0) return fmi2OK;
+    FX_ERROR(c, "%s: this FMU has no %s variables", fn, type);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    FX_ENTER("fmi2GetInteger", M_INIT | M_STEP | M_TERMINATED);
+    (void)vr; (void)value;
+    return fx_no_variables(c, "fmi2GetInteger", "Integer", nvr);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    FX_ENTER("fmi2GetBoolean", M_INIT | M_STEP | M_TERMINATED);
+    (void)vr; (void)value;
+    return fx_no_variables(c, "fmi2GetBoolean", "Boolean", nvr);
+}
+
+fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    FX_ENTER("fmi2GetString", M_INIT | M_STEP | M_TERMINATED);
+    (void)vr; (void)value;
+    return fx_no_variables(c, "fmi2GetString", "String", nvr);
+}
+
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    FX_ENTER("fmi2SetInteger", M_INSTANTIATED | M_INIT | M_STEP);
+    (void)vr; (void)value;
+    return fx_no_variables(c, "fmi2SetInteger", "Integer", nvr);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    FX_ENTER("fmi2SetBoolean", M_INSTANTIATED | M_INIT | M_STEP);
+    (void)vr; (void)value;
+    return fx_no_variables(c, "fmi2SetBoolean", "Boolean", nvr);
+}
+
+fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    FX_ENTER("fmi2SetString", M_INSTANTIATED | M_INIT | M_STEP);
+    (void)vr; (void)value;
+    return fx_no_variables(c, "fmi2SetString", "String", nvr);
+}
+
+/* ---------------------------------------------------------------------------------------
+ * FMU state: the whole fx_data (mode, time, inputs, outputs, parameters, observer state) */
+
+fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate* FMUstate) {
+    fx_snapshot* s;
+    FX_ENTER("fmi2GetFMUstate", M_ANY);
+    FX_CALL(c, "fmi2GetFMUstate()");
+    if (!FMUstate) {
+        FX_ERROR(c, "fmi2GetFMUstate: FMUstate is NULL");
+        return fmi2Error;
+    }
+    s = (fx_snapshot*)*FMUstate;
+    if (s && s->magic != FX_STATE_MAGIC) {
+        FX_ERROR(c, "fmi2GetFMUstate: *FMUstate is not NULL and not a state of this FMU");
+        return fmi2Error;
+    }
+    if (!s) {
+        s = (fx_snapshot*)c->alloc(1, sizeof(fx_snapshot));
+        if (!s) {
+            FX_ERROR(c, "fmi2GetFMUstate: out of memory");
+            return fmi2Error;
+        }
+        s->magic = FX_STATE_MAGIC;
+    }
+    s->d = c->d;
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
+    fx_snapshot* s = (fx_snapshot*)FMUstate;
+    FX_ENTER("fmi2SetFMUstate", M_ANY);
+    FX_CALL(c, "fmi2SetFMUstate()");
+    if (!s || s->magic != FX_STATE_MAGIC) {
+        FX_ERROR(c, "fmi2SetFMUstate: not a state of this FMU");
+        return fmi2Error;
+    }
+    c->d = s->d;
+    c->eval_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate* FMUstate) {
+    fx_snapshot* s;
+    FX_ENTER("fmi2FreeFMUstate", M_ANY);
+    FX_CALL(c, "fmi2FreeFMUstate()");
+    if (!FMUstate || !*FMUstate) return fmi2OK;
+    s = (fx_snapshot*)*FMUstate;
+    if (s->magic != FX_STATE_MAGIC) {
+        FX_ERROR(c, "fmi2FreeFMUstate: not a state of this FMU");
+        return fmi2Error;
+    }
+    s->magic = 0;
+    c->dealloc(s);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+/* Serialized layout (native byte order and double format, i.e. for this platform):
+ *   "FXSMCST1" | uint32 len(GUID) | GUID | uint32 NV | uint32 NX | int32 mode |
+ *   int32 x_valid | double time | double h_last | double vars[NV] | double x[NX]        */
+static size_t fx_serial_size(void) {
+    return 8 + 4 + strlen(FX_GUID) + 4 * 4 + 2 * sizeof(double) +
+           (FX_NV + FX_NX) * sizeof(double);
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t* size) {
+    FX_ENTER("fmi2SerializedFMUstateSize", M_ANY);
+    (void)FMUstate;
+    if (!size) {
+        FX_ERROR(c, "fmi2SerializedFMUstateSize: size is NULL");
+        return fmi2Error;
+    }
+    *size = fx_serial_size();
+    return fmi2OK;
+}
+
+#define FX_PUT(p, v) (memcpy((p), &(v), sizeof(v)), (p) += sizeof(v))
+#define FX_GET(p, v) (memcpy(&(v), (p), sizeof(v)), (p) += sizeof(v))
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
+                                 fmi2Byte serializedState[], size_t size) {
+    fx_snapshot* s = (fx_snapshot*)FMUstate;
+    char* p = serializedState;
+    unsigned int len = (unsigned int)strlen(FX_GUID), nv = FX_NV, nx = FX_NX;
+    int mode, x_valid;
+    FX_ENTER("fmi2SerializeFMUstate", M_ANY);
+    FX_CALL(c, "fmi2SerializeFMUstate(size = %u)", (unsigned)size);
+    if (!s || s->magic != FX_STATE_MAGIC) {
+        FX_ERROR(c, "fmi2SerializeFMUstate: not a state of this FMU");
+        return fmi2Error;
+    }
+    if (!serializedState || size < fx_serial_size()) {
+        FX_ERROR(c, "fmi2SerializeFMUstate: buffer of %u bytes given, %u needed",
+                 (unsigned)size, (unsigned)fx_serial_size());
+        return fmi2Error;
+    }
+    mode = s->d.mode;
+    x_valid = s->d.x_valid;
+    memcpy(p, FX_SERIAL_MAGIC, 8);
+    p += 8;
+    FX_PUT(p, len);
+    memcpy(p, FX_GUID, len);
+    p += len;
+    FX_PUT(p, nv);
+    FX_PUT(p, nx);
+    FX_PUT(p, mode);
+    FX_PUT(p, x_valid);
+    FX_PUT(p, s->d.time);
+    FX_PUT(p, s->d.h_last);
+    memcpy(p, s->d.vars, FX_NV * sizeof(double));
+    p += FX_NV * sizeof(double);
+    memcpy(p, s->d.x, FX_NX * sizeof(double));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate* FMUstate) {
+    static const char* fn = "fmi2DeSerializeFMUstate";
+    const char* p = serializedState;
+    unsigned int len, nv, nx;
+    int mode, x_valid;
+    fx_data d;
+    fx_snapshot* s;
+    FX_ENTER(fn, M_ANY);
+    FX_CALL(c, "fmi2DeSerializeFMUstate(size = %u)", (unsigned)size);
+    if (!FMUstate || !serializedState) {
+        FX_ERROR(c, "%s: NULL argument", fn);
+        return fmi2Error;
+    }
+    if (size != fx_serial_size() || memcmp(p, FX_SERIAL_MAGIC, 8) != 0) {
+        FX_ERROR(c, "%s: not a serialized state of this FMU (%u bytes, %u expected)", fn,
+                 (unsigned)size, (unsigned)fx_serial_size());
+        return fmi2Error;
+    }
+    p += 8;
+    FX_GET(p, len);
+    if (len != strlen(FX_GUID) || memcmp(p, FX_GUID, len) != 0) {
+        FX_ERROR(c, "%s: the state was serialized by another FMU (GUID differs)", fn);
+        return fmi2Error;
+    }
+    p += len;
+    FX_GET(p, nv);
+    FX_GET(p, nx);
+    FX_GET(p, mode);
+    FX_GET(p, x_valid);
+    if (nv != FX_NV || nx != FX_NX ||
+        !(mode == M_INSTANTIATED || mode == M_INIT || mode == M_STEP || mode == M_TERMINATED)) {
+        FX_ERROR(c, "%s: corrupt state (sizes %u, %u or mode %d)", fn, nv, nx, mode);
+        return fmi2Error;
+    }
+    memset(&d, 0, sizeof d);
+    d.mode = mode;
+    d.x_valid = x_valid ? 1 : 0;
+    FX_GET(p, d.time);
+    FX_GET(p, d.h_last);
+    memcpy(d.vars, p, FX_NV * sizeof(double));
+    p += FX_NV * sizeof(double);
+    memcpy(d.x, p, FX_NX * sizeof(double));
+    s = (fx_snapshot*)*FMUstate;
+    if (s && s->magic != FX_STATE_MAGIC) {
+        FX_ERROR(c, "%s: *FMUstate is not NULL and not a state of this FMU", fn);
+        return fmi2Error;
+    }
+    if (!s) {
+        s = (fx_snapshot*)c->alloc(1, sizeof(fx_snapshot));
+        if (!s) {
+            FX_ERROR(c, "%s: out of memory", fn);
+            return fmi2Error;
+        }
+        s->magic = FX_STATE_MAGIC;
+    }
+    s->d = d;
+    *FMUstate = s;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp,
+                                        const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    FX_ENTER("fmi2GetDirectionalDerivative", M_ANY);
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
+    (void)dvUnknown;
+    FX_ERROR(c, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative = "
+             "false)");
+    return fmi2Error;
+}
+
+/* ---------------------------------------------------------------------------------------
+ * co-simulation */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    FX_ENTER("fmi2SetRealInputDerivatives", M_INSTANTIATED | M_INIT | M_STEP);
+    (void)vr; (void)order; (void)value;
+    if (nvr == 0) return fmi2OK;
+    FX_ERROR(c, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false: "
+             "inputs are sampled and held over the step)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component comp, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    FX_ENTER("fmi2GetRealOutputDerivatives", M_STEP | M_TERMINATED);
+    (void)vr; (void)order; (void)value;
+    if (nvr == 0) return fmi2OK;
+    FX_ERROR(c, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    static const char* fn = "fmi2DoStep";
+    double t = currentCommunicationPoint, h = communicationStepSize, tol;
+    fmi2Status status;
+    FX_ENTER(fn, M_STEP);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    FX_CALL(c, "fmi2DoStep(currentCommunicationPoint = %.17g, communicationStepSize = %.17g)",
+            t, h);
+    if (!(h > 0.0) || !isfinite(h)) {
+        FX_ERROR(c, "%s: communicationStepSize = %g must be a finite number > 0", fn, h);
+        return fmi2Error;
+    }
+    tol = 1e-9 * (fabs(c->d.time) > 1.0 ? fabs(c->d.time) : 1.0);
+    if (!isfinite(t) || fabs(t - c->d.time) > tol) {
+        FX_ERROR(c, "%s: currentCommunicationPoint = %.17g, but the FMU is at t = %.17g (the "
+                 "previous point plus its step)", fn, t, c->d.time);
+        return fmi2Error;
+    }
+    if (!(c->eval_valid && c->eval_h == h)) {
+        status = fx_evaluate(c, h, fn);
+        if (status != fmi2OK) return status;
+    }
+    memcpy(c->d.x, c->x_next, sizeof c->d.x);
+    c->d.time = t + h;
+    c->d.h_last = h;
+    c->eval_valid = 0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component comp) {
+    FX_ENTER("fmi2CancelStep", M_STEP);
+    FX_ERROR(c, "fmi2CancelStep: fmi2DoStep never returns fmi2Pending, there is no step to "
+             "cancel");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status* value) {
+    FX_ENTER("fmi2GetStatus", M_STEP | M_TERMINATED);
+    (void)s; (void)value;
+    FX_ERROR(c, "fmi2GetStatus: no asynchronous step, no status to report");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real* value) {
+    FX_ENTER("fmi2GetRealStatus", M_STEP | M_TERMINATED);
+    if (s == fmi2LastSuccessfulTime && value) {
+        *value = c->d.time;
+        return fmi2OK;
+    }
+    FX_ERROR(c, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer* value) {
+    FX_ENTER("fmi2GetIntegerStatus", M_STEP | M_TERMINATED);
+    (void)s; (void)value;
+    FX_ERROR(c, "fmi2GetIntegerStatus: no integer status is defined");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean* value) {
+    FX_ENTER("fmi2GetBooleanStatus", M_STEP | M_TERMINATED);
+    if (s == fmi2Terminated && value) {
+        *value = fmi2False; /* the controller never asks to stop the simulation */
+        return fmi2OK;
+    }
+    FX_ERROR(c, "fmi2GetBooleanStatus: only fmi2Terminated is available");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String* value) {
+    FX_ENTER("fmi2GetStringStatus", M_STEP | M_TERMINATED);
+    (void)s; (void)value;
+    FX_ERROR(c, "fmi2GetStringStatus: no asynchronous step, no status to report");
+    return fmi2Discard;
+}

@@ -1,0 +1,112 @@
+"""`fxsmc fmu build` and `fxsmc fmu validate`, registered into the fxsmc command line.
+
+    fxsmc fmu build --law FxNTSMC [--params paper] [--urdf arm.urdf] --out DIR
+    fxsmc fmu validate DIR/FxNTSMC.fmu
+
+Exit codes as for the other commands: 0 success (validate: no problem found), 2 rejected
+input, a failed build or (validate) problems found. Errors are one line on stderr, no
+traceback, and a failed build leaves no file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+PARAM_SETS = ("paper", "equal-gain")
+EXIT_OK = 0
+EXIT_FAIL = 2
+
+
+def register(sub) -> None:
+    """Add the `fmu` command (with `build` and `validate`) to the subparsers `sub`."""
+    p = sub.add_parser(
+        "fmu", help="build or validate the native FMI 2.0 FMUs of the control laws",
+        description="Native FMI 2.0 co-simulation FMUs of the control laws, generated from "
+                    "their CasADi step functions and compiled with the system C compiler. "
+                    "See fmus/README.md for the variables and the step convention.")
+    actions = p.add_subparsers(dest="fmu_command", metavar="ACTION", parser_class=type(p))
+    actions.required = True
+
+    b = actions.add_parser(
+        "build", help="build DIR/<LAW>.fmu",
+        description="Generate C from the law's CasADi functions, wrap it in the FMI 2.0 "
+                    "glue, compile it ($CC or cc) and write DIR/<LAW>.fmu (binary for this "
+                    "platform plus sources/ for `fmpy compile` elsewhere).")
+    b.add_argument("--law", required=True, choices=LAWS)
+    b.add_argument("--params", default="paper", choices=PARAM_SETS,
+                   help="parameter set for the start values (default: paper = Table 3)")
+    b.add_argument("--urdf", metavar="PATH",
+                   help="URDF of a fixed-base serial arm of revolute joints (default: the "
+                        "paper's Table 2 arm)")
+    b.add_argument("--out", required=True, metavar="DIR", help="directory to write the FMU to")
+    b.set_defaults(func=_cmd_build)
+
+    v = actions.add_parser(
+        "validate", help="check an FMU (fmpy's validation plus run-time checks)",
+        description="Run fmpy's validation and our checks (binary, no Python dependency, "
+                    "a short run, FMU state round trips, bad input refused); print a "
+                    "summary. Exit 0 if clean, 2 with the problems.")
+    v.add_argument("fmu", metavar="FMU", help="the .fmu file")
+    v.set_defaults(func=_cmd_validate)
+
+
+def _fail(action: str, message: str) -> int:
+    print(f"fxsmc fmu {action}: error: {message}", file=sys.stderr)
+    return EXIT_FAIL
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from controllers.nominal import NominalModelError
+    from controllers.params import ParameterError
+    from fmus.build import FMUBuildError, build_fmu
+
+    out_dir = Path(args.out)
+    if out_dir.exists() and not out_dir.is_dir():
+        return _fail("build", f"--out {out_dir} is a file; give a directory (the FMU is "
+                              f"written as {out_dir}/{args.law}.fmu)")
+    if args.urdf is None:
+        from plant.robot import TABLE2_ARM
+        from plant.urdf import write_urdf
+
+        urdf_text, origin = write_urdf(TABLE2_ARM), "the Table 2 arm"
+    else:
+        urdf = Path(args.urdf)
+        try:
+            urdf_text, origin = urdf.read_text(encoding="utf-8"), str(urdf)
+        except FileNotFoundError:
+            return _fail("build", f"--urdf {urdf}: no such file")
+        except (OSError, UnicodeDecodeError) as exc:
+            return _fail("build", f"--urdf {urdf}: cannot read it ({exc})")
+    target = out_dir / f"{args.law}.fmu"
+    try:
+        path = build_fmu(args.law, urdf_text, target, params=args.params)
+    except NominalModelError as exc:
+        return _fail("build", f"--urdf {origin}: {exc}")
+    except ParameterError as exc:
+        return _fail("build", f"--params {args.params}: {exc}")
+    except FMUBuildError as exc:
+        return _fail("build", str(exc))
+    except OSError as exc:
+        return _fail("build", f"--out {out_dir}: {exc}")
+    from fmpy import read_model_description
+
+    md = read_model_description(str(path))
+    counts = {c: sum(v.causality == c for v in md.modelVariables)
+              for c in ("input", "output", "parameter")}
+    print(f"wrote {path}: {args.law} ({args.params}) for {origin}; {counts['input']} inputs, "
+          f"{counts['output']} outputs, {counts['parameter']} parameters")
+    return EXIT_OK
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from fmus.validate import check_fmu
+
+    path = Path(args.fmu)
+    if not path.is_file():
+        return _fail("validate", f"{path}: no such file")
+    report = check_fmu(path)
+    print(report.text())
+    return EXIT_OK if report.ok else EXIT_FAIL

@@ -1,0 +1,320 @@
+"""Checks of a built FMU: fmpy's validation plus what an importing tool relies on.
+
+    report = check_fmu("results/fmus/FxNTSMC.fmu")
+    report.ok, report.problems, print(report.text())
+
+Checks (each reported as passed or with its problems):
+    fmpy validation     fmpy.validation.validate_fmu: schema, names, structure, units
+    interface           FMI 2.0, co-simulation, needsExecutionTool false, state capabilities
+    binary              binaries/<platform>/<id> present; on Linux `ldd` shows no libpython
+    sources             every <SourceFiles> entry is in sources/
+    parameters          (fxsmc FMUs) the start values obey the law's rules
+    smoke run           instantiate, initialise with the start values, 100 steps of the
+                        default step with finite outputs, get/set and serialized FMU state
+                        reproduce the outputs, reset, free; twice, to exercise reloading
+    refuses bad input   (fxsmc FMUs) an invalid parameter fails exitInitializationMode
+                        with a logged message; a non-finite input fails fmi2DoStep
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import shutil
+import subprocess
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fmus.session import FMUSession
+
+
+@dataclass
+class Check:
+    name: str
+    problems: list[str] = field(default_factory=list)
+    note: str = ""
+    skipped: bool = False
+
+
+@dataclass
+class ValidationReport:
+    path: Path
+    header: list[str] = field(default_factory=list)
+    checks: list[Check] = field(default_factory=list)
+
+    @property
+    def problems(self) -> list[str]:
+        return [f"{c.name}: {p}" for c in self.checks for p in c.problems]
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def text(self) -> str:
+        lines = [f"{self.path}:"] + [f"  {h}" for h in self.header]
+        for c in self.checks:
+            if c.skipped:
+                lines.append(f"  [skip] {c.name}: {c.note}")
+            elif c.problems:
+                lines.append(f"  [FAIL] {c.name}")
+                lines += [f"         - {p}" for p in c.problems]
+            else:
+                lines.append(f"  [ok]   {c.name}" + (f": {c.note}" if c.note else ""))
+        n = len(self.problems)
+        lines.append("clean: no problems found" if n == 0 else f"{n} problem(s) found")
+        return "\n".join(lines)
+
+
+def _platform_binary(md) -> str:
+    import fmpy
+
+    return f"binaries/{fmpy.platform}/{md.coSimulation.modelIdentifier}" \
+           f"{fmpy.sharedLibraryExtension}"
+
+
+def _is_fxsmc(md) -> bool:
+    return (md.generationTool or "").startswith("fxsmc.fmus")
+
+
+def _param_class(md):
+    from controllers import PARAM_CLASSES
+
+    return PARAM_CLASSES.get(md.modelName)
+
+
+def _fxsmc_params(md):
+    """The start values of an fxsmc FMU as the law's parameter dataclass (or raise)."""
+    from fmus.spec import PARAMETER_RENAMES
+
+    cls = _param_class(md)
+    if cls is None:
+        raise ValueError(f"modelName {md.modelName!r} is not a known law")
+    inverse = {v: k for k, v in PARAMETER_RENAMES.items()}
+    params = [v for v in md.modelVariables if v.causality == "parameter"]
+    n = sum(1 for v in md.modelVariables if v.name.startswith("tau["))
+    values = [float(v.start) for v in params]
+    obj = cls.from_vector(values, n)
+    expected = [inverse.get(v.name.partition("[")[0], v.name.partition("[")[0])
+                + v.name[len(v.name.partition("[")[0]):] for v in params]
+    if obj.names() != expected:
+        raise ValueError(f"parameters {expected} are not {cls.__name__}'s {obj.names()}")
+    return obj
+
+
+def check_fmu(path: str | Path) -> ValidationReport:
+    """Run every check on the FMU at `path`; never raises for a bad FMU."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    path = Path(path)
+    report = ValidationReport(path)
+    if not path.is_file():
+        report.checks.append(Check("file", [f"{path} is not a file"]))
+        return report
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+    except zipfile.BadZipFile as exc:
+        report.checks.append(Check("file", [f"not a zip archive: {exc}"]))
+        return report
+
+    c = Check("fmpy validation")
+    try:
+        c.problems += validate_fmu(str(path))
+    except Exception as exc:  # fmpy raises for some broken files
+        c.problems.append(str(exc))
+    c.note = "no problems"
+    report.checks.append(c)
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:
+        report.checks.append(Check("modelDescription.xml", [f"unreadable: {exc}"]))
+        return report
+    inputs = [v for v in md.modelVariables if v.causality == "input"]
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    params = [v for v in md.modelVariables if v.causality == "parameter"]
+    report.header += [
+        f"FMI {md.fmiVersion} '{md.modelName}', GUID {md.guid}",
+        f"{len(inputs)} inputs, {len(outputs)} outputs, {len(params)} parameters; generated "
+        f"by {md.generationTool or 'an unknown tool'}",
+    ]
+
+    c = Check("interface")
+    cs_ = md.coSimulation
+    if md.fmiVersion != "2.0":
+        c.problems.append(f"fmiVersion is {md.fmiVersion}, expected 2.0")
+    if cs_ is None:
+        c.problems.append("no <CoSimulation> element")
+        report.checks.append(c)
+        return report
+    if cs_.needsExecutionTool:
+        c.problems.append("needsExecutionTool is true: the FMU needs another program")
+    for flag in ("canGetAndSetFMUstate", "canSerializeFMUstate"):
+        if not getattr(cs_, flag):
+            c.problems.append(f"{flag} is false")
+    report.checks.append(c)
+
+    c = Check("binary")
+    binary = _platform_binary(md)
+    if binary not in names:
+        c.problems.append(f"{binary} is missing (binaries: "
+                          f"{sorted(n for n in names if n.startswith('binaries/'))})")
+    report.checks.append(c)
+
+    c = Check("sources")
+    srcs = md.buildConfigurations[0].sourceFileSets[0].sourceFiles \
+        if md.buildConfigurations else []
+    if not srcs:
+        c.skipped, c.note = True, "no <SourceFiles> (a binary-only FMU)"
+    for s in srcs:
+        if f"sources/{s}" not in names:
+            c.problems.append(f"<SourceFiles> lists {s}, but sources/{s} is not in the FMU")
+    if srcs and not c.problems:
+        more = sum(n.startswith("sources/") for n in names) - len(srcs)
+        c.note = f"{', '.join(srcs)} (+ {more} more files)"
+    report.checks.append(c)
+
+    fxsmc = _is_fxsmc(md)
+    c = Check("parameters")
+    if not fxsmc:
+        c.skipped, c.note = True, "not an fxsmc FMU"
+    else:
+        import warnings
+
+        from controllers.params import ParameterError, ParameterWarning
+
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ParameterWarning)
+                p = _fxsmc_params(md)
+            c.note = f"start values are a valid {type(p).__name__}"
+        except (ParameterError, ValueError) as exc:
+            c.problems.append(str(exc))
+    report.checks.append(c)
+
+    if binary not in names:
+        return report
+    with tempfile.TemporaryDirectory(prefix="fxsmc-validate-") as tmp:
+        with zipfile.ZipFile(path) as zf:
+            zf.extractall(tmp)
+        lib = Path(tmp) / binary
+        _ldd_check(report, lib)
+        report.checks.append(_smoke_run(md, tmp))
+        if fxsmc:
+            report.checks.append(_bad_input_run(md, tmp))
+    return report
+
+
+def _ldd_check(report: ValidationReport, lib: Path) -> None:
+    c = Check("no Python needed")
+    ldd = shutil.which("ldd")
+    if platform.system() != "Linux" or ldd is None:
+        c.skipped, c.note = True, "ldd not available"
+    else:
+        out = subprocess.run([ldd, str(lib)], capture_output=True, text=True)
+        text = out.stdout + out.stderr
+        deps = [ln.split()[0] for ln in out.stdout.splitlines() if ln.strip()]
+        if "python" in text.lower():
+            c.problems.append(f"the binary links Python: {text.strip()}")
+        if "not found" in text:
+            c.problems.append(f"unresolved libraries: {text.strip()}")
+        c.note = "ldd: " + ", ".join(deps)
+    report.checks.append(c)
+
+
+def _smoke_run(md, unzipdir: str) -> Check:
+    import numpy as np
+
+    c = Check("smoke run")
+    out_vrs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    h = (md.defaultExperiment.stepSize if md.defaultExperiment and
+         md.defaultExperiment.stepSize else 1e-3)
+    h = float(h)
+    try:
+        for round_ in range(2):
+            s = FMUSession(unzipdir, instance_name=f"validate{round_}", model_description=md)
+            try:
+                fmu = s.fmu
+                fmu.setupExperiment(startTime=0.0)
+                fmu.enterInitializationMode()
+                fmu.exitInitializationMode()
+                t = 0.0
+                for k in range(100):
+                    fmu.doStep(t, h)
+                    t = (k + 1) * h
+                y = np.array(fmu.getReal(out_vrs))
+                if not np.all(np.isfinite(y)):
+                    c.problems.append(f"non-finite outputs after 100 steps: {y.tolist()}")
+                state = fmu.getFMUstate()
+                ser = fmu.serializeFMUstate(state)
+                ref = []
+                for k in range(100, 110):
+                    fmu.doStep(t, h)
+                    t = (k + 1) * h
+                    ref.append(fmu.getReal(out_vrs))
+                fmu.setFMUstate(state)
+                t = 100 * h
+                again = []
+                for k in range(100, 110):
+                    fmu.doStep(t, h)
+                    t = (k + 1) * h
+                    again.append(fmu.getReal(out_vrs))
+                if again != ref:
+                    c.problems.append("fmi2SetFMUstate does not reproduce the outputs")
+                fmu.freeFMUstate(state)
+                state2 = fmu.deSerializeFMUstate(ser)
+                fmu.setFMUstate(state2)
+                t = 100 * h
+                third = []
+                for k in range(100, 110):
+                    fmu.doStep(t, h)
+                    t = (k + 1) * h
+                    third.append(fmu.getReal(out_vrs))
+                if third != ref:
+                    c.problems.append("a deserialized FMU state does not reproduce the outputs")
+                fmu.freeFMUstate(state2)
+                fmu.terminate()
+                fmu.reset()
+            finally:
+                s.close()
+        c.note = f"2 x (instantiate, 110 steps of {h:g} s, get/set + serialized state, reset, " \
+                 f"free)"
+    except Exception as exc:
+        c.problems.append(f"{type(exc).__name__}: {exc}")
+    return c
+
+
+def _bad_input_run(md, unzipdir: str) -> Check:
+    from fmpy.fmi2 import fmi2Error
+
+    c = Check("refuses bad input")
+    var = {v.name: v for v in md.modelVariables}
+    try:
+        s = FMUSession(unzipdir, instance_name="validate-bad", model_description=md)
+        try:
+            fmu = s.fmu
+            start = float(var["uncertainty_scale"].start)
+            fmu.setupExperiment(startTime=0.0)
+            s.set_real({"uncertainty_scale": 1.5})
+            fmu.enterInitializationMode()
+            st = s.status("fmi2ExitInitializationMode")
+            if st != fmi2Error or not any("uncertainty_scale" in m for m in s.errors()):
+                c.problems.append(f"uncertainty_scale = 1.5: exitInitializationMode returned "
+                                  f"{st}, messages {s.errors()}")
+            s.set_real({"uncertainty_scale": start})
+            fmu.exitInitializationMode()
+            s.set_real({"q[1]": math.nan})
+            st = s.status("fmi2DoStep", 0.0, 1e-3, 1)
+            if st != fmi2Error or not any("q[1]" in m for m in s.errors()):
+                c.problems.append(f"q[1] = nan: fmi2DoStep returned {st}")
+            st = s.status("fmi2DoStep", 0.0, -1e-3, 1)
+            if st != fmi2Error:
+                c.problems.append(f"a negative step: fmi2DoStep returned {st}")
+        finally:
+            s.close()
+        c.note = "invalid parameter, non-finite input, negative step all refused with a message"
+    except Exception as exc:
+        c.problems.append(f"{type(exc).__name__}: {exc}")
+    return c
