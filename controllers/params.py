@@ -200,6 +200,8 @@ def violations(p: LawParams) -> tuple[list[str], list[str]]:
                 )
         elif r.kind == "eq28":
             lam = float(getattr(p, r.names[2]))
+            if lam <= 0.0:
+                continue  # lambda's own rule (positive) reports it; Eq. 28 needs lambda > 0
             k1s, k2s = _values(p, r.names[0]), _values(p, r.names[1])
             for (l1, k1), (l2, k2) in zip(k1s, k2s, strict=True):
                 if not eq28_holds(k1, k2, lam):

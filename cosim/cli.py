@@ -77,8 +77,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--substeps", type=int, default=10, metavar="N",
                    help="plant steps per communication step (10)")
     p.add_argument("--plant", default="pybullet", choices=("pybullet", "reference"))
-    p.add_argument("--via", default="python", choices=VIAS,
-                   help="python: the CasADi step in process")
+    p.add_argument("--via", default="fmu", choices=VIAS,
+                   help="fmu: the law's FMI 2.0 FMU through fmpy (default; built on first "
+                        "use into results/fmus/cache); python: the CasADi step in process")
+    p.add_argument("--fmu", metavar="LAW.fmu",
+                   help="with --via fmu: use this FMU (from `fxsmc fmu build`) instead of the "
+                        "cached one")
     p.add_argument("--out", required=True, metavar="RUN.mcap", help="MCAP file to write")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
@@ -158,7 +162,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if out.suffix != ".mcap":
         raise UsageError(f"--out {out}: the file name must end in .mcap")
     scenario = _scenario_from_args(args)
-    result = run_scenario(scenario, out, progress=False if args.no_progress else None)
+    if args.fmu is not None:
+        if scenario.via != "fmu":
+            raise UsageError("--fmu: only with --via fmu")
+        if not Path(args.fmu).is_file():
+            raise UsageError(f"--fmu {args.fmu}: no such file")
+    result = run_scenario(scenario, out, progress=False if args.no_progress else None,
+                          fmu_path=args.fmu)
     rate = scenario.duration_s / result.wall_s if result.wall_s > 0 else float("inf")
     if not result.completed:
         print(f"fxsmc run: {scenario.law} diverged: {result.reason}; partial run written to "

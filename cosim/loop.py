@@ -174,8 +174,14 @@ def make_plant(scenario: Scenario, urdf_path: Path, disturbance):
     return ReferencePlant(urdf_path, disturbance=disturbance)
 
 
-def simulate(scenario: Scenario, *, controller=None, progress: bool | None = None) -> RunResult:
-    """Run the closed loop of `scenario` in memory. `controller` defaults to the in-process law."""
+def simulate(scenario: Scenario, *, controller=None, progress: bool | None = None,
+             fmu_path: str | Path | None = None) -> RunResult:
+    """Run the closed loop of `scenario` in memory.
+
+    The controller is the scenario's: `via="python"` calls the CasADi step in process,
+    `via="fmu"` drives the law's FMU (`fmu_path`, or one built into the cache). A
+    `controller` given explicitly takes precedence.
+    """
     robot = robot_for(scenario)
     n = robot.n_dof
     urdf_text = write_urdf(robot)
@@ -191,7 +197,12 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     dq0 = np.zeros(n) if scenario.dq0_rps is None else np.array(scenario.dq0_rps, dtype=float)
     if dq0.shape != (n,):
         raise ValueError(f"scenario dq0_rps has {dq0.shape[0]} entries; need {n}")
-    if controller is None:
+    if controller is None and scenario.via == "fmu":
+        from cosim.master import FMUController, fmu_controller
+
+        controller = (FMUController(fmu_path, params, h) if fmu_path is not None
+                      else fmu_controller(scenario))
+    elif controller is None:
         controller = PythonController(scenario.law, urdf_text, params, h)
     has_observer = scenario.law == "FxNTSMC"
 
@@ -316,14 +327,10 @@ def write_run(result: RunResult, path: str | Path, *, host=None) -> Path:
 
 
 def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
-                 progress: bool | None = None) -> RunResult:
+                 progress: bool | None = None, fmu_path: str | Path | None = None
+                 ) -> RunResult:
     """Simulate `scenario` (via python or via the FMU) and record it to `out` if given."""
-    controller = None
-    if scenario.via == "fmu":
-        from cosim.master import fmu_controller
-
-        controller = fmu_controller(scenario)
-    result = simulate(scenario, controller=controller, progress=progress)
+    result = simulate(scenario, progress=progress, fmu_path=fmu_path)
     if out is not None:
         write_run(result, out)
     return result

@@ -49,7 +49,7 @@ class Scenario:
     step_s: float = 1e-3                         # communication step h
     substeps: int = 10                           # plant steps per communication step
     plant: str = "pybullet"
-    via: str = "python"
+    via: str = "fmu"
     max_velocity_rps: float = 1e3                # |dq| beyond this stops the run as diverged
     seed: int = 0                                # nothing is random yet; kept for sweeps
 

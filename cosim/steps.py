@@ -20,13 +20,17 @@ def _log(log_path: str | Path, text: str) -> None:
         fh.write(text.rstrip("\n") + "\n")
 
 
-def simulate_step(scenario_json: str, out: str | Path, log: str | Path) -> None:
+def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
+                  fmu: str | Path | None = None) -> None:
     from cosim.loop import run_scenario
 
     scenario = Scenario.from_dict(json.loads(scenario_json))
     _log(log, f"scenario: {scenario_json}")
+    if scenario.via == "fmu":
+        _log(log, f"controller: {fmu}")
     t0 = time.perf_counter()
-    result = run_scenario(scenario, out, progress=False)
+    result = run_scenario(scenario, out, progress=False,
+                          fmu_path=fmu if scenario.via == "fmu" else None)
     _log(log, f"status: {result.status} {result.reason}".rstrip())
     _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, "
               f"total {time.perf_counter() - t0:.2f} s -> {out}")
@@ -38,3 +42,25 @@ def urdf_step(out: str | Path, log: str | Path) -> None:
 
     write_urdf_file(TABLE2_ARM, out)
     _log(log, f"wrote {out} (Table 2 arm, {TABLE2_ARM.n_dof} joints)")
+
+
+def fmu_build_step(law: str, urdf: str | Path, out: str | Path, log: str | Path) -> None:
+    """The law's FMU for the URDF, with the `paper` set as start values (a run sets all of
+    its parameters anyway)."""
+    from fmus.build import build_fmu
+
+    t0 = time.perf_counter()
+    build_fmu(law, Path(urdf).read_text(encoding="utf-8"), out, params="paper")
+    _log(log, f"built {out} in {time.perf_counter() - t0:.1f} s")
+
+
+def fmu_validate_step(fmu: str | Path, out: str | Path, log: str | Path) -> None:
+    """fmpy's validation plus our own checks; a problem fails the job (and every run)."""
+    from fmus.validate import check_fmu
+    from reports.atomic import atomic_write_text
+
+    report = check_fmu(fmu)
+    _log(log, report.text())
+    if not report.ok:
+        raise RuntimeError(f"{fmu} failed validation:\n" + "\n".join(report.problems))
+    atomic_write_text(out, report.text() + "\n")

@@ -23,3 +23,17 @@ def arm3_urdf_text():
 @pytest.fixture(scope="session")
 def arm6_urdf(tmp_path_factory):
     return write_urdf_file(generic_arm(6), tmp_path_factory.mktemp("robot6") / "arm6.urdf")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _fmu_cache(tmp_path_factory):
+    """FMUs built by the tests go to a per-session cache, not into the repository."""
+    import os
+
+    old = os.environ.get("FXSMC_FMU_CACHE")
+    os.environ["FXSMC_FMU_CACHE"] = str(tmp_path_factory.mktemp("fmu_cache"))
+    yield
+    if old is None:
+        os.environ.pop("FXSMC_FMU_CACHE", None)
+    else:
+        os.environ["FXSMC_FMU_CACHE"] = old

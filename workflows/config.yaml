@@ -10,7 +10,7 @@ defaults:
   step_s: 0.001
   substeps: 10
   plant: pybullet
-  via: python
+  via: fmu
   disturbance_scale: 1.0
 
 # Per-law parameter overrides applied to every run of that law (empty = the named set).

@@ -6,7 +6,7 @@ defaults:
   step_s: 0.001
   substeps: 10
   plant: pybullet
-  via: python
+  via: fmu
   disturbance_scale: 1.0
 gains: {FxNTSMC: {}, NFTSMC1: {}, NFTSMC2: {}}
 initial_conditions: {}

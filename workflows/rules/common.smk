@@ -27,6 +27,15 @@ def run_key(wc):
     return f"{wc.law}/{wc.params}/{wc.ic}/s{wc.scale}"
 
 
+def simulate_inputs(wc):
+    """A run needs the robot, the code, and for `via: fmu` its law's validated FMU."""
+    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": SIM_CODE}
+    if RUNS[run_key(wc)].scenario.via == "fmu":
+        inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
+        inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
+    return inputs
+
+
 def scenario_json(wc):
     return json.dumps(RUNS[run_key(wc)].scenario.to_dict(), sort_keys=True)
 
@@ -79,6 +88,7 @@ def _code(*patterns):
 SIM_CODE = _code("plant/*.py", "controllers/*.py", "fmus/*.py", "fmus/c/*",
                  "cosim/loop.py", "cosim/scenario.py", "cosim/recorder.py", "cosim/master.py",
                  "cosim/steps.py")
+FMU_CODE = _code("controllers/*.py", "fmus/*.py", "fmus/c/*")
 METRICS_CODE = _code("reports/metrics.py", "cosim/recorder.py")
 FIGURE_CODE = _code("reports/figures.py", "reports/steps.py", "reports/atomic.py")
 REPORT_CODE = _code("reports/*.py", "reports/templates/*", "controllers/bounds.py")

@@ -1,4 +1,4 @@
-# The robot: Table 2 as a URDF (deterministic text).
+# The robot (Table 2 as a URDF), then each law's FMU built from it and validated.
 
 
 rule urdf:
@@ -10,3 +10,30 @@ rule urdf:
         f"{RES}/logs/urdf.log",
     script:
         "../scripts/urdf.py"
+
+
+rule fmu:
+    input:
+        urdf=f"{RES}/robot/arm3.urdf",
+        code=FMU_CODE,
+    output:
+        f"{RES}/fmus/{{law}}.fmu",
+    conda:
+        "../envs/fxsmc.yaml"
+    log:
+        f"{RES}/logs/fmu/{{law}}.log",
+    script:
+        "../scripts/fmu_build.py"
+
+
+rule validate_fmu:
+    input:
+        fmu=f"{RES}/fmus/{{law}}.fmu",
+    output:
+        f"{RES}/fmus/{{law}}.validation.txt",
+    conda:
+        "../envs/fxsmc.yaml"
+    log:
+        f"{RES}/logs/fmu/{{law}}.validate.log",
+    script:
+        "../scripts/fmu_validate.py"

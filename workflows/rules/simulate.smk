@@ -3,8 +3,7 @@
 
 rule simulate:
     input:
-        urdf=f"{RES}/robot/arm3.urdf",
-        code=SIM_CODE,
+        unpack(simulate_inputs),
     output:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
     params:

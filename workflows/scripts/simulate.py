@@ -1,3 +1,4 @@
 from cosim.steps import simulate_step
 
-simulate_step(snakemake.params.scenario, snakemake.output.mcap, snakemake.log[0])  # noqa: F821
+sm = snakemake  # noqa: F821
+simulate_step(sm.params.scenario, sm.output.mcap, sm.log[0], fmu=sm.input.get("fmu"))
