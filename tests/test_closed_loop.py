@@ -84,26 +84,39 @@ def test_equal_gain_fxntsmc_tracks(paper_runs):
         assert max(m["rmse_e1"], m["rmse_e2"], m["rmse_e3"]) < 1e-3
 
 
+TOL_REL, TOL_ABS = 0.10, 1e-6
+
+
 @pytest.mark.parametrize("law", LAWS)
 @pytest.mark.parametrize("pset", PSETS)
 def test_the_two_plants_agree_on_table4(paper_runs, law, pset):
     """PyBullet (semi-implicit Euler, 0.1 ms) vs the RK4 reference, closed loop.
 
-    Tolerance: 25 % of the larger value plus 2e-5 (rad or m). The open-loop integration
-    error of PyBullet at 0.1 ms is ~1e-3 rad over 0.5 s (test_plants); in closed loop the
-    feedback removes its drift, and what differs is the residual tracking error, which
-    for these switching laws is set by chattering: the sign() terms switch at slightly
-    different instants in the two integrators. An error that large in a metric would
-    still tell a faulty plant from a faithful one (a missing disturbance or a wrong
-    inertia changes these RMSE by factors, not by percent).
+    Tolerance: 10 % of the larger value plus 1e-6 (rad or m). Measured: within 1 % for
+    every metric above 1e-4; the largest gap, ~5 %, is on the equal-gain FxNTSMC's
+    residual of ~1e-5, which is set by chattering: the sign() terms switch at slightly
+    different instants in the two integrators. The companion test below shows that a
+    plant fault (the disturbance left out) moves these metrics far beyond this tolerance.
     """
     a = paper_runs[(law, pset, "pybullet")]["metrics"]
     b = paper_runs[(law, pset, "reference")]["metrics"]
-    diffs = {}
     for key in ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1", "rmse_e2", "rmse_e3"):
-        tol = 0.25 * max(a[key], b[key]) + 2e-5
-        diffs[key] = (a[key], b[key])
+        tol = TOL_REL * max(a[key], b[key]) + TOL_ABS
         assert abs(a[key] - b[key]) <= tol, (key, a[key], b[key])
+
+
+def test_the_agreement_tolerance_catches_a_plant_fault(paper_runs):
+    """The same comparison against a plant without the paper's disturbance must fail."""
+    good = paper_runs[("NFTSMC2", "paper", "pybullet")]["metrics"]
+    faulty = simulate(Scenario(law="NFTSMC2", disturbance_scale=0.0), progress=False)
+    assert faulty.completed
+    s = faulty.signals
+    e = s["q"] - s["q_d"]
+    window = faulty.t >= 2.0
+    rmse = np.sqrt(np.mean(e[window] ** 2, axis=0))
+    failures = [k for k, v in zip(("rmse_e1", "rmse_e2", "rmse_e3"), rmse, strict=True)
+                if abs(good[k] - v) > TOL_REL * max(good[k], v) + TOL_ABS]
+    assert failures, (good, rmse)
 
 
 def test_mcap_round_trip_equals_the_loop(tmp_path):

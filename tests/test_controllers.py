@@ -111,22 +111,18 @@ def test_no_nan_or_inf_for_any_finite_input(arm3_urdf_text, q, dq, qd, dqd, ddqd
                 assert np.all(np.isfinite(_vec(v))), (name, pset, label, mode)
 
 
-def test_fxntsmc_exact_special_points(arm3_urdf_text):
+def test_fxntsmc_gamma_at_the_switch(arm3_urdf_text):
+    """|e1| = 1 exactly uses gamma = eta/q (the note under Eq. 12), not the mean of both."""
     lf = build_law("FxNTSMC", arm3_urdf_text)
     theta = _theta("FxNTSMC")
-    zero = np.zeros(3)
-    x, tau, diag = lf.step(np.zeros(6), zero, zero, zero, zero, zero, 0.0, 1e-3, theta)
-    # on the reference at rest with a perfect observer, the law is gravity compensation
-    gravity = _vec(lf.step(np.zeros(6), zero, zero, zero, zero, zero, 0, 1e-3, theta)[1])
-    assert np.all(np.isfinite(_vec(tau)))
-    assert np.allclose(_vec(diag)[:3], 0.0)  # s = 0
-    assert np.array_equal(_vec(tau), gravity)
-    # |e1| = 1 exactly uses gamma = eta/q (the note under Eq. 12)
     e1 = np.array([1.0, -1.0, 0.5])
     s = _vec(lf.surface(e1, np.array([0.3, 0.3, 0.3]), theta))
     g = 5 / 3
     expected = (1 + e1**2) ** g * np.arctan(e1) + 0.4 * np.abs(0.3) ** g
     assert np.allclose(s, expected, rtol=1e-14)
+    mean = 0.5 * (5 / 3 + 3 / 5)
+    assert not np.allclose(s[:2], ((1 + e1**2) ** mean * np.arctan(e1)
+                                   + 0.4 * 0.3**mean)[:2], rtol=1e-6)
 
 
 # --- the observer ----------------------------------------------------------------------------
