@@ -50,8 +50,15 @@ def robot_for(scenario: Scenario) -> SerialArm:
 
 def reference_for(scenario: Scenario, robot: SerialArm):
     if scenario.reference == "circle":
-        return paper_reference() if scenario.duration_s <= 20.0 else JointReference(
-            t1_s=scenario.duration_s)
+        if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0:
+            return paper_reference()
+        branch = None
+        if scenario.ik_branch != "nearest":
+            from plant.trajectory import IKBranch
+
+            shoulder, elbow = scenario.ik_branch.split("-")
+            branch = IKBranch(shoulder, elbow)
+        return JointReference(t1_s=max(20.0, scenario.duration_s), branch=branch)
     n = robot.n_dof
     return JointSineReference(center_rad=np.linspace(0.3, -0.3, n), amplitude_rad=0.4,
                               omega_rps=np.linspace(0.5, 1.2, n))

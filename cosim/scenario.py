@@ -21,6 +21,7 @@ ICS = ("paper", "on-path", "custom")
 PLANTS = ("pybullet", "reference")
 VIAS = ("python", "fmu")
 REFERENCES = ("circle", "joint-sine")
+IK_BRANCHES = ("nearest", "front-up", "front-down", "back-up", "back-down")
 PAPER_Q0_RAD = (-1.6, -1.0, -0.5)
 
 
@@ -38,6 +39,8 @@ class Scenario:
     params: str = "paper"
     robot: str = "arm3"                          # arm3 (Table 2) | arm<N> (generated, N >= 1)
     reference: str = "circle"                    # circle (Section 4; arm3 only) | joint-sine
+    # IK branch of the circle: the one nearest p(0) at t = 0 (the paper's case), or a named one
+    ik_branch: str = "nearest"  # nearest | front-up | front-down | back-up | back-down
     # Overrides of single parameters of the named set, e.g. {"beta": 3.0}.
     param_overrides: dict[str, float] = field(default_factory=dict)
     ic: str = "paper"                            # paper | on-path | custom (then q0_rad)
@@ -119,6 +122,7 @@ def _problems(s: Scenario) -> list[str]:
     choice("plant", PLANTS)
     choice("via", VIAS)
     choice("reference", REFERENCES)
+    choice("ik_branch", IK_BRANCHES)
     if not (isinstance(s.robot, str) and re.fullmatch(r"arm[1-9][0-9]?", s.robot)):
         p.append(f"robot: {s.robot!r} is not arm3 or arm<N> (a generated N-joint arm)")
     elif s.reference == "circle" and s.robot != "arm3":

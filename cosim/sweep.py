@@ -5,8 +5,10 @@ A config (workflows/config.yaml, schema workflows/config.schema.yaml) has
     gains:                per-law parameter overrides applied to every run of that law
     initial_conditions:   named ICs besides the built-in `paper` and `on-path`:
                           NAME: {offset_rad: [..]}, q0 = p_d(0) + offset
-    studies:              NAME: {laws, params, ics, scales, overrides?}
+    studies:              NAME: {laws, params, ics, scales, overrides?, ik_branch?}
                           overrides: a list of parameter dicts, one variant each
+                          ik_branch: the circle's IK branch (default: nearest p(0));
+                          a named branch suffixes the IC label, e.g. `paper-front-up`
 Each run is identified by its path results/runs/<law>/<params>/<ic>/s<scale>/run.mcap;
 <params> is the set name, followed by `-name<value>` for each override that differs from
 the set (e.g. `paper-beta3`). Runs that several studies share are simulated once; two
@@ -112,11 +114,18 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                             kw = dict(defaults, law=law, params=pset,
                                       param_overrides=overrides,
                                       uncertainty_scale=float(scale))
+                            branch = spec.get("ik_branch", "nearest")
+                            if branch != "nearest":
+                                kw["ik_branch"] = branch
                             if ic in BUILTIN_ICS:
                                 kw["ic"] = ic
                             elif ic in ics:
                                 if q_ref is None:
                                     q_ref = _reference_q0()
+                                if branch != "nearest":
+                                    problems.append(f"{where}.ics: offsets ({ic!r}) are "
+                                                    "defined on the nearest branch only")
+                                    continue
                                 off = ics[ic]["offset_rad"]
                                 if len(off) != len(q_ref):
                                     problems.append(f"initial_conditions.{ic}.offset_rad: "
@@ -139,7 +148,8 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                                 problems.append(f"{where}: {exc}")
                                 continue
                             label = _override_label(pset, overrides)
-                            rs = RunSpec(law, label, ic, float(scale), scenario, (study,))
+                            ic_label = ic if branch == "nearest" else f"{ic}-{branch}"
+                            rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,))
                             old = runs.get(rs.key)
                             if old is None:
                                 runs[rs.key] = rs

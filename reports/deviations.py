@@ -45,11 +45,19 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("Lumped-uncertainty bound λ (Eq. 28)", "λ = max q̄i, q̄i not given for the FxDO.",
      "λ = 13, the baselines' q̄ of Table 3, used only to check κ1, κ2 (they satisfy Eq. 28 "
      "for λ < 89.5).",
-     "The only bound on δ̇ the paper states."),
+     "The only bound the paper states; Remark 1 calls q̄ a bound on |δ|, while Eq. 28 needs "
+     "one on |dδ/dt|."),
     ("Reference trajectory's IK branch", "Not stated.",
      "The IK branch nearest to p(0) at t = 0 (shoulder 'back', elbow up), followed "
-     "continuously: p_d(0) = (−2.9105, −1.9718, −1.1606) rad, e1(0) = (1.31, 0.97, 0.66) rad.",
-     "This gives |e11| > 1 and |e12|, |e13| ≤ 1, the mix the paper says it tests."),
+     "continuously: p_d(0) = (−2.9105, −1.9718, −1.1606) rad, e1(0) = (1.31, 0.97, 0.66) rad. "
+     "The `ik_branch` study repeats the paper case on the front/up branch.",
+     "Nearest to the paper's p(0) is the only rule the paper's data suggest. It matters: on "
+     "this branch q1 ≈ −π and the −2.2 q1³ term drives the joint-1 uncertainty above 13.1 "
+     "rad/s², the baselines' switching gain, for part of the run."),
+    ("Bound on dδ/dt (Assumption 3)", "|dδi/dt| < q̄i.",
+     "Not guaranteed by this plant: the Coulomb term 0.1 sign(dq) makes δ jump at every "
+     "velocity reversal, and along the ideal path |dδ/dt| reaches ~16 rad/s³ (joint 3), above "
+     "λ = 13.", "Reported, not changed: the experiment is the paper's."),
     ("Robot model", "Simscape model from SOLIDWORKS (Table 2).",
      "URDF generated from Table 2: joint 1 about z at 0.25 m, joints 2, 3 about y, links "
      "along x; principal inertias about the CoM with axes parallel to the link frames; "

@@ -67,14 +67,16 @@ def _img(path: Path) -> str | None:
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
 
 
-def table4_rows(df: pd.DataFrame) -> list[dict]:
+def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = True
+                ) -> list[dict]:
     from reports.tables import in_study
 
     rows = []
-    case = in_study(df, "paper_case")
+    case = in_study(df, study)
     for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
-        rows.append({"law": law, "source": "paper (Table 4)",
-                     "values": [_fmt(v) for v in TABLE4[law]], "cls": "paper"})
+        if with_paper:
+            rows.append({"law": law, "source": "paper (Table 4)",
+                         "values": [_fmt(v) for v in TABLE4[law]], "cls": "paper"})
         for pset in ("paper", "equal-gain"):
             r = case[(case["law"] == law) & (case["param_set"] == pset)]
             if r.empty:
@@ -119,7 +121,8 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
     text = env.get_template(_TEMPLATE.name).render(
         table4_header=[f"RMSE({c[5:]}) [{u}]" for c, u in zip(TABLE4_COLUMNS, TABLE4_UNITS,
                                                                 strict=True)],
-        table4=table4_rows(df), figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
+        table4=table4_rows(df), table4_branch=table4_rows(df, "ik_branch", with_paper=False),
+        figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
         failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
         n_runs=len(df), metrics=mrows, metrics_cols=list(TABLE4_COLUMNS) + mcols,

@@ -96,6 +96,15 @@ def table4_markdown(df: pd.DataFrame) -> str:
         lines.append("")
     lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
               "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]
+    branch = in_study(df, "ik_branch")
+    if not branch.empty:
+        lines += ["## The same case on the front/up IK branch (`ik_branch` study)", "",
+                  "| law | set | " + head.split("| source | ")[1], sep]
+        for _, r in branch.iterrows():
+            vals = (" | ".join(_fmt(r[c]) for c in TABLE4_COLUMNS) if r["status"] == "completed"
+                    else f"{r['status']}: {r['reason']}")
+            lines.append(f"| {r['law']} | {r['params']} | {vals} |")
+        lines.append("")
     return "\n".join(lines)
 
 

@@ -63,3 +63,7 @@ properties:
           minItems: 1
           uniqueItems: true
         overrides: {type: array, items: {$ref: "#/$defs/overrides"}, minItems: 1}
+        ik_branch:
+          type: string
+          enum: [nearest, front-up, front-down, back-up, back-down]
+          description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)

@@ -50,6 +50,16 @@ studies:
     params: [equal-gain]
     ics: [on-path, err0.3, err0.8, err1.5, err2.5, err4]
     scales: [0.2]
+  # The paper does not say which IK branch its reference uses. The branch nearest p(0) (the
+  # paper case) puts q1 near -pi, where the -2.2 q1^3 disturbance term reaches ~68 N m and
+  # the lumped uncertainty exceeds the baselines' switching gain 13.1; front/up keeps it
+  # below. The same paper case on that branch shows how much Table 4 depends on the choice.
+  ik_branch:
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    params: [paper, equal-gain]
+    ics: [paper]
+    scales: [0.2]
+    ik_branch: front-up
   beta:
     laws: [FxNTSMC]
     params: [paper, equal-gain]
