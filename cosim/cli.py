@@ -97,10 +97,31 @@ def build_parser() -> argparse.ArgumentParser:
                    help="RMSE window in s (default 2,20 as in Table 4)")
     p.set_defaults(func=_cmd_metrics)
 
+    p = sub.add_parser(
+        "bench", help="time a 20 s paper-case run against the bare parts",
+        description="Benchmark (not a test): PyBullet alone (the floor), the FMU's per-step "
+                    "cost, full runs via the FMU and via python with and without recording, "
+                    "a sweep subset on 1 and 2 cores, peak memory. Prints ratios to the "
+                    "floor; medians of --repeats runs.")
+    p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
+    p.add_argument("--repeats", type=int, default=3, metavar="N", help="runs per figure (3)")
+    p.add_argument("--no-sweep", action="store_true", help="skip the sweep timings")
+    p.set_defaults(func=_cmd_bench)
+
     import fmus.cli
 
     fmus.cli.register(sub)
     return parser
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from cosim.bench import main_bench
+
+    if args.repeats < 1:
+        raise UsageError(f"--repeats {args.repeats}: must be >= 1")
+    if args.json is not None and Path(args.json).is_dir():
+        raise UsageError(f"--json {args.json} is a directory; give a file such as bench.json")
+    return main_bench(args.json, args.repeats, not args.no_sweep)
 
 
 def _floats(option: str, text: str, n: int | None = None) -> list[float]:

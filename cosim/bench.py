@@ -1,0 +1,180 @@
+"""`fxsmc bench`: what one 20-second paper-case run costs, against the bare parts.
+
+Measured in one process and one sitting, each figure the median of `repeats` runs:
+
+    floor_s            PyBullet alone: the same 20 s at h/substeps with a constant torque,
+                       substepping inside the engine (numSubSteps), nothing in Python between
+                       internal steps: the physics engine's own cost
+    fmu_step_us        the FMU's set/get/doStep per communication step, from Python with the
+                       least around it (ctypes on preallocated buffers), and its total for 20 s
+    run_fmu_s          the full run via the FMU, recorded to MCAP
+    run_fmu_norec_s    the same without recording
+    run_python_s       the full run via the in-process CasADi step, recorded
+    run_python_norec_s the same without recording
+    sweep_1core_s      a subset of the default sweep (the paper case: 6 runs) through Snakemake
+    sweep_2core_s      with --cores 1 and --cores 2, in a scratch directory
+    peak_rss_mb        peak resident memory of one recorded FMU run (a fresh process)
+Ratios to the floor are printed; `--json PATH` writes everything for later comparison.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _median(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10) -> float:
+    """One timed pass of PyBullet alone (the plant's setup, then engine-side substepping)."""
+    import pybullet as pb
+
+    from plant.pybullet_plant import PyBulletPlant
+    from plant.robot import TABLE2_ARM
+    from plant.urdf import write_urdf_file
+
+    with tempfile.TemporaryDirectory() as tmp:
+        urdf = write_urdf_file(TABLE2_ARM, Path(tmp) / "arm3.urdf")
+        plant = PyBulletPlant(urdf)
+        plant.reset((-1.6, -1.0, -0.5), (0.0, 0.0, 0.0))
+        c, body, joints = plant._cid, plant._body, plant._joints
+        pb.setPhysicsEngineParameter(fixedTimeStep=h, numSubSteps=substeps, physicsClientId=c)
+        tau = [10.0, 120.0, 40.0]
+        steps = int(round(duration_s / h))
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            pb.setJointMotorControlArray(body, joints, pb.TORQUE_CONTROL, forces=tau,
+                                         physicsClientId=c)
+            pb.stepSimulation(physicsClientId=c)
+        dt = time.perf_counter() - t0
+        plant.close()
+    return dt
+
+
+def run_seconds(via: str, record: bool, repeats: int) -> float:
+    from cosim.loop import simulate, write_run
+    from cosim.scenario import Scenario
+
+    scenario = Scenario(via=via)
+    with tempfile.TemporaryDirectory() as tmp:
+        def once():
+            r = simulate(scenario, progress=False)
+            if record:
+                write_run(r, Path(tmp) / "run.mcap")
+        once()  # warm: builds the FMU into the cache, imports, first-call costs
+        return _median(once, repeats)
+
+
+def sweep_seconds(cores: int) -> float:
+    import yaml
+
+    cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
+    cfg["studies"] = {"paper_case": cfg["studies"]["paper_case"]}
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+               "--directory", tmp, "--cores", str(cores), "--configfile", str(path), "--quiet"]
+        env = dict(os.environ, PYTHONPATH=str(REPO))
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        dt = time.perf_counter() - t0
+        if r.returncode != 0:
+            raise RuntimeError(f"the benchmark sweep failed:\n{r.stderr[-2000:]}")
+    return dt
+
+
+def peak_rss_mb() -> float:
+    code = ("import resource, tempfile, pathlib\n"
+            "from cosim.loop import simulate, write_run\n"
+            "from cosim.scenario import Scenario\n"
+            "d = tempfile.mkdtemp()\n"
+            "write_run(simulate(Scenario(via='fmu'), progress=False), pathlib.Path(d)/'r.mcap')\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                       env=dict(os.environ, PYTHONPATH=str(REPO)))
+    return int(r.stdout.strip().splitlines()[-1]) / 1024.0  # ru_maxrss is in KiB on Linux
+
+
+def run_bench(*, repeats: int = 3, sweep: bool = True, log=print) -> dict:
+    from cosim.master import bench_step_cost
+
+    out: dict = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
+                             "python": platform.python_version()},
+                 "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+                 "repeats": repeats}
+    log("floor: PyBullet alone ...")
+    out["floor_s"] = _median(floor_seconds, repeats)
+    log("native controller cost (FMU set/get/doStep) ...")
+    costs = bench_step_cost("FxNTSMC")
+    out["fmu_step_us"] = costs["fmu_calls"]
+    out["fmu_20s_s"] = costs["fmu_calls"] * 20_000 * 1e-6
+    out["python_step_us"] = costs["python_step"]
+    for via in ("fmu", "python"):
+        for record in (True, False):
+            key = f"run_{via}_s" if record else f"run_{via}_norec_s"
+            log(f"full run via {via}{'' if record else ', no recording'} ...")
+            out[key] = run_seconds(via, record, repeats)
+    log("peak memory of one run ...")
+    out["peak_rss_mb"] = peak_rss_mb()
+    if sweep:
+        for cores in (1, 2):
+            log(f"sweep subset (paper case, 6 runs) on {cores} core(s) ...")
+            out[f"sweep_{cores}core_s"] = sweep_seconds(cores)
+        out["sweep_subset"] = "paper_case study of workflows/config.yaml (6 runs of 20 s)"
+    return out
+
+
+def table(res: dict) -> str:
+    floor = res["floor_s"]
+    rows = [("floor: PyBullet alone, 20 s at 0.1 ms", "floor_s"),
+            ("FMU set/get/doStep x 20 000", "fmu_20s_s"),
+            ("run via FMU, recorded", "run_fmu_s"),
+            ("run via FMU, no recording", "run_fmu_norec_s"),
+            ("run via python, recorded", "run_python_s"),
+            ("run via python, no recording", "run_python_norec_s"),
+            ("sweep subset, 1 core", "sweep_1core_s"),
+            ("sweep subset, 2 cores", "sweep_2core_s")]
+    lines = [f"{'what':42s} {'seconds':>9s} {'x floor':>9s}", "-" * 62]
+    for label, key in rows:
+        if key in res:
+            lines.append(f"{label:42s} {res[key]:9.3f} {res[key] / floor:9.2f}")
+    lines.append("-" * 62)
+    if "run_fmu_s" in res:
+        ratio = res["run_fmu_s"] / res["run_python_s"]
+        lines.append(f"via FMU / via python (recorded): {ratio:.2f}")
+        lines.append(f"recording adds: {res['run_fmu_s'] / res['run_fmu_norec_s'] - 1:.0%} (FMU)")
+        lines.append(f"real-time factor via FMU, recorded: {20.0 / res['run_fmu_s']:.1f}")
+    if "sweep_2core_s" in res:
+        lines.append(f"sweep 2 cores / 1 core: {res['sweep_2core_s'] / res['sweep_1core_s']:.2f}")
+    lines.append(f"peak RSS of one run: {res['peak_rss_mb']:.0f} MB; FMU step "
+                 f"{res['fmu_step_us']:.1f} us, python step {res['python_step_us']:.1f} us")
+    return "\n".join(lines)
+
+
+def main_bench(json_path: str | None, repeats: int, sweep: bool) -> int:
+    res = run_bench(repeats=repeats, sweep=sweep, log=lambda m: print(m, file=sys.stderr))
+    print(table(res))
+    if json_path:
+        from reports.atomic import atomic_write_text
+
+        atomic_write_text(json_path, json.dumps(res, indent=1) + "\n")
+        print(f"wrote {json_path}")
+    return 0
+
