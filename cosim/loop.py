@@ -235,7 +235,7 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                         f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")
                     break
                 try:
-                    plant.step(tau, h, scenario.substeps)
+                    plant.step(tau, h, scenario.substeps, accelerations="first")
                 except (PlantInputError, FloatingPointError) as exc:
                     status, reason = STATUS_DIVERGED, f"plant failed at t = {t[k]:.6g} s: {exc}"
                     break

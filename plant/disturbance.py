@@ -65,6 +65,19 @@ class PaperDisturbance:
     def n_dof(self) -> int:
         return len(self.coulomb_nm)
 
+    def values(self, t: float, q, dq) -> list[float]:
+        """f_r + tau_d as a list, for sequences of Python floats (the plants' hot path)."""
+        s = math.sin(self.omega_rps * t + self.phase_rad)
+        k = self.scale
+        out = []
+        for i in range(len(q)):
+            v = dq[i]
+            sgn = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+            qi = q[i]
+            out.append(k * (self.coulomb_nm[i] * sgn + (self.viscous_nms[i]
+                            + self.modulated_nms[i] * s) * v + self.cubic_nm[i] * qi * qi * qi))
+        return out
+
     def __call__(self, t: float, q, dq) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)

@@ -28,6 +28,7 @@ PyBullet integrates by semi-implicit Euler (first order), hence `substeps`.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -167,36 +168,60 @@ class PyBulletPlant:
         return self._dq.copy()
 
     # -- integration -------------------------------------------------------------------
-    def step(self, tau, h: float, substeps: int = 1) -> None:
-        """Hold `tau` (N m) for `h` s, integrated in `substeps` semi-implicit Euler steps."""
+    def step(self, tau, h: float, substeps: int = 1, *, accelerations: str = "all") -> None:
+        """Hold `tau` (N m) for `h` s, integrated in `substeps` semi-implicit Euler steps.
+
+        accelerations: "all" fills `last_ddq` for every internal step; "first" only its
+        first row (the others are NaN), which is what the closed loop records and saves
+        substeps - 1 ABA evaluations per step.
+        """
         tau = check_vector("tau", tau, self.n_dof)
         h, substeps = check_step(h, substeps)
+        if accelerations not in ("all", "first"):
+            raise ValueError(f"accelerations must be 'all' or 'first', got {accelerations!r}")
         dt = h / substeps
         c = self._cid
         if dt != self._h_internal:
             pb.setPhysicsEngineParameter(fixedTimeStep=dt, numSubSteps=0, physicsClientId=c)
             self._h_internal = dt
-        ddq = np.empty((substeps, self.n_dof))
-        applied = np.empty((substeps, self.n_dof))
+        # The hot loop works on Python floats: numpy's per-call overhead on 3-vectors costs
+        # more than the arithmetic, and PyBullet wants lists anyway.
+        n = self.n_dof
+        tau_l = [float(v) for v in tau]
+        q, dq = self._q.tolist(), self._dq.tolist()
+        dist = self.disturbance
+        values = getattr(dist, "values", None)
+        ddq = np.full((substeps, n), np.nan)
+        applied = []
+        body, joints, resend = self._body, self._joints, "torque_every_step" in self._w
         for k in range(substeps):
             t_k = self.t + k * dt
-            tau_k = tau if self.disturbance is None else tau - self.disturbance(
-                t_k, self._q, self._dq)
-            if not np.all(np.isfinite(tau_k)):
+            if dist is None:
+                tau_k = tau_l
+            else:
+                d = values(t_k, q, dq) if values is not None else dist(t_k, np.array(q),
+                                                                        np.array(dq))
+                tau_k = [tau_l[i] - float(d[i]) for i in range(n)]
+            if not math.isfinite(math.fsum(abs(v) for v in tau_k)):
                 raise PlantInputError(
                     f"the disturbance at t = {t_k} s gave a non-finite torque {tau_k}"
                 )
-            applied[k] = tau_k
-            ddq[k] = pin.aba(self._model, self._data, self._q, self._dq, tau_k)
-            if "torque_every_step" in self._w or not self._torque_sent:
-                pb.setJointMotorControlArray(self._body, self._joints, pb.TORQUE_CONTROL,
-                                             forces=_floats(tau_k), physicsClientId=c)
+            applied.append(tau_k)
+            if k == 0 or accelerations == "all":
+                ddq[k] = pin.aba(self._model, self._data, np.array(q), np.array(dq),
+                                 np.array(tau_k))
+            if resend or not self._torque_sent:
+                pb.setJointMotorControlArray(body, joints, pb.TORQUE_CONTROL, forces=tau_k,
+                                             physicsClientId=c)
                 self._torque_sent = True
             pb.stepSimulation(physicsClientId=c)
-            self._read_state()
+            states = pb.getJointStates(body, joints, physicsClientId=c)
+            q = [st[0] for st in states]
+            dq = [st[1] for st in states]
+        self._q, self._dq = np.array(q), np.array(dq)
         self.t += h
         self.last_ddq = ddq
-        self.last_tau_applied = applied
+        self.last_tau_applied = np.array(applied)
 
     # -- model queries (PyBullet's own computation) --------------------------------------
     def _args(self, x):

@@ -60,8 +60,12 @@ class ReferencePlant:
     def _acc(self, t: float, q, dq, tau) -> np.ndarray:
         return pin.aba(self._model, self._data, q, dq, self._tau_applied(t, q, dq, tau))
 
-    def step(self, tau, h: float, substeps: int = 1) -> None:
-        """Hold `tau` (N m) for `h` s, integrated by `substeps` RK4 steps."""
+    def step(self, tau, h: float, substeps: int = 1, *, accelerations: str = "all") -> None:
+        """Hold `tau` (N m) for `h` s, integrated by `substeps` RK4 steps.
+
+        accelerations: accepted for interface symmetry; RK4 needs every stage anyway, so
+        `last_ddq` is always complete.
+        """
         tau = check_vector("tau", tau, self.n_dof)
         h, substeps = check_step(h, substeps)
         dt = h / substeps

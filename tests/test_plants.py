@@ -324,3 +324,27 @@ def test_disturbance_rejects_mismatched_coefficients():
     with pytest.raises(ValueError, match="viscous_nms"):
         PaperDisturbance(coulomb_nm=(0.1, 0.1), viscous_nms=(1.0,), modulated_nms=(1, 1),
                          cubic_nm=(0, 0))
+
+
+def test_disturbance_fast_path_equals_the_array_path():
+    d = paper_disturbance(0.7)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        t, q, dq = rng.uniform(0, 20), rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3)
+        dq[rng.integers(3)] = 0.0
+        assert np.allclose(d.values(t, q.tolist(), dq.tolist()), d(t, q, dq), rtol=1e-14,
+                           atol=1e-14)
+
+
+def test_first_only_accelerations_match_all(arm3_urdf):
+    a, b = (PyBulletPlant(arm3_urdf, disturbance=paper_disturbance()) for _ in range(2))
+    for p in (a, b):
+        p.reset(PAPER_Q0, [0.1, 0.2, -0.3])
+    a.step([5.0, 100.0, 30.0], 1e-3, 10)
+    b.step([5.0, 100.0, 30.0], 1e-3, 10, accelerations="first")
+    assert np.array_equal(a.last_ddq[0], b.last_ddq[0]) and np.isnan(b.last_ddq[1:]).all()
+    assert np.array_equal(a.q, b.q) and np.array_equal(a.dq, b.dq)
+    with pytest.raises(ValueError, match="accelerations"):
+        a.step([0.0] * 3, 1e-3, 1, accelerations="some")
+    a.close()
+    b.close()
