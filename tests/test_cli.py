@@ -79,3 +79,28 @@ def test_metrics_rejects_a_missing_or_broken_file(tmp_path):
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\0" * 100)
     r = _fxsmc("metrics", str(bad))
     assert r.returncode == 2 and str(bad) in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_diverging_run_exits_3_and_keeps_its_recording(tmp_path):
+    out = tmp_path / "run.mcap"
+    r = _fxsmc("run", "--law", "NFTSMC1", "--set", "K1=5000", "--duration", "1", "--out",
+               str(out), "--no-progress")
+    assert r.returncode == 3, r.stderr
+    assert "diverged" in r.stderr and "Traceback" not in r.stderr
+    assert out.is_file()
+    m = json.loads(_fxsmc("metrics", str(out)).stdout)
+    assert m["status"] == "diverged" and "max_velocity_rps" in m["reason"]
+    assert all(m[k] is None for k in ("rmse_ex", "rmse_e1", "settle_s", "peak_tau"))
+
+
+def test_run_via_python_and_via_fmu_write_the_same_torques(tmp_path):
+    from cosim.recorder import read_run
+
+    paths = {}
+    for via in ("python", "fmu"):
+        paths[via] = tmp_path / f"{via}.mcap"
+        r = _fxsmc("run", "--via", via, "--duration", "0.5", "--out", str(paths[via]),
+                   "--no-progress")
+        assert r.returncode == 0, r.stderr
+    a, b = (read_run(p)["/control"] for p in paths.values())
+    assert a.equals(b)

@@ -113,10 +113,12 @@ def _random_params(law: str, rng):
 
 
 @pytest.mark.parametrize("law", ["FxNTSMC", "NFTSMC1", "NFTSMC2"])
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
 def test_law_equals_an_independent_numpy_implementation(law, arm3_urdf_text):
     lf = build_law(law, arm3_urdf_text)
     rng = np.random.default_rng(11)
     worst_tau = worst_x = worst_s = 0.0
+    skipped = 0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # random observer gains may leave Eq. 28's set
         cases = [_random_params(law, rng) for _ in range(60)]
@@ -142,11 +144,18 @@ def test_law_equals_an_independent_numpy_implementation(law, arm3_urdf_text):
             _, tau, diag = lf.step(np.zeros(0), q, dq, qd, dqd, ddqd, 0.0, 1e-3, theta)
             u, s = (ref_nftsmc1 if law == "NFTSMC1" else ref_nftsmc2)(nom, q, dq, qd, dqd, ddqd,
                                                                       p)
+        if not np.all(np.isfinite(u)):
+            # the printed formula overflows (exp of a huge eps2 for omega2 near 1); ours
+            # does not (logistic form) -- such a case cannot be compared, only counted
+            skipped += 1
+            assert np.all(np.isfinite(np.ravel(tau)))
+            continue
         worst_tau = max(worst_tau, float(np.max(np.abs(np.ravel(tau) - u)) / np.max(np.abs(u))))
         worst_s = max(worst_s, float(np.max(np.abs(np.ravel(diag)[:3] - s))
                                      / max(1.0, np.max(np.abs(s)))))
     print(f"{law}: worst relative differences tau {worst_tau:.2e}, x_next {worst_x:.2e}, "
-          f"s {worst_s:.2e}")
+          f"s {worst_s:.2e}; {skipped} of {len(cases)} cases not comparable")
+    assert skipped <= len(cases) // 10
     assert worst_tau < 1e-9 and worst_x < 1e-9 and worst_s < 1e-12
 
 
