@@ -120,3 +120,34 @@ def computed_torque(nominal, q, dq, s_unc, a_cmd):
 
 def vector_names(base: str, n: int) -> list[str]:
     return [f"{base}[{i + 1}]" for i in range(n)]
+
+
+def build_baseline(law: str, nominal, params_cls, surface, rate_term, k_name: str
+                   ) -> LawFunctions:
+    """Assemble a stateless sliding-mode baseline (Eqs. 37, 38) from its surface s(e, de, p)
+    and its derivative term R(e, de, p): a_cmd = ddq_d - R - K s - (qbar + B) sign(s)."""
+    n = nominal.n_dof
+    sym = Symbols.make(n, 0, n_params(params_cls, n))
+    p = unpack(sym.theta, params_cls, n)
+    e = sym.q - sym.q_d
+    de = sym.dq - sym.dq_d
+    s = surface(e, de, p)
+    x_term = rate_term(e, de, p) + p[k_name] * s + (p["qbar"] + p["B"]) * cs.sign(s)
+    a_cmd = sym.ddq_d - x_term
+    tau = computed_torque(nominal, sym.q, sym.dq, p["uncertainty_scale"], a_cmd)
+    step = cs.Function(f"{law}_step", sym.inputs(), [cs.SX(0, 1), tau, cs.vertcat(s, a_cmd)],
+                       list(STEP_INPUTS), list(STEP_OUTPUTS), {"cse": True})
+    init = cs.Function(f"{law}_init", [sym.q, sym.dq, sym.theta], [cs.SX(0, 1)],
+                       ["q", "dq", "theta"], ["x0"])
+    ea, eb = cs.SX.sym("e1", n), cs.SX.sym("e2", n)
+    surface_f = cs.Function(f"{law}_surface", [ea, eb, sym.theta], [surface(ea, eb, p)],
+                            ["e1", "e2", "theta"], ["s"])
+    rate = cs.Function(f"{law}_surface_rate_terms", [ea, eb, sym.theta],
+                       [cs.DM.ones(n), rate_term(ea, eb, p)], ["e1", "e2", "theta"],
+                       ["D", "R"])
+    return LawFunctions(
+        law=law, n_dof=n, nx=0, step=step, init=init, surface=surface_f,
+        surface_rate_terms=rate, state_names=(),
+        diag_names=tuple(vector_names("s", n) + vector_names("a_cmd", n)),
+        param_names=tuple(params_cls().names()),
+    )

@@ -25,17 +25,7 @@ from __future__ import annotations
 
 import casadi as cs
 
-from controllers.common import (
-    STEP_INPUTS,
-    STEP_OUTPUTS,
-    LawFunctions,
-    Symbols,
-    computed_torque,
-    n_params,
-    sig,
-    unpack,
-    vector_names,
-)
+from controllers.common import LawFunctions, build_baseline, sig
 from controllers.params import NFTSMC2Params
 
 LAW = "NFTSMC2"
@@ -76,28 +66,4 @@ def _rate_term(e, de, p):
 
 
 def build(nominal) -> LawFunctions:
-    n = nominal.n_dof
-    sym = Symbols.make(n, 0, n_params(NFTSMC2Params, n))
-    p = unpack(sym.theta, NFTSMC2Params, n)
-    e = sym.q - sym.q_d
-    de = sym.dq - sym.dq_d
-    s = _surface(e, de, p)
-    x_term = _rate_term(e, de, p) + p["K2"] * s + (p["qbar"] + p["B"]) * cs.sign(s)
-    a_cmd = sym.ddq_d - x_term
-    tau = computed_torque(nominal, sym.q, sym.dq, p["uncertainty_scale"], a_cmd)
-    step = cs.Function(f"{LAW}_step", sym.inputs(), [cs.SX(0, 1), tau, cs.vertcat(s, a_cmd)],
-                       list(STEP_INPUTS), list(STEP_OUTPUTS), {"cse": True})
-    init = cs.Function(f"{LAW}_init", [sym.q, sym.dq, sym.theta], [cs.SX(0, 1)],
-                       ["q", "dq", "theta"], ["x0"])
-    ea, eb = cs.SX.sym("e1", n), cs.SX.sym("e2", n)
-    surface = cs.Function(f"{LAW}_surface", [ea, eb, sym.theta], [_surface(ea, eb, p)],
-                          ["e1", "e2", "theta"], ["s"])
-    rate = cs.Function(f"{LAW}_surface_rate_terms", [ea, eb, sym.theta],
-                       [cs.DM.ones(n), _rate_term(ea, eb, p)], ["e1", "e2", "theta"],
-                       ["D", "R"])
-    return LawFunctions(
-        law=LAW, n_dof=n, nx=0, step=step, init=init, surface=surface,
-        surface_rate_terms=rate, state_names=(),
-        diag_names=tuple(vector_names("s", n) + vector_names("a_cmd", n)),
-        param_names=tuple(NFTSMC2Params().names()),
-    )
+    return build_baseline(LAW, nominal, NFTSMC2Params, _surface, _rate_term, "K2")
