@@ -56,8 +56,15 @@ typedef struct {
 
 typedef struct {
     unsigned magic;
+    char guid[sizeof FX_GUID]; /* the FMU the state belongs to: every fxsmc FMU has the same
+                                  magic, and another FMU's fx_data has another size */
     fx_data d;
 } fx_snapshot;
+
+/* a live state of this FMU (any instance of it); states of other FMUs are refused */
+static int fx_own_state(const fx_snapshot* s) {
+    return s && s->magic == FX_STATE_MAGIC && memcmp(s->guid, FX_GUID, sizeof s->guid) == 0;
+}
 
 typedef struct {
     fx_data d;
@@ -185,6 +192,8 @@ static fmi2Status fx_evaluate(fx_inst* c, double h, const char* fn) {
     char b[32];
     int i;
     if (!fx_check_finite(c, fn, u, FX_NU, fx_var_names + FX_VR_U, "input")) return fmi2Error;
+    c->eval_valid = 0; /* x_next and y are overwritten below: a failure must not leave a
+                          cached evaluation behind that fmi2DoStep would then use */
     if (!c->d.x_valid) { /* initialization mode: the state x0 the current inputs would give */
         if (fx_eval_init(u, p, c->x0) != 0) {
             FX_ERROR(c, "%s: evaluating %s_init failed", fn, FX_LAW);
@@ -546,7 +555,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate* FMUstate) {
         return fmi2Error;
     }
     s = (fx_snapshot*)*FMUstate;
-    if (s && s->magic != FX_STATE_MAGIC) {
+    if (s && !fx_own_state(s)) {
         FX_ERROR(c, "fmi2GetFMUstate: *FMUstate is not NULL and not a state of this FMU");
         return fmi2Error;
     }
@@ -557,6 +566,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate* FMUstate) {
             return fmi2Error;
         }
         s->magic = FX_STATE_MAGIC;
+        memcpy(s->guid, FX_GUID, sizeof s->guid);
     }
     s->d = c->d;
     *FMUstate = s;
@@ -567,7 +577,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     fx_snapshot* s = (fx_snapshot*)FMUstate;
     FX_ENTER("fmi2SetFMUstate", M_ANY);
     FX_CALL(c, "fmi2SetFMUstate()");
-    if (!s || s->magic != FX_STATE_MAGIC) {
+    if (!fx_own_state(s)) {
         FX_ERROR(c, "fmi2SetFMUstate: not a state of this FMU");
         return fmi2Error;
     }
@@ -582,7 +592,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate* FMUstate) {
     FX_CALL(c, "fmi2FreeFMUstate()");
     if (!FMUstate || !*FMUstate) return fmi2OK;
     s = (fx_snapshot*)*FMUstate;
-    if (s->magic != FX_STATE_MAGIC) {
+    if (!fx_own_state(s)) {
         FX_ERROR(c, "fmi2FreeFMUstate: not a state of this FMU");
         return fmi2Error;
     }
@@ -622,7 +632,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
     int mode, x_valid;
     FX_ENTER("fmi2SerializeFMUstate", M_ANY);
     FX_CALL(c, "fmi2SerializeFMUstate(size = %u)", (unsigned)size);
-    if (!s || s->magic != FX_STATE_MAGIC) {
+    if (!fx_own_state(s)) {
         FX_ERROR(c, "fmi2SerializeFMUstate: not a state of this FMU");
         return fmi2Error;
     }
@@ -694,7 +704,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     p += FX_NV * sizeof(double);
     memcpy(d.x, p, FX_NX * sizeof(double));
     s = (fx_snapshot*)*FMUstate;
-    if (s && s->magic != FX_STATE_MAGIC) {
+    if (s && !fx_own_state(s)) {
         FX_ERROR(c, "%s: *FMUstate is not NULL and not a state of this FMU", fn);
         return fmi2Error;
     }
@@ -705,6 +715,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
             return fmi2Error;
         }
         s->magic = FX_STATE_MAGIC;
+        memcpy(s->guid, FX_GUID, sizeof s->guid);
     }
     s->d = d;
     *FMUstate = s;
@@ -765,6 +776,11 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     if (!isfinite(t) || fabs(t - c->d.time) > tol) {
         FX_ERROR(c, "%s: currentCommunicationPoint = %.17g, but the FMU is at t = %.17g (the "
                  "previous point plus its step)", fn, t, c->d.time);
+        return fmi2Error;
+    }
+    if (!isfinite(t + h)) {
+        FX_ERROR(c, "%s: currentCommunicationPoint + communicationStepSize = %.17g + %.17g "
+                 "overflows", fn, t, h);
         return fmi2Error;
     }
     if (!(c->eval_valid && c->eval_h == h)) {
