@@ -327,9 +327,8 @@ def write_run(result: RunResult, path: str | Path, *, host=None) -> Path:
     if has_observer:
         groups["/observer"] = ("v2_hat", "delta_hat")
     with RunRecorder(path, channels_for(n, has_observer), meta, host=host) as rec:
-        for k, tk in enumerate(result.t.tolist()):
-            for topic, names in groups.items():
-                rec.write(topic, tk, **{nm: s[nm][k] for nm in names})
+        rec.write_rows(result.t, {topic: {nm: s[nm] for nm in names}
+                                  for topic, names in groups.items()})
     return Path(path)
 
 

@@ -83,7 +83,9 @@ from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import McapReader, make_reader
 from mcap.summary import Summary
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.writer import LIBRARY_IDENTIFIER
+
+from cosim.mcap_writer import ChunkedWriter
 
 __all__ = [
     "HOST_RECORD",
@@ -445,12 +447,9 @@ class RunRecorder:
             self, _discard, self._stream, self._tmp_path, os.getpid()
         )
         try:
-            self._writer = Writer(
-                self._stream,
-                chunk_size=chunk_size,
-                compression=CompressionType.ZSTD,
-                enable_data_crcs=True,
-            )
+            # The same bytes as mcap.writer.Writer(..., ZSTD, enable_data_crcs=True), written
+            # at a fraction of its per-message cost (tests/test_mcap_writer.py).
+            self._writer = ChunkedWriter(self._stream, chunk_size=chunk_size)
             self._writer.start(profile="", library=f"{_FORMAT} {LIBRARY_IDENTIFIER}")
             self._writer.add_metadata(RUN_RECORD, run_md)
             self._writer.add_metadata(HOST_RECORD, host_md)
@@ -561,6 +560,94 @@ class RunRecorder:
         )
         slot.last_ns = ns
         slot.sequence += 1
+
+    def write_rows(self, t: Any, topics: Mapping[str, Mapping[str, Any]]) -> None:
+        """Record len(t) time steps at once: at each t[k] one message per topic, in the order
+        of `topics`, exactly as the loop ``for k: for topic: write(topic, t[k], **row k)``
+        would, and with the same bytes in the file (tests/test_recorder.py compares them).
+
+        ``topics[topic][field]`` is an array with one row per time step: shape (K, n) for a
+        vector field of length n, (K,) for a scalar field (integer fields: `write`). The call is
+        checked before anything is written: a rejected call (ValueError naming the topic,
+        the field and, for values, the time) writes nothing and leaves the recorder usable.
+        """
+        if self._closed:
+            raise ValueError(f"{self.path}: recorder is closed; cannot write {list(topics)}")
+        times = np.asarray(t, dtype=np.float64)
+        if times.ndim != 1:
+            raise ValueError(f"write_rows: t must be one-dimensional, got shape {times.shape}")
+        K = times.shape[0]
+        first = next(iter(topics), "write_rows")
+        if K and topics:
+            if not np.all(np.isfinite(times)):
+                bad = float(times[~np.isfinite(times)][0])
+                raise ValueError(f"{first}: time t={bad!r} is not finite")
+            ns_arr = np.rint(times * 1e9)
+            if ns_arr[0] < 0:
+                raise ValueError(f"{first}: time t={float(times[0])!r} is negative "
+                                 "(MCAP times are unsigned)")
+            steps = np.diff(ns_arr)
+            if np.any(steps <= 0):
+                k = int(np.flatnonzero(steps <= 0)[0]) + 1
+                raise ValueError(f"{first}: time t={float(times[k])!r} s does not "
+                                 f"increase (last message at {float(times[k - 1])!r} s); MCAP log "
+                                 "times must be monotonic")
+        encoded: list[list[bytes]] = []
+        slots: list[_Slot] = []
+        for topic, fields in topics.items():
+            slot = self._slots.get(topic)
+            if slot is None:
+                raise ValueError(f"unknown topic {topic!r}; channels are {sorted(self._slots)}")
+            if fields.keys() != slot.names:
+                missing = sorted(slot.names - fields.keys())
+                extra = sorted(fields.keys() - slot.names)
+                what = f"missing field(s) {missing}" if missing else f"unknown field(s) {extra}"
+                raise ValueError(f"{topic}: {what}; expected {sorted(slot.names)}")
+            if any(kind == INTEGER for _, kind in slot.plan):
+                # rows pass through a float64 matrix, where integers above 2**53 would change
+                raise ValueError(f"{topic}: write_rows does not take integer fields; use write")
+            slots.append(slot)
+            encoded.append(self._encode_rows(topic, slot, times, fields))
+        if K == 0 or not slots:
+            return
+        ns = [round(x * 1e9) for x in times.tolist()]  # exactly write()'s conversion
+        for topic, slot in zip(topics, slots, strict=True):
+            if ns[0] <= slot.last_ns:
+                raise ValueError(f"{topic}: time t={float(times[0])!r} s does not increase "
+                                 f"(last message at {slot.last_ns * 1e-9!r} s); MCAP log "
+                                 "times must be monotonic")
+        C = len(slots)
+        channel_ids = [s.channel_id for s in slots] * K
+        log_times = [x for x in ns for _ in range(C)]
+        datas = [d for row in zip(*encoded, strict=True) for d in row]
+        sequences = [(s.sequence + k) & 0xFFFFFFFF for k in range(K) for s in slots]
+        self._writer.add_messages(channel_ids, log_times, datas, log_times, sequences)
+        for s in slots:
+            s.last_ns = ns[-1]
+            s.sequence += K
+
+    def _encode_rows(self, topic: str, slot: _Slot, times: np.ndarray,
+                     fields: Mapping[str, Any]) -> list[bytes]:
+        K = times.shape[0]
+        columns = [times.reshape(K, 1)]
+        for name, kind in slot.plan:
+            try:
+                arr = np.asarray(fields[name], dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{topic}: field {name!r}: {exc}") from None
+            want = (K, kind) if type(kind) is int else (K,)
+            if arr.shape != want:
+                raise ValueError(f"{topic}: field {name!r}: expected shape {want}, "
+                                 f"got {arr.shape}")
+            columns.append(arr.reshape(K, kind if type(kind) is int else 1))
+        table = np.hstack(columns)
+        rows = table.tolist()
+        finite = np.isfinite(table).all(axis=1)
+        template = slot.template
+        if finite.all():
+            return [(template % tuple(r)).encode() for r in rows]
+        return [(template % tuple(r) if ok else self._encode_nonfinite(topic, slot, r)).encode()
+                for r, ok in zip(rows, finite.tolist(), strict=True)]
 
     def _encode_nonfinite(self, topic: str, slot: _Slot, values: list[Any]) -> str:
         """The slow path: name the offending field, or write null for ``nonfinite="null"``."""

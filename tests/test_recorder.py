@@ -379,7 +379,7 @@ def test_statistics_disagreeing_with_messages_is_rejected(tmp_path: Path) -> Non
     rec = RunRecorder(path, channels(), RUN_META, host=FIXED_HOST)
     rec.write("/wide", 0.0, x=np.ones(7))
     # A consistent file (all CRCs right) whose statistics claim a message that is not there.
-    rec._writer._Writer__statistics.channel_message_counts[2] += 1  # type: ignore[attr-defined]
+    rec._writer._counts[2] += 1
     rec.close()
     with pytest.raises(RecordingError, match="the summary says 2"):
         read_run(path)
@@ -638,3 +638,96 @@ def test_write_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
             f"read: {read_s / (n_steps * n_channels) * 1e6:.1f} us/message; "
             f"{path.stat().st_size / (n_steps * n_channels):.0f} B/message on disk"
         )
+
+
+# --------------------------------------------------------------------------- write_rows
+
+
+def _float_channels() -> list[Channel]:
+    return [
+        Channel("/joint_state", {"q": 3, "dq": 3}, "joint state", {"q": "rad", "dq": "rad/s"}),
+        Channel("/wide", {"x": 7}, "a 7-vector"),
+        Channel("/mixed", {"s": SCALAR, "e": 3}, "scalar and vector"),
+    ]
+
+
+def _float_data(seed: int, steps: int, nonfinite: bool = False) -> dict[str, dict[str, Any]]:
+    rng = np.random.default_rng(seed)
+    data = {
+        "/joint_state": {"q": awkward_floats(rng, (steps, 3)),
+                         "dq": rng.standard_normal((steps, 3))},
+        "/wide": {"x": awkward_floats(rng, (steps, 7))},
+        "/mixed": {"s": awkward_floats(rng, (steps,)), "e": awkward_floats(rng, (steps, 3))},
+    }
+    if nonfinite:
+        data["/wide"]["x"][steps // 2, 4] = math.nan
+        data["/mixed"]["s"][steps // 3] = -math.inf
+    return data
+
+
+def _by_rows(path: Path, t, data, **kw) -> bytes:
+    with RunRecorder(path, _float_channels(), RUN_META, host=FIXED_HOST, **kw) as rec:
+        rec.write_rows(t, data)
+    return path.read_bytes()
+
+
+def _by_messages(path: Path, t, data, **kw) -> bytes:
+    with RunRecorder(path, _float_channels(), RUN_META, host=FIXED_HOST, **kw) as rec:
+        for k, tk in enumerate(t):
+            for topic, fields in data.items():
+                rec.write(topic, tk, **{nm: v[k] for nm, v in fields.items()})
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("chunk_size", [1 << 20, 3000])
+@pytest.mark.parametrize("nonfinite", [False, True])
+def test_write_rows_equals_message_by_message(tmp_path: Path, chunk_size, nonfinite) -> None:
+    steps = 700
+    t = (np.arange(steps) * H).tolist()
+    data = _float_data(7, steps, nonfinite)
+    kw = {"chunk_size": chunk_size, "nonfinite": "null" if nonfinite else "raise"}
+    a = _by_rows(tmp_path / "rows.mcap", t, data, **kw)
+    b = _by_messages(tmp_path / "msgs.mcap", t, data, **kw)
+    assert a == b
+    frames = read_run(tmp_path / "rows.mcap")
+    assert len(frames["/wide"]) == steps
+
+
+def test_write_rows_in_pieces_equals_one_call(tmp_path: Path) -> None:
+    steps = 300
+    t = np.arange(steps) * H
+    data = _float_data(3, steps)
+    whole = _by_rows(tmp_path / "a.mcap", t, data)
+    with RunRecorder(tmp_path / "b.mcap", _float_channels(), RUN_META, host=FIXED_HOST) as rec:
+        for lo, hi in [(0, 1), (1, 120), (120, 120), (120, steps)]:
+            rec.write_rows(t[lo:hi], {tp: {nm: v[lo:hi] for nm, v in f.items()}
+                                      for tp, f in data.items()})
+    assert (tmp_path / "b.mcap").read_bytes() == whole
+
+
+@pytest.mark.parametrize("change, pattern", [
+    (lambda t, d: (t, {**d, "/nope": {}}), r"unknown topic '/nope'"),
+    (lambda t, d: (t, {**d, "/wide": {}}), r"/wide: missing field\(s\) \['x'\]"),
+    (lambda t, d: (t, {**d, "/wide": {"x": d["/wide"]["x"][:, :6]}}),
+     r"/wide: field 'x': expected shape \(50, 7\), got \(50, 6\)"),
+    (lambda t, d: (t, {**d, "/wide": {"x": np.where(np.eye(50, 7) > 0, np.nan, 1.0)}}),
+     r"/wide: field 'x' at t=0\.0 has non-finite value\(s\) x\[1\]=nan"),
+    (lambda t, d: (np.r_[t[:10], t[9], t[11:]], d), r"does not increase"),
+    (lambda t, d: (np.r_[t[:10], np.inf, t[11:]], d), r"time t=inf is not finite"),
+    (lambda t, d: (t - 1.0, d), r"is negative"),
+])
+def test_write_rows_rejects_bad_calls_and_writes_nothing(tmp_path: Path, change, pattern) -> None:
+    t = np.arange(50) * H
+    data = _float_data(5, 50)
+    bad_t, bad_data = change(t, data)
+    path = tmp_path / "run.mcap"
+    with RunRecorder(path, _float_channels(), RUN_META, host=FIXED_HOST) as rec:
+        with pytest.raises(ValueError, match=pattern):
+            rec.write_rows(bad_t, bad_data)
+        rec.write_rows(t, data)  # still usable, and the refused call left nothing behind
+    assert path.read_bytes() == _by_rows(tmp_path / "ref.mcap", t, data)
+
+
+def test_write_rows_refuses_integer_fields(rec) -> None:
+    with pytest.raises(ValueError, match="integer fields"):
+        rec.write_rows([0.0], {"/status": {"code": [1], "s": [0.0], "e": [[0.0] * 3]}})

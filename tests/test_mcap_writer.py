@@ -1,0 +1,84 @@
+"""cosim.mcap_writer.ChunkedWriter against the mcap library's own Writer: for the same calls
+both must write the same bytes (so everything the mcap reader, `mcap doctor` and Foxglove
+accept in one holds for the other), over one and many chunks."""
+
+from __future__ import annotations
+
+import io
+import json
+import random
+
+import pytest
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from cosim.mcap_writer import ChunkedWriter
+
+
+def _calls(seed: int, n_messages: int):
+    rng = random.Random(seed)
+    calls = [("metadata", "fxsmc.run", {"a": "1", "b": json.dumps({"x": [1, 2]})}),
+             ("metadata", "fxsmc.host", {"host": "h"})]
+    for i in range(3):
+        calls.append(("schema", f"s{i}", "jsonschema", json.dumps({"i": i}).encode()))
+    for i in range(3):
+        calls.append(("channel", f"/topic{i}", "json", i + 1, {"description": f"d{i}"}))
+    seqs = [0, 0, 0]
+    t = 0
+    msgs = []
+    for _ in range(n_messages):
+        ch = rng.randrange(3)
+        t += rng.choice([0, 1, 1000, 10**6])
+        data = json.dumps({"t": t, "v": [rng.random() for _ in range(rng.randrange(1, 9))]})
+        msgs.append((ch + 1, t, data.encode(), t, seqs[ch]))
+        seqs[ch] += 1
+    return calls, msgs
+
+
+def _write(cls, calls, msgs, chunk_size: int, batch: int | None) -> bytes:
+    buf = io.BytesIO()
+    if cls is Writer:
+        w = Writer(buf, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                   enable_data_crcs=True)
+    else:
+        w = ChunkedWriter(buf, chunk_size=chunk_size)
+    w.start(profile="", library="lib/1")
+    for c in calls:
+        if c[0] == "metadata":
+            w.add_metadata(c[1], c[2])
+        elif c[0] == "schema":
+            w.register_schema(name=c[1], encoding=c[2], data=c[3])
+        else:
+            w.register_channel(topic=c[1], message_encoding=c[2], schema_id=c[3],
+                               metadata=c[4])
+    if batch is None:
+        for ch, lt, d, pt, seq in msgs:
+            w.add_message(channel_id=ch, log_time=lt, data=d, publish_time=pt, sequence=seq)
+    else:
+        for i in range(0, len(msgs), batch):
+            part = msgs[i:i + batch]
+            w.add_messages(*(list(col) for col in zip(*part, strict=True)))
+    w.finish()
+    return buf.getvalue()
+
+
+@pytest.mark.parametrize("chunk_size", [1 << 20, 4096, 200, 1])
+@pytest.mark.parametrize("batch", [None, 1, 7, 10**6])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_same_bytes_as_the_mcap_library(chunk_size, batch, seed):
+    calls, msgs = _calls(seed, 2000)
+    ours = _write(ChunkedWriter, calls, msgs, chunk_size, batch)
+    ref = _write(Writer, calls, msgs, chunk_size, None)
+    assert ours == ref
+    # and the file reads back: every message, in order
+    reader = make_reader(io.BytesIO(ours), validate_crcs=True)
+    got = [(c.id, m.log_time, m.data, m.sequence) for _, c, m in
+           reader.iter_messages(log_time_order=False)]
+    assert got == [(ch, lt, d, seq) for ch, lt, d, _, seq in msgs]
+    assert reader.get_summary().statistics.message_count == len(msgs)
+
+
+def test_no_messages_same_bytes():
+    calls, _ = _calls(3, 0)
+    assert _write(ChunkedWriter, calls, [], 1 << 20, None) == _write(Writer, calls, [],
+                                                                      1 << 20, None)
