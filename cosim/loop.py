@@ -227,10 +227,11 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
             plant.reset(q0, dq0)
             controller.reset(q0, dq0)
             k_done = 0
+            isfinite = np.isfinite  # the ufunc's own .all(): np.all's wrapper costs more here
             for k in range(K):
                 q, dq = plant.q, plant.dq
                 tau, diag = controller.step(t[k], q, dq, q_d[k], dq_d[k], ddq_d[k])
-                if not np.all(np.isfinite(tau)):
+                if not isfinite(tau).all():
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")
                     break
@@ -243,11 +244,11 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                 ddqs[k] = plant.last_ddq[0]
                 k_done = k + 1
                 q_next, dq_next = plant.q, plant.dq
-                if not (np.all(np.isfinite(q_next)) and np.all(np.isfinite(dq_next))):
+                if not (isfinite(q_next).all() and isfinite(dq_next).all()):
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite state at t = {t[k] + h:.6g} s")
                     break
-                vmax = float(np.max(np.abs(dq_next)))
+                vmax = float(abs(dq_next).max())
                 if vmax > scenario.max_velocity_rps:
                     status, reason = STATUS_DIVERGED, (
                         f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = "

@@ -72,7 +72,10 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
     ("Initial velocity", "Not stated.", "ṗ(0) = 0.", "The arm starts at rest."),
     ("Solver", "Simulink/Simscape, solver and step not stated.",
      "PyBullet, semi-implicit Euler at 0.1 ms (10 substeps per 1 ms control step); the RK4 "
-     "reference plant checks it (Table 4 metrics agree within 25 %).",
+     "reference plant checks it: Table 4 metrics agree within 1.1 % for the baselines and "
+     "for the proposed law with the paper's gains, within 5 % for the ~1e-5 residuals of "
+     "the proposed law with equal gain, which RK4 itself reproduces only to 4.5 % when its "
+     "own step is halved or doubled (the test allows 10 % + 1e-6).",
      "The design's plant; a sampled controller at 1 ms is what an FMU runs."),
     ("Table 4 e_x of the baselines", "0.6241 and 0.6240 m.",
      "Reported as computed.",
