@@ -27,6 +27,7 @@ import zlib
 from collections import defaultdict
 from typing import IO
 
+import numpy as np
 import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -48,6 +49,15 @@ MAGIC = b"\x89MCAP0\r\n"
 _MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
 _MESSAGE_FIXED = 2 + 4 + 8 + 8  # the record's fields before the data
 _MESSAGE_HEAD_SIZE = _MESSAGE_HEAD.size
+_HEAD_DTYPE = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"),
+                        ("sequence", "<u4"), ("log_time", "<u8"), ("publish_time", "<u8")])
+assert _HEAD_DTYPE.itemsize == _MESSAGE_HEAD_SIZE  # packed, as the record is
+
+
+def _in_first_order(ids: np.ndarray) -> list[int]:
+    """The distinct values of `ids` in the order of their first occurrence."""
+    values, first = np.unique(ids, return_index=True)
+    return [int(v) for v in values[np.argsort(first)]]
 
 
 class ChunkedWriter:
@@ -120,7 +130,9 @@ class ChunkedWriter:
     def _new_chunk(self) -> None:
         self._parts: list[bytes] = []
         self._size = 0
-        self._index: dict[int, list[int]] = {}  # channel -> [log_time, offset, ...]
+        # channel -> pieces of its message index, each a flat [log_time, offset, ...] list
+        # (add_messages) or uint64 array (add_message_arrays); channels in first-message order
+        self._index: dict[int, list] = {}
         self._chunk_messages = 0
         self._chunk_start = 0
         self._chunk_end = 0
@@ -153,15 +165,90 @@ class ChunkedWriter:
                     self._chunk_start = lt
                 if lt > self._chunk_end:
                     self._chunk_end = lt
-            idx = self._index.get(ch)
-            if idx is None:
-                idx = self._index[ch] = []
-            idx.append(lt)
-            idx.append(self._size)
+            pieces = self._index.get(ch)
+            if pieces is None:
+                pieces = self._index[ch] = [[]]
+            tail = pieces[-1]
+            if type(tail) is not list:
+                tail = []
+                pieces.append(tail)
+            tail.append(lt)
+            tail.append(self._size)
             self._chunk_messages += 1
             self._parts.append(pack(op, _MESSAGE_FIXED + len(d), ch, seq, lt, pt))
             self._parts.append(d)
             self._size += _MESSAGE_HEAD_SIZE + len(d)
+            if self._size > self._chunk_size:
+                self._finish_chunk()
+
+    def add_message_arrays(self, channel_ids, log_times, datas: list[bytes], publish_times,
+                           sequences) -> None:
+        """`add_messages` for many messages at once: the same file, with the per-message work
+        (record headers, message indexes, chunk boundaries, statistics) done by numpy.
+
+        channel_ids, log_times, publish_times, sequences: integer arrays of len(datas).
+        """
+        n = len(datas)
+        if n == 0:
+            return
+        ch = np.asarray(channel_ids, dtype=np.int64)
+        lt = np.asarray(log_times, dtype=np.uint64)
+        pt = np.asarray(publish_times, dtype=np.uint64)
+        seq = np.asarray(sequences, dtype=np.uint32)
+        if not ch.shape == lt.shape == pt.shape == seq.shape == (n,):
+            raise ValueError(f"add_message_arrays: {n} messages but arrays of shapes "
+                             f"{ch.shape}, {lt.shape}, {pt.shape}, {seq.shape}")
+        lens = np.fromiter(map(len, datas), dtype=np.int64, count=n)
+        sizes = lens + _MESSAGE_HEAD_SIZE
+        head = np.empty(n, dtype=_HEAD_DTYPE)
+        head["op"] = Opcode.MESSAGE
+        head["length"] = lens + _MESSAGE_FIXED
+        head["channel"] = ch
+        head["sequence"] = seq
+        head["log_time"] = lt
+        head["publish_time"] = pt
+        hb = head.tobytes()
+        w = _MESSAGE_HEAD_SIZE
+        heads = [hb[i:i + w] for i in range(0, w * n, w)]
+
+        lo_t, hi_t = int(lt.min()), int(lt.max())
+        self._start_time = lo_t if self._message_count == 0 else min(self._start_time, lo_t)
+        self._end_time = max(self._end_time, hi_t)
+        self._message_count += n
+        counts = np.bincount(ch)
+        for c in _in_first_order(ch):
+            self._counts[c] += int(counts[c])
+
+        total = np.cumsum(sizes)  # bytes up to and including message i, from this call's start
+        lo, base = 0, 0
+        while lo < n:
+            # the chunk closes after the first message that takes it over chunk_size
+            limit = self._chunk_size - self._size + base
+            hi = max(int(np.searchsorted(total, limit, side="right")), lo)
+            end = min(hi, n - 1) + 1
+            seg = slice(lo, end)
+            seg_lt = lt[seg]
+            offsets = (self._size - base + total[seg] - sizes[seg]).astype(np.uint64)
+            a, b = int(seg_lt.min()), int(seg_lt.max())
+            if self._chunk_messages == 0:
+                self._chunk_start, self._chunk_end = a, b
+            else:
+                self._chunk_start = min(self._chunk_start, a)
+                self._chunk_end = max(self._chunk_end, b)
+            self._chunk_messages += end - lo
+            seg_ch = ch[seg]
+            for c in _in_first_order(seg_ch):
+                mask = seg_ch == c
+                pairs = np.empty((int(mask.sum()), 2), dtype=np.uint64)
+                pairs[:, 0] = seg_lt[mask]
+                pairs[:, 1] = offsets[mask]
+                self._index.setdefault(c, []).append(pairs.reshape(-1))
+            parts: list[bytes] = [b""] * (2 * (end - lo))
+            parts[0::2] = heads[seg]
+            parts[1::2] = datas[seg]
+            self._parts.extend(parts)
+            self._size += int(total[end - 1]) - base
+            base, lo = int(total[end - 1]), end
             if self._size > self._chunk_size:
                 self._finish_chunk()
 
@@ -185,9 +272,10 @@ class ChunkedWriter:
         start = self._stream.tell()
         pieces = []
         pos = 0
-        for ch, flat in self._index.items():
+        for ch, flats in self._index.items():
             index.message_index_offsets[ch] = start + pos
-            body = struct.pack(f"<{len(flat)}Q", *flat)
+            body = b"".join(struct.pack(f"<{len(f)}Q", *f) if type(f) is list
+                            else f.astype("<u8").tobytes() for f in flats)
             piece = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 2 + 4 + len(body), ch,
                                 len(body)) + body
             pieces.append(piece)

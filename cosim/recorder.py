@@ -610,20 +610,26 @@ class RunRecorder:
             encoded.append(self._encode_rows(topic, slot, times, fields))
         if K == 0 or not slots:
             return
-        ns = [round(x * 1e9) for x in times.tolist()]  # exactly write()'s conversion
+        # write()'s round(t * 1e9): the same double product, rounded half to even
+        ns = np.rint(times * 1e9).astype(np.int64)
+        first_ns, last_ns = int(ns[0]), int(ns[-1])
         for topic, slot in zip(topics, slots, strict=True):
-            if ns[0] <= slot.last_ns:
+            if first_ns <= slot.last_ns:
                 raise ValueError(f"{topic}: time t={float(times[0])!r} s does not increase "
                                  f"(last message at {slot.last_ns * 1e-9!r} s); MCAP log "
                                  "times must be monotonic")
         C = len(slots)
-        channel_ids = [s.channel_id for s in slots] * K
-        log_times = [x for x in ns for _ in range(C)]
-        datas = [d for row in zip(*encoded, strict=True) for d in row]
-        sequences = [(s.sequence + k) & 0xFFFFFFFF for k in range(K) for s in slots]
-        self._writer.add_messages(channel_ids, log_times, datas, log_times, sequences)
+        channel_ids = np.tile([s.channel_id for s in slots], K)
+        log_times = np.repeat(ns, C)
+        datas = [b""] * (K * C)  # time-major: row k holds every topic's message at t[k]
+        for j, enc in enumerate(encoded):
+            datas[j::C] = enc
+        sequences = ((np.arange(K, dtype=np.int64)[:, None]
+                      + np.array([s.sequence for s in slots], dtype=np.int64)[None, :])
+                     & 0xFFFFFFFF).reshape(-1)
+        self._writer.add_message_arrays(channel_ids, log_times, datas, log_times, sequences)
         for s in slots:
-            s.last_ns = ns[-1]
+            s.last_ns = last_ns
             s.sequence += K
 
     def _encode_rows(self, topic: str, slot: _Slot, times: np.ndarray,

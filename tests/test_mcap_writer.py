@@ -8,6 +8,7 @@ import io
 import json
 import random
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
@@ -35,7 +36,8 @@ def _calls(seed: int, n_messages: int):
     return calls, msgs
 
 
-def _write(cls, calls, msgs, chunk_size: int, batch: int | None) -> bytes:
+def _write(cls, calls, msgs, chunk_size: int, batch: int | None,
+           arrays: str = "lists") -> bytes:
     buf = io.BytesIO()
     if cls is Writer:
         w = Writer(buf, chunk_size=chunk_size, compression=CompressionType.ZSTD,
@@ -55,19 +57,27 @@ def _write(cls, calls, msgs, chunk_size: int, batch: int | None) -> bytes:
         for ch, lt, d, pt, seq in msgs:
             w.add_message(channel_id=ch, log_time=lt, data=d, publish_time=pt, sequence=seq)
     else:
-        for i in range(0, len(msgs), batch):
+        for j, i in enumerate(range(0, len(msgs), batch)):
             part = msgs[i:i + batch]
-            w.add_messages(*(list(col) for col in zip(*part, strict=True)))
+            cols = [list(col) for col in zip(*part, strict=True)]
+            if arrays == "arrays" or (arrays == "mixed" and j % 2):
+                w.add_message_arrays(np.array(cols[0]), np.array(cols[1], dtype=np.uint64),
+                                     cols[2], np.array(cols[3], dtype=np.uint64),
+                                     np.array(cols[4]))
+            else:
+                w.add_messages(*cols)
     w.finish()
     return buf.getvalue()
 
 
 @pytest.mark.parametrize("chunk_size", [1 << 20, 4096, 200, 1])
-@pytest.mark.parametrize("batch", [None, 1, 7, 10**6])
+@pytest.mark.parametrize("batch, arrays", [(None, "lists"), (1, "lists"), (7, "lists"),
+                                           (10**6, "lists"), (1, "arrays"), (7, "arrays"),
+                                           (333, "mixed"), (10**6, "arrays")])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_same_bytes_as_the_mcap_library(chunk_size, batch, seed):
+def test_same_bytes_as_the_mcap_library(chunk_size, batch, arrays, seed):
     calls, msgs = _calls(seed, 2000)
-    ours = _write(ChunkedWriter, calls, msgs, chunk_size, batch)
+    ours = _write(ChunkedWriter, calls, msgs, chunk_size, batch, arrays)
     ref = _write(Writer, calls, msgs, chunk_size, None)
     assert ours == ref
     # and the file reads back: every message, in order
