@@ -7,6 +7,10 @@ Measured in one process and one sitting, each figure the median of `repeats` run
                        internal steps: the physics engine's own cost
     fmu_step_us        the FMU's set/get/doStep per communication step, from Python with the
                        least around it (ctypes on preallocated buffers), and its total for 20 s
+    plant_s            the plant as the loop drives it: PyBulletPlant.step with the paper's
+                       disturbance at every substep, constant torque (no controller)
+    record_s           write_run of one simulated paper-case run (MCAP, zstd)
+    record_json_s      of which: formatting the messages' JSON text alone
     run_fmu_s          the full run via the FMU, recorded to MCAP
     run_fmu_norec_s    the same without recording
     run_python_s       the full run via the in-process CasADi step, recorded
@@ -81,6 +85,62 @@ def run_seconds(via: str, record: bool, repeats: int) -> float:
         return _median(once, repeats)
 
 
+def plant_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10) -> float:
+    """The plant as the closed loop drives it (PyBulletPlant.step with the paper's
+    disturbance at every substep and the logged acceleration), with a constant torque."""
+    from plant.disturbance import paper_disturbance
+    from plant.pybullet_plant import PyBulletPlant
+    from plant.robot import TABLE2_ARM
+    from plant.urdf import write_urdf_file
+
+    with tempfile.TemporaryDirectory() as tmp:
+        urdf = write_urdf_file(TABLE2_ARM, Path(tmp) / "arm3.urdf")
+        with PyBulletPlant(urdf, disturbance=paper_disturbance()) as plant:
+            plant.reset((-1.6, -1.0, -0.5), (0.0, 0.0, 0.0))
+            tau = [10.0, 120.0, 40.0]
+            t0 = time.perf_counter()
+            for _ in range(int(round(duration_s / h))):
+                plant.step(tau, h, substeps, accelerations="first")
+            return time.perf_counter() - t0
+
+
+def record_seconds(repeats: int) -> tuple[float, float]:
+    """(writing one recorded paper-case run, of which: formatting its JSON payloads)."""
+    from cosim.loop import simulate, write_run
+    from cosim.recorder import RunRecorder
+    from cosim.scenario import Scenario
+
+    result = simulate(Scenario(), progress=False)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "run.mcap"
+        write = _median(lambda: write_run(result, path), repeats)
+
+        def encode() -> None:
+            # the payload text alone: the part of recording that JSON itself costs
+            rec = RunRecorder(Path(tmp) / "enc.mcap", _channels(result), {}, host={})
+            try:
+                for topic, fields in _groups(result).items():
+                    rec._encode_rows(topic, rec._slots[topic], result.t, fields)
+            finally:
+                rec.abort()
+        fmt = _median(encode, repeats)
+    return write, fmt
+
+
+def _channels(result):
+    from cosim.loop import channels_for
+
+    return channels_for(result.signals["q"].shape[1], "v2_hat" in result.signals)
+
+
+def _groups(result) -> dict:
+    from cosim.loop import RECORDED_GROUPS
+
+    s = result.signals
+    return {topic: {nm: s[nm] for nm in names} for topic, names in RECORDED_GROUPS.items()
+            if all(nm in s for nm in names)}
+
+
 def sweep_seconds(cores: int) -> float:
     import yaml
 
@@ -126,6 +186,10 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print) -> dict:
     out["fmu_step_us"] = costs["fmu_calls"]
     out["fmu_20s_s"] = costs["fmu_calls"] * 20_000 * 1e-6
     out["python_step_us"] = costs["python_step"]
+    log("the plant alone (disturbance at every substep) ...")
+    out["plant_s"] = _median(plant_seconds, repeats)
+    log("recording alone, and its JSON formatting ...")
+    out["record_s"], out["record_json_s"] = record_seconds(repeats)
     for via in ("fmu", "python"):
         for record in (True, False):
             key = f"run_{via}_s" if record else f"run_{via}_norec_s"
@@ -144,7 +208,10 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print) -> dict:
 def table(res: dict) -> str:
     floor = res["floor_s"]
     rows = [("floor: PyBullet alone, 20 s at 0.1 ms", "floor_s"),
+            ("the plant (disturbance every substep)", "plant_s"),
             ("FMU set/get/doStep x 20 000", "fmu_20s_s"),
+            ("recording one run (write_run)", "record_s"),
+            ("  of which JSON formatting", "record_json_s"),
             ("run via FMU, recorded", "run_fmu_s"),
             ("run via FMU, no recording", "run_fmu_norec_s"),
             ("run via python, recorded", "run_python_s"),

@@ -309,8 +309,21 @@ def run_metadata(scenario: Scenario, repo_dir: Path | None = None) -> dict[str, 
     }
 
 
-def write_run(result: RunResult, path: str | Path, *, host=None) -> Path:
-    """Record `result` to an MCAP file (atomically); the status goes into the metadata."""
+# Which signals each channel records (the order of the messages at one time step).
+RECORDED_GROUPS: dict[str, tuple[str, ...]] = {
+    "/joint_state": ("q", "dq"), "/reference": ("q_d", "dq_d", "ddq_d"),
+    "/control": ("tau", "s", "a_cmd"), "/uncertainty": ("delta", "ddq"),
+    "/ee": ("x", "x_d"), "/observer": ("v2_hat", "delta_hat"),
+}
+
+
+def write_run(result: RunResult, path: str | Path, *, host=None,
+              encoding: str = "json") -> Path:
+    """Record `result` to an MCAP file (atomically); the status goes into the metadata.
+
+    encoding: "json" (JSON-schema channels, the default) or "ros1" (ros1msg channels: the
+    same values, bit for bit, in a third of the space and a fraction of the time; Foxglove
+    reads both)."""
     from cosim.recorder import RunRecorder
 
     s = result.signals
@@ -320,25 +333,21 @@ def write_run(result: RunResult, path: str | Path, *, host=None) -> Path:
     meta["status"] = {"status": result.status, "reason": result.reason,
                       "steps": int(result.t.shape[0]),
                       "t_end_s": float(result.t[-1]) if result.t.size else 0.0}
-    groups = {
-        "/joint_state": ("q", "dq"), "/reference": ("q_d", "dq_d", "ddq_d"),
-        "/control": ("tau", "s", "a_cmd"), "/uncertainty": ("delta", "ddq"),
-        "/ee": ("x", "x_d"),
-    }
-    if has_observer:
-        groups["/observer"] = ("v2_hat", "delta_hat")
-    with RunRecorder(path, channels_for(n, has_observer), meta, host=host) as rec:
+    groups = {topic: names for topic, names in RECORDED_GROUPS.items()
+              if has_observer or topic != "/observer"}
+    with RunRecorder(path, channels_for(n, has_observer), meta, host=host,
+                     encoding=encoding) as rec:
         rec.write_rows(result.t, {topic: {nm: s[nm] for nm in names}
                                   for topic, names in groups.items()})
     return Path(path)
 
 
 def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
-                 progress: bool | None = None, fmu_path: str | Path | None = None
-                 ) -> RunResult:
+                 progress: bool | None = None, fmu_path: str | Path | None = None,
+                 encoding: str = "json") -> RunResult:
     """Simulate `scenario` (via python or via the FMU) and record it to `out` if given."""
     result = simulate(scenario, progress=progress, fmu_path=fmu_path)
     if out is not None:
-        write_run(result, out)
+        write_run(result, out, encoding=encoding)
     return result
 

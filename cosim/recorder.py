@@ -109,6 +109,8 @@ HOST_RECORD: Final = "fxsmc.host"
 
 FieldKind = int | Literal["scalar", "integer"]
 NonFinite = Literal["raise", "null"]
+Encoding = Literal["json", "ros1"]
+ENCODINGS: Final = ("json", "ros1")
 
 _FORMAT: Final = "fxsmc.recorder/1"
 _MAGIC: Final = b"\x89MCAP0\r\n"
@@ -210,6 +212,29 @@ class Channel:
             else:
                 cols.append(name)
         return cols
+
+    @property
+    def ros1_name(self) -> str:
+        """The ros1 datatype name (``package/Name``): ``fxsmc/joint_state`` for ``/joint_state``."""
+        return "fxsmc/" + self.topic[1:].replace("/", "_")
+
+    def ros1_schema(self) -> str:
+        """The ros1msg definition of one message: ``float64 t`` first, then the fields in order
+        (``float64[n]`` fixed-length vectors, ``float64`` scalars, ``int64`` integers), units
+        and the description as comments."""
+        lines = [f"# {line}" for line in self.description.splitlines()]
+        lines.append("float64 t  # simulation time [s]")
+        for name, kind in self.fields.items():
+            ros_type = ("float64" if kind == SCALAR else "int64" if kind == INTEGER
+                        else f"float64[{kind}]")
+            unit = self.units.get(name)
+            lines.append(f"{ros_type} {name}" + (f"  # [{unit}]" if unit else ""))
+        return "\n".join(lines) + "\n"
+
+    def ros1_dtype(self) -> np.dtype:
+        """The packed little-endian layout of one ros1 message (fixed-size arrays carry no
+        length prefix in ros1, so every message of a channel has the same size)."""
+        return _ros1_dtype(tuple(self.fields.items()))
 
     def json_schema(self) -> dict[str, Any]:
         """The JSON schema of one message (an object; Foxglove requires ``"type": "object"``)."""
@@ -357,8 +382,22 @@ class _Slot:
     plan: tuple[tuple[str, FieldKind], ...]
     names: frozenset[str]
     template: str
+    ros1: struct.Struct  # the same message as ros1: the packed row [t, fields...]
+    ros1_dtype: np.dtype
     last_ns: int = -1
     sequence: int = 0
+
+
+def _ros1_dtype(plan: Sequence[tuple[str, FieldKind]]) -> np.dtype:
+    parts: list[tuple[Any, ...]] = [("t", "<f8")]
+    for name, kind in plan:
+        if kind == SCALAR:
+            parts.append((name, "<f8"))
+        elif kind == INTEGER:
+            parts.append((name, "<i8"))
+        else:
+            parts.append((name, "<f8", (kind,)))
+    return np.dtype(parts)  # packed: numpy aligns nothing unless asked
 
 
 def _template(plan: Sequence[tuple[str, FieldKind]]) -> str:
@@ -426,9 +465,13 @@ class RunRecorder:
         host: Mapping[str, str | Mapping[str, Any]] | None = None,
         nonfinite: NonFinite = "raise",
         chunk_size: int = 1 << 20,
+        encoding: Encoding = "json",
     ) -> None:
         if nonfinite not in ("raise", "null"):
             raise ValueError(f"nonfinite must be 'raise' or 'null', got {nonfinite!r}")
+        if encoding not in ENCODINGS:
+            raise ValueError(f"encoding must be one of {list(ENCODINGS)}, got {encoding!r}")
+        self.encoding = encoding
         topics = [ch.topic for ch in channels]
         if len(set(topics)) != len(topics):
             raise ValueError(f"duplicate channel topics in {topics}")
@@ -454,16 +497,22 @@ class RunRecorder:
             self._writer.add_metadata(RUN_RECORD, run_md)
             self._writer.add_metadata(HOST_RECORD, host_md)
             for ch in channels:
-                schema_id = self._writer.register_schema(
-                    name=ch.schema_name,
-                    encoding="jsonschema",
-                    data=json.dumps(ch.json_schema(), separators=(",", ":")).encode(),
-                )
+                if encoding == "json":
+                    schema_id = self._writer.register_schema(
+                        name=ch.schema_name,
+                        encoding="jsonschema",
+                        data=json.dumps(ch.json_schema(), separators=(",", ":")).encode(),
+                    )
+                else:
+                    schema_id = self._writer.register_schema(
+                        name=ch.ros1_name, encoding="ros1msg", data=ch.ros1_schema().encode()
+                    )
                 ch_md = {"description": ch.description, "nonfinite": nonfinite}
                 if ch.units:
                     ch_md["units"] = json.dumps(dict(ch.units), sort_keys=True)
                 channel_id = self._writer.register_channel(
-                    topic=ch.topic, message_encoding="json", schema_id=schema_id, metadata=ch_md
+                    topic=ch.topic, message_encoding=encoding, schema_id=schema_id,
+                    metadata=ch_md
                 )
                 plan = tuple(ch.fields.items())
                 self._slots[ch.topic] = _Slot(
@@ -471,6 +520,10 @@ class RunRecorder:
                     plan=plan,
                     names=frozenset(ch.fields),
                     template=_template(plan),
+                    ros1=struct.Struct("<d" + "".join(
+                        "d" if k == SCALAR else "q" if k == INTEGER else "d" * k
+                        for _, k in plan)),
+                    ros1_dtype=_ros1_dtype(plan),
                 )
         except BaseException:
             self.abort()
@@ -546,15 +599,20 @@ class RunRecorder:
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{topic}: field {name!r}: {exc}") from None
         # One sum detects any NaN/Inf (and, harmlessly, an overflow to inf) in one C call.
-        if math.isfinite(sum(values)):
-            data = slot.template % tuple(values)
+        finite = math.isfinite(sum(values))
+        if self.encoding == "ros1":
+            if not finite and self._nonfinite == "raise":
+                self._encode_nonfinite(topic, slot, values)  # raises, naming the field
+            data = slot.ros1.pack(*values)
+        elif finite:
+            data = (slot.template % tuple(values)).encode()
         else:
-            data = self._encode_nonfinite(topic, slot, values)
+            data = self._encode_nonfinite(topic, slot, values).encode()
 
         self._writer.add_message(
             channel_id=slot.channel_id,
             log_time=ns,
-            data=data.encode(),
+            data=data,
             publish_time=ns,
             sequence=slot.sequence & 0xFFFFFFFF,
         )
@@ -603,11 +661,13 @@ class RunRecorder:
                 extra = sorted(fields.keys() - slot.names)
                 what = f"missing field(s) {missing}" if missing else f"unknown field(s) {extra}"
                 raise ValueError(f"{topic}: {what}; expected {sorted(slot.names)}")
-            if any(kind == INTEGER for _, kind in slot.plan):
+            if self.encoding == "json" and any(kind == INTEGER for _, kind in slot.plan):
                 # rows pass through a float64 matrix, where integers above 2**53 would change
-                raise ValueError(f"{topic}: write_rows does not take integer fields; use write")
+                raise ValueError(f"{topic}: write_rows does not take integer fields in JSON; "
+                                 "use write")
             slots.append(slot)
-            encoded.append(self._encode_rows(topic, slot, times, fields))
+            encode = self._encode_rows if self.encoding == "json" else self._encode_rows_ros1
+            encoded.append(encode(topic, slot, times, fields))
         if K == 0 or not slots:
             return
         # write()'s round(t * 1e9): the same double product, rounded half to even
@@ -654,6 +714,45 @@ class RunRecorder:
             return [(template % tuple(r)).encode() for r in rows]
         return [(template % tuple(r) if ok else self._encode_nonfinite(topic, slot, r)).encode()
                 for r, ok in zip(rows, finite.tolist(), strict=True)]
+
+    def _encode_rows_ros1(self, topic: str, slot: _Slot, times: np.ndarray,
+                          fields: Mapping[str, Any]) -> list[bytes]:
+        K = times.shape[0]
+        rows = np.empty(K, dtype=slot.ros1_dtype)
+        rows["t"] = times
+        bad = ~np.isfinite(times)
+        for name, kind in slot.plan:
+            value = fields[name]
+            want = (K, kind) if type(kind) is int else (K,)
+            try:
+                if kind == INTEGER:
+                    arr = np.asarray(value)
+                    if arr.shape == want and arr.dtype.kind not in "iub":
+                        raise TypeError(f"integers expected, got dtype {arr.dtype}")
+                    arr = arr.astype(np.int64)  # uint64 above 2**63 would wrap: refuse it
+                    if arr.shape == want and not np.array_equal(arr, np.asarray(value)):
+                        raise ValueError("a value is outside the int64 range")
+                else:
+                    arr = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise ValueError(f"{topic}: field {name!r}: {exc}") from None
+            if arr.shape != want:
+                raise ValueError(f"{topic}: field {name!r}: expected shape {want}, "
+                                 f"got {arr.shape}")
+            rows[name] = arr
+            if kind != INTEGER:
+                width = kind if type(kind) is int else 1
+                bad |= ~np.isfinite(arr.reshape(K, width)).all(axis=1)
+        if self._nonfinite == "raise" and bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            values = [float(times[k])]
+            for name, kind in slot.plan:
+                v = rows[name][k]
+                values.extend(v.tolist() if type(kind) is int else [v.item()])
+            self._encode_nonfinite(topic, slot, values)  # raises, naming the field
+        buf = rows.tobytes()
+        w = slot.ros1_dtype.itemsize
+        return [buf[i:i + w] for i in range(0, K * w, w)]
 
     def _encode_nonfinite(self, topic: str, slot: _Slot, values: list[Any]) -> str:
         """The slow path: name the offending field, or write null for ``nonfinite="null"``."""
@@ -783,13 +882,45 @@ def _open(path: str | os.PathLike[str]) -> tuple[Path, McapReader, Summary]:
     return path, reader, summary
 
 
-def _layout(path: Path, summary: Summary, channel_id: int) -> tuple[tuple[str, FieldKind], ...]:
-    """The channel's fields in order, recovered from its JSON schema."""
+_ROS1_FIELD_RE: Final = re.compile(
+    r"(float64|int64)(?:\[([1-9][0-9]*)\])? ([A-Za-z_][A-Za-z0-9_]*)")
+
+
+def _ros1_layout(where: str, text: str) -> tuple[tuple[str, FieldKind], ...]:
+    """The fields of a ros1msg definition as `Channel.ros1_schema` writes it."""
+    fields: list[tuple[str, FieldKind]] = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        m = _ROS1_FIELD_RE.fullmatch(line)
+        if m is None:
+            raise RecordingError(f"{where}: unexpected ros1msg line {line!r}")
+        ros_type, n, name = m.groups()
+        if n is not None and ros_type != "float64":
+            raise RecordingError(f"{where}: unexpected ros1msg line {line!r}")
+        fields.append((name, int(n) if n else SCALAR if ros_type == "float64" else INTEGER))
+    if not fields or fields[0] != ("t", SCALAR):
+        raise RecordingError(f"{where}: unexpected schema (first field must be float64 t)")
+    return tuple(fields[1:])
+
+
+def _layout(path: Path, summary: Summary,
+            channel_id: int) -> tuple[Encoding, tuple[tuple[str, FieldKind], ...]]:
+    """The channel's encoding and fields in order, recovered from its schema."""
     channel = summary.channels[channel_id]
     schema = summary.schemas.get(channel.schema_id)
     where = f"{path}: topic {channel.topic!r}"
+    if (schema is not None and schema.encoding == "ros1msg"
+            and channel.message_encoding == "ros1"):
+        try:
+            text = schema.data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise RecordingError(f"{where}: ros1msg schema is not UTF-8") from exc
+        return "ros1", _ros1_layout(where, text)
     if schema is None or schema.encoding != "jsonschema" or channel.message_encoding != "json":
-        raise RecordingError(f"{where}: not a JSON channel with a jsonschema schema")
+        raise RecordingError(f"{where}: neither a JSON channel with a jsonschema schema nor a "
+                             "ros1 channel with a ros1msg schema")
     try:
         props = json.loads(schema.data)["properties"]
         if list(props)[:1] != ["t"] or props["t"]["type"] != "number":
@@ -810,15 +941,51 @@ def _layout(path: Path, summary: Summary, channel_id: int) -> tuple[tuple[str, F
                 raise ValueError(f"field {name!r}: unsupported type {kind!r}")
     except (ValueError, KeyError, TypeError) as exc:
         raise RecordingError(f"{where}: unexpected schema ({exc})") from exc
-    return tuple(layout)
+    return "json", tuple(layout)
 
 
 def _frame(
     where: str,
+    encoding: Encoding,
     layout: tuple[tuple[str, FieldKind], ...],
     payloads: list[bytes],
     log_times: list[int],
 ) -> pd.DataFrame:
+    if encoding == "ros1":
+        columns = _ros1_columns(where, layout, payloads)
+    else:
+        columns = _json_columns(where, layout, payloads)
+    t = columns["t"]
+    count = t.shape[0]
+    ns = np.array(log_times, dtype=np.int64)
+    if count and (np.any(np.diff(ns) <= 0) or not np.isfinite(t).all()):
+        raise RecordingError(f"{where}: message times do not increase strictly")
+    if not np.array_equal(np.rint(t * 1e9), ns.astype(np.float64)):
+        raise RecordingError(f"{where}: field t disagrees with the messages' log times")
+    return pd.DataFrame(columns)
+
+
+def _ros1_columns(where: str, layout: tuple[tuple[str, FieldKind], ...],
+                  payloads: list[bytes]) -> dict[str, np.ndarray]:
+    dtype = _ros1_dtype(layout)
+    bad = [i for i, p in enumerate(payloads) if len(p) != dtype.itemsize]
+    if bad:
+        raise RecordingError(f"{where}: message {bad[0]} has {len(payloads[bad[0]])} bytes, "
+                             f"the schema says {dtype.itemsize}")
+    rows = np.frombuffer(b"".join(payloads), dtype=dtype)
+    columns: dict[str, np.ndarray] = {"t": rows["t"].astype(np.float64)}
+    for name, kind in layout:
+        if type(kind) is int:
+            block = rows[name].astype(np.float64).reshape(len(rows), kind)
+            for i in range(kind):
+                columns[f"{name}[{i + 1}]"] = block[:, i].copy()
+        else:
+            columns[name] = rows[name].astype(np.int64 if kind == INTEGER else np.float64)
+    return columns
+
+
+def _json_columns(where: str, layout: tuple[tuple[str, FieldKind], ...],
+                  payloads: list[bytes]) -> dict[str, np.ndarray]:
     try:
         # One parse of a JSON array is several times faster than one json.loads per message.
         msgs = json.loads(b"[" + b",".join(payloads) + b"]")
@@ -845,12 +1012,7 @@ def _frame(
                     columns[f"{name}[{i + 1}]"] = arr[:, i]
     except (KeyError, TypeError, ValueError) as exc:
         raise RecordingError(f"{where}: messages do not match the schema ({exc})") from exc
-    ns = np.array(log_times, dtype=np.int64)
-    if count and (np.any(np.diff(ns) <= 0) or not np.isfinite(t).all()):
-        raise RecordingError(f"{where}: message times do not increase strictly")
-    if not np.array_equal(np.rint(t * 1e9), ns.astype(np.float64)):
-        raise RecordingError(f"{where}: field t disagrees with the messages' log times")
-    return pd.DataFrame(columns)
+    return columns
 
 
 def read_run(
@@ -907,7 +1069,8 @@ def read_run(
     frames: dict[str, pd.DataFrame] = {}
     for cid in wanted:
         channel = summary.channels[cid]
-        df = _frame(f"{path}: topic {channel.topic!r}", layouts[cid], payloads[cid], log_times[cid])
+        df = _frame(f"{path}: topic {channel.topic!r}", *layouts[cid], payloads[cid],
+                    log_times[cid])
         units = channel.metadata.get("units")
         df.attrs = {
             "topic": channel.topic,

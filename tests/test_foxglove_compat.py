@@ -73,7 +73,7 @@ def assert_plottable(summary: dict[str, Any], channels: list[Channel], counts: d
         got = summary["topics"][ch.topic]
         assert got["count"] == counts[ch.topic], ch.topic
         assert got["fields"] == plot_paths(ch), ch.topic
-        assert got["schema"] == ch.schema_name
+        assert got["schema"] in (ch.schema_name, ch.ros1_name)
     assert summary["message_count"] == sum(counts.values())
     assert summary["metadata"] == ["fxsmc.run", "fxsmc.host"]
 
@@ -81,13 +81,14 @@ def assert_plottable(summary: dict[str, Any], channels: list[Channel], counts: d
 # --------------------------------------------------------------------------- a real run
 
 
-@pytest.fixture(scope="module")
-def real_run(tmp_path_factory):
+@pytest.fixture(scope="module", params=["json", "ros1"])
+def real_run(tmp_path_factory, request):
     from cosim.loop import channels_for, simulate, write_run
     from cosim.scenario import Scenario
 
     result = simulate(Scenario(duration_s=0.2), progress=False)
-    path = write_run(result, tmp_path_factory.mktemp("foxglove") / "run.mcap", host=FIXED_HOST)
+    path = write_run(result, tmp_path_factory.mktemp("foxglove") / "run.mcap", host=FIXED_HOST,
+                     encoding=request.param)
     channels = channels_for(result.signals["q"].shape[1], "v2_hat" in result.signals)
     return path, channels, int(result.t.shape[0])
 
@@ -125,14 +126,16 @@ def test_damaged_chunk_is_refused(real_run, tmp_path):
 # --------------------------------------------------------------------------- every field kind
 
 
-def test_scalar_integer_null_and_many_chunks(tmp_path):
+@pytest.mark.parametrize("encoding", ["json", "ros1"])
+def test_scalar_integer_null_and_many_chunks(tmp_path, encoding):
     channels = [
         Channel("/a", {"v": 2, "e": SCALAR, "status": INTEGER}, "all kinds", {"v": "m"}),
         Channel("/b/c", {"w": 1}),
     ]
     path = tmp_path / "kinds.mcap"
     with RunRecorder(
-        path, channels, {"case": "kinds"}, host=FIXED_HOST, nonfinite="null", chunk_size=2048
+        path, channels, {"case": "kinds"}, host=FIXED_HOST, nonfinite="null", chunk_size=2048,
+        encoding=encoding,
     ) as rec:
         for k in range(300):
             t = k * 1e-3

@@ -731,3 +731,93 @@ def test_write_rows_rejects_bad_calls_and_writes_nothing(tmp_path: Path, change,
 def test_write_rows_refuses_integer_fields(rec) -> None:
     with pytest.raises(ValueError, match="integer fields"):
         rec.write_rows([0.0], {"/status": {"code": [1], "s": [0.0], "e": [[0.0] * 3]}})
+
+
+# --------------------------------------------------------------------------- ros1 encoding
+
+
+def _frames_equal_bits(a: dict, b: dict) -> None:
+    assert list(a) == list(b)
+    for topic in a:
+        assert list(a[topic].columns) == list(b[topic].columns), topic
+        for col in a[topic].columns:
+            x, y = a[topic][col].to_numpy(), b[topic][col].to_numpy()
+            assert x.dtype == y.dtype, (topic, col)
+            assert np.array_equal(x.view(np.uint64) if x.dtype == np.float64 else x,
+                                  y.view(np.uint64) if y.dtype == np.float64 else y), (topic, col)
+
+
+@pytest.mark.parametrize("chunk_size", [1 << 20, 5000])
+def test_ros1_reads_back_the_same_frames_as_json(tmp_path: Path, chunk_size) -> None:
+    data = make_data(seed=11, steps=300)
+    js = record(tmp_path / "a.mcap", data, chunk_size=chunk_size)
+    r1 = record(tmp_path / "b.mcap", data, chunk_size=chunk_size, encoding="ros1")
+    _frames_equal_bits(read_run(js), read_run(r1))
+    assert read_metadata(js) == read_metadata(r1)
+    assert r1.stat().st_size < js.stat().st_size
+
+
+def test_ros1_write_rows_equals_message_by_message(tmp_path: Path) -> None:
+    steps = 500
+    t = (np.arange(steps) * H).tolist()
+    data = _float_data(9, steps)
+    a = _by_rows(tmp_path / "rows.mcap", t, data, encoding="ros1", chunk_size=4000)
+    b = _by_messages(tmp_path / "msgs.mcap", t, data, encoding="ros1", chunk_size=4000)
+    assert a == b
+
+
+def test_ros1_write_rows_takes_integers_exactly(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    codes = np.array([0, -1, 2**62 + 1, -(2**63), 2**63 - 1])
+    with RunRecorder(path, channels(), RUN_META, host=FIXED_HOST, encoding="ros1") as rec:
+        rec.write_rows(np.arange(5) * H, {"/status": {"code": codes, "s": np.ones(5),
+                                                      "e": np.zeros((5, 3))}})
+        with pytest.raises(ValueError, match="field 'code'.*integers expected"):
+            rec.write_rows([1.0], {"/status": {"code": [0.5], "s": [0.0], "e": [[0.0] * 3]}})
+    assert read_run(path)["/status"]["code"].tolist() == codes.tolist()
+
+
+def test_ros1_schema_is_the_ros1msg_foxglove_parses(tmp_path: Path) -> None:
+    ch = Channel("/x", {"q": 3, "s": SCALAR, "code": INTEGER}, "two\nlines", {"q": "rad"})
+    assert ch.ros1_name == "fxsmc/x"
+    assert ch.ros1_schema() == ("# two\n# lines\nfloat64 t  # simulation time [s]\n"
+                                "float64[3] q  # [rad]\nfloat64 s\nint64 code\n")
+    assert ch.ros1_dtype().itemsize == 8 * 6
+
+
+def test_ros1_nonfinite_raise_and_null(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with RunRecorder(path, channels(), RUN_META, host=FIXED_HOST, encoding="ros1") as rec:
+        with pytest.raises(ValueError, match=r"/wide: field 'x' at t=0\.0 has non-finite"):
+            rec.write("/wide", 0.0, x=[0, 1, 2, math.nan, 4, 5, 6])
+        with pytest.raises(ValueError, match=r"/wide: field 'x' at t=0\.002 has non-finite"):
+            rec.write_rows([0.001, 0.002], {"/wide": {"x": [[0.0] * 7, [math.inf] + [0.0] * 6]}})
+        rec.write("/wide", 0.0, x=np.arange(7.0))
+    assert len(read_run(path)["/wide"]) == 1
+    path = tmp_path / "null.mcap"
+    with RunRecorder(path, channels(), RUN_META, host=FIXED_HOST, encoding="ros1",
+                     nonfinite="null") as rec:
+        rec.write_rows([0.0, 0.001], {"/wide": {"x": [[math.nan] * 7, [math.inf] * 7]}})
+    x = read_run(path)["/wide"]
+    assert np.isnan(x["x[1]"][0]) and x["x[1]"][1] == math.inf  # IEEE values kept
+
+
+def test_ros1_damaged_files_are_refused(tmp_path: Path) -> None:
+    path = record(tmp_path / "run.mcap", make_data(seed=2, steps=100), encoding="ros1")
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.raises(RecordingError, match="cut.mcap"):
+        read_run(cut)
+    flipped = bytearray(data)
+    flipped[len(data) // 3] ^= 0x10
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(flipped))
+    with pytest.raises(RecordingError, match="bad.mcap"):
+        read_run(bad)
+
+
+def test_unknown_encoding_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"encoding must be one of \['json', 'ros1'\], got 'cbor'"):
+        RunRecorder(tmp_path / "x.mcap", channels(), RUN_META, encoding="cbor")  # type: ignore
+    assert not list(tmp_path.iterdir())

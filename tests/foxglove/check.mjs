@@ -11,7 +11,9 @@
 // Checks:
 // - the file opens with McapIndexedReader (magic, footer, summary, summary CRC) and has
 //   statistics;
-// - every channel has message encoding "json" and a schema with encoding "jsonschema";
+// - every channel has message encoding "json" and a schema with encoding "jsonschema", or
+//   message encoding "ros1" and a "ros1msg" schema, which is parsed and decoded with
+//   Foxglove's own ros1 packages (@foxglove/rosmsg, @foxglove/rosmsg-serialization);
 //   topics are distinct, and so are the names of distinct schemas (Foxglove keeps one
 //   datatype per schema name for all channels);
 // - every schema passes the rule Foxglove applies to JSON-schema channels, restricted to what
@@ -22,7 +24,9 @@
 // - every message (chunk CRCs checked) is UTF-8 JSON of an object holding exactly the schema's
 //   properties: finite numbers, integers for "integer", arrays of the declared length. JSON
 //   `null` is accepted only on a channel whose metadata says `nonfinite` is "null" (the
-//   recorder's policy for NaN/Inf), and is counted;
+//   recorder's policy for NaN/Inf), and is counted; a ros1 message decodes to exactly the
+//   definition's fields (float64 / int64 scalars, fixed-length float64 arrays), finite
+//   unless the channel allows nonfinite values (then NaN/Inf are counted as "nulls");
 // - log time == publish time == round(t * 1e9) ns (to 1 ns), strictly increasing per channel;
 // - message counts per channel, the total and the first/last log time equal the statistics;
 // - reading in time windows and reading backwards (as Foxglove does when seeking) give every
@@ -37,6 +41,8 @@
 
 import { open } from "node:fs/promises";
 
+import { parse as parseRosMsg } from "@foxglove/rosmsg";
+import { MessageReader as RosMessageReader } from "@foxglove/rosmsg-serialization";
 import { McapIndexedReader } from "@mcap/core";
 import { FileHandleReadable } from "@mcap/nodejs";
 import { loadDecompressHandlers } from "@mcap/support";
@@ -100,6 +106,48 @@ function schemaFields(schema, where) {
   return fields;
 }
 
+/** The fields of one ros1msg definition, in the same form as schemaFields'. */
+function ros1Fields(text, where) {
+  let defs;
+  try {
+    defs = parseRosMsg(text);
+  } catch (err) {
+    fail(`${where}: @foxglove/rosmsg cannot parse the ros1msg schema: ${err.message}`);
+  }
+  if (defs.length !== 1) fail(`${where}: expected one message definition, got ${defs.length}`);
+  const fields = [];
+  for (const d of defs[0].definitions) {
+    if (d.isConstant) continue;
+    const at = `${where}: field ${JSON.stringify(d.name)}`;
+    const type = d.type === "float64" ? "number" : d.type === "int64" ? "integer" : undefined;
+    if (type === undefined) fail(`${at}: type ${d.type} is not float64 or int64`);
+    if (d.isArray) {
+      if (!Number.isInteger(d.arrayLength) || d.arrayLength < 1 || type !== "number") {
+        fail(`${at}: only fixed-length float64 arrays are plottable vectors here`);
+      }
+      fields.push({ name: d.name, type, length: d.arrayLength });
+    } else {
+      fields.push({ name: d.name, type, length: undefined });
+    }
+  }
+  if (fields.length === 0) fail(`${where}: schema has no fields`);
+  return fields;
+}
+
+/** Checks one decoded ros1 number (int64 arrives as a BigInt); 1 if an allowed NaN/Inf. */
+function checkRos1Number(value, type, nullable, at) {
+  if (type === "integer") {
+    if (typeof value !== "bigint") fail(`${at} is ${typeof value}, not an int64`);
+    return 0;
+  }
+  if (typeof value !== "number") fail(`${at} is ${typeof value}, not a float64`);
+  if (!Number.isFinite(value)) {
+    if (nullable) return 1;
+    fail(`${at} is ${value} (channel metadata does not allow nonfinite values)`);
+  }
+  return 0;
+}
+
 /** Checks one scalar JSON value; returns 1 if it is an allowed null, else 0. */
 function checkNumber(value, type, nullable, at) {
   if (value === null) {
@@ -149,24 +197,29 @@ async function check(file) {
       const where = `channel ${channel.id} ${JSON.stringify(channel.topic)}`;
       if (topicsSeen.has(channel.topic)) fail(`${where}: topic used by two channels`);
       topicsSeen.add(channel.topic);
-      if (channel.messageEncoding !== "json") {
-        fail(`${where}: message encoding ${JSON.stringify(channel.messageEncoding)}, expected "json"`);
+      const ros1 = channel.messageEncoding === "ros1";
+      if (channel.messageEncoding !== "json" && !ros1) {
+        fail(`${where}: message encoding ${JSON.stringify(channel.messageEncoding)}, ` +
+          'expected "json" or "ros1"');
       }
       const schema = reader.schemasById.get(channel.schemaId);
       if (channel.schemaId === 0 || schema === undefined) {
         fail(`${where}: no schema (schema id ${channel.schemaId})`);
       }
-      if (schema.encoding !== "jsonschema") {
-        fail(`${where}: schema encoding ${JSON.stringify(schema.encoding)}, expected "jsonschema"`);
+      const schemaEncoding = ros1 ? "ros1msg" : "jsonschema";
+      if (schema.encoding !== schemaEncoding) {
+        fail(`${where}: schema encoding ${JSON.stringify(schema.encoding)}, expected ` +
+          `"${schemaEncoding}"`);
       }
       if (schema.name === "") fail(`${where}: empty schema name`);
       let text;
       let parsed;
       try {
         text = new TextDecoder("utf-8", { fatal: true }).decode(schema.data);
-        parsed = JSON.parse(text);
+        parsed = ros1 ? undefined : JSON.parse(text);
       } catch (err) {
-        fail(`${where}: schema ${JSON.stringify(schema.name)} is not UTF-8 JSON: ${err.message}`);
+        fail(`${where}: schema ${JSON.stringify(schema.name)} is not UTF-8 ` +
+          `${ros1 ? "text" : "JSON"}: ${err.message}`);
       }
       const previous = schemaTextByName.get(schema.name);
       if (previous !== undefined && previous !== text) {
@@ -174,7 +227,8 @@ async function check(file) {
           "schemas (Foxglove keeps one datatype per name)");
       }
       schemaTextByName.set(schema.name, text);
-      const fields = schemaFields(parsed, `${where} schema ${JSON.stringify(schema.name)}`);
+      const schemaWhere = `${where} schema ${JSON.stringify(schema.name)}`;
+      const fields = ros1 ? ros1Fields(text, schemaWhere) : schemaFields(parsed, schemaWhere);
       if (!fields.some((f) => f.name === "t" && f.type === "number" && f.length === undefined)) {
         fail(`${where}: schema has no number property "t"`);
       }
@@ -189,6 +243,7 @@ async function check(file) {
         fields,
         keys: fields.map((f) => f.name).sort().join("\u0000"),
         nullable: channel.metadata.get("nonfinite") === "null",
+        ros1Reader: ros1 ? new RosMessageReader(parseRosMsg(text)) : undefined,
         paths,
         count: 0n,
         nulls: 0,
@@ -207,10 +262,23 @@ async function check(file) {
       if (plan === undefined) fail(`message on unknown channel id ${message.channelId}`);
       const where = `${plan.topic} message ${plan.count} (log time ${message.logTime})`;
       let value;
-      try {
-        value = JSON.parse(decoder.decode(message.data));
-      } catch (err) {
-        fail(`${where}: not UTF-8 JSON: ${err.message}`);
+      if (plan.ros1Reader !== undefined) {
+        try {
+          value = plan.ros1Reader.readMessage(message.data);
+        } catch (err) {
+          fail(`${where}: @foxglove/rosmsg-serialization cannot decode it: ${err.message}`);
+        }
+        // the reader reads fixed-size fields without checking for bytes left over
+        const size = plan.fields.reduce((n, f) => n + 8 * (f.length ?? 1), 0);
+        if (message.data.byteLength !== size) {
+          fail(`${where}: ${message.data.byteLength} bytes, the definition needs ${size}`);
+        }
+      } else {
+        try {
+          value = JSON.parse(decoder.decode(message.data));
+        } catch (err) {
+          fail(`${where}: not UTF-8 JSON: ${err.message}`);
+        }
       }
       if (value === null || typeof value !== "object" || Array.isArray(value)) {
         fail(`${where}: not a JSON object`);
@@ -222,6 +290,19 @@ async function check(file) {
       for (const f of plan.fields) {
         const v = value[f.name];
         const at = `${where}: ${f.name}`;
+        if (plan.ros1Reader !== undefined) {
+          const nullable = plan.nullable && f.name !== "t";
+          if (f.length === undefined) {
+            plan.nulls += checkRos1Number(v, f.type, nullable, at);
+          } else {
+            if (!(v instanceof Float64Array)) fail(`${at} is not a float64 array`);
+            if (v.length !== f.length) fail(`${at} has ${v.length} items, schema says ${f.length}`);
+            for (let i = 0; i < v.length; i++) {
+              plan.nulls += checkRos1Number(v[i], f.type, nullable, `${at}[${i}]`);
+            }
+          }
+          continue;
+        }
         if (f.length === undefined) {
           plan.nulls += checkNumber(v, f.type, plan.nullable && f.name !== "t", at);
         } else {
