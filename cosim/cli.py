@@ -7,6 +7,7 @@ rule, no traceback, nothing written); 3 a run that diverged (its log is still wr
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -84,6 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --via fmu: use this FMU (from `fxsmc fmu build`) instead of the "
                         "cached one")
     p.add_argument("--out", required=True, metavar="RUN.mcap", help="MCAP file to write")
+    p.add_argument("--encoding", default="json", choices=("json", "ros1"),
+                   help="MCAP message encoding: json (JSON-schema channels, default) or ros1 "
+                        "(ros1msg: the same values, smaller and faster to write)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
@@ -189,7 +193,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if not Path(args.fmu).is_file():
             raise UsageError(f"--fmu {args.fmu}: no such file")
     result = run_scenario(scenario, out, progress=False if args.no_progress else None,
-                          fmu_path=args.fmu)
+                          fmu_path=args.fmu, encoding=args.encoding)
     rate = scenario.duration_s / result.wall_s if result.wall_s > 0 else float("inf")
     if not result.completed:
         print(f"fxsmc run: {scenario.law} diverged: {result.reason}; partial run written to "
@@ -231,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"fxsmc {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`fxsmc metrics run.mcap | head`): not an error of ours; the
+        # interpreter must not complain again when it flushes stdout at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ def _log(log_path: str | Path, text: str) -> None:
 
 
 def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
-                  fmu: str | Path | None = None) -> None:
+                  fmu: str | Path | None = None, encoding: str = "json") -> None:
     from cosim.loop import run_scenario
 
     scenario = Scenario.from_dict(json.loads(scenario_json))
@@ -30,10 +30,10 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
         _log(log, f"controller: {fmu}")
     t0 = time.perf_counter()
     result = run_scenario(scenario, out, progress=False,
-                          fmu_path=fmu if scenario.via == "fmu" else None)
+                          fmu_path=fmu if scenario.via == "fmu" else None, encoding=encoding)
     _log(log, f"status: {result.status} {result.reason}".rstrip())
     _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, "
-              f"total {time.perf_counter() - t0:.2f} s -> {out}")
+              f"total {time.perf_counter() - t0:.2f} s -> {out} ({encoding})")
 
 
 def urdf_step(out: str | Path, log: str | Path) -> None:

@@ -104,3 +104,24 @@ def test_run_via_python_and_via_fmu_write_the_same_torques(tmp_path):
         assert r.returncode == 0, r.stderr
     a, b = (read_run(p)["/control"] for p in paths.values())
     assert a.equals(b)
+
+
+def test_ros1_and_json_recordings_give_the_same_metrics(tmp_path):
+    outs = {}
+    for enc in ("json", "ros1"):
+        outs[enc] = tmp_path / f"{enc}.mcap"
+        r = _fxsmc("run", "--law", "FxNTSMC", "--duration", "2.5", "--encoding", enc,
+                   "--out", str(outs[enc]), "--no-progress")
+        assert r.returncode == 0, r.stderr
+    m = {enc: json.loads(_fxsmc("metrics", str(p), "--window", "0.5,2.5").stdout)
+         for enc, p in outs.items()}
+    assert m["json"] == m["ros1"]
+    assert outs["ros1"].stat().st_size < outs["json"].stat().st_size
+
+
+def test_metrics_into_a_closed_pipe_is_quiet(tmp_path):
+    out = tmp_path / "run.mcap"
+    assert _fxsmc("run", "--duration", "0.5", "--out", str(out), "--no-progress").returncode == 0
+    r = subprocess.run(f"{sys.executable} -m cosim.cli metrics {out} --window 0,0.5 | true",
+                       shell=True, capture_output=True, text=True)
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr

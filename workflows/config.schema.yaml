@@ -14,6 +14,17 @@ $defs:
     additionalProperties: {type: number}
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
+  recording:
+    type: object
+    additionalProperties: false
+    properties:
+      encoding:
+        type: string
+        enum: [json, ros1]
+        description: >-
+          MCAP message encoding of every run: json (JSON-schema channels, the default) or
+          ros1 (ros1msg, the same values in a third of the space, recorded several times
+          faster); Foxglove and cosim.recorder.read_run read both
   defaults:
     type: object
     additionalProperties: false

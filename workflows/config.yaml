@@ -4,6 +4,11 @@
 
 results: results
 
+# How runs are recorded: json (JSON-schema channels) or ros1 (ros1msg: the same values, bit
+# for bit, about 3x smaller and much cheaper to write; see the README's Performance section).
+recording:
+  encoding: json
+
 # Scenario fields shared by every run (the paper's Section 4 values).
 defaults:
   duration_s: 20.0

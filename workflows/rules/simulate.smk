@@ -8,6 +8,7 @@ rule simulate:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
     params:
         scenario=scenario_json,
+        encoding=config.get("recording", {}).get("encoding", "json"),
     conda:
         "../envs/fxsmc.yaml"
     log:

@@ -1,4 +1,5 @@
 from cosim.steps import simulate_step
 
 sm = snakemake  # noqa: F821
-simulate_step(sm.params.scenario, sm.output.mcap, sm.log[0], fmu=sm.input.get("fmu"))
+simulate_step(sm.params.scenario, sm.output.mcap, sm.log[0], fmu=sm.input.get("fmu"),
+              encoding=sm.params.encoding)
