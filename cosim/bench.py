@@ -11,6 +11,8 @@ Measured in one process and one sitting, each figure the median of `repeats` run
                        disturbance at every substep, constant torque (no controller)
     record_s           write_run of one simulated paper-case run (MCAP, zstd)
     record_json_s      of which: formatting the messages' JSON text alone
+    record_ros1_s      write_run of the same run with the ros1 encoding
+    run_fmu_ros1_s     the full run via the FMU, recorded as ros1
     run_fmu_s          the full run via the FMU, recorded to MCAP
     run_fmu_norec_s    the same without recording
     run_python_s       the full run via the in-process CasADi step, recorded
@@ -71,7 +73,7 @@ def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
     return dt
 
 
-def run_seconds(via: str, record: bool, repeats: int) -> float:
+def run_seconds(via: str, record: bool, repeats: int, encoding: str = "json") -> float:
     from cosim.loop import simulate, write_run
     from cosim.scenario import Scenario
 
@@ -80,7 +82,7 @@ def run_seconds(via: str, record: bool, repeats: int) -> float:
         def once():
             r = simulate(scenario, progress=False)
             if record:
-                write_run(r, Path(tmp) / "run.mcap")
+                write_run(r, Path(tmp) / "run.mcap", encoding=encoding)
         once()  # warm: builds the FMU into the cache, imports, first-call costs
         return _median(once, repeats)
 
@@ -104,8 +106,9 @@ def plant_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
             return time.perf_counter() - t0
 
 
-def record_seconds(repeats: int) -> tuple[float, float]:
-    """(writing one recorded paper-case run, of which: formatting its JSON payloads)."""
+def record_seconds(repeats: int) -> tuple[float, float, float]:
+    """(writing one recorded paper-case run as JSON, of which: formatting its JSON payloads;
+    writing it as ros1)."""
     from cosim.loop import simulate, write_run
     from cosim.recorder import RunRecorder
     from cosim.scenario import Scenario
@@ -114,6 +117,7 @@ def record_seconds(repeats: int) -> tuple[float, float]:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "run.mcap"
         write = _median(lambda: write_run(result, path), repeats)
+        write_ros1 = _median(lambda: write_run(result, path, encoding="ros1"), repeats)
 
         def encode() -> None:
             # the payload text alone: the part of recording that JSON itself costs
@@ -124,7 +128,7 @@ def record_seconds(repeats: int) -> tuple[float, float]:
             finally:
                 rec.abort()
         fmt = _median(encode, repeats)
-    return write, fmt
+    return write, fmt, write_ros1
 
 
 def _channels(result):
@@ -189,12 +193,14 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print) -> dict:
     log("the plant alone (disturbance at every substep) ...")
     out["plant_s"] = _median(plant_seconds, repeats)
     log("recording alone, and its JSON formatting ...")
-    out["record_s"], out["record_json_s"] = record_seconds(repeats)
+    out["record_s"], out["record_json_s"], out["record_ros1_s"] = record_seconds(repeats)
     for via in ("fmu", "python"):
         for record in (True, False):
             key = f"run_{via}_s" if record else f"run_{via}_norec_s"
             log(f"full run via {via}{'' if record else ', no recording'} ...")
             out[key] = run_seconds(via, record, repeats)
+    log("full run via fmu, recorded as ros1 ...")
+    out["run_fmu_ros1_s"] = run_seconds("fmu", True, repeats, encoding="ros1")
     log("peak memory of one run ...")
     out["peak_rss_mb"] = peak_rss_mb()
     if sweep:
@@ -210,10 +216,12 @@ def table(res: dict) -> str:
     rows = [("floor: PyBullet alone, 20 s at 0.1 ms", "floor_s"),
             ("the plant (disturbance every substep)", "plant_s"),
             ("FMU set/get/doStep x 20 000", "fmu_20s_s"),
-            ("recording one run (write_run)", "record_s"),
+            ("recording one run (write_run), JSON", "record_s"),
             ("  of which JSON formatting", "record_json_s"),
+            ("recording one run as ros1", "record_ros1_s"),
             ("run via FMU, recorded", "run_fmu_s"),
             ("run via FMU, no recording", "run_fmu_norec_s"),
+            ("run via FMU, recorded as ros1", "run_fmu_ros1_s"),
             ("run via python, recorded", "run_python_s"),
             ("run via python, no recording", "run_python_norec_s"),
             ("sweep subset, 1 core", "sweep_1core_s"),
@@ -226,7 +234,9 @@ def table(res: dict) -> str:
     if "run_fmu_s" in res:
         ratio = res["run_fmu_s"] / res["run_python_s"]
         lines.append(f"via FMU / via python (recorded): {ratio:.2f}")
-        lines.append(f"recording adds: {res['run_fmu_s'] / res['run_fmu_norec_s'] - 1:.0%} (FMU)")
+        lines.append(f"recording adds: {res['run_fmu_s'] / res['run_fmu_norec_s'] - 1:.0%} "
+                     f"(FMU, JSON), {res['run_fmu_ros1_s'] / res['run_fmu_norec_s'] - 1:.0%} "
+                     "(FMU, ros1)")
         lines.append(f"real-time factor via FMU, recorded: {20.0 / res['run_fmu_s']:.1f}")
     if "sweep_2core_s" in res:
         lines.append(f"sweep 2 cores / 1 core: {res['sweep_2core_s'] / res['sweep_1core_s']:.2f}")
