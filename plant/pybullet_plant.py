@@ -24,11 +24,21 @@ in `WORKAROUNDS`; tests switch one off at a time to show that it matters:
     ee_from_com          tool position read from the zero-offset `ee` link's CoM (double
                          precision), not its link-frame pose (single precision, ~1e-7 m)
 PyBullet integrates by semi-implicit Euler (first order), hence `substeps`.
+
+The substep loop runs in C (`plant.native`) when the disturbance is a `PaperDisturbance` (or
+None) and the stepping workarounds are on: a second DIRECT client, set up with the same
+workarounds, on PyBullet's own physics, with the disturbance still evaluated at every
+internal step with that step's state, in the same floating-point operations, so that q, dq
+and the applied torques equal the Python loop's bit for bit (tests/test_native_plant.py).
+The Python loop below stays for any other disturbance, for plants with a stepping workaround
+switched off, and with `native=False`. The model queries use the Python client, which is
+brought to the current state before anything that reads its state.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +52,7 @@ from plant._common import (
     check_vector,
     load_pinocchio,
 )
+from plant.disturbance import PaperDisturbance
 from plant.robot import GRAVITY_MPS2
 
 WORKAROUNDS = frozenset(
@@ -59,7 +70,23 @@ WORKAROUNDS = frozenset(
     }
 )
 
+# The workarounds that shape stepping; the native loop applies each of them itself. The
+# other two (list_arguments, ee_from_com) concern the model queries only.
+STEP_WORKAROUNDS = frozenset(
+    {
+        "fixed_base",
+        "inertia_from_file",
+        "motors_off",
+        "zero_damping",
+        "gravity",
+        "torque_every_step",
+        "max_joint_velocity",
+        "no_self_collision",
+    }
+)
+
 _MAX_JOINT_VELOCITY_RPS = 1e6
+_warned_native = False
 
 
 def _floats(x) -> list[float]:
@@ -72,6 +99,8 @@ class PyBulletPlant:
     urdf_path: URDF file of a fixed-base serial arm with revolute joints and an `ee` link.
     disturbance: f(t, q, dq) -> f_r + tau_d (N m), or None for no disturbance.
     workarounds: which pitfall handlings are active (default: all). Only tests remove any.
+    native: run the substep loop in C when it can (None: if it builds here, else the Python
+        loop with a warning; True: required; False: always the Python loop).
     """
 
     def __init__(
@@ -81,6 +110,7 @@ class PyBulletPlant:
         disturbance: Disturbance | None = None,
         gravity_mps2: float = GRAVITY_MPS2,
         workarounds: frozenset[str] = WORKAROUNDS,
+        native: bool | None = None,
     ) -> None:
         unknown = set(workarounds) - WORKAROUNDS
         if unknown:
@@ -143,7 +173,63 @@ class PyBulletPlant:
         self.t = 0.0
         self.last_ddq = np.zeros((0, self.n_dof))
         self.last_tau_applied = np.zeros((0, self.n_dof))
+        # Which client lags behind self._q, self._dq after the other one stepped.
+        self._native = None
+        self._native_stale = False
+        self._python_stale = False
+        if native is not False:
+            self._native = self._start_native(required=bool(native))
         self.reset(np.zeros(self.n_dof), np.zeros(self.n_dof))
+
+    def _start_native(self, *, required: bool):
+        from plant.native import NativeBuildError, NativeClient, NativeError
+
+        global _warned_native
+        if not STEP_WORKAROUNDS <= self._w:
+            if required:
+                raise ValueError(f"native=True needs every stepping workaround; off: "
+                                 f"{sorted(STEP_WORKAROUNDS - self._w)}")
+            return None
+        c = self._cid
+        info = [pb.getJointInfo(self._body, j, physicsClientId=c) for j in self._joints]
+        try:
+            client = NativeClient(
+                self.urdf_path, urdf_flags=pb.URDF_USE_INERTIA_FROM_FILE,
+                gravity_z=-self._gravity, joints=self._joints,
+                q_index=[i[3] for i in info], u_index=[i[4] for i in info],
+                n_links=pb.getNumJoints(self._body, physicsClientId=c),
+                velocity_mode=pb.VELOCITY_CONTROL, torque_mode=pb.TORQUE_CONTROL,
+                max_joint_velocity=_MAX_JOINT_VELOCITY_RPS)
+        except (NativeBuildError, NativeError) as exc:
+            if required:
+                raise
+            if not _warned_native:
+                warnings.warn(f"PyBulletPlant: the native substep loop is unavailable, using "
+                              f"the Python loop (much slower): {exc}", RuntimeWarning,
+                              stacklevel=3)
+                _warned_native = True
+            return None
+        # The native client reads q and dq at the qIndex/uIndex of the Python client's body:
+        # distinct values read back in place show that both bodies index alike.
+        probe = np.arange(1.0, self.n_dof + 1.0)
+        client.reset(0.1 * probe, -0.2 * probe)
+        if not (np.array_equal(client.q, 0.1 * probe) and np.array_equal(client.dq, -0.2 * probe)):
+            client.close()
+            raise RuntimeError("the native client's joint layout differs from the Python "
+                               "client's")
+        return client
+
+    def _native_applies(self) -> bool:
+        d = self.disturbance
+        return self._native is not None and (
+            d is None or (type(d) is PaperDisturbance and d.n_dof == self.n_dof))
+
+    def _sync_python_client(self) -> None:
+        """Bring the Python client to self._q, self._dq after native steps."""
+        if self._python_stale:
+            for j, qi, vi in zip(self._joints, self._q, self._dq, strict=True):
+                pb.resetJointState(self._body, j, float(qi), float(vi), physicsClientId=self._cid)
+            self._python_stale = False
 
     # -- state -------------------------------------------------------------------------
     def reset(self, q0, dq0, t0: float = 0.0) -> None:
@@ -153,6 +239,14 @@ class PyBulletPlant:
             pb.resetJointState(self._body, j, float(qi), float(vi), physicsClientId=self._cid)
         self.t = float(t0)
         self._read_state()
+        self._python_stale = False
+        if self._native is not None:
+            self._native.reset(q0, dq0)
+            self._native_stale = False
+            if not (np.array_equal(self._native.q, self._q)
+                    and np.array_equal(self._native.dq, self._dq)):
+                raise RuntimeError("the native and the Python PyBullet clients disagree on "
+                                   "the state just set")
 
     def _read_state(self) -> None:
         states = pb.getJointStates(self._body, self._joints, physicsClientId=self._cid)
@@ -179,6 +273,10 @@ class PyBulletPlant:
         h, substeps = check_step(h, substeps)
         if accelerations not in ("all", "first"):
             raise ValueError(f"accelerations must be 'all' or 'first', got {accelerations!r}")
+        if self._native_applies():
+            self._step_native(tau, h, substeps, accelerations == "all")
+            return
+        self._sync_python_client()
         dt = h / substeps
         c = self._cid
         if dt != self._h_internal:
@@ -203,6 +301,9 @@ class PyBulletPlant:
                                                                         np.array(dq))
                 tau_k = [tau_l[i] - float(d[i]) for i in range(n)]
             if not math.isfinite(math.fsum(abs(v) for v in tau_k)):
+                # the engine has taken k internal steps: put it back to the state kept
+                for j, qi, vi in zip(joints, self._q, self._dq, strict=True):
+                    pb.resetJointState(body, j, float(qi), float(vi), physicsClientId=c)
                 raise PlantInputError(
                     f"the disturbance at t = {t_k} s gave a non-finite torque {tau_k}"
                 )
@@ -222,6 +323,39 @@ class PyBulletPlant:
         self.t += h
         self.last_ddq = ddq
         self.last_tau_applied = np.array(applied)
+        self._native_stale = self._native is not None
+
+    def _step_native(self, tau: np.ndarray, h: float, substeps: int, all_rows: bool) -> None:
+        nat = self._native
+        if self._native_stale:
+            nat.reset(self._q, self._dq)
+            self._native_stale = False
+        # A call that fails (not a refused torque) leaves the engine part-way: reset it
+        # from self._q, self._dq next time.
+        self._native_stale = True
+        bad = nat.step(tau, self.t, h, substeps, self.disturbance, history=all_rows)
+        self._native_stale = False
+        if bad is not None:
+            t_k = self.t + bad * (h / substeps)
+            raise PlantInputError(f"the disturbance at t = {t_k} s gave a non-finite torque "
+                                  f"{nat.tau_applied[bad].tolist()}")
+        applied = nat.tau_applied[:substeps].copy()
+        ddq = np.full((substeps, self.n_dof), np.nan)
+        ddq[0] = pin.aba(self._model, self._data, self._q, self._dq, applied[0])
+        if all_rows:
+            for k in range(1, substeps):
+                ddq[k] = pin.aba(self._model, self._data, nat.q_hist[k], nat.dq_hist[k],
+                                 applied[k])
+        self._q, self._dq = nat.q.copy(), nat.dq.copy()
+        self.t += h
+        self.last_ddq = ddq
+        self.last_tau_applied = applied
+        self._python_stale = True
+
+    @property
+    def native(self) -> bool:
+        """Whether steps with the current disturbance run the native substep loop."""
+        return self._native_applies()
 
     # -- model queries (PyBullet's own computation) --------------------------------------
     def _args(self, x):
@@ -250,6 +384,7 @@ class PyBulletPlant:
 
         Sets the joint positions temporarily when q is given; the state is restored.
         """
+        self._sync_python_client()
         if q is not None:
             q = check_vector("q", q, self.n_dof)
             saved = (self._q.copy(), self._dq.copy())
@@ -265,6 +400,7 @@ class PyBulletPlant:
         return pos
 
     def contact_count(self) -> int:
+        self._sync_python_client()
         pb.performCollisionDetection(physicsClientId=self._cid)
         return len(pb.getContactPoints(self._body, physicsClientId=self._cid))
 
@@ -272,6 +408,9 @@ class PyBulletPlant:
         return np.array(pb.getBasePositionAndOrientation(self._body, physicsClientId=self._cid)[0])
 
     def close(self) -> None:
+        native, self._native = getattr(self, "_native", None), None
+        if native is not None:
+            native.close()
         if self._cid is not None and self._cid >= 0:
             try:
                 pb.disconnect(physicsClientId=self._cid)
@@ -292,4 +431,4 @@ class PyBulletPlant:
             pass
 
 
-__all__ = ["PyBulletPlant", "WORKAROUNDS", "PlantInputError"]
+__all__ = ["PyBulletPlant", "WORKAROUNDS", "STEP_WORKAROUNDS", "PlantInputError"]

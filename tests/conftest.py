@@ -26,6 +26,20 @@ def arm6_urdf(tmp_path_factory):
 
 
 @pytest.fixture(scope="session", autouse=True)
+def _native_cache(tmp_path_factory):
+    """The native plant loop is compiled into a per-session cache, not into the repository."""
+    import os
+
+    old = os.environ.get("FXSMC_NATIVE_CACHE")
+    os.environ["FXSMC_NATIVE_CACHE"] = str(tmp_path_factory.mktemp("native_cache"))
+    yield
+    if old is None:
+        os.environ.pop("FXSMC_NATIVE_CACHE", None)
+    else:
+        os.environ["FXSMC_NATIVE_CACHE"] = old
+
+
+@pytest.fixture(scope="session", autouse=True)
 def _fmu_cache(tmp_path_factory):
     """FMUs built by the tests go to a per-session cache, not into the repository."""
     import os
