@@ -46,7 +46,9 @@ SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 # Four short runs (2 laws x 2 scales), so that a kill can find runs finished, one running
 # and some not started yet.
 CONFIG = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
-CONFIG["defaults"]["duration_s"] = 2.5
+# Long enough that a job spends a few hundred ms writing its recording (the kill point of
+# the "while-recording" case) even with the fast plant and recorder.
+CONFIG["defaults"]["duration_s"] = 8.0
 CONFIG["studies"]["paper_case"]["laws"] = ["FxNTSMC", "NFTSMC2"]
 CONFIG["studies"]["paper_case"]["scales"] = [0.1, 0.2]
 RUNS = [f"results/runs/{law}/paper/paper/s{s}/run.mcap"
