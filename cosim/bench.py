@@ -17,8 +17,9 @@ Measured in one process and one sitting, each figure the median of `repeats` run
     run_fmu_norec_s    the same without recording
     run_python_s       the full run via the in-process CasADi step, recorded
     run_python_norec_s the same without recording
-    sweep_1core_s      a subset of the default sweep (the paper case: 6 runs) through Snakemake
-    sweep_2core_s      with --cores 1 and --cores 2, in a scratch directory
+    sweep_1core_s      the default sweep (52 runs; or --sweep-studies S,...) through Snakemake,
+    sweep_2core_s      from FMU builds to the report, with --cores 1 and --cores 2, in a
+                       scratch directory; results_mb: the size of its results/
     peak_rss_mb        peak resident memory of one recorded FMU run (a fresh process)
 Ratios to the floor are printed; `--json PATH` writes everything for later comparison.
 """
@@ -145,11 +146,22 @@ def _groups(result) -> dict:
             if all(nm in s for nm in names)}
 
 
-def sweep_seconds(cores: int) -> float:
+def _tree_mb(path: Path) -> float:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
+
+
+def sweep_seconds(cores: int, studies: list[str] | None = None) -> tuple[float, float]:
+    """(wall time of the default sweep, from an empty directory to the report, on `cores`;
+    the size of its results/ in MB). `studies`: only these studies of the config."""
     import yaml
 
     cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
-    cfg["studies"] = {"paper_case": cfg["studies"]["paper_case"]}
+    if studies:
+        unknown = sorted(set(studies) - set(cfg["studies"]))
+        if unknown:
+            raise ValueError(f"--sweep-studies: no studies {unknown} in workflows/config.yaml "
+                             f"(it has {sorted(cfg['studies'])})")
+        cfg["studies"] = {s: cfg["studies"][s] for s in studies}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.yaml"
         path.write_text(yaml.safe_dump(cfg))
@@ -161,7 +173,8 @@ def sweep_seconds(cores: int) -> float:
         dt = time.perf_counter() - t0
         if r.returncode != 0:
             raise RuntimeError(f"the benchmark sweep failed:\n{r.stderr[-2000:]}")
-    return dt
+        size = _tree_mb(Path(tmp) / "results")
+    return dt, size
 
 
 def peak_rss_mb() -> float:
@@ -176,7 +189,8 @@ def peak_rss_mb() -> float:
     return int(r.stdout.strip().splitlines()[-1]) / 1024.0  # ru_maxrss is in KiB on Linux
 
 
-def run_bench(*, repeats: int = 3, sweep: bool = True, log=print) -> dict:
+def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
+              sweep_studies: list[str] | None = None) -> dict:
     from cosim.master import bench_step_cost
 
     out: dict = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
@@ -204,10 +218,12 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print) -> dict:
     log("peak memory of one run ...")
     out["peak_rss_mb"] = peak_rss_mb()
     if sweep:
+        what = ("the default sweep" if not sweep_studies
+                else f"the studies {', '.join(sweep_studies)} of the default sweep")
         for cores in (1, 2):
-            log(f"sweep subset (paper case, 6 runs) on {cores} core(s) ...")
-            out[f"sweep_{cores}core_s"] = sweep_seconds(cores)
-        out["sweep_subset"] = "paper_case study of workflows/config.yaml (6 runs of 20 s)"
+            log(f"{what} on {cores} core(s), from an empty directory to the report ...")
+            out[f"sweep_{cores}core_s"], out["results_mb"] = sweep_seconds(cores, sweep_studies)
+        out["sweep_subset"] = what + " (workflows/config.yaml), FMU builds to report"
     return out
 
 
@@ -224,8 +240,8 @@ def table(res: dict) -> str:
             ("run via FMU, recorded as ros1", "run_fmu_ros1_s"),
             ("run via python, recorded", "run_python_s"),
             ("run via python, no recording", "run_python_norec_s"),
-            ("sweep subset, 1 core", "sweep_1core_s"),
-            ("sweep subset, 2 cores", "sweep_2core_s")]
+            ("sweep, 1 core", "sweep_1core_s"),
+            ("sweep, 2 cores", "sweep_2core_s")]
     lines = [f"{'what':42s} {'seconds':>9s} {'x floor':>9s}", "-" * 62]
     for label, key in rows:
         if key in res:
@@ -239,14 +255,17 @@ def table(res: dict) -> str:
                      "(FMU, ros1)")
         lines.append(f"real-time factor via FMU, recorded: {20.0 / res['run_fmu_s']:.1f}")
     if "sweep_2core_s" in res:
-        lines.append(f"sweep 2 cores / 1 core: {res['sweep_2core_s'] / res['sweep_1core_s']:.2f}")
+        lines.append(f"sweep 2 cores / 1 core: {res['sweep_2core_s'] / res['sweep_1core_s']:.2f}"
+                     f" ({res['sweep_subset']}; results/ {res['results_mb']:.0f} MB)")
     lines.append(f"peak RSS of one run: {res['peak_rss_mb']:.0f} MB; FMU step "
                  f"{res['fmu_step_us']:.1f} us, python step {res['python_step_us']:.1f} us")
     return "\n".join(lines)
 
 
-def main_bench(json_path: str | None, repeats: int, sweep: bool) -> int:
-    res = run_bench(repeats=repeats, sweep=sweep, log=lambda m: print(m, file=sys.stderr))
+def main_bench(json_path: str | None, repeats: int, sweep: bool,
+               sweep_studies: list[str] | None = None) -> int:
+    res = run_bench(repeats=repeats, sweep=sweep, log=lambda m: print(m, file=sys.stderr),
+                    sweep_studies=sweep_studies)
     print(table(res))
     if json_path:
         from reports.atomic import atomic_write_text

@@ -105,11 +105,14 @@ def build_parser() -> argparse.ArgumentParser:
         "bench", help="time a 20 s paper-case run against the bare parts",
         description="Benchmark (not a test): PyBullet alone (the floor), the FMU's per-step "
                     "cost, full runs via the FMU and via python with and without recording, "
-                    "a sweep subset on 1 and 2 cores, peak memory. Prints ratios to the "
-                    "floor; medians of --repeats runs.")
+                    "the default sweep on 1 and 2 cores, peak memory. Prints ratios to the "
+                    "floor; medians of --repeats runs. The sweep takes several minutes; "
+                    "--sweep-studies paper_case times a 6-run subset.")
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     p.add_argument("--repeats", type=int, default=3, metavar="N", help="runs per figure (3)")
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep timings")
+    p.add_argument("--sweep-studies", metavar="S,...",
+                   help="time only these studies of workflows/config.yaml (default: all)")
     p.set_defaults(func=_cmd_bench)
 
     import fmus.cli
@@ -125,7 +128,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise UsageError(f"--repeats {args.repeats}: must be >= 1")
     if args.json is not None and Path(args.json).is_dir():
         raise UsageError(f"--json {args.json} is a directory; give a file such as bench.json")
-    return main_bench(args.json, args.repeats, not args.no_sweep)
+    studies = None
+    if args.sweep_studies is not None:
+        studies = [s for s in args.sweep_studies.split(",") if s]
+        import yaml
+
+        from cosim.bench import REPO
+
+        known = yaml.safe_load((REPO / "workflows/config.yaml").read_text())["studies"]
+        unknown = sorted(set(studies) - set(known))
+        if not studies or unknown:
+            raise UsageError(f"--sweep-studies {args.sweep_studies}: unknown or no studies "
+                             f"{unknown}; workflows/config.yaml has {sorted(known)}")
+    return main_bench(args.json, args.repeats, not args.no_sweep, studies)
 
 
 def _floats(option: str, text: str, n: int | None = None) -> list[float]:

@@ -322,7 +322,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
     """Record `result` to an MCAP file (atomically); the status goes into the metadata.
 
     encoding: "json" (JSON-schema channels, the default) or "ros1" (ros1msg channels: the
-    same values, bit for bit, in a third of the space and a fraction of the time; Foxglove
+    same values, bit for bit, written in a tenth of the time and read in half; Foxglove
     reads both)."""
     from cosim.recorder import RunRecorder
 

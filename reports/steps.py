@@ -60,11 +60,13 @@ def _completed(path) -> bool:
 
 
 def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
-    """Figures 3-8 from the paper-case recordings; mcaps: '<law>/<set>' -> path."""
+    """Figures 3-8 from the paper-case recordings; mcaps: '<law>/<set>' -> path. Only the
+    sets among the keys are drawn (the workflow runs one job per set)."""
     from reports import figures as F
 
     out = Path(outdir)
-    for pset in ("paper", "equal-gain"):
+    present = {k.split("/")[1] for k in mcaps}
+    for pset in [p for p in ("paper", "equal-gain") if p in present]:
         keys = [f"{law}/{pset}" for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")
                 if f"{law}/{pset}" in mcaps]
         skipped = [k for k in keys if not _completed(mcaps[k])]

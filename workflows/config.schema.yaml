@@ -23,7 +23,7 @@ properties:
         enum: [json, ros1]
         description: >-
           MCAP message encoding of every run: json (JSON-schema channels, the default) or
-          ros1 (ros1msg, the same values in a third of the space, recorded several times
+          ros1 (ros1msg, the same values bit for bit, written about 10x faster, read 2x
           faster); Foxglove and cosim.recorder.read_run read both
   defaults:
     type: object

@@ -5,7 +5,7 @@
 results: results
 
 # How runs are recorded: json (JSON-schema channels) or ros1 (ros1msg: the same values, bit
-# for bit, about 3x smaller and much cheaper to write; see the README's Performance section).
+# for bit, written about 10x faster; see the README's Performance section).
 recording:
   encoding: json
 

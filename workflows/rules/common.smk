@@ -76,6 +76,17 @@ def paper_figure_names():
     return names
 
 
+def set_mcaps(pset):
+    """The paper-case recordings of one parameter set ('<law>/<set>' -> path)."""
+    return {k: v for k, v in paper_case_mcaps().items() if k.split("/")[1] == pset}
+
+
+def set_figures(pset):
+    """The figure files of one parameter set (Figures 3-8 for paper, 5-8 for equal-gain)."""
+    names = [n for n in paper_figure_names() if n.endswith("_equal-gain") == (pset != "paper")]
+    return expand(f"{RES}/figures/{{name}}.{{ext}}", name=names, ext=["png", "svg"])
+
+
 def _code(*patterns):
     """Source files a rule's results depend on: editing them reruns the rule (Snakemake's
     own code trigger only sees the rule's script, not the packages it calls)."""

@@ -18,26 +18,51 @@ rule tables:
         "../scripts/tables.py"
 
 
-rule paper_figures:
-    input:
-        mcaps=list(paper_case_mcaps().values()),
-        code=FIGURE_CODE,
-    output:
-        report(
-            expand(f"{RES}/figures/{{name}}.{{ext}}", name=paper_figure_names(),
-                   ext=["png", "svg"]),
-            caption="../report/paper_figures.rst",
-            category="Figures 3-8 (paper case)",
-        ),
-    params:
-        mcaps=paper_case_mcaps(),
-        outdir=lambda wildcards, output: os.path.dirname(output[0]),
-    conda:
-        "../envs/fxsmc.yaml"
-    log:
-        f"{RES}/logs/paper_figures.log",
-    script:
-        "../scripts/paper_figures.py"
+# Figures 3-8: one job per parameter set of the paper case, so that they render in parallel.
+if set_mcaps("paper"):
+
+    rule paper_figures:
+        input:
+            mcaps=list(set_mcaps("paper").values()),
+            code=FIGURE_CODE,
+        output:
+            report(
+                set_figures("paper"),
+                caption="../report/paper_figures.rst",
+                category="Figures 3-8 (paper case)",
+            ),
+        params:
+            mcaps=set_mcaps("paper"),
+            outdir=lambda wildcards, output: os.path.dirname(output[0]),
+        conda:
+            "../envs/fxsmc.yaml"
+        log:
+            f"{RES}/logs/paper_figures.log",
+        script:
+            "../scripts/paper_figures.py"
+
+
+if set_mcaps("equal-gain"):
+
+    rule paper_figures_equal_gain:
+        input:
+            mcaps=list(set_mcaps("equal-gain").values()),
+            code=FIGURE_CODE,
+        output:
+            report(
+                set_figures("equal-gain"),
+                caption="../report/paper_figures.rst",
+                category="Figures 3-8 (paper case)",
+            ),
+        params:
+            mcaps=set_mcaps("equal-gain"),
+            outdir=lambda wildcards, output: os.path.dirname(output[0]),
+        conda:
+            "../envs/fxsmc.yaml"
+        log:
+            f"{RES}/logs/paper_figures_equal-gain.log",
+        script:
+            "../scripts/paper_figures.py"
 
 
 rule study_figures:
@@ -66,7 +91,7 @@ rule study_figures:
 rule report:
     input:
         csv=f"{RES}/tables/table4.csv",
-        figures=rules.paper_figures.output,
+        figures=set_figures("paper") + set_figures("equal-gain"),
         studies=rules.study_figures.output,
         mcaps=list(paper_case_mcaps().values()),
         code=REPORT_CODE,
