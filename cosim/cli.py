@@ -129,6 +129,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.json is not None and Path(args.json).is_dir():
         raise UsageError(f"--json {args.json} is a directory; give a file such as bench.json")
     studies = None
+    if args.sweep_studies is not None and args.no_sweep:
+        raise UsageError("--sweep-studies: not with --no-sweep")
     if args.sweep_studies is not None:
         studies = [s for s in args.sweep_studies.split(",") if s]
         import yaml
@@ -243,7 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        rc = int(args.func(args))
+        sys.stdout.flush()  # a closed pipe shows here, not at exit where it cannot be caught
+        return rc
     except UsageError as exc:
         print(f"fxsmc {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -222,7 +222,9 @@ class Channel:
         """The ros1msg definition of one message: ``float64 t`` first, then the fields in order
         (``float64[n]`` fixed-length vectors, ``float64`` scalars, ``int64`` integers), units
         and the description as comments."""
-        lines = [f"# {line}" for line in self.description.splitlines()]
+        # ros1msg is split at "\n" only (Foxglove's parser and ours): no other line break
+        lines = [f"# {line}" for line in re.split(r"\r\n|\r|\n", self.description)
+                 if line]
         lines.append("float64 t  # simulation time [s]")
         for name, kind in self.fields.items():
             ros_type = ("float64" if kind == SCALAR else "int64" if kind == INTEGER
@@ -388,6 +390,34 @@ class _Slot:
     sequence: int = 0
 
 
+def _check_ros1(channels: Sequence[Channel]) -> None:
+    """What ros1msg (and Foxglove's parser of it) cannot carry, refused before any file."""
+    seen: dict[str, str] = {}
+    for ch in channels:
+        other = seen.setdefault(ch.ros1_name, ch.topic)
+        if other != ch.topic:
+            raise ValueError(f"channels {other} and {ch.topic} would share the ros1 datatype "
+                             f"name {ch.ros1_name!r}; rename one")
+        for name in ch.fields:
+            if name.startswith("_"):
+                raise ValueError(f"channel {ch.topic}: field name {name!r}: ros1 field names "
+                                 "may not begin with '_'")
+        for name, unit in ch.units.items():
+            if "\n" in unit or "\r" in unit:
+                raise ValueError(f"channel {ch.topic}: unit of {name!r} spans lines, which a "
+                                 "ros1msg comment cannot hold")
+
+
+def _numbers(value: Any) -> np.ndarray:
+    """float64 array of `value`; strings refused as `RunRecorder.write` refuses them (numpy
+    would parse "1.5")."""
+    arr = np.asarray(value)
+    if arr.dtype.kind in "USO" and arr.size:
+        if arr.dtype.kind != "O" or any(isinstance(v, str | bytes) for v in arr.flat):
+            raise TypeError("a str is not a number")
+    return np.asarray(arr, dtype=np.float64)
+
+
 def _ros1_dtype(plan: Sequence[tuple[str, FieldKind]]) -> np.dtype:
     parts: list[tuple[Any, ...]] = [("t", "<f8")]
     for name, kind in plan:
@@ -472,6 +502,8 @@ class RunRecorder:
         if encoding not in ENCODINGS:
             raise ValueError(f"encoding must be one of {list(ENCODINGS)}, got {encoding!r}")
         self.encoding = encoding
+        if encoding == "ros1":
+            _check_ros1(channels)
         topics = [ch.topic for ch in channels]
         if len(set(topics)) != len(topics):
             raise ValueError(f"duplicate channel topics in {topics}")
@@ -601,8 +633,11 @@ class RunRecorder:
         # One sum detects any NaN/Inf (and, harmlessly, an overflow to inf) in one C call.
         finite = math.isfinite(sum(values))
         if self.encoding == "ros1":
-            if not finite and self._nonfinite == "raise":
-                self._encode_nonfinite(topic, slot, values)  # raises, naming the field
+            if not finite:
+                if self._nonfinite == "raise":
+                    self._encode_nonfinite(topic, slot, values)  # raises, naming the field
+                # as JSON's null reads back: NaN, whatever the value was (Inf included)
+                values = [v if type(v) is int or math.isfinite(v) else math.nan for v in values]
             data = slot.ros1.pack(*values)
         elif finite:
             data = (slot.template % tuple(values)).encode()
@@ -698,7 +733,7 @@ class RunRecorder:
         columns = [times.reshape(K, 1)]
         for name, kind in slot.plan:
             try:
-                arr = np.asarray(fields[name], dtype=np.float64)
+                arr = _numbers(fields[name])
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{topic}: field {name!r}: {exc}") from None
             want = (K, kind) if type(kind) is int else (K,)
@@ -733,16 +768,18 @@ class RunRecorder:
                     if arr.shape == want and not np.array_equal(arr, np.asarray(value)):
                         raise ValueError("a value is outside the int64 range")
                 else:
-                    arr = np.asarray(value, dtype=np.float64)
+                    arr = _numbers(value)
             except (TypeError, ValueError, OverflowError) as exc:
                 raise ValueError(f"{topic}: field {name!r}: {exc}") from None
             if arr.shape != want:
                 raise ValueError(f"{topic}: field {name!r}: expected shape {want}, "
                                  f"got {arr.shape}")
-            rows[name] = arr
             if kind != INTEGER:
                 width = kind if type(kind) is int else 1
                 bad |= ~np.isfinite(arr.reshape(K, width)).all(axis=1)
+                if self._nonfinite == "null":  # as JSON's null reads back: NaN (Inf too)
+                    arr = np.where(np.isfinite(arr), arr, np.nan)
+            rows[name] = arr
         if self._nonfinite == "raise" and bad.any():
             k = int(np.flatnonzero(bad)[0])
             values = [float(times[k])]
@@ -889,7 +926,7 @@ _ROS1_FIELD_RE: Final = re.compile(
 def _ros1_layout(where: str, text: str) -> tuple[tuple[str, FieldKind], ...]:
     """The fields of a ros1msg definition as `Channel.ros1_schema` writes it."""
     fields: list[tuple[str, FieldKind]] = []
-    for line in text.splitlines():
+    for line in text.split("\n"):
         line = line.split("#", 1)[0].strip()
         if not line:
             continue

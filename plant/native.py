@@ -65,10 +65,16 @@ class NativeError(RuntimeError):
 
 
 def default_cache_dir() -> Path:
+    """$FXSMC_NATIVE_CACHE; else results/native/ of the source checkout this module is in;
+    else (an installed package) the user's cache directory."""
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[1] / "results" / "native"
+    repo = Path(__file__).resolve().parents[1]
+    if (repo / "pyproject.toml").is_file():
+        return repo / "results" / "native"
+    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(xdg) / "fxsmc" / "native"
 
 
 def pybullet_module() -> Path:
@@ -97,7 +103,8 @@ def cache_key() -> str:
     except metadata.PackageNotFoundError:
         version = "unknown"
     h = hashlib.sha256(SOURCE.read_bytes())
-    for part in (*CFLAGS, *LDFLAGS, str(so), version, str(st.st_size), str(st.st_mtime_ns)):
+    for part in (*CFLAGS, *LDFLAGS, os.environ.get("CC", ""), str(so), version,
+                 str(st.st_size), str(st.st_mtime_ns)):
         h.update(b"\0" + part.encode())
     return h.hexdigest()[:20]
 
@@ -128,9 +135,14 @@ def build(target: Path) -> Path:
 def library_path(cache_dir: str | Path | None = None) -> Path:
     """The compiled library for this source and this pybullet, built if not cached."""
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = root / cache_key() / "libfxsmc_native_plant.so"
-    if not path.is_file():
-        build(path)
+    try:
+        path = root / cache_key() / "libfxsmc_native_plant.so"
+        if not path.is_file():
+            build(path)
+    except OSError as exc:  # an unwritable cache, a vanished compiler, ...
+        raise NativeBuildError(f"building the native substep loop under {root} failed: "
+                               f"{exc}; set {CACHE_ENV} to a writable directory, or use "
+                               "native=False") from exc
     return path
 
 

@@ -300,7 +300,7 @@ class PyBulletPlant:
                 d = values(t_k, q, dq) if values is not None else dist(t_k, np.array(q),
                                                                         np.array(dq))
                 tau_k = [tau_l[i] - float(d[i]) for i in range(n)]
-            if not math.isfinite(math.fsum(abs(v) for v in tau_k)):
+            if not all(map(math.isfinite, tau_k)):  # (a sum could overflow for huge values)
                 # the engine has taken k internal steps: put it back to the state kept
                 for j, qi, vi in zip(joints, self._q, self._dq, strict=True):
                     pb.resetJointState(body, j, float(qi), float(vi), physicsClientId=c)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -122,6 +123,9 @@ def test_ros1_and_json_recordings_give_the_same_metrics(tmp_path):
 def test_metrics_into_a_closed_pipe_is_quiet(tmp_path):
     out = tmp_path / "run.mcap"
     assert _fxsmc("run", "--duration", "0.5", "--out", str(out), "--no-progress").returncode == 0
-    r = subprocess.run(f"{sys.executable} -m cosim.cli metrics {out} --window 0,0.5 | true",
-                       shell=True, capture_output=True, text=True)
-    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # stdout buffered
+    r = subprocess.run(["bash", "-o", "pipefail", "-c",
+                        f"{sys.executable} -m cosim.cli metrics {out} --window 0,0.5 | true"],
+                       capture_output=True, text=True, env=env)
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
+    assert r.returncode == 0, r.stderr

@@ -301,3 +301,17 @@ def test_cache_key_follows_the_source(monkeypatch, tmp_path):
     src.write_bytes(native.SOURCE.read_bytes() + b"\n/* changed */\n")
     monkeypatch.setattr(native, "SOURCE", src)
     assert native.cache_key() != key
+
+
+def test_cache_key_follows_the_compiler(monkeypatch):
+    monkeypatch.delenv("CC", raising=False)
+    key = native.cache_key()
+    monkeypatch.setenv("CC", "clang")
+    assert native.cache_key() != key
+
+
+def test_unwritable_cache_is_a_build_error_the_plant_falls_back_on(tmp_path):
+    blocked = tmp_path / "file"
+    blocked.write_text("not a directory")
+    with pytest.raises(native.NativeBuildError, match="FXSMC_NATIVE_CACHE"):
+        native.library_path(blocked / "cache")

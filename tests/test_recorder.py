@@ -799,7 +799,7 @@ def test_ros1_nonfinite_raise_and_null(tmp_path: Path) -> None:
                      nonfinite="null") as rec:
         rec.write_rows([0.0, 0.001], {"/wide": {"x": [[math.nan] * 7, [math.inf] * 7]}})
     x = read_run(path)["/wide"]
-    assert np.isnan(x["x[1]"][0]) and x["x[1]"][1] == math.inf  # IEEE values kept
+    assert np.isnan(x["x[1]"][0]) and np.isnan(x["x[1]"][1])  # as JSON: null -> NaN
 
 
 def test_ros1_damaged_files_are_refused(tmp_path: Path) -> None:
@@ -821,3 +821,43 @@ def test_unknown_encoding_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"encoding must be one of \['json', 'ros1'\], got 'cbor'"):
         RunRecorder(tmp_path / "x.mcap", channels(), RUN_META, encoding="cbor")  # type: ignore
     assert not list(tmp_path.iterdir())
+
+
+def test_ros1_nonfinite_reads_back_as_json_does(tmp_path: Path) -> None:
+    t = np.arange(4) * H
+    data = _float_data(4, 4)
+    data["/wide"]["x"][1, :3] = [math.inf, -math.inf, math.nan]
+    data["/mixed"]["s"][2] = math.inf
+    frames = {}
+    for enc in ("json", "ros1"):
+        _by_rows(tmp_path / f"{enc}.mcap", t, data, encoding=enc, nonfinite="null")
+        frames[enc] = read_run(tmp_path / f"{enc}.mcap")
+        with RunRecorder(tmp_path / f"{enc}-w.mcap", _float_channels(), RUN_META,
+                         host=FIXED_HOST, encoding=enc, nonfinite="null") as rec:
+            rec.write("/wide", 0.0, x=[math.inf, 1, 2, 3, 4, 5, 6])
+        assert np.isnan(read_run(tmp_path / f"{enc}-w.mcap")["/wide"]["x[1]"][0])
+    _frames_equal_bits(frames["json"], frames["ros1"])
+
+
+@pytest.mark.parametrize("channels_, pattern", [
+    ([Channel("/a/b", {"x": 1}), Channel("/a_b", {"x": 1})], "share the ros1 datatype name"),
+    ([Channel("/a", {"_x": 1})], "may not begin with '_'"),
+    ([Channel("/a", {"x": 1}, units={"x": "m\nfloat64 y"})], "spans lines"),
+])
+def test_ros1_refuses_what_ros1msg_cannot_carry(tmp_path: Path, channels_, pattern) -> None:
+    with pytest.raises(ValueError, match=pattern):
+        RunRecorder(tmp_path / "x.mcap", channels_, RUN_META, encoding="ros1")
+    assert not list(tmp_path.iterdir())
+
+
+def test_ros1_description_with_odd_line_breaks_reads_back(tmp_path: Path) -> None:
+    ch = Channel("/a", {"x": 2}, "one\u2028two\r\nthree\rfour")
+    path = tmp_path / "a.mcap"
+    with RunRecorder(path, [ch], RUN_META, host=FIXED_HOST, encoding="ros1") as rec:
+        rec.write("/a", 0.0, x=[1.0, 2.0])
+    assert read_run(path)["/a"]["x[2]"].tolist() == [2.0]
+
+
+def test_write_rows_refuses_strings_as_write_does(rec) -> None:
+    with pytest.raises(ValueError, match="/wide: field 'x': a str is not a number"):
+        rec.write_rows([0.0], {"/wide": {"x": [["1.5"] * 7]}})
