@@ -493,7 +493,6 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, uninterrupted, 
     # SIGINT/SIGTERM: Snakemake shuts down and unlocks; SIGKILL: it must be unlocked first.
     # Never --rerun-incomplete: no output of a running job was on disk at the kill.
     shut_down = exited and sig != signal.SIGKILL
-    print(f"DEBUG {signal.Signals(sig).name} exited={exited} asked={asked}")
     assert asked == ([] if shut_down else ["unlock"]), (asked, r.stdout[-3000:])
     ran = _jobs(r.stdout)
     assert ran.outputs("simulate") == missing  # the finished runs are not redone
