@@ -146,6 +146,17 @@ def _groups(result) -> dict:
             if all(nm in s for nm in names)}
 
 
+def check_studies(studies: list[str]) -> None:
+    """ValueError unless `studies` is a non-empty list of studies of workflows/config.yaml."""
+    import yaml
+
+    known = yaml.safe_load((REPO / "workflows/config.yaml").read_text())["studies"]
+    unknown = sorted(set(studies) - set(known))
+    if not studies or unknown:
+        raise ValueError(f"unknown or no studies {unknown}; workflows/config.yaml has "
+                         f"{sorted(known)}")
+
+
 def _tree_mb(path: Path) -> float:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
 
@@ -157,10 +168,7 @@ def sweep_seconds(cores: int, studies: list[str] | None = None) -> tuple[float, 
 
     cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
     if studies:
-        unknown = sorted(set(studies) - set(cfg["studies"]))
-        if unknown:
-            raise ValueError(f"--sweep-studies: no studies {unknown} in workflows/config.yaml "
-                             f"(it has {sorted(cfg['studies'])})")
+        check_studies(studies)
         cfg["studies"] = {s: cfg["studies"][s] for s in studies}
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.yaml"

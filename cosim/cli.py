@@ -132,16 +132,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.sweep_studies is not None and args.no_sweep:
         raise UsageError("--sweep-studies: not with --no-sweep")
     if args.sweep_studies is not None:
+        from cosim.bench import check_studies
+
         studies = [s for s in args.sweep_studies.split(",") if s]
-        import yaml
-
-        from cosim.bench import REPO
-
-        known = yaml.safe_load((REPO / "workflows/config.yaml").read_text())["studies"]
-        unknown = sorted(set(studies) - set(known))
-        if not studies or unknown:
-            raise UsageError(f"--sweep-studies {args.sweep_studies}: unknown or no studies "
-                             f"{unknown}; workflows/config.yaml has {sorted(known)}")
+        try:
+            check_studies(studies)
+        except ValueError as exc:
+            raise UsageError(f"--sweep-studies {args.sweep_studies}: {exc}") from None
     return main_bench(args.json, args.repeats, not args.no_sweep, studies)
 
 

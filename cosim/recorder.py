@@ -589,14 +589,7 @@ class RunRecorder:
         """
         if self._closed:
             raise ValueError(f"{self.path}: recorder is closed; cannot write {topic!r}")
-        slot = self._slots.get(topic)
-        if slot is None:
-            raise ValueError(f"unknown topic {topic!r}; channels are {sorted(self._slots)}")
-        if fields.keys() != slot.names:
-            missing = sorted(slot.names - fields.keys())
-            extra = sorted(fields.keys() - slot.names)
-            what = f"missing field(s) {missing}" if missing else f"unknown field(s) {extra}"
-            raise ValueError(f"{topic}: {what}; expected {sorted(slot.names)}")
+        slot = self._slot(topic, fields)
 
         t = float(t)
         if not math.isfinite(t):
@@ -654,6 +647,18 @@ class RunRecorder:
         slot.last_ns = ns
         slot.sequence += 1
 
+    def _slot(self, topic: str, fields: Mapping[str, Any]) -> _Slot:
+        """The topic's writer state; refuses an unknown topic or a wrong set of fields."""
+        slot = self._slots.get(topic)
+        if slot is None:
+            raise ValueError(f"unknown topic {topic!r}; channels are {sorted(self._slots)}")
+        if fields.keys() != slot.names:
+            missing = sorted(slot.names - fields.keys())
+            extra = sorted(fields.keys() - slot.names)
+            what = f"missing field(s) {missing}" if missing else f"unknown field(s) {extra}"
+            raise ValueError(f"{topic}: {what}; expected {sorted(slot.names)}")
+        return slot
+
     def write_rows(self, t: Any, topics: Mapping[str, Mapping[str, Any]]) -> None:
         """Record len(t) time steps at once: at each t[k] one message per topic, in the order
         of `topics`, exactly as the loop ``for k: for topic: write(topic, t[k], **row k)``
@@ -688,14 +693,7 @@ class RunRecorder:
         encoded: list[list[bytes]] = []
         slots: list[_Slot] = []
         for topic, fields in topics.items():
-            slot = self._slots.get(topic)
-            if slot is None:
-                raise ValueError(f"unknown topic {topic!r}; channels are {sorted(self._slots)}")
-            if fields.keys() != slot.names:
-                missing = sorted(slot.names - fields.keys())
-                extra = sorted(fields.keys() - slot.names)
-                what = f"missing field(s) {missing}" if missing else f"unknown field(s) {extra}"
-                raise ValueError(f"{topic}: {what}; expected {sorted(slot.names)}")
+            slot = self._slot(topic, fields)
             if self.encoding == "json" and any(kind == INTEGER for _, kind in slot.plan):
                 # rows pass through a float64 matrix, where integers above 2**53 would change
                 raise ValueError(f"{topic}: write_rows does not take integer fields in JSON; "

@@ -55,23 +55,7 @@ from plant._common import (
 from plant.disturbance import PaperDisturbance
 from plant.robot import GRAVITY_MPS2
 
-WORKAROUNDS = frozenset(
-    {
-        "fixed_base",
-        "inertia_from_file",
-        "motors_off",
-        "zero_damping",
-        "gravity",
-        "torque_every_step",
-        "max_joint_velocity",
-        "no_self_collision",
-        "list_arguments",
-        "ee_from_com",
-    }
-)
-
-# The workarounds that shape stepping; the native loop applies each of them itself. The
-# other two (list_arguments, ee_from_com) concern the model queries only.
+# The workarounds that shape stepping; the native loop applies each of them itself.
 STEP_WORKAROUNDS = frozenset(
     {
         "fixed_base",
@@ -84,6 +68,8 @@ STEP_WORKAROUNDS = frozenset(
         "no_self_collision",
     }
 )
+# ... and the two that concern the model queries only.
+WORKAROUNDS = STEP_WORKAROUNDS | {"list_arguments", "ee_from_com"}
 
 _MAX_JOINT_VELOCITY_RPS = 1e6
 _warned_native = False

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import pytest
 
 from plant.robot import TABLE2_ARM, generic_arm
@@ -25,29 +27,26 @@ def arm6_urdf(tmp_path_factory):
     return write_urdf_file(generic_arm(6), tmp_path_factory.mktemp("robot6") / "arm6.urdf")
 
 
+def _private_dir(variable: str, directory) -> Iterator[None]:
+    """Point the environment variable at `directory` for the session, then restore it."""
+    import os
+
+    old = os.environ.get(variable)
+    os.environ[variable] = str(directory)
+    yield
+    if old is None:
+        os.environ.pop(variable, None)
+    else:
+        os.environ[variable] = old
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _native_cache(tmp_path_factory):
     """The native plant loop is compiled into a per-session cache, not into the repository."""
-    import os
-
-    old = os.environ.get("FXSMC_NATIVE_CACHE")
-    os.environ["FXSMC_NATIVE_CACHE"] = str(tmp_path_factory.mktemp("native_cache"))
-    yield
-    if old is None:
-        os.environ.pop("FXSMC_NATIVE_CACHE", None)
-    else:
-        os.environ["FXSMC_NATIVE_CACHE"] = old
+    yield from _private_dir("FXSMC_NATIVE_CACHE", tmp_path_factory.mktemp("native_cache"))
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _fmu_cache(tmp_path_factory):
     """FMUs built by the tests go to a per-session cache, not into the repository."""
-    import os
-
-    old = os.environ.get("FXSMC_FMU_CACHE")
-    os.environ["FXSMC_FMU_CACHE"] = str(tmp_path_factory.mktemp("fmu_cache"))
-    yield
-    if old is None:
-        os.environ.pop("FXSMC_FMU_CACHE", None)
-    else:
-        os.environ["FXSMC_FMU_CACHE"] = old
+    yield from _private_dir("FXSMC_FMU_CACHE", tmp_path_factory.mktemp("fmu_cache"))
