@@ -1,7 +1,13 @@
 # Snakemake profile for a SLURM cluster (snakemake-executor-plugin-slurm, pinned in
-# requirements/constraints.txt). Every simulate job is one core for well under a minute:
+# requirements/constraints.txt):
 #   snakemake --profile workflows/profiles/slurm
-# Set the partition/account for your site below or with --default-resources.
+# Jobs go to the cluster's default partition under the account the plugin finds for you.
+# For your site, set them here (or in a copy of this directory), e.g. under default-resources:
+#   slurm_partition: "compute"
+#   slurm_account: "my_project"
+# (--default-resources on the command line replaces this whole list, so edit it rather than
+# override one entry.) A cluster without an accounting database (no sacct) also needs
+# --slurm-status-command squeue, with MinJobAge >= 3 x --slurm-init-seconds-before-status-checks.
 executor: slurm
 jobs: 200
 latency-wait: 60
@@ -9,11 +15,17 @@ retries: 1
 rerun-incomplete: true
 printshellcmds: true
 default-resources:
-  slurm_partition: "compute"
-  runtime: 15        # minutes
+  runtime: 15        # minutes, per cluster job (a smoke run takes seconds, a 20 s run ~1 min)
   mem_mb: 1500
   cpus_per_task: 1
 set-resources:
   report:
     runtime: 10
     mem_mb: 4000
+# Each cluster job starts its own Snakemake (a few seconds), so a run's recording and its
+# metrics are one cluster job, and so are a law's FMU build and its validation.
+groups:
+  simulate: run
+  metrics: run
+  fmu: fmu
+  validate_fmu: fmu
