@@ -24,6 +24,7 @@ import fcntl
 import json
 import os
 import pwd
+import re
 import shutil
 import socket
 import subprocess
@@ -48,7 +49,7 @@ MARKER = "# written by fxsmc tests/test_slurm.py"
 LOCK = Path(tempfile.gettempdir()) / "fxsmc-slurm-test.lock"
 # The plugin's first status check waits this long; with squeue as the status command it needs
 # MinJobAge >= 3 x this, or it falls back to sacct, which hangs without an accounting database.
-INIT_STATUS_S = 5
+INIT_STATUS_S = 2
 MIN_JOB_AGE_S = 300
 # What only this test cluster needs (a real cluster has accounts, and usually sacct):
 CLUSTER_ARGS = ("--slurm-no-account", "--slurm-status-command", "squeue",
@@ -196,7 +197,7 @@ PartitionName=test Nodes=ALL Default=YES MaxTime=INFINITE State=UP
         self.procs.append(p)
         return p
 
-    def _client(self, *cmd: str) -> subprocess.CompletedProcess:
+    def client(self, *cmd: str) -> subprocess.CompletedProcess:
         return subprocess.run([_which(cmd[0]), *cmd[1:]], capture_output=True, text=True,
                               env=self.env, timeout=30)
 
@@ -220,16 +221,16 @@ PartitionName=test Nodes=ALL Default=YES MaxTime=INFINITE State=UP
                              user=user.pw_uid, group=user.pw_gid, extra_groups=[])
         _wait("munged", sock.exists, [munged])
         ctld = self._spawn("slurmctld", "-D", "-i", "-f", str(self.conf), log="slurmctld.out")
-        _wait("slurmctld", lambda: self._client("scontrol", "ping").returncode == 0, [ctld])
+        _wait("slurmctld", lambda: self.client("scontrol", "ping").returncode == 0, [ctld])
         slurmd = self._spawn("slurmd", "-D", "-f", str(self.conf), log="slurmd.out")
-        _wait("slurmd", lambda: self._client("sinfo", "-h", "-N", "-o", "%t").stdout.strip()
+        _wait("slurmd", lambda: self.client("sinfo", "-h", "-N", "-o", "%t").stdout.strip()
               == "idle", [ctld, slurmd])
 
     def stop(self) -> None:
         """Cancel what is left, stop the daemons (newest first) by pid, restore the config."""
         try:
             if self.procs and self.procs[0].poll() is None and len(self.procs) > 1:
-                self._client("scancel", "--user", "root")
+                self.client("scancel", "--user", "root")
         except (OSError, subprocess.TimeoutExpired):
             pass
         for p in reversed(self.procs):
@@ -356,8 +357,11 @@ def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path, configfile,
     out = r.stdout + r.stderr
     assert r.returncode == 0, out[-5000:] + "\n" + slurm_cluster.logs()
     print(f"{configfile.name}: local {t1 - t0:.0f} s, on the Slurm cluster {t2 - t1:.0f} s")
-    # the jobs really went through Slurm (their Slurm logs exist) and squeue, not sacct
-    assert list((remote / ".snakemake/slurm_logs").rglob("*.log")), out[-3000:]
+    # every job went through Slurm and completed there (Slurm's own record), status via squeue
+    ids = re.findall(r"has been submitted with SLURM jobid (\d+)", out)
+    assert len(ids) >= 4, out[-3000:]  # urdf, an FMU group per law, a run group per run, ...
+    q = slurm_cluster.client("squeue", "-h", "-t", "all", "-j", ",".join(ids), "-o", "%i %T")
+    assert sorted(q.stdout.split()) == sorted(x for i in ids for x in (i, "COMPLETED")), q
     assert "Falling back to 'sacct'" not in out
     assert (remote / "results/report/report.html").is_file()
     assert_same_results(local / "results", remote / "results")

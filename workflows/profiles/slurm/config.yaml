@@ -23,9 +23,15 @@ set-resources:
     runtime: 10
     mem_mb: 4000
 # Each cluster job starts its own Snakemake (a few seconds), so a run's recording and its
-# metrics are one cluster job, and so are a law's FMU build and its validation.
+# metrics are one cluster job, a law's FMU build and its validation another, and the tables,
+# figures and report (small, and each waiting for the one before) a last one.
 groups:
   simulate: run
   metrics: run
   fmu: fmu
   validate_fmu: fmu
+  tables: summary
+  paper_figures: summary
+  paper_figures_equal_gain: summary
+  study_figures: summary
+  report: summary
