@@ -37,8 +37,6 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-pytestmark = [pytest.mark.slurm, pytest.mark.slow]
-
 REPO = Path(__file__).resolve().parents[1]
 PROFILE = REPO / "workflows/profiles/slurm"
 SBIN = os.pathsep.join([os.environ.get("PATH", ""), "/usr/sbin", "/sbin"])
@@ -102,8 +100,9 @@ class Cluster:
     can reach its own subdirectory) holding the configuration, state, spool and logs.
     """
 
-    def __init__(self, root: Path):
+    def __init__(self, root: Path, system_conf: Path = SYSTEM_CONF):
         self.root = root
+        self.system_conf = system_conf
         self.conf = root / "slurm.conf"
         self.env = dict(os.environ, SLURM_CONF=str(self.conf), PATH=SBIN)
         self.procs: list[subprocess.Popen] = []
@@ -161,32 +160,33 @@ PartitionName=test Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 
     def _install_conf(self) -> None:
         """Put the configuration where Slurm looks by default, keeping what was there."""
-        backup = SYSTEM_CONF.with_name("slurm.conf.fxsmc-backup")
-        if SYSTEM_CONF.is_file() and SYSTEM_CONF.read_text().startswith(MARKER):
+        conf = self.system_conf
+        backup = conf.with_name(conf.name + ".fxsmc-backup")
+        if conf.is_file() and conf.read_text(errors="replace").startswith(MARKER):
             # Left by a run that was killed: the original is in the backup (if there was one).
             if backup.is_file():
-                backup.replace(SYSTEM_CONF)
+                backup.replace(conf)
             else:
-                SYSTEM_CONF.unlink()
-        if SYSTEM_CONF.exists():
-            self._backup = SYSTEM_CONF.read_bytes()
-            self._backup_mode = SYSTEM_CONF.stat().st_mode & 0o7777
-            shutil.copy2(SYSTEM_CONF, backup)
-        if not SYSTEM_CONF.parent.is_dir():
-            SYSTEM_CONF.parent.mkdir(parents=True)
+                conf.unlink()
+        if conf.exists():
+            self._backup = conf.read_bytes()
+            self._backup_mode = conf.stat().st_mode & 0o7777
+            shutil.copy2(conf, backup)
+        if not conf.parent.is_dir():
+            conf.parent.mkdir(parents=True)
             self._made_etc = True
-        shutil.copyfile(self.conf, SYSTEM_CONF)
+        shutil.copyfile(self.conf, conf)
 
     def _restore_conf(self) -> None:
-        backup = SYSTEM_CONF.with_name("slurm.conf.fxsmc-backup")
+        conf = self.system_conf
         if self._backup is None:
-            SYSTEM_CONF.unlink(missing_ok=True)
+            conf.unlink(missing_ok=True)
         else:
-            SYSTEM_CONF.write_bytes(self._backup)
-            SYSTEM_CONF.chmod(self._backup_mode)
-            backup.unlink(missing_ok=True)
+            conf.write_bytes(self._backup)
+            conf.chmod(self._backup_mode)
+            conf.with_name(conf.name + ".fxsmc-backup").unlink(missing_ok=True)
         if self._made_etc:
-            shutil.rmtree(SYSTEM_CONF.parent, ignore_errors=True)
+            shutil.rmtree(conf.parent, ignore_errors=True)
 
     # ------------------------------------------------------------------ daemons
     def _spawn(self, *cmd: str, log: str, **kw) -> subprocess.Popen:
@@ -343,6 +343,8 @@ def assert_same_results(local: Path, cluster: Path) -> None:
 WORKFLOWS = [pytest.param(REPO / "workflows/smoke.yaml", (), id="smoke")]
 
 
+@pytest.mark.slurm
+@pytest.mark.slow
 @pytest.mark.parametrize("configfile, extra_config", WORKFLOWS)
 def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path, configfile, extra_config):
     local, remote = tmp_path / "local", tmp_path / "cluster"
@@ -363,5 +365,42 @@ def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path, configfile,
     q = slurm_cluster.client("squeue", "-h", "-t", "all", "-j", ",".join(ids), "-o", "%i %T")
     assert sorted(q.stdout.split()) == sorted(x for i in ids for x in (i, "COMPLETED")), q
     assert "Falling back to 'sacct'" not in out
+    used = slurm_cluster.client("squeue", "-h", "-t", "all", "-j", ",".join(ids), "-o", "%M")
+    print(f"{len(ids)} Slurm jobs, each running (m:ss) {' '.join(used.stdout.split())}; the rest"
+          " is the plugin's status polling (every 2, 12, 22, ... s after a submission)")
     assert (remote / "results/report/report.html").is_file()
     assert_same_results(local / "results", remote / "results")
+
+
+# ---------------------------------------------------------------------- fast checks of the harness
+def test_missing_slurm_is_named(monkeypatch):
+    monkeypatch.setattr(sys.modules[__name__], "SBIN", "/nonexistent")
+    reason = why_no_slurm()
+    assert reason and "munged, slurmctld, slurmd" in reason and ".ci/setup" in reason
+
+
+@pytest.mark.parametrize("before", [None, b"ClusterName=site\n"])
+def test_system_config_is_restored(tmp_path, before):
+    """What was at the system path before (or its absence, and its mode) comes back, also
+    after a killed run left the test's own configuration there."""
+    system = tmp_path / "etc/slurm/slurm.conf"
+    if before is not None:
+        system.parent.mkdir(parents=True)
+        system.write_bytes(before)
+        system.chmod(0o640)
+    for killed in (False, True):
+        cluster = Cluster(tmp_path, system_conf=system)
+        cluster.conf.write_text(f"{MARKER}\nClusterName=fxsmctest\n")
+        cluster._install_conf()
+        assert system.read_text() == cluster.conf.read_text()
+        if not killed:
+            cluster._restore_conf()
+        else:  # the next run cleans up after the killed one, then restores the original
+            again = Cluster(tmp_path, system_conf=system)
+            again._install_conf()
+            again._restore_conf()
+        if before is None:
+            assert not system.exists() and not list(system.parent.glob("*"))
+        else:
+            assert system.read_bytes() == before and system.stat().st_mode & 0o777 == 0o640
+            assert not system.with_name("slurm.conf.fxsmc-backup").exists()
