@@ -1,0 +1,276 @@
+"""Run a system (.ssp archive or system .fmu) under fmpy's own master, not ours.
+
+    run = run_system("out/FxNTSMC.ssp")         # or "out/FxNTSMC-system.fmu"
+    run.t                   (K,) s, ends at the stop time
+    run.values["law.tau[1]"]  (K,) one series per exposed variable "<component>.<variable>"
+    sig = standard_signals(run, n=3)            # {"q": (K, 3), ..., "delta": (K, 3)}
+    result = run_result(run, scenario)          # a cosim.loop.RunResult for write_run
+
+.ssp: fmpy.ssp.simulation.simulate_ssp. fmpy 0.3.32 applies no binding of the file itself
+(only a parameter set passed to it), so the archive's own parameter set is read (every
+ParameterBinding, the root's taking precedence as SSP says) and passed; before the run,
+each component is instantiated the way fmpy does it and every bound value is read back.
+Its loop records, at the row it labels t, the outputs after fmi2DoStep(t, h), i.e. the
+values at t + h, and stops one row short of the stop time in its labels: the rows are
+relabelled t + h, and the stop time is given as T - h/2 so that the row count is exactly
+(T - t0)/h whatever the rounding of its accumulated time. Its schedule is Jacobi: every
+component steps with the connector values of the previous step (all 0.0 before the first
+one, fmpy's initial value for every connector), then all connections are applied.
+
+system .fmu: fmpy.simulate_fmu with step and output interval h; the bound parameters are
+the FMU's start values (read back after initialization before the run). Rows t0 .. T
+(K + 1 rows, t0 included: the outputs after initialization).
+
+Channel mapping of the recording (cosim.loop.channels_for), in CHANNELS: each signal of a
+channel is the series of one component's array variable, "<component>.<base>[i]";
+delta = ddq - a_cmd as in cosim.loop.simulate.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# signal -> (component, FMU variable base, width: "n" for per joint, else a number)
+CHANNELS: dict[str, tuple[str, str, str | int]] = {
+    "q": ("plant", "q", "n"), "dq": ("plant", "dq", "n"), "ddq": ("plant", "ddq", "n"),
+    "x": ("plant", "x", 3),
+    "q_d": ("reference", "q_d", "n"), "dq_d": ("reference", "dq_d", "n"),
+    "ddq_d": ("reference", "ddq_d", "n"), "x_d": ("reference", "x_d", 3),
+    "tau": ("law", "tau", "n"), "s": ("law", "s", "n"), "a_cmd": ("law", "a_cmd", "n"),
+    "v2_hat": ("law", "v2_hat", "n"), "delta_hat": ("law", "delta_hat", "n"),
+}
+OPTIONAL = ("v2_hat", "delta_hat")    # the observer's: FxNTSMC only
+
+
+class SystemRunError(RuntimeError):
+    """The system could not be run as the file says; the message names the element."""
+
+
+@dataclass
+class SystemRun:
+    kind: str                                   # "ssp" | "fmu"
+    path: Path
+    t: np.ndarray                               # (K,) s
+    values: dict[str, np.ndarray] = field(default_factory=dict)   # "comp.var" -> (K,)
+    parameters: dict[str, object] = field(default_factory=dict)   # what was bound
+    step_s: float = 0.0
+    start_time_s: float = 0.0
+    stop_time_s: float = 0.0
+    metadata: dict | None = None
+    wall_s: float = 0.0
+
+
+def run_system(path: str | Path, **kw) -> SystemRun:
+    path = Path(path)
+    if path.suffix == ".ssp":
+        return run_ssp(path, **kw)
+    if path.suffix == ".fmu":
+        return run_system_fmu(path, **kw)
+    raise SystemRunError(f"{path}: expected a .ssp or a .fmu file")
+
+
+def _n_steps(start: float, stop: float, h: float, where: str) -> int:
+    n = round((stop - start) / h)
+    if n < 1 or not math.isclose(start + n * h, stop, rel_tol=1e-9, abs_tol=1e-12):
+        raise SystemRunError(f"{where}: the experiment [{start:g}, {stop:g}] s is not a whole "
+                             f"number of steps of {h:g} s")
+    return n
+
+
+def _fmpy_parameter_set(name: str, parameters: dict, system) -> object:
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    from fmus.system.model import literal
+
+    ps = ParameterSet(name=name)
+    for p, value in parameters.items():
+        v = system.variable(p)
+        ps.parameters.append(Parameter(name=p, type=v.type, value=literal(v.type, value)))
+    return ps
+
+
+def _close(a, b) -> bool:
+    if isinstance(b, float):
+        return a == b or (a != a and b != b)
+    return a == b
+
+
+def readback_ssp(path: str | Path) -> dict[str, tuple[object, object]]:
+    """{parameter: (bound value, value read back)} with fmpy's own SSP instantiation."""
+    from fmpy.ssp.simulation import free_fmu, get_value, instantiate_fmu
+    from fmpy.ssp.ssd import find_components, read_ssd
+
+    from fmus.system.model import resolve
+    from fmus.system.ssp import read_ssp
+
+    path = Path(path)
+    with tempfile.TemporaryDirectory(prefix="fxsmc-ssp-") as tmp:
+        spec, _ = read_ssp(path, tmp)
+        system = resolve(spec)
+        ps = _fmpy_parameter_set(spec.name, spec.parameters, system)
+        ssd = read_ssd(str(path))
+        out = {}
+        for comp in find_components(ssd.system):
+            instantiate_fmu(comp, tmp, spec.start_time_s, spec.stop_time_s, ps)
+            try:
+                for p, value in spec.parameters.items():
+                    c, var = p.split(".", 1)
+                    if c == comp.name:
+                        out[p] = (value, get_value(comp, var))
+            finally:
+                free_fmu(comp)
+    return out
+
+
+def run_ssp(path: str | Path, *, check_parameters: bool = True) -> SystemRun:
+    """The .ssp under fmpy.ssp.simulation.simulate_ssp with the archive's parameter set."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    from fmus.system.model import resolve
+    from fmus.system.ssp import read_ssp
+
+    path = Path(path)
+    with tempfile.TemporaryDirectory(prefix="fxsmc-ssp-") as tmp:
+        spec, meta = read_ssp(path, tmp)
+        system = resolve(spec)
+    h, t0, t1 = spec.step_s, spec.start_time_s, spec.stop_time_s
+    n = _n_steps(t0, t1, h, path.name)
+    if check_parameters:
+        for p, (bound, got) in readback_ssp(path).items():
+            if not _close(got, bound):
+                raise SystemRunError(f"{path.name}: parameter {p} = {bound!r} did not take "
+                                     f"effect (reads {got!r})")
+    ps = _fmpy_parameter_set(spec.name, spec.parameters, system)
+    wall0 = time.perf_counter()
+    try:
+        rows = simulate_ssp(str(path), start_time=t0, stop_time=t1 - 0.5 * h, step_size=h,
+                            parameter_set=ps)
+    except Exception as exc:
+        raise SystemRunError(f"{path.name}: fmpy's SSP simulation failed: {exc}") from None
+    wall = time.perf_counter() - wall0
+    if rows.shape[0] != n:
+        raise SystemRunError(f"{path.name}: fmpy returned {rows.shape[0]} rows, expected {n}")
+    parameter_connectors = {p for p in spec.parameters}
+    values = {name: np.asarray(rows[name], dtype=float) for name in rows.dtype.names[1:]
+              if name not in parameter_connectors}
+    # the row fmpy labels t_k holds the values after the step from t_k: they are at t_{k+1}
+    t = t0 + (np.arange(n) + 1.0) * h
+    return SystemRun("ssp", path, t, values, dict(spec.parameters), h, t0, t1, meta, wall)
+
+
+def _container_metadata(path: Path) -> dict | None:
+    import json
+    import zipfile
+
+    from fmus.system.ssp import METADATA
+
+    with zipfile.ZipFile(path) as zf:
+        return json.loads(zf.read(METADATA)) if METADATA in zf.namelist() else None
+
+
+def readback_system_fmu(path: str | Path) -> dict[str, tuple[object, object]]:
+    """{parameter: (start value, value read back through the system FMU after init)}."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    path = Path(path)
+    md = read_model_description(str(path))
+    bound = [v for v in md.modelVariables if v.causality in ("parameter", "input")]
+    d = extract(str(path))
+    try:
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="check")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=float(md.defaultExperiment.startTime or 0.0))
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        out = {}
+        for v in bound:
+            if v.type == "Real":
+                out[v.name] = (float(v.start), fmu.getReal([v.valueReference])[0])
+            elif v.type in ("Integer", "Enumeration"):
+                out[v.name] = (int(v.start), fmu.getInteger([v.valueReference])[0])
+        fmu.terminate()
+        fmu.freeInstance()
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+    return out
+
+
+def run_system_fmu(path: str | Path, *, check_parameters: bool = True) -> SystemRun:
+    """The system FMU under fmpy.simulate_fmu, its DefaultExperiment, step = interval = h."""
+    from fmpy import read_model_description, simulate_fmu
+
+    path = Path(path)
+    if not path.is_file():
+        raise SystemRunError(f"{path}: no such file")
+    try:
+        md = read_model_description(str(path), validate=True)
+    except Exception as exc:
+        raise SystemRunError(f"{path}: not a valid FMU: {str(exc).splitlines()[0]}") from None
+    de = md.defaultExperiment
+    if de is None or de.stepSize is None or de.stopTime is None:
+        raise SystemRunError(f"{path.name}: no DefaultExperiment with stopTime and stepSize")
+    h, t0, t1 = float(de.stepSize), float(de.startTime or 0.0), float(de.stopTime)
+    n = _n_steps(t0, t1, h, path.name)
+    parameters = {}
+    if check_parameters:
+        for p, (bound, got) in readback_system_fmu(path).items():
+            if not _close(got, bound):
+                raise SystemRunError(f"{path.name}: parameter {p} = {bound!r} did not take "
+                                     f"effect (reads {got!r})")
+            parameters[p] = bound
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    wall0 = time.perf_counter()
+    try:
+        rows = simulate_fmu(str(path), start_time=t0, stop_time=t1, step_size=h,
+                            output_interval=h, output=outputs, fmi_type="CoSimulation")
+    except Exception as exc:
+        raise SystemRunError(f"{path.name}: fmpy's simulation failed: {exc}") from None
+    wall = time.perf_counter() - wall0
+    t = np.asarray(rows["time"], dtype=float)
+    if t.shape[0] != n + 1 or not math.isclose(t[-1], t1, rel_tol=1e-12):
+        raise SystemRunError(f"{path.name}: the run ended at t = {t[-1]!r} s after "
+                             f"{t.shape[0]} rows; expected {n + 1} rows to {t1!r} s")
+    values = {name: np.asarray(rows[name], dtype=float) for name in outputs}
+    return SystemRun("fmu", path, t, values, parameters, h, t0, t1, _container_metadata(path),
+                     wall)
+
+
+def standard_signals(run: SystemRun, n: int, *,
+                     channels: dict[str, tuple[str, str, str | int]] | None = None
+                     ) -> dict[str, np.ndarray]:
+    """The recording's signals {name: (K, width)} from the run's series, by `channels`
+    (default CHANNELS); the observer's are left out if the law has none."""
+    channels = CHANNELS if channels is None else channels
+    out: dict[str, np.ndarray] = {}
+    for sig, (comp, base, width) in channels.items():
+        w = n if width == "n" else int(width)
+        names = [f"{comp}.{base}[{i}]" for i in range(1, w + 1)]
+        missing = [x for x in names if x not in run.values]
+        if missing:
+            if sig in OPTIONAL and len(missing) == w:
+                continue
+            raise SystemRunError(f"{run.path.name}: signal {sig!r} needs {missing[0]}, which "
+                                 f"the system does not expose")
+        out[sig] = np.column_stack([run.values[x] for x in names])
+    out["delta"] = out["ddq"] - out["a_cmd"]
+    return out
+
+
+def run_result(run: SystemRun, scenario, n: int):
+    """A cosim.loop.RunResult of the run (completed if every value is finite)."""
+    from cosim.loop import STATUS_COMPLETED, STATUS_DIVERGED, RunResult
+
+    signals = standard_signals(run, n)
+    bad = [k for k, v in signals.items() if not np.isfinite(v).all()]
+    status = STATUS_DIVERGED if bad else STATUS_COMPLETED
+    reason = f"non-finite {bad[0]}" if bad else ""
+    return RunResult(scenario, status, reason, run.t, signals, run.wall_s)
