@@ -1,0 +1,222 @@
+"""`fxsmc system build` and `fxsmc system run`, for the top-level command line to register.
+
+    fxsmc system build --law FxNTSMC [--params paper] [--set beta=3] [--scale 0.2]
+                       [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest] --out DIR
+    fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
+
+    add_parser(subparsers)      # adds the `system` command
+    main(args)                  # runs the parsed command; returns the exit code
+
+Exit codes as for the other commands: 0 success; 2 rejected input (one line on stderr naming
+the element: an unknown law or set, a bad --set, an .ssp with a missing FMU or a dangling
+connection) and nothing written; 3 a run that failed or diverged under fmpy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
+
+
+class _Usage(Exception):
+    pass
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    from cosim.scenario import IK_BRANCHES, LAWS, PARAM_SETS
+
+    p = subparsers.add_parser(
+        "system", help="the experiment as a standard FMI system (SSP, one system FMU)",
+        description="Build the paper's closed loop (reference -> law <-> plant) as an SSP 1.0 "
+                    "archive and as one FMI 2.0 FMU, or run either under fmpy's own master.")
+    actions = p.add_subparsers(dest="system_command", metavar="ACTION", parser_class=type(p))
+    actions.required = True
+    b = actions.add_parser(
+        "build", help="write DIR/<LAW>.ssp and DIR/<LAW>-system.fmu",
+        description="Write the scenario's system: DIR/<LAW>.ssp (SSP 1.0, FMUs under "
+                    "resources/, the parameter set as .ssv, 0..T s with step h) and "
+                    "DIR/<LAW>-system.fmu (the same system as one FMU).")
+    b.add_argument("--law", required=True, choices=LAWS)
+    b.add_argument("--params", default="paper", choices=PARAM_SETS)
+    b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="override one parameter of the set (repeatable)")
+    b.add_argument("--scale", type=float, default=0.2, metavar="S",
+                   help="uncertainty scale s (default 0.2)")
+    b.add_argument("--ic", default="paper", choices=("paper", "on-path"))
+    b.add_argument("--q0", metavar="A,B,C", help="initial joint positions in rad (over --ic)")
+    b.add_argument("--ik-branch", default="nearest", choices=IK_BRANCHES)
+    b.add_argument("--disturbance-scale", type=float, default=1.0, metavar="D")
+    b.add_argument("--duration", type=float, default=20.0, metavar="T")
+    b.add_argument("--step", type=float, default=1e-3, metavar="H")
+    b.add_argument("--substeps", type=int, default=10, metavar="N")
+    b.add_argument("--plant-fmu", metavar="Plant.fmu",
+                   help="use this plant FMU (default: `fxsmc fmu build --component plant`)")
+    b.add_argument("--reference-fmu", metavar="Reference.fmu",
+                   help="use this reference FMU (default: built like the plant)")
+    b.add_argument("--out", required=True, metavar="DIR")
+    b.set_defaults(func=_cmd_build)
+    r = actions.add_parser(
+        "run", help="simulate a system with fmpy's own master and record it to MCAP",
+        description="Run SYSTEM.ssp (fmpy's SSP simulation, with the archive's own parameter "
+                    "set) or SYSTEM.fmu (fmpy's FMU simulation) and record the standard "
+                    "channels, read by `fxsmc metrics` like any run.")
+    r.add_argument("system", metavar="SYSTEM.ssp|SYSTEM.fmu")
+    r.add_argument("--out", required=True, metavar="RUN.mcap")
+    r.add_argument("--encoding", default="json", choices=("json", "ros1"))
+    r.set_defaults(func=_cmd_run)
+    return p
+
+
+def _floats(option: str, text: str, n: int | None = None) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise _Usage(f"{option} {text!r}: expected comma-separated numbers") from None
+    if n is not None and len(vals) != n:
+        raise _Usage(f"{option} {text!r}: expected {n} numbers, got {len(vals)}")
+    if not all(math.isfinite(v) for v in vals):
+        raise _Usage(f"{option} {text!r}: every value must be finite")
+    return vals
+
+
+def scenario_from_args(args: argparse.Namespace):
+    from controllers import ParameterError
+    from cosim.loop import law_params, robot_for
+    from cosim.scenario import Scenario, ScenarioError
+
+    overrides = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise _Usage(f"--set {item!r}: expected NAME=VALUE, e.g. --set beta=3")
+        overrides[name.strip()] = _floats(f"--set {name.strip()}", value, 1)[0]
+    kw = dict(law=args.law, params=args.params, param_overrides=overrides, ic=args.ic,
+              ik_branch=args.ik_branch, uncertainty_scale=args.scale,
+              disturbance_scale=args.disturbance_scale, duration_s=args.duration,
+              step_s=args.step, substeps=args.substeps, plant="reference", via="fmu")
+    if args.q0 is not None:
+        kw.update(ic="custom", q0_rad=tuple(_floats("--q0", args.q0, 3)))
+    try:
+        scenario = Scenario(**kw)
+    except ScenarioError as exc:
+        flags = {"uncertainty_scale": "--scale", "disturbance_scale": "--disturbance-scale",
+                 "duration_s": "--duration", "step_s": "--step", "q0_rad": "--q0",
+                 "ik_branch": "--ik-branch"}
+        key, _, rule = exc.problems[0].partition(":")
+        raise _Usage(f"{flags.get(key, '--' + key)}:{rule}") from None
+    try:
+        law_params(scenario, robot_for(scenario).n_dof)
+    except ParameterError as exc:
+        raise _Usage(f"--params/--set/--scale: {exc}") from None
+    return scenario
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from fmus.system.model import SystemSpecError
+    from fmus.system.scenario import build_system
+
+    scenario = scenario_from_args(args)
+    for opt in ("plant_fmu", "reference_fmu"):
+        v = getattr(args, opt)
+        if v is not None and not Path(v).is_file():
+            raise _Usage(f"--{opt.replace('_', '-')} {v}: no such file")
+    try:
+        ssp, fmu = build_system(scenario, args.out, plant_fmu=args.plant_fmu,
+                                reference_fmu=args.reference_fmu)
+    except SystemSpecError as exc:
+        raise _Usage(str(exc)) from None
+    print(f"wrote {ssp} and {fmu}: {scenario.law} ({scenario.params}), "
+          f"{scenario.duration_s:g} s, step {scenario.step_s:g} s")
+    return EXIT_OK
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from cosim.loop import write_run
+    from cosim.scenario import Scenario, ScenarioError
+    from cosim.system_run import SystemRunError, run_result, run_system
+    from fmus.system.model import SystemSpecError
+
+    path, out = Path(args.system), Path(args.out)
+    if out.is_dir() or out.suffix != ".mcap":
+        raise _Usage(f"--out {out}: give a file name ending in .mcap")
+    if not path.is_file():
+        raise _Usage(f"{path}: no such file")
+    if path.suffix not in (".ssp", ".fmu"):
+        raise _Usage(f"{path}: expected a .ssp or a .fmu file")
+    try:
+        # the file's structure and scenario first: bad input is exit 2 before any run
+        meta = system_metadata(path) or {}
+    except SystemSpecError as exc:
+        raise _Usage(str(exc)) from None
+    if meta.get("format") != "fxsmc.system/1":
+        raise _Usage(f"{path}: no fxsmc scenario in it (resources/fxsmc-system.json); "
+                     f"not built by `fxsmc system build`")
+    try:
+        scenario = Scenario.from_dict(meta["scenario"])
+    except ScenarioError as exc:
+        raise _Usage(f"{path}: resources/fxsmc-system.json: {exc}") from None
+    try:
+        run = run_system(path)
+    except SystemSpecError as exc:
+        raise _Usage(str(exc)) from None
+    except SystemRunError as exc:
+        print(f"fxsmc system run: {exc}", file=sys.stderr)
+        return EXIT_DIVERGED
+    try:
+        result = run_result(run, scenario, int(meta["n_dof"]))
+    except SystemRunError as exc:
+        raise _Usage(str(exc)) from None
+    write_run(result, out, encoding=args.encoding)
+    if not result.completed:
+        print(f"fxsmc system run: {result.reason}; written to {out}", file=sys.stderr)
+        return EXIT_DIVERGED
+    print(f"wrote {out}: {path.name} under fmpy ({run.kind}), {run.t.shape[0]} rows to "
+          f"t = {run.t[-1]:g} s in {run.wall_s:.2f} s")
+    return EXIT_OK
+
+
+def system_metadata(path: Path) -> dict | None:
+    """The fxsmc metadata of an .ssp (after checking the archive) or a system FMU."""
+    import tempfile
+    import zipfile
+
+    from fmus.system.model import SystemSpecError
+    from fmus.system.ssp import METADATA, read_ssp
+
+    if path.suffix == ".ssp":
+        with tempfile.TemporaryDirectory(prefix="fxsmc-ssp-") as tmp:
+            return read_ssp(path, tmp)[1]
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if METADATA not in zf.namelist():
+                return None
+            import json
+
+            return json.loads(zf.read(METADATA))
+    except zipfile.BadZipFile:
+        raise SystemSpecError(f"{path}: not an FMU (not a zip file)") from None
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the parsed `system` command; errors are one line on stderr."""
+    try:
+        return int(args.func(args))
+    except _Usage as exc:
+        print(f"fxsmc system {args.system_command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _standalone(argv: list[str] | None = None) -> int:
+    """`python -m fmus.system.cli ...`: the `system` command without the top-level CLI."""
+    parser = argparse.ArgumentParser(prog="fxsmc")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_parser(sub)
+    return main(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(_standalone())

@@ -1,0 +1,173 @@
+"""The system of one Scenario: Reference.fmu -> law FMU <-> Plant.fmu, with its parameters.
+
+    spec = scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu)
+    ssp, fmu = build_system(scenario, "out/")      # out/<Law>.ssp, out/<Law>-system.fmu
+
+Components "reference", "law", "plant" (the names cosim.system_run.CHANNELS reads).
+Connections, one per joint i, in the order the system FMU applies them (a component's
+inputs before its outputs are read):
+
+    reference.q_d[i], dq_d[i], ddq_d[i] -> law.q_d[i], dq_d[i], ddq_d[i]
+    plant.q[i], dq[i]                   -> law.q[i], dq[i]
+    law.tau[i]                          -> plant.tau[i]
+
+Exposed unconnected outputs (recorded): plant.ddq[i], plant.x[1..3], reference.x_d[1..3],
+law.s[i], law.a_cmd[i], and law.v2_hat[i], law.delta_hat[i] where the law has them.
+
+Parameter set: the law's parameters as cosim.loop.law_params makes them (named set,
+overrides, the scenario's uncertainty scale s; FMU names, q -> q_exp); the plant's q0[i],
+dq0[i] (the scenario's initial state), disturbance_scale and substeps; the reference's
+ik_branch (an Integer indexing cosim.scenario.IK_BRANCHES, or a String) where it has one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fmus.system.model import Component, SystemSpec, SystemSpecError, array_connections
+
+FORMAT = "fxsmc.system/1"
+PLANT_FMU, REFERENCE_FMU = "Plant.fmu", "Reference.fmu"
+
+
+def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """q(0), dq(0) (rad, rad/s) of the scenario, as cosim.loop.simulate forms them."""
+    from cosim.loop import reference_for, robot_for
+
+    robot = robot_for(scenario)
+    n = robot.n_dof
+    ref = reference_for(scenario, robot)
+    q0 = np.array(scenario.initial_position(ref.on_path_initial_state()), dtype=float)
+    dq0 = np.zeros(n) if scenario.dq0_rps is None else np.array(scenario.dq0_rps, float)
+    if q0.shape != (n,) or dq0.shape != (n,):
+        raise SystemSpecError(f"initial state: need {n} joint values, got q0 {q0.tolist()}, "
+                              f"dq0 {dq0.tolist()}")
+    return q0, dq0
+
+
+def law_parameters(scenario, n: int) -> dict[str, float]:
+    """{"law.<FMU parameter>": value} of the scenario's parameter set (theta order)."""
+    from cosim.loop import law_params
+    from fmus.spec import PARAMETER_RENAMES
+
+    params = law_params(scenario, n)
+    out = {}
+    for name, value in zip(params.names(), params.to_vector(), strict=True):
+        base, bracket, rest = name.partition("[")
+        out["law." + PARAMETER_RENAMES.get(base, base) + bracket + rest] = float(value)
+    return out
+
+
+def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
+    from fmpy import read_model_description
+
+    from cosim.loop import robot_for
+    from cosim.scenario import IK_BRANCHES
+
+    n = robot_for(scenario).n_dof
+    law_vars = {v.name for v in read_model_description(str(law_fmu)).modelVariables}
+    plant_vars = {v.name: v for v in read_model_description(str(plant_fmu)).modelVariables}
+    ref_vars = {v.name: v for v in read_model_description(str(reference_fmu)).modelVariables}
+    connections = []
+    for base in ("q_d", "dq_d", "ddq_d"):
+        connections += array_connections("reference", base, "law", base, n)
+    for base in ("q", "dq"):
+        connections += array_connections("plant", base, "law", base, n)
+    connections += array_connections("law", "tau", "plant", "tau", n)
+    outputs = [f"plant.ddq[{i}]" for i in range(1, n + 1)]
+    outputs += [f"plant.x[{i}]" for i in (1, 2, 3)] + [f"reference.x_d[{i}]" for i in (1, 2, 3)]
+    for base in ("s", "a_cmd", "v2_hat", "delta_hat"):
+        if f"{base}[1]" in law_vars:
+            outputs += [f"law.{base}[{i}]" for i in range(1, n + 1)]
+    q0, dq0 = initial_state(scenario)
+    params: dict[str, object] = law_parameters(scenario, n)
+    for i in range(n):
+        params[f"plant.q0[{i + 1}]"] = float(q0[i])
+        params[f"plant.dq0[{i + 1}]"] = float(dq0[i])
+    params["plant.disturbance_scale"] = float(scenario.disturbance_scale)
+    params["plant.substeps"] = int(scenario.substeps)
+    if "substeps" in plant_vars and plant_vars["substeps"].type == "Real":
+        params["plant.substeps"] = float(scenario.substeps)
+    if "ik_branch" in ref_vars:
+        t = ref_vars["ik_branch"].type
+        params["reference.ik_branch"] = (scenario.ik_branch if t == "String"
+                                         else IK_BRANCHES.index(scenario.ik_branch))
+    return SystemSpec(
+        name=scenario.law,
+        components=[Component("reference", reference_fmu), Component("law", law_fmu),
+                    Component("plant", plant_fmu)],
+        connections=connections, parameters=params, outputs=outputs,
+        start_time_s=0.0, stop_time_s=float(scenario.duration_s), step_s=float(scenario.step_s),
+        description=f"{scenario.law} ({scenario.params}, s = {scenario.uncertainty_scale:g}) "
+                    f"closed loop: reference -> law <-> plant (fxsmc)")
+
+
+def component_fmu(kind: str, out_dir: Path) -> Path:
+    """DIR/Plant.fmu or DIR/Reference.fmu by `fxsmc fmu build --component KIND --out DIR`."""
+    from cosim.cli import main as fxsmc
+
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        try:
+            rc = fxsmc(["fmu", "build", "--component", kind, "--out", str(out_dir)])
+        except SystemExit as exc:           # argparse: no --component yet
+            rc = exc.code
+    path = out_dir / (PLANT_FMU if kind == "plant" else REFERENCE_FMU)
+    if rc != 0 or not path.is_file():
+        msg = err.getvalue().strip().splitlines()
+        raise SystemSpecError(f"{path.name}: `fxsmc fmu build --component {kind}` failed"
+                              + (f": {msg[-1]}" if msg else ""))
+    return path
+
+
+def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
+                 reference_fmu=None, check_steps: int = 20) -> tuple[Path, Path]:
+    """Write out_dir/<Law>.ssp and out_dir/<Law>-system.fmu for `scenario`, both or none.
+
+    The component FMUs default to the law's cached FMU (cosim.master.fmu_for_scenario)
+    and `fxsmc fmu build --component plant|reference`. The system FMU is checked against
+    its components for `check_steps` steps before anything is put in place."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SystemSpecError(f"--out {out_dir}: is a file, not a directory")
+    created = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        return _build(scenario, out_dir, law_fmu, plant_fmu, reference_fmu, check_steps)
+    except BaseException:
+        if created and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
+
+
+def _build(scenario, out_dir: Path, law_fmu, plant_fmu, reference_fmu,
+           check_steps: int) -> tuple[Path, Path]:
+    from cosim.master import fmu_for_scenario
+    from fmus.system.container import check_system_fmu, write_system_fmu
+    from fmus.system.model import resolve
+    from fmus.system.ssp import write_ssp
+
+    with tempfile.TemporaryDirectory(prefix=".fxsmc-system-", dir=out_dir) as tmp:
+        work = Path(tmp)
+        law_fmu = Path(law_fmu) if law_fmu else fmu_for_scenario(scenario)
+        plant_fmu = Path(plant_fmu) if plant_fmu else component_fmu("plant", work)
+        reference_fmu = (Path(reference_fmu) if reference_fmu
+                         else component_fmu("reference", work))
+        system = resolve(scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu))
+        meta = {"format": FORMAT, "scenario": scenario.to_dict(),
+                "n_dof": sum(1 for p in system.spec.connections if p[1].startswith("law.q[")),
+                "components": {c.name: c.fmu.name for c in system.components}}
+        ssp = write_ssp(system, work / f"{scenario.law}.ssp", metadata=meta)
+        fmu = write_system_fmu(system, work / f"{scenario.law}-system.fmu", metadata=meta)
+        if check_steps:
+            check_system_fmu(fmu, system, steps=check_steps)
+        final = out_dir / ssp.name, out_dir / fmu.name
+        os.replace(ssp, final[0])
+        os.replace(fmu, final[1])
+    return final
