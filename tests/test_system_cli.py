@@ -1,0 +1,63 @@
+"""`fxsmc system build|run` (fmus/system/cli.py): bad input is exit 2, one line, no files."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+
+import pytest
+
+from fmus.system.cli import add_parser, main
+
+
+def _run(argv: list[str]) -> tuple[int, str]:
+    parser = argparse.ArgumentParser(prog="fxsmc")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = main(parser.parse_args(argv))
+        except SystemExit as exc:       # argparse's own refusals (choices)
+            rc = exc.code
+    return rc, err.getvalue()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--law", "Foo"], "argument --law: invalid choice: 'Foo'"),
+    (["--law", "FxNTSMC", "--params", "nope"], "argument --params: invalid choice: 'nope'"),
+    (["--law", "FxNTSMC", "--set", "beta"], "--set 'beta': expected NAME=VALUE"),
+    (["--law", "FxNTSMC", "--set", "beta=x"], "--set beta 'x': expected comma-separated"),
+    (["--law", "FxNTSMC", "--set", "nosuch=1"], "FxNTSMC has no parameter 'nosuch'"),
+    (["--law", "FxNTSMC", "--set", "beta=1"], "beta"),            # breaks beta > 2 (Eq. 30)
+    (["--law", "FxNTSMC", "--scale", "1.5"], "--scale: 1.5 must satisfy"),
+    (["--law", "FxNTSMC", "--q0", "1,2"], "--q0 '1,2': expected 3 numbers"),
+    (["--law", "FxNTSMC", "--plant-fmu", "/nonexistent/Plant.fmu"],
+     "--plant-fmu /nonexistent/Plant.fmu: no such file"),
+])
+def test_build_refuses_bad_input_naming_it(tmp_path, args, message):
+    out = tmp_path / "out"
+    rc, err = _run(["system", "build", *args, "--out", str(out)])
+    assert rc == 2
+    assert message in err
+    assert not out.exists()
+
+
+def test_build_without_component_fmus_fails_cleanly(tmp_path):
+    """Until `fxsmc fmu build --component plant` exists the build stops at the plant, with
+    exit 2 and nothing left in (or of) the output directory."""
+    out = tmp_path / "out"
+    rc, err = _run(["system", "build", "--law", "NFTSMC1", "--out", str(out)])
+    assert rc == 2 and "Plant.fmu" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("name, message", [
+    ("run.ssp", "no such file"), ("run.txt", "expected a .ssp or a .fmu file")])
+def test_run_refuses_bad_paths(tmp_path, name, message):
+    p = tmp_path / name
+    if name.endswith(".txt"):
+        p.write_text("x")
+    rc, err = _run(["system", "run", str(p), "--out", str(tmp_path / "r.mcap")])
+    assert rc == 2 and message in err
+    assert not (tmp_path / "r.mcap").exists()
