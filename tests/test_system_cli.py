@@ -61,3 +61,17 @@ def test_run_refuses_bad_paths(tmp_path, name, message):
     rc, err = _run(["system", "run", str(p), "--out", str(tmp_path / "r.mcap")])
     assert rc == 2 and message in err
     assert not (tmp_path / "r.mcap").exists()
+
+
+def test_the_top_level_cli_can_register_and_dispatch_it(tmp_path):
+    """cosim/cli.py will do add_parser(sub) and then args.func(args), as for its commands."""
+    from cosim.cli import _Parser
+
+    parser = _Parser(prog="fxsmc")
+    add_parser(parser.add_subparsers(dest="command", parser_class=_Parser))
+    args = parser.parse_args(["system", "build", "--law", "FxNTSMC", "--set", "beta",
+                              "--out", str(tmp_path / "o")])
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert args.func(args) == 2
+    assert err.getvalue().startswith("fxsmc system build: error: --set 'beta'")

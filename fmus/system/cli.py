@@ -4,7 +4,7 @@
                        [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest] --out DIR
     fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
 
-    add_parser(subparsers)      # adds the `system` command
+    add_parser(subparsers)      # adds the `system` command (args.func = main)
     main(args)                  # runs the parsed command; returns the exit code
 
 Exit codes as for the other commands: 0 success; 2 rejected input (one line on stderr naming
@@ -33,6 +33,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "system", help="the experiment as a standard FMI system (SSP, one system FMU)",
         description="Build the paper's closed loop (reference -> law <-> plant) as an SSP 1.0 "
                     "archive and as one FMI 2.0 FMU, or run either under fmpy's own master.")
+    # the top-level CLI calls args.func(args): that is main(), which dispatches and turns
+    # refusals into exit 2 itself
+    p.set_defaults(func=main)
     actions = p.add_subparsers(dest="system_command", metavar="ACTION", parser_class=type(p))
     actions.required = True
     b = actions.add_parser(
@@ -58,7 +61,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     b.add_argument("--reference-fmu", metavar="Reference.fmu",
                    help="use this reference FMU (default: built like the plant)")
     b.add_argument("--out", required=True, metavar="DIR")
-    b.set_defaults(func=_cmd_build)
+    b.set_defaults(system_func=_cmd_build)
     r = actions.add_parser(
         "run", help="simulate a system with fmpy's own master and record it to MCAP",
         description="Run SYSTEM.ssp (fmpy's SSP simulation, with the archive's own parameter "
@@ -67,7 +70,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     r.add_argument("system", metavar="SYSTEM.ssp|SYSTEM.fmu")
     r.add_argument("--out", required=True, metavar="RUN.mcap")
     r.add_argument("--encoding", default="json", choices=("json", "ros1"))
-    r.set_defaults(func=_cmd_run)
+    r.set_defaults(system_func=_cmd_run)
     return p
 
 
@@ -204,7 +207,7 @@ def system_metadata(path: Path) -> dict | None:
 def main(args: argparse.Namespace) -> int:
     """Run the parsed `system` command; errors are one line on stderr."""
     try:
-        return int(args.func(args))
+        return int(args.system_func(args))
     except _Usage as exc:
         print(f"fxsmc system {args.system_command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
