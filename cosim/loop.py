@@ -11,8 +11,8 @@ A run stops early, with status "diverged" and a reason, when the torque or the s
 non-finite or |dq| exceeds the scenario's bound; what was simulated until then is recorded.
 
 The controller is anything with `reset(q0, dq0)` and `step(t, q, dq, q_d, dq_d, ddq_d) ->
-(tau, diag)`: `PythonController` calls the CasADi step function in process; the FMU
-master (cosim/master.py) supplies one that drives an FMU.
+(tau, diag)`: `cosim.parts.PythonController` calls the CasADi step function in process;
+`cosim.master.FMUController` drives an FMU. The loop imports both; neither imports the loop.
 """
 
 from __future__ import annotations
@@ -27,12 +27,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from controllers import build_law, named_params
+from cosim.parts import PythonController, disturbance_for, law_params, reference_for, robot_for
 from cosim.scenario import Scenario
 from plant._common import PlantInputError, load_pinocchio
-from plant.disturbance import PaperDisturbance
-from plant.robot import TABLE2_ARM, SerialArm, generic_arm
-from plant.trajectory import JointReference, JointSineReference, paper_reference
 from plant.urdf import write_urdf
 
 STATUS_COMPLETED = "completed"
@@ -41,84 +38,6 @@ STATUS_DIVERGED = "diverged"
 # Packages whose versions go into every recording's metadata.
 PROVENANCE_PACKAGES = ("fxsmc", "numpy", "pandas", "pybullet", "pin", "casadi", "adam-robotics",
                        "fmpy", "mcap", "zstandard")
-
-
-def robot_for(scenario: Scenario) -> SerialArm:
-    n = int(scenario.robot[3:])
-    return TABLE2_ARM if scenario.robot == "arm3" else generic_arm(n)
-
-
-def reference_for(scenario: Scenario, robot: SerialArm):
-    if scenario.reference == "circle":
-        if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0:
-            return paper_reference()
-        branch = None
-        if scenario.ik_branch != "nearest":
-            from plant.trajectory import IKBranch
-
-            shoulder, elbow = scenario.ik_branch.split("-")
-            branch = IKBranch(shoulder, elbow)
-        return JointReference(t1_s=max(20.0, scenario.duration_s), branch=branch)
-    n = robot.n_dof
-    return JointSineReference(center_rad=np.linspace(0.3, -0.3, n), amplitude_rad=0.4,
-                              omega_rps=np.linspace(0.5, 1.2, n))
-
-
-def disturbance_for(scenario: Scenario, n: int) -> PaperDisturbance:
-    """The paper's per-joint coefficients; for n != 3 joint i takes joint (i mod 3)'s."""
-    base = PaperDisturbance()
-    pick = [i % 3 for i in range(n)]
-    return PaperDisturbance(
-        coulomb_nm=tuple(base.coulomb_nm[i] for i in pick),
-        viscous_nms=tuple(base.viscous_nms[i] for i in pick),
-        modulated_nms=tuple(base.modulated_nms[i] for i in pick),
-        cubic_nm=tuple(base.cubic_nm[i] for i in pick),
-        scale=scenario.disturbance_scale,
-    )
-
-
-def law_params(scenario: Scenario, n: int):
-    """The scenario's parameter set: the named set, its overrides, the scenario's s."""
-    from dataclasses import fields
-
-    from controllers import PARAM_CLASSES, ParameterError
-
-    cls = PARAM_CLASSES[scenario.law]
-    known = {f.name for f in fields(cls)}
-    overrides: dict[str, Any] = {}
-    for name, value in scenario.param_overrides.items():
-        if name not in known or name == "uncertainty_scale":
-            raise ParameterError(
-                f"{scenario.law} has no parameter {name!r} to override (known: "
-                f"{', '.join(sorted(known - {'uncertainty_scale'}))}; the uncertainty scale "
-                f"is the scenario's own)")
-        overrides[name] = (float(value),) * n if name in cls.per_joint else float(value)
-    overrides["uncertainty_scale"] = scenario.uncertainty_scale
-    return named_params(scenario.law, scenario.params, n_dof=n, **overrides)
-
-
-class PythonController:
-    """The law's CasADi step function called in process (the `--via python` path)."""
-
-    def __init__(self, law: str, urdf_text: str, params, step_s: float) -> None:
-        self.functions = build_law(law, urdf_text)
-        self.theta = np.array(params.to_vector())
-        self.h = float(step_s)
-        self.n = self.functions.n_dof
-        self.x = np.zeros(self.functions.nx)
-        self.diag_names = self.functions.diag_names
-
-    def reset(self, q0, dq0) -> None:
-        self.x = np.asarray(self.functions.init(q0, dq0, self.theta)).reshape(-1)
-
-    def step(self, t, q, dq, q_d, dq_d, ddq_d):
-        x_next, tau, diag = self.functions.step(self.x, q, dq, q_d, dq_d, ddq_d, t, self.h,
-                                                self.theta)
-        self.x = np.asarray(x_next).reshape(-1)
-        return np.asarray(tau).reshape(-1), np.asarray(diag).reshape(-1)
-
-    def close(self) -> None:
-        pass
 
 
 @dataclass
@@ -171,14 +90,15 @@ def _ee_positions(model: pin.Model, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def make_plant(scenario: Scenario, urdf_path: Path, disturbance):
+def make_plant(scenario: Scenario, urdf_path: Path, disturbance, gravity_mps2: float):
+    """The scenario's plant on the URDF, with the robot's gravity (m/s^2)."""
     if scenario.plant == "pybullet":
         from plant.pybullet_plant import PyBulletPlant
 
-        return PyBulletPlant(urdf_path, disturbance=disturbance)
+        return PyBulletPlant(urdf_path, disturbance=disturbance, gravity_mps2=gravity_mps2)
     from plant.reference_plant import ReferencePlant
 
-    return ReferencePlant(urdf_path, disturbance=disturbance)
+    return ReferencePlant(urdf_path, disturbance=disturbance, gravity_mps2=gravity_mps2)
 
 
 def simulate(scenario: Scenario, *, controller=None, progress: bool | None = None,
@@ -210,7 +130,8 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
         controller = (FMUController(fmu_path, params, h) if fmu_path is not None
                       else fmu_controller(scenario))
     elif controller is None:
-        controller = PythonController(scenario.law, urdf_text, params, h)
+        controller = PythonController(scenario.law, urdf_text, params, h,
+                                      gravity_mps2=robot.gravity_mps2)
     has_observer = scenario.law == "FxNTSMC"
 
     qs, dqs, taus = np.empty((K, n)), np.empty((K, n)), np.empty((K, n))
@@ -222,7 +143,8 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     with tempfile.TemporaryDirectory(prefix="fxsmc-") as tmp:
         urdf_path = Path(tmp) / f"{robot.name}.urdf"
         urdf_path.write_text(urdf_text, encoding="utf-8")
-        plant = make_plant(scenario, urdf_path, disturbance_for(scenario, n))
+        plant = make_plant(scenario, urdf_path, disturbance_for(scenario, n),
+                           robot.gravity_mps2)
         try:
             plant.reset(q0, dq0)
             controller.reset(q0, dq0)

@@ -5,7 +5,7 @@
     tau, diag = controller.step(t, q, dq, q_d, dq_d, ddq_d)
     controller.close()
 
-The protocol is `cosim.loop.PythonController`'s, and so are the torques, bit for bit. The
+The protocol is `cosim.parts.PythonController`'s, and so are the torques, bit for bit. The
 FMU is a sampled controller with direct feedthrough (fmus/README.md); one communication
 step k is
 
@@ -24,8 +24,10 @@ fmi2SetReal, one fmi2GetReal and one fmi2DoStep call on preallocated ctypes buff
 
 The FMU for a scenario is built on demand into a cache, keyed on everything it is made of
 (URDF text, gravity, law, the named parameter set's values, the code-generator version,
-the glue sources and flags, CasADi's version): `$FXSMC_FMU_CACHE` or
-`<repo>/results/fmus/cache`, one directory `<key>/` per FMU holding `<Law>.fmu`.
+the glue sources and flags, CasADi's version): `$FXSMC_FMU_CACHE`, else
+`<repo>/results/fmus/cache` in a source checkout, else `~/.cache/fxsmc/fmus` (the one rule
+of `plant.files.cache_dir`, shared with the native plant loop), one directory `<key>/` per
+FMU holding `<Law>.fmu`.
 """
 
 from __future__ import annotations
@@ -33,12 +35,12 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from cosim.scenario import Scenario
+from plant import files
 
 CACHE_ENV = "FXSMC_FMU_CACHE"
 
@@ -48,10 +50,7 @@ class FMUError(RuntimeError):
 
 
 def default_cache_dir() -> Path:
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[1] / "results" / "fmus" / "cache"
+    return files.cache_dir(env=CACHE_ENV, checkout="results/fmus/cache", user="fmus")
 
 
 def fmu_cache_key(law: str, urdf_text: str, params, gravity_mps2: float) -> str:
@@ -86,7 +85,7 @@ def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float = 9.81,
 def fmu_for_scenario(scenario: Scenario, *, cache_dir: str | Path | None = None) -> Path:
     """The (cached) FMU of the scenario's law and named parameter set, for its robot."""
     from controllers import named_params
-    from cosim.loop import robot_for
+    from cosim.parts import robot_for
     from plant.urdf import write_urdf
 
     robot = robot_for(scenario)
@@ -98,10 +97,10 @@ def fmu_for_scenario(scenario: Scenario, *, cache_dir: str | Path | None = None)
 def fmu_controller(scenario: Scenario, *, cache_dir: str | Path | None = None) -> FMUController:
     """A controller for `cosim.loop.simulate` that runs the scenario's law as an FMU.
 
-    The parameters are the scenario's (`cosim.loop.law_params`: the named set, its
+    The parameters are the scenario's (`cosim.parts.law_params`: the named set, its
     overrides and the scenario's uncertainty scale), set at every `reset`.
     """
-    from cosim.loop import law_params, robot_for
+    from cosim.parts import law_params, robot_for
 
     robot = robot_for(scenario)
     params = law_params(scenario, robot.n_dof)
@@ -236,96 +235,3 @@ class FMUController:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-# ---------------------------------------------------------------------------------------
-# benchmark
-
-
-def bench_step_cost(law: str = "FxNTSMC", steps: int = 20_000, *,
-                    cache_dir: str | Path | None = None) -> dict[str, float]:
-    """Per-step cost in microseconds of the FMU path and of the in-process CasADi call.
-
-    fmu_step       FMUController.step: pack inputs, fmi2SetReal, fmi2GetReal, fmi2DoStep
-    fmu_calls      the three FMI calls alone (ctypes, preallocated buffers)
-    fmu_set_get    fmi2SetReal + fmi2GetReal (the law is evaluated here, lazily)
-    fmu_do_step    fmi2DoStep alone, no getReal in between: it evaluates the law itself
-    python_step    PythonController.step: the CasADi step function plus numpy conversions
-    casadi_call    the CasADi Function call alone, numpy arguments
-    Inputs: the paper scenario's reference with a decaying error, no plant.
-    """
-    import time
-
-    from controllers import build_law
-    from cosim.loop import PythonController, law_params, reference_for, robot_for
-    from plant.urdf import write_urdf
-
-    scenario = Scenario(law=law)
-    robot = robot_for(scenario)
-    n = robot.n_dof
-    h = scenario.step_s
-    t = np.arange(steps) * h
-    q_d, dq_d, ddq_d = reference_for(scenario, robot).sample(t)
-    err = 0.5 * np.exp(-t)[:, None] * np.ones(n)
-    q, dq = q_d + err, dq_d - err
-    params = law_params(scenario, n)
-    out: dict[str, float] = {}
-
-    def per_step(fn) -> float:
-        t0 = time.perf_counter()
-        fn()
-        return (time.perf_counter() - t0) / steps * 1e6
-
-    fmu = fmu_controller(scenario, cache_dir=cache_dir)
-    try:
-        fmu.reset(q[0], dq[0])
-        out["fmu_step"] = per_step(lambda: [fmu.step(t[k], q[k], dq[k], q_d[k], dq_d[k],
-                                                     ddq_d[k]) for k in range(steps)])
-        fmu.reset(q[0], dq[0])
-        c, set_, get_, do_ = fmu._c, fmu._set_real, fmu._get_real, fmu._do_step
-        vi, vo, ni, no, up, yp = (fmu._vr_in, fmu._vr_out, fmu._n_in, fmu._n_out, fmu._u_ptr,
-                                  fmu._y_ptr)
-        ts = t.tolist()
-
-        def calls():  # (every fmi2SetReal invalidates the FMU's cached evaluation)
-            for k in range(steps):
-                set_(c, vi, ni, up)
-                get_(c, vo, no, yp)
-                do_(c, ts[k], h, 1)
-        out["fmu_calls"] = per_step(calls)
-        fmu.reset(q[0], dq[0])
-
-        def set_get():
-            for _ in range(steps):
-                set_(c, vi, ni, up)
-                get_(c, vo, no, yp)
-        out["fmu_set_get"] = per_step(set_get)
-        fmu.reset(q[0], dq[0])
-        set_(c, vi, ni, up)
-        get_(c, vo, no, yp)
-
-        def do_steps():
-            for k in range(steps):
-                do_(c, ts[k], h, 1)
-        out["fmu_do_step"] = per_step(do_steps)
-    finally:
-        fmu.close()
-
-    py = PythonController(law, write_urdf(robot), params, h)
-    py.reset(q[0], dq[0])
-    out["python_step"] = per_step(lambda: [py.step(t[k], q[k], dq[k], q_d[k], dq_d[k],
-                                                   ddq_d[k]) for k in range(steps)])
-    f = build_law(law, write_urdf(robot)).step
-    x = py.x
-    theta = py.theta
-    out["casadi_call"] = per_step(lambda: [f(x, q[k], dq[k], q_d[k], dq_d[k], ddq_d[k], t[k], h,
-                                             theta) for k in range(steps)])
-    return out
-
-
-if __name__ == "__main__":  # python -m cosim.master: the benchmark
-    from controllers import LAWS
-
-    for name in LAWS:
-        costs = bench_step_cost(name)
-        print(f"{name}: " + ", ".join(f"{k} {v:.1f} us" for k, v in costs.items()))

@@ -62,7 +62,6 @@ import operator
 import os
 import platform
 import re
-import secrets
 import socket
 import struct
 import subprocess
@@ -86,6 +85,7 @@ from mcap.summary import Summary
 from mcap.writer import LIBRARY_IDENTIFIER
 
 from cosim.mcap_writer import ChunkedWriter
+from plant.files import create_temp
 
 __all__ = [
     "HOST_RECORD",
@@ -562,14 +562,9 @@ class RunRecorder:
             raise
 
     def _create_temp(self) -> tuple[str, int]:
-        # os.open with mode 0o666 honours the umask (mkstemp would leave the result 0600).
-        flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
-        while True:
-            tmp = self.path.with_name(f".{self.path.name}.tmp-{secrets.token_hex(4)}")
-            try:
-                return os.fspath(tmp), os.open(tmp, flags, 0o666)
-            except FileExistsError:
-                continue
+        # honours the umask (mkstemp would leave the result 0600)
+        tmp, fd = create_temp(self.path, pattern=".{name}.tmp-{token}")
+        return os.fspath(tmp), fd
 
     def __enter__(self) -> RunRecorder:
         return self

@@ -166,7 +166,7 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
 
 
 def _check_params(scenario: Scenario) -> None:
-    from cosim.loop import law_params, robot_for
+    from cosim.parts import law_params, robot_for
 
     law_params(scenario, robot_for(scenario).n_dof)
 

@@ -4,6 +4,6 @@
     from fmus.validate import check_fmu     # fmpy's validation plus run-time checks
     from fmus.session import FMUSession     # one instance, its log captured
 
-The package imports nothing heavy at import time: `cosim.cli` imports `fmus.cli` for every
+The package imports nothing heavy at import time: `fxsmc.cli` imports `fmus.cli` for every
 command.
 """

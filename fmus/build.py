@@ -30,6 +30,7 @@ from controllers.params import ParameterError
 from fmus.codegen import FMI2_HEADERS, GLUE_DIR, GLUE_FILES, casadi_source, write_sources
 from fmus.model_description import documentation_html, model_description_xml
 from fmus.spec import CODEGEN_VERSION, FMUSpec, make_spec
+from plant.files import atomic_output
 
 CFLAGS = ("-std=c99", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC",
           "-fvisibility=hidden", "-Wall", "-Wextra", "-Wno-unused-parameter")
@@ -165,14 +166,8 @@ def build_fmu(law: str, urdf_text: str, out: str | Path, *, params: str | LawPar
         (root / "documentation" / "index.html").write_text(documentation_html(spec, guid),
                                                            encoding="utf-8")
         compile_binary(root / "sources", ident, root / "binaries" / plat / f"{ident}{ext}", cc)
-        fd, part = tempfile.mkstemp(prefix=f".{out.name}.tmp-", dir=out.parent)
-        os.close(fd)
-        try:
-            _zip_dir(root, Path(part))
-            os.replace(part, out)
-        except BaseException:
-            Path(part).unlink(missing_ok=True)
-            raise
+        with atomic_output(out) as part:  # honours the umask, as every output does
+            _zip_dir(root, part)
     return out
 
 

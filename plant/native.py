@@ -13,7 +13,8 @@ the disturbance needs and the engine only hands out through a full actual-state 
 The library links against the pybullet extension module by path (with an rpath), so it
 calls the very Bullet code that `import pybullet` runs, and is loaded into the process that
 has imported pybullet (one copy of the module). It is built with the system C compiler
-($CC, else gcc, else cc) into `$FXSMC_NATIVE_CACHE` or `<repo>/results/native/`, under a
+($CC, else gcc, else cc) into `$FXSMC_NATIVE_CACHE`, else `<repo>/results/native/` in a
+source checkout, else `~/.cache/fxsmc/native` (`plant.files.cache_dir`), under a
 key hashing the C source, the flags and the pybullet module (path, version, size, mtime):
 another pybullet means another build. Builds go to a temporary file that is renamed into
 place, so concurrent processes may build at the same time.
@@ -26,12 +27,13 @@ import hashlib
 import os
 import shutil
 import subprocess
-import tempfile
 from functools import cache
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
+
+from plant.files import atomic_output, cache_dir
 
 SOURCE = Path(__file__).with_name("_native_plant.c")
 CACHE_ENV = "FXSMC_NATIVE_CACHE"
@@ -66,15 +68,8 @@ class NativeError(RuntimeError):
 
 def default_cache_dir() -> Path:
     """$FXSMC_NATIVE_CACHE; else results/native/ of the source checkout this module is in;
-    else (an installed package) the user's cache directory."""
-    env = os.environ.get(CACHE_ENV)
-    if env:
-        return Path(env)
-    repo = Path(__file__).resolve().parents[1]
-    if (repo / "pyproject.toml").is_file():
-        return repo / "results" / "native"
-    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(xdg) / "fxsmc" / "native"
+    else (an installed package) ~/.cache/fxsmc/native (`plant.files.cache_dir`)."""
+    return cache_dir(env=CACHE_ENV, checkout="results/native", user="native")
 
 
 def pybullet_module() -> Path:
@@ -113,22 +108,14 @@ def build(target: Path) -> Path:
     """Compile `_native_plant.c` against the pybullet module into `target` (atomically)."""
     compiler = find_compiler()
     so = pybullet_module()
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=target.parent)
-    os.close(fd)
-    cmd = [compiler, *CFLAGS, *LDFLAGS, "-o", tmp, str(SOURCE),
-           f"-L{so.parent}", f"-l:{so.name}", f"-Wl,-rpath,{so.parent}", "-lm"]
-    try:
+    with atomic_output(target, mode=0o777) as tmp:
+        cmd = [compiler, *CFLAGS, *LDFLAGS, "-o", str(tmp), str(SOURCE),
+               f"-L{so.parent}", f"-l:{so.name}", f"-Wl,-rpath,{so.parent}", "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             detail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[:20])
             raise NativeBuildError(f"compiling {SOURCE.name} failed ({Path(compiler).name} "
                                    f"exit {proc.returncode}):\n{detail}")
-        os.chmod(tmp, 0o755)  # mkstemp's 0600 would hide a shared cache from other users
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return target
 
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
+from plant.files import atomic_write_text
 from plant.robot import Link, SerialArm
 
 _RADIUS_M = 0.05
@@ -125,15 +125,5 @@ def write_urdf(robot: SerialArm) -> str:
 
 def write_urdf_file(robot: SerialArm, path: str | os.PathLike) -> Path:
     """Write the URDF atomically: the file at `path` is either the old one or the new one."""
-    path = Path(path)
     text = write_urdf(robot)  # fails before anything touches the disk
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, text)

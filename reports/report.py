@@ -16,7 +16,7 @@ from typing import Any
 import jinja2
 import pandas as pd
 
-from reports.atomic import atomic_write_text
+from plant.files import atomic_write_text
 from reports.claims import all_verdicts
 from reports.deviations import DEVIATIONS
 from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS

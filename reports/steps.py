@@ -8,13 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reports.atomic import atomic_write_text
-
-
-def _log(log_path, text: str) -> None:
-    Path(log_path).parent.mkdir(parents=True, exist_ok=True)
-    with open(log_path, "a", encoding="utf-8") as fh:
-        fh.write(text.rstrip("\n") + "\n")
+from plant.files import append_log as _log
+from plant.files import atomic_write_text
 
 
 def metrics_step(mcap: str, out: str, log: str) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from reports.atomic import atomic_write_text
+from plant.files import atomic_write_text
 from reports.paper_values import TABLE4, TABLE4_COLUMNS
 
 KEY_COLUMNS = ["law", "params", "ic", "scale"]

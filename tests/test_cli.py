@@ -9,13 +9,13 @@ import sys
 
 import pytest
 
-from cosim.cli import main
+from fxsmc.cli import main
 from plant.robot import TABLE2_ARM
 from plant.urdf import write_urdf
 
 
 def _fxsmc(*args: str, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "fxsmc.cli", *args], capture_output=True,
                           text=True, cwd=cwd)
 
 
@@ -125,7 +125,7 @@ def test_metrics_into_a_closed_pipe_is_quiet(tmp_path):
     assert _fxsmc("run", "--duration", "0.5", "--out", str(out), "--no-progress").returncode == 0
     env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # stdout buffered
     r = subprocess.run(["bash", "-o", "pipefail", "-c",
-                        f"{sys.executable} -m cosim.cli metrics {out} --window 0,0.5 | true"],
+                        f"{sys.executable} -m fxsmc.cli metrics {out} --window 0,0.5 | true"],
                        capture_output=True, text=True, env=env)
     assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
     assert r.returncode == 0, r.stderr

@@ -20,11 +20,11 @@ from fmpy import extract, read_model_description
 from fmpy.validation import validate_fmu
 
 from controllers import PARAM_CLASSES, named_params
-from cosim.cli import main
 from fmus.build import build_fmu
 from fmus.session import FMUSession
 from fmus.spec import PARAMETER_RENAMES, UNIT_DEFINITIONS
 from fmus.validate import check_fmu
+from fxsmc.cli import main
 from tests.fmu_host import support
 
 REPO = Path(__file__).resolve().parents[1]
@@ -298,7 +298,7 @@ def test_six_dof_arm_fmu_validates_and_matches_python(tmp_path_factory, tmp_path
 
 
 def _fxsmc(*args: str, env=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "fxsmc.cli", *args], capture_output=True,
                           text=True, env=env, cwd=REPO)
 
 

@@ -120,7 +120,7 @@ def test_scenario_overrides_reach_the_fmu(tmp_path_factory, monkeypatch):
 
 @pytest.mark.slow
 def test_benchmark_per_step_cost(tmp_path_factory, capsys):
-    from cosim.master import bench_step_cost
+    from fxsmc.bench import bench_step_cost
 
     with capsys.disabled():
         for law in support.LAWS:

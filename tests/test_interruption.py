@@ -54,7 +54,7 @@ CONFIG["studies"]["paper_case"]["scales"] = [0.1, 0.2]
 RUNS = [f"results/runs/{law}/paper/paper/s{s}/run.mcap"
         for law in ("FxNTSMC", "NFTSMC2") for s in ("0.1", "0.2")]
 MCAP_TMP_RE = re.compile(r"\.run\.mcap\.tmp-\w+")  # cosim.recorder's temporary file
-TMP_RE = re.compile(rf"{MCAP_TMP_RE.pattern}|\.metrics\.json\.\w+\.tmp")  # + reports.atomic
+TMP_RE = re.compile(rf"{MCAP_TMP_RE.pattern}|\.metrics\.json\.\w+\.tmp")  # + plant.files
 POLL_S = 0.01
 TIMEOUT_S = 120.0
 

@@ -112,7 +112,7 @@ def test_killed_run_leaves_nothing_that_looks_complete(tmp_path):
     out = tmp_path / "runs" / "run.mcap"
     # 100 substeps: with the native plant loop a 20 s run at 10 substeps can finish (FMU
     # cached) before the kill at 4 s, and then there is nothing to kill.
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "--duration", "20",
+    proc = subprocess.Popen([sys.executable, "-m", "fxsmc.cli", "run", "--duration", "20",
                              "--substeps", "100", "--out", str(out), "--no-progress"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(4.0)

@@ -4,7 +4,7 @@
 rule tables:
     input:
         metrics=all_metrics(),
-        code=_code("reports/tables.py", "reports/atomic.py"),
+        code=_code("reports/tables.py", "plant/files.py"),
     output:
         csv=f"{RES}/tables/table4.csv",
         md=f"{RES}/tables/table4.md",

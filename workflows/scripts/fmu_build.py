@@ -1,4 +1,4 @@
-from cosim.steps import fmu_build_step
+from fxsmc.workflow_steps import fmu_build_step
 
 sm = snakemake  # noqa: F821
 fmu_build_step(sm.wildcards.law, sm.input.urdf, sm.output[0], sm.log[0])

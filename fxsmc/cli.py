@@ -122,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from cosim.bench import main_bench
+    from fxsmc.bench import main_bench
 
     if args.repeats < 1:
         raise UsageError(f"--repeats {args.repeats}: must be >= 1")
@@ -132,7 +132,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.sweep_studies is not None and args.no_sweep:
         raise UsageError("--sweep-studies: not with --no-sweep")
     if args.sweep_studies is not None:
-        from cosim.bench import check_studies
+        from fxsmc.bench import check_studies
 
         studies = [s for s in args.sweep_studies.split(",") if s]
         try:
@@ -184,7 +184,7 @@ def _scenario_from_args(args: argparse.Namespace):
             msgs.append(f"{flag.get(key, '--' + key)}:{rule}")
         raise UsageError("; ".join(msgs)) from None
     try:
-        from cosim.loop import law_params
+        from cosim.parts import law_params
 
         law_params(scenario, 3)
     except ParameterError as exc:

@@ -12,12 +12,7 @@ import time
 from pathlib import Path
 
 from cosim.scenario import Scenario
-
-
-def _log(log_path: str | Path, text: str) -> None:
-    Path(log_path).parent.mkdir(parents=True, exist_ok=True)
-    with open(log_path, "a", encoding="utf-8") as fh:
-        fh.write(text.rstrip("\n") + "\n")
+from plant.files import append_log as _log
 
 
 def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
@@ -57,7 +52,7 @@ def fmu_build_step(law: str, urdf: str | Path, out: str | Path, log: str | Path)
 def fmu_validate_step(fmu: str | Path, out: str | Path, log: str | Path) -> None:
     """fmpy's validation plus our own checks; a problem fails the job (and every run)."""
     from fmus.validate import check_fmu
-    from reports.atomic import atomic_write_text
+    from plant.files import atomic_write_text
 
     report = check_fmu(fmu)
     _log(log, report.text())

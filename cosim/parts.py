@@ -1,0 +1,105 @@
+"""What a scenario is made of: its arm, reference, disturbance, parameters, and the
+in-process controller; the pieces both closed-loop paths share.
+
+    robot = robot_for(scenario)                   # plant.robot.SerialArm
+    ref = reference_for(scenario, robot)          # .sample(t) -> q_d, dq_d, ddq_d (K, n)
+    params = law_params(scenario, robot.n_dof)    # the law's parameter dataclass
+    controller = PythonController(law, urdf_text, params, h, gravity_mps2=robot.gravity_mps2)
+
+`cosim.loop` (the loop) and `cosim.master` (the FMU controller) both build on this module,
+so neither needs the other's internals: the loop picks the controller, the master only
+drives an FMU.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from controllers import build_law, named_params
+from cosim.scenario import Scenario
+from plant.disturbance import PaperDisturbance
+from plant.robot import TABLE2_ARM, SerialArm, generic_arm
+from plant.trajectory import JointReference, JointSineReference, paper_reference
+
+
+def robot_for(scenario: Scenario) -> SerialArm:
+    """The scenario's arm: Table 2 for "arm3", else a generated n-joint arm."""
+    n = int(scenario.robot[3:])
+    return TABLE2_ARM if scenario.robot == "arm3" else generic_arm(n)
+
+
+def reference_for(scenario: Scenario, robot: SerialArm):
+    """q_d(t): the paper's circle through the IK (arm3), else a joint-space sine."""
+    if scenario.reference == "circle":
+        if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0:
+            return paper_reference()
+        branch = None
+        if scenario.ik_branch != "nearest":
+            from plant.trajectory import IKBranch
+
+            shoulder, elbow = scenario.ik_branch.split("-")
+            branch = IKBranch(shoulder, elbow)
+        return JointReference(t1_s=max(20.0, scenario.duration_s), branch=branch)
+    n = robot.n_dof
+    return JointSineReference(center_rad=np.linspace(0.3, -0.3, n), amplitude_rad=0.4,
+                              omega_rps=np.linspace(0.5, 1.2, n))
+
+
+def disturbance_for(scenario: Scenario, n: int) -> PaperDisturbance:
+    """The paper's per-joint coefficients; for n != 3 joint i takes joint (i mod 3)'s."""
+    base = PaperDisturbance()
+    pick = [i % 3 for i in range(n)]
+    return PaperDisturbance(
+        coulomb_nm=tuple(base.coulomb_nm[i] for i in pick),
+        viscous_nms=tuple(base.viscous_nms[i] for i in pick),
+        modulated_nms=tuple(base.modulated_nms[i] for i in pick),
+        cubic_nm=tuple(base.cubic_nm[i] for i in pick),
+        scale=scenario.disturbance_scale,
+    )
+
+
+def law_params(scenario: Scenario, n: int):
+    """The scenario's parameter set: the named set, its overrides, the scenario's s."""
+    from dataclasses import fields
+
+    from controllers import PARAM_CLASSES, ParameterError
+
+    cls = PARAM_CLASSES[scenario.law]
+    known = {f.name for f in fields(cls)}
+    overrides: dict[str, Any] = {}
+    for name, value in scenario.param_overrides.items():
+        if name not in known or name == "uncertainty_scale":
+            raise ParameterError(
+                f"{scenario.law} has no parameter {name!r} to override (known: "
+                f"{', '.join(sorted(known - {'uncertainty_scale'}))}; the uncertainty scale "
+                f"is the scenario's own)")
+        overrides[name] = (float(value),) * n if name in cls.per_joint else float(value)
+    overrides["uncertainty_scale"] = scenario.uncertainty_scale
+    return named_params(scenario.law, scenario.params, n_dof=n, **overrides)
+
+
+class PythonController:
+    """The law's CasADi step function called in process (the `--via python` path)."""
+
+    def __init__(self, law: str, urdf_text: str, params, step_s: float, *,
+                 gravity_mps2: float) -> None:
+        self.functions = build_law(law, urdf_text, gravity_mps2=gravity_mps2)
+        self.theta = np.array(params.to_vector())
+        self.h = float(step_s)
+        self.n = self.functions.n_dof
+        self.x = np.zeros(self.functions.nx)
+        self.diag_names = self.functions.diag_names
+
+    def reset(self, q0, dq0) -> None:
+        self.x = np.asarray(self.functions.init(q0, dq0, self.theta)).reshape(-1)
+
+    def step(self, t, q, dq, q_d, dq_d, ddq_d):
+        x_next, tau, diag = self.functions.step(self.x, q, dq, q_d, dq_d, ddq_d, t, self.h,
+                                                self.theta)
+        self.x = np.asarray(x_next).reshape(-1)
+        return np.asarray(tau).reshape(-1), np.asarray(diag).reshape(-1)
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,110 @@
+"""File conventions every layer shares: atomic outputs, where caches live, log lines.
+
+Why here: `plant` is the bottom layer (ARCHITECTURE.md) and already the first to write files
+(the URDF, the native substep loop's cache); every layer above may import `plant`, none
+below it exists. So this is the one place these rules are written, and no layer has to
+import upwards (or copy them) to follow them.
+
+    atomic_write_text(path, text)        # a reader sees the old file or the whole new one
+    with atomic_output(path) as tmp:     # for writers that need a path (zip, compiler)
+        write_into(tmp)
+    cache_dir(env="FXSMC_FMU_CACHE", checkout="results/fmus/cache", user="fmus")
+    append_log(log_path, "one line")
+
+Outputs honour the umask like a plain `open(path, "w")`: the temporary file is created
+with mode 0o666 (0o777 for executables) and the umask applies; `tempfile.mkstemp` would
+leave 0600, which hides shared results and caches from other users.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+TEMP_NAME = ".{name}.{token}.tmp"  # hidden, and never named like an output
+
+
+def create_temp(path: str | os.PathLike, *, mode: int = 0o666,
+                pattern: str = TEMP_NAME) -> tuple[Path, int]:
+    """A new hidden file beside `path`, opened for writing: (its path, the file descriptor).
+    Its name is `pattern` with {name} = the target's name and {token} random hex; `mode` is
+    filtered by the umask, as open() does."""
+    path = Path(path)
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    while True:
+        tmp = path.with_name(pattern.format(name=path.name, token=secrets.token_hex(4)))
+        try:
+            return tmp, os.open(tmp, flags, mode)
+        except FileExistsError:
+            continue
+
+
+@contextmanager
+def atomic_output(path: str | os.PathLike, *, mode: int = 0o666) -> Iterator[Path]:
+    """Yield a temporary path beside `path` (an empty file, umask-filtered `mode`); rename
+    it to `path` when the block ends without an exception, else delete it. The parent
+    directories are created."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp, fd = create_temp(path, mode=mode)
+    os.close(fd)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write `data` to `path` atomically (fsync'ed before the rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp, fd = create_temp(path)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """`atomic_write_bytes` of the UTF-8 text (newlines written as given)."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def in_checkout() -> bool:
+    """True when the packages run from a source checkout (an editable install or
+    PYTHONPATH), not from an installed copy in site-packages."""
+    return (REPO_ROOT / "pyproject.toml").is_file()
+
+
+def cache_dir(*, env: str, checkout: str, user: str) -> Path:
+    """Where a cache lives: ``$<env>`` if set; else ``<checkout root>/<checkout>`` when
+    running from a source checkout (the README's `results/...` paths); else the user's cache
+    directory, ``${XDG_CACHE_HOME:-~/.cache}/fxsmc/<user>`` (never site-packages)."""
+    value = os.environ.get(env)
+    if value:
+        return Path(value)
+    if in_checkout():
+        return REPO_ROOT / checkout
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "fxsmc" / user
+
+
+def append_log(log_path: str | os.PathLike, text: str) -> None:
+    """Append `text` as one line (its trailing newlines folded into one) to a log file."""
+    Path(log_path).parent.mkdir(parents=True, exist_ok=True)
+    with open(log_path, "a", encoding="utf-8") as fh:
+        fh.write(text.rstrip("\n") + "\n")
