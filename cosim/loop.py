@@ -57,7 +57,7 @@ class RunResult:
 
 
 def channels_for(n: int, has_observer: bool):
-    from cosim.recorder import Channel
+    from cosim.recording import Channel
 
     chans = [
         Channel("/joint_state", {"q": n, "dq": n}, "measured joint state",
@@ -220,7 +220,7 @@ def _progress(total: int, scenario: Scenario, progress: bool | None):
 
 
 def run_metadata(scenario: Scenario, repo_dir: Path | None = None) -> dict[str, Any]:
-    from cosim.recorder import git_commit, package_versions
+    from cosim.recording import git_commit, package_versions
 
     repo = repo_dir or Path(__file__).resolve().parents[1]
     return {
@@ -246,7 +246,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
     encoding: "json" (JSON-schema channels, the default) or "ros1" (ros1msg channels: the
     same values, bit for bit, written in a tenth of the time and read in half; Foxglove
     reads both)."""
-    from cosim.recorder import RunRecorder
+    from cosim.recording import RunRecorder
 
     s = result.signals
     n = s["q"].shape[1]

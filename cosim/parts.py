@@ -37,7 +37,7 @@ def reference_for(scenario: Scenario, robot: SerialArm):
             return paper_reference()
         branch = None
         if scenario.ik_branch != "nearest":
-            from plant.trajectory import IKBranch
+            from plant.kinematics import IKBranch
 
             shoulder, elbow = scenario.ik_branch.split("-")
             branch = IKBranch(shoulder, elbow)

@@ -111,7 +111,7 @@ def record_seconds(repeats: int) -> tuple[float, float, float]:
     """(writing one recorded paper-case run as JSON, of which: formatting its JSON payloads;
     writing it as ros1)."""
     from cosim.loop import simulate, write_run
-    from cosim.recorder import RunRecorder
+    from cosim.recording import RunRecorder
     from cosim.scenario import Scenario
 
     result = simulate(Scenario(), progress=False)

@@ -221,7 +221,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_metrics(args: argparse.Namespace) -> int:
     import json
 
-    from cosim.recorder import RecordingError
+    from cosim.recording import RecordingError
     from reports.metrics import MetricsError, metrics_from_mcap
 
     window = _floats("--window", args.window, 2)

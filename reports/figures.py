@@ -1,6 +1,6 @@
 """The paper's Figures 3-8 for the paper case, and the sweep figures, from recordings/metrics.
 
-Every function takes already-read data (DataFrames from `cosim.recorder.read_run`, the
+Every function takes already-read data (DataFrames from `cosim.recording.read_run`, the
 Table 4 frame) and writes `<stem>.png` and `<stem>.svg` atomically; it returns the paths.
 """
 

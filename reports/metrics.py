@@ -109,7 +109,7 @@ def compute_metrics(frames: dict, scenario: dict, status: dict,
 def metrics_from_mcap(path: str | Path,
                       window_s: tuple[float, float] = TABLE4_WINDOW_S) -> dict[str, Any]:
     """Metrics of one recording (see the module docstring)."""
-    from cosim.recorder import read_metadata, read_run
+    from cosim.recording import read_metadata, read_run
 
     meta = read_metadata(path)["fxsmc.run"]
     scenario = meta.get("scenario", {})

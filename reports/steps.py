@@ -15,7 +15,7 @@ from plant.files import atomic_write_text
 def metrics_step(mcap: str, out: str, log: str) -> None:
     """Metrics of one recording. A run too short for Table 4's window uses its last 80 %
     (said in the log and in window_s); a broken recording fails the job with the reason."""
-    from cosim.recorder import RecordingError
+    from cosim.recording import RecordingError
     from reports.metrics import MetricsError, metrics_from_mcap
 
     try:
@@ -24,7 +24,7 @@ def metrics_step(mcap: str, out: str, log: str) -> None:
         _log(log, f"FAILED: {exc}")  # never metrics from a partial or damaged recording
         raise
     except MetricsError as exc:
-        from cosim.recorder import read_metadata
+        from cosim.recording import read_metadata
 
         dur = float(read_metadata(mcap)["fxsmc.run"]["scenario"]["duration_s"])
         window = (0.2 * dur, dur)
@@ -42,13 +42,13 @@ def tables_step(metrics_files: list[str], runs_json: str, csv: str, md: str, log
 
 
 def _frames(path):
-    from cosim.recorder import read_run
+    from cosim.recording import read_run
 
     return read_run(path)
 
 
 def _completed(path) -> bool:
-    from cosim.recorder import read_metadata
+    from cosim.recording import read_metadata
 
     status = read_metadata(path)["fxsmc.run"].get("status", {})
     return isinstance(status, dict) and status.get("status") == "completed"
@@ -165,7 +165,7 @@ def _delta_rms(mcaps: dict[str, str], window=(2.0, 20.0)) -> dict[str, float]:
 
 def report_step(table_csv: str, figures_dir: str, mcaps: dict[str, str], config: dict,
                 out_html: str, log: str) -> None:
-    from cosim.recorder import read_metadata
+    from cosim.recording import read_metadata
     from reports.report import build_report
 
     any_run = next(iter(mcaps.values()))

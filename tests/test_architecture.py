@@ -135,9 +135,6 @@ def test_no_import_cycle_between_modules():
     assert not cycles, "\n".join(cycles)
 
 
-_SPLIT_NEXT = {"plant/trajectory.py", "cosim/recorder.py"}  # split in the next commit
-
-
 def test_modules_stay_small_or_say_why():
     """No module over MAX_LINES lines unless its docstring says it is one indivisible thing."""
     big = []
@@ -145,8 +142,6 @@ def test_modules_stay_small_or_say_why():
         text = path.read_text()
         n = text.count("\n")
         doc = ast.get_docstring(ast.parse(text)) or ""
-        if str(path.relative_to(REPO)) in _SPLIT_NEXT:
-            continue
         if n > MAX_LINES and not re.search(r"\bindivisible\b", doc):
             big.append(f"{path.relative_to(REPO)}: {n} lines")
     assert not big, "\n".join(big)

@@ -95,7 +95,7 @@ def test_a_diverging_run_exits_3_and_keeps_its_recording(tmp_path):
 
 
 def test_run_via_python_and_via_fmu_write_the_same_torques(tmp_path):
-    from cosim.recorder import read_run
+    from cosim.recording import read_run
 
     paths = {}
     for via in ("python", "fmu"):

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from cosim.loop import simulate, write_run
-from cosim.recorder import read_metadata, read_run
+from cosim.recording import read_metadata, read_run
 from cosim.scenario import Scenario, ScenarioError
 from reports.metrics import metrics_from_mcap
 

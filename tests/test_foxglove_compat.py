@@ -22,7 +22,7 @@ from typing import Any
 
 import pytest
 
-from cosim.recorder import INTEGER, SCALAR, Channel, RunRecorder
+from cosim.recording import INTEGER, SCALAR, Channel, RunRecorder
 
 FOXGLOVE_DIR = Path(__file__).resolve().parent / "foxglove"
 CHECK = FOXGLOVE_DIR / "check.mjs"

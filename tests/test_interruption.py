@@ -39,7 +39,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 
-from cosim.recorder import RUN_RECORD, RecordingError, read_metadata, read_run
+from cosim.recording import RUN_RECORD, RecordingError, read_metadata, read_run
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
@@ -53,7 +53,7 @@ CONFIG["studies"]["paper_case"]["laws"] = ["FxNTSMC", "NFTSMC2"]
 CONFIG["studies"]["paper_case"]["scales"] = [0.1, 0.2]
 RUNS = [f"results/runs/{law}/paper/paper/s{s}/run.mcap"
         for law in ("FxNTSMC", "NFTSMC2") for s in ("0.1", "0.2")]
-MCAP_TMP_RE = re.compile(r"\.run\.mcap\.tmp-\w+")  # cosim.recorder's temporary file
+MCAP_TMP_RE = re.compile(r"\.run\.mcap\.tmp-\w+")  # cosim.recording's temporary file
 TMP_RE = re.compile(rf"{MCAP_TMP_RE.pattern}|\.metrics\.json\.\w+\.tmp")  # + plant.files
 POLL_S = 0.01
 TIMEOUT_S = 120.0

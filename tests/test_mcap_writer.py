@@ -1,4 +1,4 @@
-"""cosim.mcap_writer.ChunkedWriter against the mcap library's own Writer: for the same calls
+"""cosim.recording.chunks.ChunkedWriter against the mcap library's own Writer: for the same calls
 both must write the same bytes (so everything the mcap reader, `mcap doctor` and Foxglove
 accept in one holds for the other), over one and many chunks."""
 
@@ -13,7 +13,7 @@ import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from cosim.mcap_writer import ChunkedWriter
+from cosim.recording.chunks import ChunkedWriter
 
 
 def _calls(seed: int, n_messages: int):

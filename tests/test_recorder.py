@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap.records import Chunk, Header, Message
 from mcap.stream_reader import StreamReader
 
-from cosim.recorder import (
+from cosim.recording import (
     HOST_RECORD,
     INTEGER,
     RUN_RECORD,
@@ -292,7 +292,7 @@ def test_abort_and_close_without_with(tmp_path: Path) -> None:
 def test_recorder_never_closed_leaves_no_file_at_exit(tmp_path: Path) -> None:
     script = (
         "import numpy as np\n"
-        "from cosim.recorder import Channel, RunRecorder\n"
+        "from cosim.recording import Channel, RunRecorder\n"
         f"rec = RunRecorder({str(tmp_path / 'run.mcap')!r}, [Channel('/a', {{'x': 2}})], {{}})\n"
         "rec.write('/a', 0.0, x=np.zeros(2))\n"
         "print('written')\n"

@@ -18,7 +18,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim.recorder import RecordingError, read_run
+from cosim.recording import RecordingError, read_run
 from cosim.sweep import SweepError, check_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -126,7 +126,7 @@ def test_killed_run_leaves_nothing_that_looks_complete(tmp_path):
 def test_terminated_recording_cleans_its_temporary_file(tmp_path):
     code = (
         "import time, numpy as np\n"
-        "from cosim.recorder import Channel, RunRecorder\n"
+        "from cosim.recording import Channel, RunRecorder\n"
         f"r = RunRecorder({str(tmp_path / 'run.mcap')!r}, [Channel('/a', {{'x': 1}})], {{}})\n"
         "for k in range(100): r.write('/a', k * 1e-3, x=[1.0])\n"
         "print('ready', flush=True)\n"

@@ -12,14 +12,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from plant.robot import TABLE2_ARM, generic_arm
-from plant.trajectory import (
+from plant.kinematics import (
     BRANCHES,
     DET_REL_TOL,
-    PAPER_INITIAL_STATE_RAD,
-    CirclePath,
     IKBranch,
-    JointReference,
     TrajectoryError,
     UnsupportedArmError,
     ZYYArm,
@@ -29,6 +25,12 @@ from plant.trajectory import (
     ik_solutions,
     jacobian,
     jacobian_dot,
+)
+from plant.robot import TABLE2_ARM, generic_arm
+from plant.trajectory import (
+    PAPER_INITIAL_STATE_RAD,
+    CirclePath,
+    JointReference,
     on_path_initial_state,
     paper_reference,
 )

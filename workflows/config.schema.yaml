@@ -24,7 +24,7 @@ properties:
         description: >-
           MCAP message encoding of every run: json (JSON-schema channels, the default) or
           ros1 (ros1msg, the same values bit for bit, written about 10x faster, read 2x
-          faster); Foxglove and cosim.recorder.read_run read both
+          faster); Foxglove and cosim.recording.read_run read both
   defaults:
     type: object
     additionalProperties: false

@@ -97,9 +97,9 @@ def _code(*patterns):
 
 
 SIM_CODE = _code("plant/*.py", "controllers/*.py", "fmus/*.py", "fmus/c/*",
-                 "cosim/loop.py", "cosim/parts.py", "cosim/scenario.py", "cosim/recorder.py",
+                 "cosim/loop.py", "cosim/parts.py", "cosim/scenario.py", "cosim/recording/*.py",
                  "cosim/master.py", "fxsmc/workflow_steps.py")
 FMU_CODE = _code("controllers/*.py", "fmus/*.py", "fmus/c/*")
-METRICS_CODE = _code("reports/metrics.py", "cosim/recorder.py")
+METRICS_CODE = _code("reports/metrics.py", "cosim/recording/*.py")
 FIGURE_CODE = _code("reports/figures.py", "reports/steps.py", "plant/files.py")
 REPORT_CODE = _code("reports/*.py", "reports/templates/*", "controllers/bounds.py")

@@ -66,7 +66,7 @@ class ChunkedWriter:
     stream: a binary stream opened for writing at its start (`tell()` must work).
     chunk_size: uncompressed bytes after which a chunk is closed.
     Call `start`, then `add_metadata` / `register_schema` / `register_channel` (before the
-    first message, as `cosim.recorder` does), `add_message` or `add_messages`, `finish`.
+    first message, as `cosim.recording` does), `add_message` or `add_messages`, `finish`.
     """
 
     def __init__(self, stream: IO[bytes], *, chunk_size: int = 1 << 20) -> None:
