@@ -7,9 +7,10 @@
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
-from controllers.common import LawFunctions
 from controllers.params import (
+    LAWS,
     PARAM_CLASSES,
     PARAM_SETS,
     LawParams,
@@ -18,7 +19,18 @@ from controllers.params import (
     named_params,
 )
 
-LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+if TYPE_CHECKING:
+    from controllers.common import LawFunctions
+
+
+def __getattr__(name: str):
+    # `from controllers import LawFunctions` without importing CasADi for every user of
+    # LAWS / PARAM_SETS (the command line's choices, the scenario's checks)
+    if name == "LawFunctions":
+        from controllers.common import LawFunctions
+
+        return LawFunctions
+    raise AttributeError(f"module 'controllers' has no attribute {name!r}")
 
 
 @lru_cache(maxsize=16)
@@ -31,10 +43,17 @@ def _build(law: str, urdf_text: str, gravity_mps2: float) -> LawFunctions:
     return module.build(nominal)
 
 
-def build_law(law: str, urdf_text: str, *, gravity_mps2: float = 9.81) -> LawFunctions:
-    """The law's CasADi functions for the arm described by `urdf_text` (cached)."""
+def build_law(law: str, urdf_text: str, *, gravity_mps2: float | None = None) -> LawFunctions:
+    """The law's CasADi functions for the arm described by `urdf_text` (cached).
+
+    gravity_mps2: the robot's g (m/s^2; callers pass `SerialArm.gravity_mps2`); None means
+    `controllers.nominal.DEFAULT_GRAVITY_MPS2`, which a test holds equal to the plants'."""
     if law not in LAWS:
         raise ParameterError(f"unknown law {law!r}; choose one of {list(LAWS)}")
+    if gravity_mps2 is None:
+        from controllers.nominal import DEFAULT_GRAVITY_MPS2
+
+        gravity_mps2 = DEFAULT_GRAVITY_MPS2
     return _build(law, urdf_text, float(gravity_mps2))
 
 

@@ -16,6 +16,8 @@ with gamma = q/eta while |e1_i| > 1 (|x| > pi/4) and gamma = eta/q after.
   Gamma_i |e2_i|^(gamma-1), a state, which the proof treats as a positive constant. Phi_i
   -> 0 as e2_i -> 0 when gamma > 1, and the bound then grows without limit: it is not a
   constant of the design. `reaching_time_bound` evaluates it for a given Phi.
+
+In code the exponent q of Eq. 12 is `q_exp` (q is the joint position elsewhere).
 """
 
 from __future__ import annotations
@@ -30,37 +32,37 @@ def _check(name: str, value: float, positive: bool = True) -> float:
     return v
 
 
-def t1s_bound(gamma_gain: float, q: float = 3.0, eta: float = 5.0) -> float:
+def t1s_bound(gamma_gain: float, q_exp: float = 3.0, eta: float = 5.0) -> float:
     """Eq. 19 (s): sliding time from |x| = pi/2 down to pi/4 (|e1| from inf to 1)."""
-    g, q, eta = _check("Gamma", gamma_gain), _check("q", q), _check("eta", eta)
-    r = eta / q
-    return g**r * q / (q - eta) * ((math.pi / 2) ** (1 - r) - (math.pi / 4) ** (1 - r))
+    g, q_exp, eta = _check("Gamma", gamma_gain), _check("q", q_exp), _check("eta", eta)
+    r = eta / q_exp
+    return g**r * q_exp / (q_exp - eta) * ((math.pi / 2) ** (1 - r) - (math.pi / 4) ** (1 - r))
 
 
-def t2s_bound(gamma_gain: float, q: float = 3.0, eta: float = 5.0) -> float:
+def t2s_bound(gamma_gain: float, q_exp: float = 3.0, eta: float = 5.0) -> float:
     """Eq. 22 as printed (s): Gamma^(q/eta) / (1 - q/eta) (pi/2)^(1 - q/eta)."""
-    g, q, eta = _check("Gamma", gamma_gain), _check("q", q), _check("eta", eta)
-    r = q / eta
+    g, q_exp, eta = _check("Gamma", gamma_gain), _check("q", q_exp), _check("eta", eta)
+    r = q_exp / eta
     return g**r / (1 - r) * (math.pi / 2) ** (1 - r)
 
 
-def sliding_time_bound(gammas, q: float = 3.0, eta: float = 5.0) -> float:
+def sliding_time_bound(gammas, q_exp: float = 3.0, eta: float = 5.0) -> float:
     """Eq. 23 (s): max_i (t1s_i + t2s_i) over the per-joint Gamma_i."""
-    return max(t1s_bound(g, q, eta) + t2s_bound(g, q, eta) for g in gammas)
+    return max(t1s_bound(g, q_exp, eta) + t2s_bound(g, q_exp, eta) for g in gammas)
 
 
-def sliding_time(e1_0: float, gamma_gain: float, q: float = 3.0, eta: float = 5.0) -> float:
+def sliding_time(e1_0: float, gamma_gain: float, q_exp: float = 3.0, eta: float = 5.0) -> float:
     """Exact time (s) for e1 to reach 0 on s = 0 from e1(0) (the integral behind Eqs. 19, 22)."""
     g = _check("Gamma", gamma_gain)
-    q, eta = _check("q", q), _check("eta", eta)
+    q_exp, eta = _check("q", q_exp), _check("eta", eta)
     x0 = abs(math.atan(_check("e1_0", e1_0, positive=False)))
     quarter = math.pi / 4
     t = 0.0
     if x0 > quarter:  # phase 1, dx/dt = -Gamma^(-eta/q) x^(eta/q)
-        r = eta / q
+        r = eta / q_exp
         t += g**r * (x0 ** (1 - r) - quarter ** (1 - r)) / (1 - r)
         x0 = quarter
-    r = q / eta  # phase 2, dx/dt = -Gamma^(-q/eta) x^(q/eta)
+    r = q_exp / eta  # phase 2, dx/dt = -Gamma^(-q/eta) x^(q/eta)
     return t + g**r * x0 ** (1 - r) / (1 - r)
 
 

@@ -112,9 +112,9 @@ class LawFunctions:
     param_names: tuple[str, ...]
 
 
-def computed_torque(nominal, q, dq, s_unc, a_cmd):
+def computed_torque(nominal, q, dq, uncertainty_scale, a_cmd):
     """tau = M^ a_cmd + C^ dq + G^ with the (1 - s)-scaled nominal model."""
-    m, cdq, g = nominal.scaled(q, dq, s_unc)
+    m, cdq, g = nominal.scaled(q, dq, uncertainty_scale)
     return cs.mtimes(m, a_cmd) + cdq + g
 
 

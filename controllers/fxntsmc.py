@@ -58,7 +58,8 @@ LAW = "FxNTSMC"
 
 def _gamma(e1, p):
     # Eq. 12's note: q/eta for |e1| > 1, eta/q for |e1| <= 1 (|e1| = 1 included).
-    return cs.if_else(cs.fabs(e1) > 1, p["q"] / p["eta"], p["eta"] / p["q"])
+    q_exp = p["q"]  # the exponent q of Eq. 12 (field `q`, FMU variable `q_exp`)
+    return cs.if_else(cs.fabs(e1) > 1, q_exp / p["eta"], p["eta"] / q_exp)
 
 
 def _surface(e1, e2, p):

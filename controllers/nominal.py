@@ -193,18 +193,19 @@ class NominalModel:
         )
 
     def scaled(
-        self, q: SymOrNum, dq: SymOrNum, s: SymOrNum
+        self, q: SymOrNum, dq: SymOrNum, uncertainty_scale: SymOrNum
     ) -> tuple[cs.SX | cs.MX | cs.DM, cs.SX | cs.MX | cs.DM, cs.SX | cs.MX | cs.DM]:
         """(M̂, Ĉ·dq, Ĝ) = (1 − s)·(M(q), C(q, dq)·dq, G(q)); shapes (n, n), (n, 1), (n, 1).
 
-        q, dq: (n, 1) rad, rad/s; s: scalar uncertainty scale. SX arguments give SX
+        q, dq: (n, 1) rad, rad/s; uncertainty_scale: the scalar s. SX arguments give SX
         expressions for the laws to build on; numbers give DM values.
         """
-        if isinstance(s, int | float | np.floating | np.integer):
-            if not math.isfinite(float(s)) or float(s) >= 1.0:
+        if isinstance(uncertainty_scale, int | float | np.floating | np.integer):
+            if not math.isfinite(float(uncertainty_scale)) or float(uncertainty_scale) >= 1.0:
                 # s >= 1 makes M̂ singular or negative definite: no control law survives that.
-                raise NominalModelError(f"uncertainty scale s must be finite and < 1, got {s!r}")
-        factor = 1 - s
+                raise NominalModelError(
+                    f"uncertainty scale s must be finite and < 1, got {uncertainty_scale!r}")
+        factor = 1 - uncertainty_scale
         return (
             factor * self.mass(q),
             factor * self.coriolis(q, dq),

@@ -225,6 +225,29 @@ def _p3(x: float) -> tuple[float, float, float]:
     return (x, x, x)
 
 
+_SCALE_RULE = _sym("scale", "uncertainty_scale", text="0 <= s < 1 (nominal model (1 - s) M)")
+_SCALE_TEXT = "uncertainty scale s: nominal model = (1 - s) x Table 2 model"
+
+
+def _switching_rules(eq: int, omega: str) -> tuple[Rule, ...]:
+    """The rules both baselines share: qbar, B, e_min (of |e|^(omega - 1)) and s."""
+    return (
+        _sym("positive", "qbar", text=f"qbar {_POS} (Eq. {eq})"),
+        _sym("positive", "B", text=f"B {_POS} (Eq. {eq})"),
+        _sym("positive", "e_min", text=f"e_min {_POS} (regularisation of |e|^({omega}-1))"),
+        _SCALE_RULE,
+    )
+
+
+def _switching_descriptions(eq: int, omega: str) -> dict[str, str]:
+    return {
+        "qbar": f"switching gain part qbar of (qbar + B) sign(s) (Eq. {eq})",
+        "B": f"switching gain part B of (qbar + B) sign(s) (Eq. {eq})",
+        "e_min": f"floor on |e| in |e|^({omega}-1) (not in the paper: keeps the law finite)",
+        "uncertainty_scale": _SCALE_TEXT,
+    }
+
+
 @dataclass(frozen=True)
 class FxNTSMCParams(LawParams):
     """Proposed law (Eqs. 11, 12, 30) and its observer (Eqs. 24, 25); Table 3 values."""
@@ -256,7 +279,7 @@ class FxNTSMCParams(LawParams):
         _sym("positive", "kappa2", text=f"kappa2 {_POS} (Eq. 24)"),
         _sym("positive", "omega", text=f"omega {_POS} (Eq. 25)"),
         _sym("positive", "lam", text=f"lambda {_POS} (Eq. 28)"),
-        _sym("scale", "uncertainty_scale", text="0 <= s < 1 (nominal model (1 - s) M)"),
+        _SCALE_RULE,
         _sym("eq28", "kappa1", "kappa2", "lam", text="Eq. 28"),
     )
     units: ClassVar[dict[str, str]] = {"lam": "rad/s3"}
@@ -271,7 +294,7 @@ class FxNTSMCParams(LawParams):
         "kappa2": "observer gain kappa2_i (Eq. 24)",
         "omega": "URED weight omega_i (Eq. 25)",
         "lam": "lambda of Eq. 28: assumed bound on |d delta_i/dt|; checked, not used by the law",
-        "uncertainty_scale": "uncertainty scale s: nominal model = (1 - s) x Table 2 model",
+        "uncertainty_scale": _SCALE_TEXT,
     }
 
     def __post_init__(self) -> None:
@@ -298,10 +321,7 @@ class NFTSMC1Params(LawParams):
         _sym("positive", "phi1", text=f"phi1 {_POS} (Eq. 37)"),
         _sym("interval", "omega1", lo=0.0, hi=1.0, text="0 < omega1 < 1 (Eq. 37)"),
         _sym("positive", "K1", text=f"K1 {_POS} (Eq. 37)"),
-        _sym("positive", "qbar", text=f"qbar {_POS} (Eq. 37)"),
-        _sym("positive", "B", text=f"B {_POS} (Eq. 37)"),
-        _sym("positive", "e_min", text=f"e_min {_POS} (regularisation of |e|^(omega1-1))"),
-        _sym("scale", "uncertainty_scale", text="0 <= s < 1 (nominal model (1 - s) M)"),
+        *_switching_rules(37, "omega1"),
     )
     units: ClassVar[dict[str, str]] = {"e_min": "rad"}
     descriptions: ClassVar[dict[str, str]] = {
@@ -309,10 +329,7 @@ class NFTSMC1Params(LawParams):
         "phi1": "power surface gain phi1 (Eq. 37)",
         "omega1": "surface exponent 0 < omega1 < 1 (Eq. 37)",
         "K1": "proportional reaching gain K1 (Eq. 37)",
-        "qbar": "switching gain part qbar of (qbar + B) sign(s) (Eq. 37)",
-        "B": "switching gain part B of (qbar + B) sign(s) (Eq. 37)",
-        "e_min": "floor on |e| in |e|^(omega1-1) (not in the paper: keeps the law finite)",
-        "uncertainty_scale": "uncertainty scale s: nominal model = (1 - s) x Table 2 model",
+        **_switching_descriptions(37, "omega1"),
     }
 
     def __post_init__(self) -> None:
@@ -343,10 +360,7 @@ class NFTSMC2Params(LawParams):
         _sym("positive", "sigma2", text=f"sigma2 {_POS} (Eq. 38)"),
         _sym("interval", "omega2", lo=0.0, hi=1.0, text="0 < omega2 < 1 (Eq. 38)"),
         _sym("positive", "K2", text=f"K2 {_POS} (Eq. 38)"),
-        _sym("positive", "qbar", text=f"qbar {_POS} (Eq. 38)"),
-        _sym("positive", "B", text=f"B {_POS} (Eq. 38)"),
-        _sym("positive", "e_min", text=f"e_min {_POS} (regularisation of |e|^(omega2-1))"),
-        _sym("scale", "uncertainty_scale", text="0 <= s < 1 (nominal model (1 - s) M)"),
+        *_switching_rules(38, "omega2"),
     )
     units: ClassVar[dict[str, str]] = {"e_min": "rad"}
     descriptions: ClassVar[dict[str, str]] = {
@@ -356,10 +370,7 @@ class NFTSMC2Params(LawParams):
         "sigma2": "steepness sigma2 of the power term's sigmoid (Eq. 38)",
         "omega2": "surface exponent 0 < omega2 < 1 (Eq. 38)",
         "K2": "proportional reaching gain K2 (Eq. 38)",
-        "qbar": "switching gain part qbar of (qbar + B) sign(s) (Eq. 38)",
-        "B": "switching gain part B of (qbar + B) sign(s) (Eq. 38)",
-        "e_min": "floor on |e| in |e|^(omega2-1) (not in the paper: keeps the law finite)",
-        "uncertainty_scale": "uncertainty scale s: nominal model = (1 - s) x Table 2 model",
+        **_switching_descriptions(38, "omega2"),
     }
 
     def __post_init__(self) -> None:
@@ -371,7 +382,8 @@ PARAM_CLASSES: dict[str, type[LawParams]] = {
     "NFTSMC1": NFTSMC1Params,
     "NFTSMC2": NFTSMC2Params,
 }
-PARAM_SETS = ("paper", "equal-gain")
+LAWS = tuple(PARAM_CLASSES)  # ("FxNTSMC", "NFTSMC1", "NFTSMC2"): the one list of the laws
+PARAM_SETS = ("paper", "equal-gain")  # the one list of the named parameter sets
 
 
 def named_params(law: str, name: str = "paper", n_dof: int = 3, **overrides) -> LawParams:

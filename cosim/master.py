@@ -69,10 +69,17 @@ def fmu_cache_key(law: str, urdf_text: str, params, gravity_mps2: float) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
-def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float = 9.81,
+def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float | None = None,
                cache_dir: str | Path | None = None) -> Path:
-    """The FMU of `law` on this arm with `params` as start values, built if not cached."""
+    """The FMU of `law` on this arm with `params` as start values, built if not cached.
+
+    gravity_mps2: the robot's g (m/s^2); None: the controllers' default, equal to the
+    plants' (`controllers.nominal.DEFAULT_GRAVITY_MPS2`)."""
+    from controllers.nominal import DEFAULT_GRAVITY_MPS2
     from fmus.build import build_fmu
+
+    if gravity_mps2 is None:
+        gravity_mps2 = DEFAULT_GRAVITY_MPS2
 
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = root / fmu_cache_key(law, urdf_text, params, gravity_mps2) / f"{law}.fmu"
@@ -127,7 +134,7 @@ class FMUController:
         from fmpy import read_model_description
 
         from fmus.session import FMUSession
-        from fmus.spec import PARAMETER_RENAMES
+        from fmus.spec import fmu_parameter_name
 
         self.h = float(step_s)
         if not (self.h > 0.0 and np.isfinite(self.h)):
@@ -147,10 +154,7 @@ class FMUController:
         except KeyError as exc:
             raise FMUError(f"{fmu_path}: input {exc.args[0]} missing") from None
         self.output_vrs = [variables[name].valueReference for name in outputs]
-        param_names = []
-        for name in params.names():
-            base, bracket, rest = name.partition("[")
-            param_names.append(PARAMETER_RENAMES.get(base, base) + bracket + rest)
+        param_names = [fmu_parameter_name(name) for name in params.names()]
         missing = [p for p in param_names if p not in variables]
         if missing:
             raise FMUError(f"{fmu_path}: no parameters {missing} (a {md.modelName} FMU?)")

@@ -15,14 +15,14 @@ import re
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
-PARAM_SETS = ("paper", "equal-gain")
+from controllers.params import LAWS, PARAM_SETS
+from plant.trajectory import PAPER_INITIAL_STATE_RAD
+
 ICS = ("paper", "on-path", "custom")
 PLANTS = ("pybullet", "reference")
 VIAS = ("python", "fmu")
 REFERENCES = ("circle", "joint-sine")
 IK_BRANCHES = ("nearest", "front-up", "front-down", "back-up", "back-down")
-PAPER_Q0_RAD = (-1.6, -1.0, -0.5)
 
 
 class ScenarioError(ValueError):
@@ -36,7 +36,7 @@ class ScenarioError(ValueError):
 @dataclass(frozen=True)
 class Scenario:
     law: str = "FxNTSMC"
-    params: str = "paper"
+    params: str = "paper"                        # the named parameter set (param_set)
     robot: str = "arm3"                          # arm3 (Table 2) | arm<N> (generated, N >= 1)
     reference: str = "circle"                    # circle (Section 4; arm3 only) | joint-sine
     # IK branch of the circle: the one nearest p(0) at t = 0 (the paper's case), or a named one
@@ -73,7 +73,7 @@ class Scenario:
 
     def initial_position(self, reference_q0) -> tuple[float, ...]:
         if self.ic == "paper":
-            return PAPER_Q0_RAD
+            return PAPER_INITIAL_STATE_RAD
         if self.ic == "on-path":
             return tuple(float(x) for x in reference_q0)
         assert self.q0_rad is not None

@@ -10,9 +10,10 @@ A config (workflows/config.yaml, schema workflows/config.schema.yaml) has
                           ik_branch: the circle's IK branch (default: nearest p(0));
                           a named branch suffixes the IC label, e.g. `paper-front-up`
 Each run is identified by its path results/runs/<law>/<params>/<ic>/s<scale>/run.mcap;
-<params> is the set name, followed by `-name<value>` for each override that differs from
-the set (e.g. `paper-beta3`). Runs that several studies share are simulated once; two
-studies asking for the same path with different scenarios is an error.
+<params> is the run label (`RunSpec.run_label`): the parameter set's name (`param_set`),
+followed by `-name<value>` for each override that differs from the set (e.g. `paper-beta3`).
+Runs that several studies share are simulated once; two studies asking for the same path
+with different scenarios is an error.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def _value_label(v: float) -> str:
 @dataclass(frozen=True)
 class RunSpec:
     law: str
-    params_label: str
+    run_label: str
     ic: str
     scale: float
     scenario: Scenario
@@ -55,20 +56,20 @@ class RunSpec:
 
     @property
     def key(self) -> str:
-        return f"{self.law}/{self.params_label}/{self.ic}/{scale_label(self.scale)}"
+        return f"{self.law}/{self.run_label}/{self.ic}/{scale_label(self.scale)}"
 
     def path(self, results: str | Path = "results") -> Path:
         return Path(results) / "runs" / self.key / "run.mcap"
 
 
-def _effective(law: str, pset: str, overrides: dict[str, float]) -> dict[str, float]:
+def _effective(law: str, param_set: str, overrides: dict[str, float]) -> dict[str, float]:
     """The overrides that change the named set (an override equal to the set's value is no
     override: the run is the same run and is simulated once)."""
-    from controllers import PARAM_SETS, named_params
+    from controllers import LAWS, PARAM_SETS, named_params
 
-    if law not in ("FxNTSMC", "NFTSMC1", "NFTSMC2") or pset not in PARAM_SETS:
+    if law not in LAWS or param_set not in PARAM_SETS:
         return dict(overrides)  # the scenario check reports the bad name
-    base = named_params(law, pset).as_dict()
+    base = named_params(law, param_set).as_dict()
     out = {}
     for name, value in overrides.items():
         ref = base.get(name)
@@ -80,8 +81,8 @@ def _effective(law: str, pset: str, overrides: dict[str, float]) -> dict[str, fl
     return out
 
 
-def _override_label(pset: str, overrides: dict[str, float]) -> str:
-    return "-".join([pset, *(f"{k}{_value_label(overrides[k])}" for k in sorted(overrides))])
+def _override_label(param_set: str, overrides: dict[str, float]) -> str:
+    return "-".join([param_set, *(f"{k}{_value_label(overrides[k])}" for k in sorted(overrides))])
 
 
 def _reference_q0():
@@ -104,14 +105,14 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
     for study, spec in (config.get("studies") or {}).items():
         variants = spec.get("overrides") or [{}]
         for law in spec["laws"]:
-            for pset in spec["params"]:
+            for param_set in spec["params"]:
                 for variant_i, variant in enumerate(variants):
-                    overrides = _effective(law, pset, {**(gains.get(law) or {}), **variant})
+                    overrides = _effective(law, param_set, {**(gains.get(law) or {}), **variant})
                     for ic in spec["ics"]:
                         for scale in spec["scales"]:
                             where = (f"studies.{study}" + (f".overrides[{variant_i}]"
                                      if spec.get("overrides") else ""))
-                            kw = dict(defaults, law=law, params=pset,
+                            kw = dict(defaults, law=law, params=param_set,
                                       param_overrides=overrides,
                                       uncertainty_scale=float(scale))
                             branch = spec.get("ik_branch", "nearest")
@@ -147,7 +148,7 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                             except ValueError as exc:
                                 problems.append(f"{where}: {exc}")
                                 continue
-                            label = _override_label(pset, overrides)
+                            label = _override_label(param_set, overrides)
                             ic_label = ic if branch == "nearest" else f"{ic}-{branch}"
                             rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,))
                             old = runs.get(rs.key)
@@ -157,7 +158,7 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                                 problems.append(f"{where}: run {rs.key} is also defined by "
                                                 f"{', '.join(old.studies)} with another scenario")
                             else:
-                                runs[rs.key] = RunSpec(old.law, old.params_label, old.ic,
+                                runs[rs.key] = RunSpec(old.law, old.run_label, old.ic,
                                                        old.scale, old.scenario,
                                                        old.studies + (study,))
     if problems:

@@ -14,8 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
-PARAM_SETS = ("paper", "equal-gain")
+from controllers.params import LAWS, PARAM_SETS
+
 EXIT_OK = 0
 EXIT_FAIL = 2
 

@@ -69,6 +69,12 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
 # Parameter fields whose Python name is also a signal name (structured-name clash).
 PARAMETER_RENAMES = {"q": "q_exp"}
 
+
+def fmu_parameter_name(python_name: str) -> str:
+    """The FMU variable of a parameter: `Gamma[2]` -> `Gamma[2]`, `q` -> `q_exp`."""
+    base, bracket, rest = python_name.partition("[")
+    return PARAMETER_RENAMES.get(base, base) + bracket + rest
+
 LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
     ("logStatusError", "refused calls: invalid parameters, non-finite inputs or outputs, "
                        "calls in the wrong state (always sent)"),
@@ -130,8 +136,7 @@ class FMUSpec:
 
     def fmu_param_name(self, python_name: str) -> str:
         """`Gamma[2]` -> `Gamma[2]`, `q` -> `q_exp` (see PARAMETER_RENAMES)."""
-        base, bracket, rest = python_name.partition("[")
-        return PARAMETER_RENAMES.get(base, base) + bracket + rest
+        return fmu_parameter_name(python_name)
 
 
 def _index_label(name: str) -> str:

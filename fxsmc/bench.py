@@ -54,12 +54,13 @@ def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
 
     from plant.pybullet_plant import PyBulletPlant
     from plant.robot import TABLE2_ARM
+    from plant.trajectory import PAPER_INITIAL_STATE_RAD
     from plant.urdf import write_urdf_file
 
     with tempfile.TemporaryDirectory() as tmp:
         urdf = write_urdf_file(TABLE2_ARM, Path(tmp) / "arm3.urdf")
         plant = PyBulletPlant(urdf)
-        plant.reset((-1.6, -1.0, -0.5), (0.0, 0.0, 0.0))
+        plant.reset(PAPER_INITIAL_STATE_RAD, (0.0, 0.0, 0.0))
         c, body, joints = plant._cid, plant._body, plant._joints
         pb.setPhysicsEngineParameter(fixedTimeStep=h, numSubSteps=substeps, physicsClientId=c)
         tau = [10.0, 120.0, 40.0]
@@ -94,12 +95,13 @@ def plant_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
     from plant.disturbance import paper_disturbance
     from plant.pybullet_plant import PyBulletPlant
     from plant.robot import TABLE2_ARM
+    from plant.trajectory import PAPER_INITIAL_STATE_RAD
     from plant.urdf import write_urdf_file
 
     with tempfile.TemporaryDirectory() as tmp:
         urdf = write_urdf_file(TABLE2_ARM, Path(tmp) / "arm3.urdf")
         with PyBulletPlant(urdf, disturbance=paper_disturbance()) as plant:
-            plant.reset((-1.6, -1.0, -0.5), (0.0, 0.0, 0.0))
+            plant.reset(PAPER_INITIAL_STATE_RAD, (0.0, 0.0, 0.0))
             tau = [10.0, 120.0, 40.0]
             t0 = time.perf_counter()
             for _ in range(int(round(duration_s / h))):

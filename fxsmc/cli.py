@@ -11,9 +11,8 @@ import os
 import sys
 from pathlib import Path
 
-LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
-PARAM_SETS = ("paper", "equal-gain")
-VIAS = ("python", "fmu")
+from controllers.params import LAWS, PARAM_SETS
+from cosim.scenario import VIAS
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2

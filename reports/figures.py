@@ -17,10 +17,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from controllers.params import LAWS  # noqa: E402
 from plant.files import atomic_write_bytes  # noqa: E402
 
 COLORS = {"FxNTSMC": "#c0392b", "NFTSMC1": "#2471a3", "NFTSMC2": "#229954", "ref": "#222222"}
-LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
 DRAW_ORDER = ("NFTSMC1", "NFTSMC2", "FxNTSMC")  # the proposed law on top
 
 

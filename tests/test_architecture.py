@@ -152,3 +152,51 @@ def test_workflow_scripts_call_the_top_layer_only():
     for path in sorted((REPO / "workflows" / "scripts").glob("*.py")):
         mods = {m.split(".")[0] for _, m in imported_modules(path.read_text())}
         assert mods <= {"fxsmc", "reports"}, (path.name, mods)
+
+
+def _assignments(name: str) -> list[str]:
+    """Where a module-level name is bound by an assignment, over every project module."""
+    out = []
+    for _pkg, path in project_modules():
+        for node in ast.parse(path.read_text()).body:
+            targets = (node.targets if isinstance(node, ast.Assign) else
+                       [node.target] if isinstance(node, ast.AnnAssign) else [])
+            if any(isinstance(t, ast.Name) and t.id == name for t in targets):
+                out.append(str(path.relative_to(REPO)))
+    return out
+
+
+@pytest.mark.parametrize("name, home", [
+    ("LAWS", "controllers/params.py"),
+    ("PARAM_SETS", "controllers/params.py"),
+    ("PAPER_INITIAL_STATE_RAD", "plant/trajectory.py"),
+    ("PARAMETER_RENAMES", "fmus/spec.py"),
+])
+def test_one_source_per_fact(name, home):
+    assert _assignments(name) == [home]
+
+
+def test_the_papers_initial_state_is_written_once():
+    """p(0) = (-1.6, -1, -0.5) rad as a literal tuple: only in plant/trajectory.py."""
+    found = []
+    for _pkg, path in project_modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Tuple) and len(node.elts) == 3:
+                try:
+                    value = ast.literal_eval(node)
+                except ValueError:
+                    continue
+                if value == (-1.6, -1.0, -0.5):
+                    found.append(str(path.relative_to(REPO)))
+    assert found == ["plant/trajectory.py"]
+
+
+def test_log_lines_and_atomic_writes_are_written_once():
+    defs = {}
+    for _pkg, path in project_modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef) and node.name in (
+                    "_log", "append_log", "atomic_write_bytes", "atomic_write_text"):
+                defs.setdefault(node.name, []).append(str(path.relative_to(REPO)))
+    assert defs == {"append_log": ["plant/files.py"], "atomic_write_bytes": ["plant/files.py"],
+                    "atomic_write_text": ["plant/files.py"]}
