@@ -50,3 +50,19 @@ def check_step(h: float, substeps: int) -> tuple[float, int]:
     if isinstance(substeps, bool) or int(substeps) != substeps or int(substeps) < 1:
         raise PlantInputError(f"substeps must be an integer >= 1, got {substeps!r}")
     return h, int(substeps)
+
+
+class JointState:
+    """The plants' `q` (rad) and `dq` (rad/s), shape (n,): copies, so that a caller cannot
+    change the state behind the plant's back."""
+
+    _q: np.ndarray
+    _dq: np.ndarray
+
+    @property
+    def q(self) -> np.ndarray:
+        return self._q.copy()
+
+    @property
+    def dq(self) -> np.ndarray:
+        return self._dq.copy()

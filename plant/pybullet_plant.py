@@ -47,6 +47,7 @@ import pybullet as pb
 
 from plant._common import (
     Disturbance,
+    JointState,
     PlantInputError,
     check_step,
     check_vector,
@@ -79,7 +80,7 @@ def _floats(x) -> list[float]:
     return [float(v) for v in np.asarray(x, dtype=float).reshape(-1)]
 
 
-class PyBulletPlant:
+class PyBulletPlant(JointState):
     """A PyBullet DIRECT-mode plant; one physics client per instance (instances are independent).
 
     urdf_path: URDF file of a fixed-base serial arm with revolute joints and an `ee` link.
@@ -238,14 +239,6 @@ class PyBulletPlant:
         states = pb.getJointStates(self._body, self._joints, physicsClientId=self._cid)
         self._q = np.array([s[0] for s in states])
         self._dq = np.array([s[1] for s in states])
-
-    @property
-    def q(self) -> np.ndarray:
-        return self._q.copy()
-
-    @property
-    def dq(self) -> np.ndarray:
-        return self._dq.copy()
 
     # -- integration -------------------------------------------------------------------
     def step(self, tau, h: float, substeps: int = 1, *, accelerations: str = "all") -> None:

@@ -18,11 +18,17 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from plant._common import Disturbance, check_step, check_vector, load_pinocchio
+from plant._common import (
+    Disturbance,
+    JointState,
+    check_step,
+    check_vector,
+    load_pinocchio,
+)
 from plant.robot import GRAVITY_MPS2
 
 
-class ReferencePlant:
+class ReferencePlant(JointState):
     """RK4 on pin.aba. urdf: a URDF path or text; disturbance as for PyBulletPlant."""
 
     def __init__(
@@ -45,14 +51,6 @@ class ReferencePlant:
         self._q = check_vector("q0", q0, self.n_dof).copy()
         self._dq = check_vector("dq0", dq0, self.n_dof).copy()
         self.t = float(t0)
-
-    @property
-    def q(self) -> np.ndarray:
-        return self._q.copy()
-
-    @property
-    def dq(self) -> np.ndarray:
-        return self._dq.copy()
 
     def _tau_applied(self, t: float, q, dq, tau) -> np.ndarray:
         return tau if self.disturbance is None else tau - self.disturbance(t, q, dq)
