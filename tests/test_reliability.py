@@ -18,7 +18,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from cosim.recorder import RecordingError, read_run
+from cosim.recording import RecordingError, read_run
 from cosim.sweep import SweepError, check_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -112,7 +112,7 @@ def test_killed_run_leaves_nothing_that_looks_complete(tmp_path):
     out = tmp_path / "runs" / "run.mcap"
     # 100 substeps: with the native plant loop a 20 s run at 10 substeps can finish (FMU
     # cached) before the kill at 4 s, and then there is nothing to kill.
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "--duration", "20",
+    proc = subprocess.Popen([sys.executable, "-m", "fxsmc.cli", "run", "--duration", "20",
                              "--substeps", "100", "--out", str(out), "--no-progress"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(4.0)
@@ -126,7 +126,7 @@ def test_killed_run_leaves_nothing_that_looks_complete(tmp_path):
 def test_terminated_recording_cleans_its_temporary_file(tmp_path):
     code = (
         "import time, numpy as np\n"
-        "from cosim.recorder import Channel, RunRecorder\n"
+        "from cosim.recording import Channel, RunRecorder\n"
         f"r = RunRecorder({str(tmp_path / 'run.mcap')!r}, [Channel('/a', {{'x': 1}})], {{}})\n"
         "for k in range(100): r.write('/a', k * 1e-3, x=[1.0])\n"
         "print('ready', flush=True)\n"

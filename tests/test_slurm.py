@@ -9,7 +9,7 @@ that only this test cluster needs are passed on the command line (`CLUSTER_ARGS`
 
 The results must equal a local run of the same configuration bit for bit (`assert_same_results`),
 except each recording's ``fxsmc.host`` metadata record: it holds the wall-clock time, host name
-and platform of the process that wrote it (see `cosim.recorder.host_info`), which differ between
+and platform of the process that wrote it (see `cosim.recording.provenance`), which differ between
 any two runs by design. Everything else in a recording (schemas, channels with their metadata,
 every message's channel, times, sequence and payload bytes, the ``fxsmc.run`` record) is compared.
 

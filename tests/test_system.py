@@ -158,7 +158,7 @@ def test_checker_refuses_a_bad_archive_naming_the_element(built, tmp_path, case,
     assert "\n" not in str(exc.value)
     # the command line: exit 2, that one message, no recording written
     out = tmp_path / "run.mcap"
-    proc = subprocess.run([sys.executable, "-m", "fmus.system.cli", "system", "run", str(bad),
+    proc = subprocess.run([sys.executable, "-m", "fxsmc.system_cli", "system", "run", str(bad),
                            "--out", str(out)], capture_output=True, text=True, cwd=REPO)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -1,4 +1,4 @@
-"""`fxsmc system build|run` (fmus/system/cli.py): bad input is exit 2, one line, no files."""
+"""`fxsmc system build|run` (fxsmc/system_cli.py): bad input is exit 2, one line, no files."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import io
 
 import pytest
 
-from fmus.system.cli import add_parser, main
+from fxsmc.system_cli import add_parser, main
 
 
 def _run(argv: list[str]) -> tuple[int, str]:
@@ -65,7 +65,7 @@ def test_run_refuses_bad_paths(tmp_path, name, message):
 
 def test_the_top_level_cli_can_register_and_dispatch_it(tmp_path):
     """cosim/cli.py will do add_parser(sub) and then args.func(args), as for its commands."""
-    from cosim.cli import _Parser
+    from fxsmc.cli import _Parser
 
     parser = _Parser(prog="fxsmc")
     add_parser(parser.add_subparsers(dest="command", parser_class=_Parser))

@@ -11,9 +11,8 @@ import os
 import sys
 from pathlib import Path
 
-LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
-PARAM_SETS = ("paper", "equal-gain")
-VIAS = ("python", "fmu")
+from controllers.params import LAWS, PARAM_SETS
+from cosim.scenario import VIAS
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -116,13 +115,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     import fmus.cli
+    import fxsmc.system_cli
 
     fmus.cli.register(sub)
+    fxsmc.system_cli.add_parser(sub)
     return parser
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from cosim.bench import main_bench
+    from fxsmc.bench import main_bench
 
     if args.repeats < 1:
         raise UsageError(f"--repeats {args.repeats}: must be >= 1")
@@ -132,7 +133,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.sweep_studies is not None and args.no_sweep:
         raise UsageError("--sweep-studies: not with --no-sweep")
     if args.sweep_studies is not None:
-        from cosim.bench import check_studies
+        from fxsmc.bench import check_studies
 
         studies = [s for s in args.sweep_studies.split(",") if s]
         try:
@@ -184,7 +185,7 @@ def _scenario_from_args(args: argparse.Namespace):
             msgs.append(f"{flag.get(key, '--' + key)}:{rule}")
         raise UsageError("; ".join(msgs)) from None
     try:
-        from cosim.loop import law_params
+        from cosim.parts import law_params
 
         law_params(scenario, 3)
     except ParameterError as exc:
@@ -221,7 +222,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_metrics(args: argparse.Namespace) -> int:
     import json
 
-    from cosim.recorder import RecordingError
+    from cosim.recording import RecordingError
     from reports.metrics import MetricsError, metrics_from_mcap
 
     window = _floats("--window", args.window, 2)

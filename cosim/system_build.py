@@ -110,12 +110,18 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
 
 def component_fmu(kind: str, out_dir: Path) -> Path:
     """DIR/Plant.fmu or DIR/Reference.fmu by `fxsmc fmu build --component KIND --out DIR`."""
-    from cosim.cli import main as fxsmc
+    import argparse
 
+    import fmus.cli
+
+    parser = argparse.ArgumentParser(prog="fxsmc")
+    fmus.cli.register(parser.add_subparsers(dest="command", required=True))
     err = io.StringIO()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         try:
-            rc = fxsmc(["fmu", "build", "--component", kind, "--out", str(out_dir)])
+            args = parser.parse_args(["fmu", "build", "--component", kind,
+                                      "--out", str(out_dir)])
+            rc = args.func(args)
         except SystemExit as exc:           # argparse: no --component yet
             rc = exc.code
     path = out_dir / (PLANT_FMU if kind == "plant" else REFERENCE_FMU)

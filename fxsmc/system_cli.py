@@ -119,8 +119,8 @@ def scenario_from_args(args: argparse.Namespace):
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
+    from cosim.system_build import build_system
     from fmus.system.model import SystemSpecError
-    from fmus.system.scenario import build_system
 
     scenario = scenario_from_args(args)
     for opt in ("plant_fmu", "reference_fmu"):
@@ -214,7 +214,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _standalone(argv: list[str] | None = None) -> int:
-    """`python -m fmus.system.cli ...`: the `system` command without the top-level CLI."""
+    """`python -m fxsmc.system_cli ...`: the `system` command without the top-level CLI."""
     parser = argparse.ArgumentParser(prog="fxsmc")
     sub = parser.add_subparsers(dest="command", required=True)
     add_parser(sub)
