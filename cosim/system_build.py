@@ -38,7 +38,7 @@ PLANT_FMU, REFERENCE_FMU = "Plant.fmu", "Reference.fmu"
 
 def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
     """q(0), dq(0) (rad, rad/s) of the scenario, as cosim.loop.simulate forms them."""
-    from cosim.loop import reference_for, robot_for
+    from cosim.parts import reference_for, robot_for
 
     robot = robot_for(scenario)
     n = robot.n_dof
@@ -53,7 +53,7 @@ def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
 
 def law_parameters(scenario, n: int) -> dict[str, float]:
     """{"law.<FMU parameter>": value} of the scenario's parameter set (theta order)."""
-    from cosim.loop import law_params
+    from cosim.parts import law_params
     from fmus.spec import PARAMETER_RENAMES
 
     params = law_params(scenario, n)
@@ -67,7 +67,7 @@ def law_parameters(scenario, n: int) -> dict[str, float]:
 def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
     from fmpy import read_model_description
 
-    from cosim.loop import robot_for
+    from cosim.parts import robot_for
     from cosim.scenario import IK_BRANCHES
 
     n = robot_for(scenario).n_dof

@@ -88,7 +88,7 @@ def _floats(option: str, text: str, n: int | None = None) -> list[float]:
 
 def scenario_from_args(args: argparse.Namespace):
     from controllers import ParameterError
-    from cosim.loop import law_params, robot_for
+    from cosim.parts import law_params, robot_for
     from cosim.scenario import Scenario, ScenarioError
 
     overrides = {}

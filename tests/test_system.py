@@ -215,13 +215,14 @@ def test_every_bound_parameter_takes_effect_in_fmpys_ssp_instantiation(built, la
 def _python_tau(steps: int) -> np.ndarray:
     """tau of FxNTSMC with A_PARAMS and the constant A_INPUTS, from the CasADi step
     function in process (no FMU): rows k = 0..steps, tau computed from x_k."""
-    from cosim.loop import PythonController
+    from cosim.parts import PythonController
 
     gamma = list(named_params("FxNTSMC", "paper", n_dof=3).Gamma)
     gamma[1] = 0.7
     params = named_params("FxNTSMC", "paper", n_dof=3, beta=3.0, uncertainty_scale=0.3,
                           Gamma=tuple(gamma))
-    c = PythonController("FxNTSMC", write_urdf(TABLE2_ARM), params, 1e-3)
+    c = PythonController("FxNTSMC", write_urdf(TABLE2_ARM), params, 1e-3,
+                         gravity_mps2=TABLE2_ARM.gravity_mps2)
     u = {k: np.array(v) for k, v in A_INPUTS.items()}
     c.reset(u["q"], u["dq"])
     return np.array([c.step(k * 1e-3, u["q"], u["dq"], u["q_d"], u["dq_d"], u["ddq_d"])[0]
