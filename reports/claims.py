@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from reports.tables import fmt_number, joint_indices
+
 HOLDS, PARTLY, FAILS, UNKNOWN = "holds", "partly", "does not hold", "not tested"
 
 
@@ -39,7 +41,20 @@ def _row(df, law, pset="paper"):
 
 
 def _joint_norm(r) -> float:
-    return float(math.sqrt(sum(float(r[f"rmse_e{i}"]) ** 2 for i in (1, 2, 3))))
+    return float(math.sqrt(sum(float(r[f"rmse_e{i}"]) ** 2 for i in joint_indices(r.index))))
+
+
+def _bound(r) -> float:
+    """Eq. 23's bound of the run's own recorded gains (s)."""
+    v = r.get("sliding_bound_s")
+    return math.nan if v is None else float(v)
+
+
+def _bounds_text(rows) -> str:
+    vals = sorted({round(_bound(r), 6) for r in rows if math.isfinite(_bound(r))})
+    if not vals:
+        return "—"
+    return " s, ".join(fmt_number(v) for v in vals) + " s"
 
 
 def _settle(r) -> float | None:
@@ -55,34 +70,42 @@ def _sum(r, prefix) -> float:
     return float(sum(float(r[c]) for c in r.index if str(c).startswith(prefix)))
 
 
-def claim_convergence(df: pd.DataFrame, bound_s: float) -> Verdict:
+def claim_convergence(df: pd.DataFrame) -> Verdict:
     """Rule: holds if every FxNTSMC run of the initial-condition study and the paper case,
-    with the paper's gains, settles (|e| <= 1e-3 rad) and the settling times stay below one
-    constant (Eq. 23's bound + 2 s for the reaching phase); partly if that is true only with
-    the equal-gain set; otherwise does not hold."""
+    with the paper's set, settles (|e| <= 1e-3 rad) within one constant: its own Eq. 23
+    bound (from the run's recorded gains) + 2 s for the reaching phase; partly if that is
+    true only with the equal-gain set; otherwise does not hold; not tested without runs."""
     claim = ("The FxNTSM surface makes the control errors converge quickly, within a fixed "
              "time, without singularity.")
-    limit = bound_s + 2.0
     out = {}
+    used = []
     ic_runs = _study(df, "paper_case", "initial_condition", "initial_condition_equal_gain")
     for pset in ("paper", "equal-gain"):
         runs = ic_runs[(ic_runs["law"] == "FxNTSMC") & (ic_runs["param_set"] == pset)]
-        times = [_settle(r) for _, r in runs.iterrows()]
-        out[pset] = (len(times), sum(t is None for t in times),
+        rows = [r for _, r in runs.iterrows()]
+        used += rows
+        times = [_settle(r) for r in rows]
+        late = sum(t is not None and not t <= _bound(r) + 2.0
+                   for r, t in zip(rows, times, strict=True))
+        out[pset] = (len(times), sum(t is None for t in times), late,
                      max((t for t in times if t is not None), default=None))
     finite = bool((df[df["law"] == "FxNTSMC"]["status"] == "completed").all())
 
     def txt(pset):
-        n, never, worst = out[pset]
-        w = "—" if worst is None else f"{worst:.2f} s"
-        return f"{pset}: {n - never}/{n} runs settle, slowest {w}"
+        n, never, late, worst = out[pset]
+        if n == 0:
+            return f"{pset}: not run"
+        settled = f"{n - never} of {n} runs settle" if never else f"all {n} runs settle"
+        if never == n:
+            return f"{pset}: none of the {n} runs settles within the run"
+        slow = f", the slowest after {fmt_number(worst)} s"
+        return f"{pset}: {settled}{slow}" + (f" ({late} after the limit)" if late else "")
 
     sing = ("every FxNTSMC run stayed finite (no singularity)" if finite else
             "some FxNTSMC run stopped (see Failed runs)")
-    ev = (f"{txt('paper')}; {txt('equal-gain')} (limit used: Eq. 23 bound "
-          f"{bound_s:.2f} s + 2 s); {sing}.")
-    ok = {p: out[p][0] > 0 and out[p][1] == 0 and out[p][2] is not None and out[p][2] <= limit
-          for p in out}
+    ev = (f"{txt('paper')}; {txt('equal-gain')} (limit: each run's Eq. 23 bound, "
+          f"{_bounds_text(used)}, + 2 s); {sing}.")
+    ok = {p: out[p][0] > 0 and out[p][1] == 0 and out[p][2] == 0 for p in out}
     verdict = HOLDS if ok["paper"] else (PARTLY if ok["equal-gain"] else FAILS)
     if out["paper"][0] == 0:
         verdict = UNKNOWN
@@ -96,19 +119,21 @@ def claim_observer(df: pd.DataFrame, delta_rms: dict[str, float]) -> Verdict:
     r = _row(df, "FxNTSMC")
     if r is None or r["status"] != "completed" or not delta_rms:
         return Verdict(claim, UNKNOWN, "the paper case of FxNTSMC was not run", "fig4")
-    ratios = [float(r[f"observer_rmse_{i}"]) / delta_rms[f"paper/{i}"] for i in (1, 2, 3)]
+    joints = joint_indices(r.index, "observer_rmse_")
+    ratios = [float(r[f"observer_rmse_{i}"]) / delta_rms[f"paper/{i}"] for i in joints]
     r2 = _row(df, "FxNTSMC", "equal-gain")
     extra = ""
     if r2 is not None and r2["status"] == "completed" and "equal-gain/1" in delta_rms:
         ratios2 = [float(r2[f"observer_rmse_{i}"]) / delta_rms[f"equal-gain/{i}"]
-                   for i in (1, 2, 3)]
-        extra = (f"; with equal-gain {max(ratios2):.1%} (the 13.1 rad/s² switching makes the "
-                 f"true δ chatter through its 0.2·M·p̈ part, which no smooth estimate follows)")
+                   for i in joint_indices(r2.index, "observer_rmse_")]
+        extra = (f"; with equal-gain {fmt_number(100 * max(ratios2))} % (the 13.1 rad/s² "
+                 f"switching makes the true δ chatter through its 0.2·M·p̈ part, which no "
+                 f"smooth estimate follows)")
     worst = max(ratios)
     verdict = HOLDS if worst < 0.05 else (PARTLY if worst < 0.25 else FAILS)
-    ev = (f"observer RMSE / RMS(δ) over [2, 20] s, worst joint: {worst:.1%} with the paper's "
-          f"gains{extra}. Alone on a synthetic plant its settling time stays below 0.5 s for "
-          f"initial errors from 1e-2 to 1e3 (tests/test_controllers.py).")
+    ev = (f"observer RMSE / RMS(δ) over [2, 20] s, worst joint: {fmt_number(100 * worst)} % "
+          f"with the paper's gains{extra}. Alone on a synthetic plant its settling time stays "
+          f"below 0.5 s for initial errors from 1e-2 to 1e3 (tests/test_controllers.py).")
     return Verdict(claim, verdict, ev, "fig4")
 
 
@@ -133,30 +158,33 @@ def claim_chattering(df: pd.DataFrame) -> Verdict:
     ok_paper = ratio("paper") < 0.1
     ok_equal = "equal-gain" in vals and ratio("equal-gain") < 0.1
     ev = (f"total variation of τ per second after 2 s, FxNTSMC / best baseline: "
-          f"{ratio('paper'):.3g} with the paper's gains (B = 0.1 vs q̄ + B = 13.1)")
+          f"{fmt_number(ratio('paper'))} with the paper's gains (B = 0.1 vs q̄ + B = 13.1)")
     if "equal-gain" in vals:
-        ev += f", {ratio('equal-gain'):.3g} at equal switching gain 13.1"
+        ev += f", {fmt_number(ratio('equal-gain'))} at equal switching gain 13.1"
     verdict = HOLDS if ok_paper and ok_equal else (PARTLY if ok_paper else FAILS)
     if verdict == PARTLY:
         ev += ": the reduction comes with the smaller switching gain, not from the law itself"
     return Verdict(claim, verdict, ev + ".", "fig8")
 
 
-def claim_fixed_time_bound(df: pd.DataFrame, e0_norm: dict[str, float], bound_s: float
-                           ) -> Verdict:
-    """Rule: holds if, for FxNTSMC with the paper's gains, every run of the initial-condition
+def claim_fixed_time_bound(df: pd.DataFrame) -> Verdict:
+    """Rule: holds if, for FxNTSMC with the paper's set, every run of the initial-condition
     study settles and the settling time saturates with the initial error (a fixed-time law's
     settling time is bounded; a finite-time law's grows without bound): from the
-    second-largest to the largest ||e1(0)|| it grows by less than 15 %. Partly if that is true
-    only with the equal-gain set; otherwise does not hold."""
+    second-largest to the largest ||e1(0)|| (read from each recording) it grows by less than
+    15 %. Partly if that is true only with the equal-gain set; otherwise does not hold; not
+    tested with fewer than three initial conditions."""
     claim = ("Global fixed-time stability: the convergence time is bounded independently of the "
              "initial condition and can be pre-computed from the design constants.")
     res = {}
+    used = []
     ic_runs = _study(df, "paper_case", "initial_condition", "initial_condition_equal_gain")
     for pset in ("paper", "equal-gain"):
         rows = ic_runs[(ic_runs["law"] == "FxNTSMC") & (ic_runs["param_set"] == pset)
-                       & ic_runs["ic"].isin(list(e0_norm))]
-        res[pset] = sorted((e0_norm[r["ic"]], _settle(r)) for _, r in rows.iterrows())
+                       & ic_runs["initial_error_norm"].notna()]
+        used += [r for _, r in rows.iterrows()]
+        res[pset] = sorted(((float(r["initial_error_norm"]), _settle(r))
+                            for _, r in rows.iterrows()), key=lambda p: p[0])
     if len(res["paper"]) < 3:
         return Verdict(claim, UNKNOWN, "the initial-condition study was not run", "settle-vs-ic")
 
@@ -167,13 +195,14 @@ def claim_fixed_time_bound(df: pd.DataFrame, e0_norm: dict[str, float], bound_s:
         return t_b <= 1.15 * t_a
 
     def fmt(pts):
-        return ", ".join(f"{e:.2g} rad → {'never' if t is None else f'{t:.2f} s'}"
-                         for e, t in pts)
+        return ", ".join(f"{fmt_number(e)} rad → "
+                         f"{'never' if t is None else fmt_number(t) + ' s'}" for e, t in pts)
 
     ev = (f"settling time by ‖e1(0)‖, paper gains: {fmt(res['paper'])}; equal-gain: "
-          f"{fmt(res['equal-gain'])}. The reaching-time bound of Eq. 35 depends on "
+          f"{fmt(res['equal-gain']) or 'not run'}. The reaching-time bound of Eq. 35 depends on "
           f"Φ = Γ|e2|^(γ−1), which tends to 0 as e2 → 0 for γ = η/q > 1, so it is not a "
-          f"constant of the design; only the sliding phase has one (Eq. 23: {bound_s:.2f} s).")
+          f"constant of the design; only the sliding phase has one (Eq. 23: "
+          f"{_bounds_text(used)}).")
     verdict = HOLDS if ok(res["paper"]) else (PARTLY if ok(res["equal-gain"]) else FAILS)
     return Verdict(claim, verdict, ev, "settle-vs-ic")
 
@@ -196,9 +225,9 @@ def claim_accuracy(df: pd.DataFrame) -> Verdict:
         return v["FxNTSMC"] < min(v["NFTSMC1"], v["NFTSMC2"])
 
     def fmt(p):
-        return ", ".join(f"{k} {v:.3g}" for k, v in out[p].items())
+        return ", ".join(f"{k} {fmt_number(v)}" for k, v in out[p].items())
 
-    ev = f"‖RMSE(e1..e3)‖ in rad, paper gains: {fmt('paper')}"
+    ev = f"‖RMSE(e1..en)‖ in rad, paper gains: {fmt('paper')}"
     if "equal-gain" in out:
         ev += f"; equal-gain: {fmt('equal-gain')}"
     ev += ". The paper reports about 1.6e-8 rad per joint for FxNTSMC."
@@ -207,7 +236,8 @@ def claim_accuracy(df: pd.DataFrame) -> Verdict:
     return Verdict(claim, verdict, ev, "fig7")
 
 
-def all_verdicts(df, e0_norm, bound_s, delta_rms) -> list[Verdict]:
-    return [claim_convergence(df, bound_s), claim_observer(df, delta_rms),
-            claim_chattering(df), claim_fixed_time_bound(df, e0_norm, bound_s),
-            claim_accuracy(df)]
+def all_verdicts(df: pd.DataFrame, delta_rms: dict[str, float]) -> list[Verdict]:
+    """The five verdicts; df: the Table 4 frame (table4.csv), delta_rms: RMS of the true
+    delta per '<set>/<joint>' (rad/s^2) from the paper-case recordings."""
+    return [claim_convergence(df), claim_observer(df, delta_rms), claim_chattering(df),
+            claim_fixed_time_bound(df), claim_accuracy(df)]

@@ -176,7 +176,9 @@ def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1)) -> list[P
 
 
 def _joint_rmse_norm(df: pd.DataFrame) -> pd.Series:
-    cols = [c for c in ("rmse_e1", "rmse_e2", "rmse_e3") if c in df]
+    from reports.tables import joint_indices
+
+    cols = [f"rmse_e{i}" for i in joint_indices(df)]
     return np.sqrt((df[cols] ** 2).sum(axis=1))
 
 
@@ -204,14 +206,17 @@ def rmse_vs_scale(table: pd.DataFrame, stem) -> list[Path]:
     return save(fig, stem)
 
 
-def settle_vs_initial_error(table: pd.DataFrame, e0_norm: Mapping[str, float], stem,
-                            bound_s: float | None = None, duration_s: float = 20.0
+def settle_vs_initial_error(table: pd.DataFrame, stem, duration_s: float = 20.0
                             ) -> list[Path]:
-    """Max over joints of the settling time (|e| <= 1e-3 rad) against |e1(0)|.
+    """Max over joints of the settling time (|e| <= 1e-3 rad) against ||e1(0)|| (the table's
+    initial_error_norm, read from each recording).
 
-    Runs that never settle are drawn at the top edge (open markers). bound_s: Eq. 23's
-    sliding-phase bound for FxNTSMC (the reaching phase has no constant bound, Eq. 35).
+    Runs that never settle are drawn at the top edge (open markers). The dashed line is
+    Eq. 23's sliding-phase bound of the FxNTSMC runs' recorded gains (sliding_bound_s; the
+    reaching phase has no constant bound, Eq. 35).
     """
+    bounds = sorted(set(table.loc[table["law"] == "FxNTSMC", "sliding_bound_s"].dropna()))
+    bound_s = bounds[0] if len(bounds) == 1 else None
     fig, ax = plt.subplots(figsize=(7.5, 4.4))
     settle_cols = [c for c in table.columns if c.startswith("settle_s_")]
     band = 0
@@ -219,10 +224,10 @@ def settle_vs_initial_error(table: pd.DataFrame, e0_norm: Mapping[str, float], s
         for pset, marker, ls in (("paper", "o", "-"), ("equal-gain", "s", ":")):
             set_col = "param_set" if "param_set" in table else "params"
             r = table[(table["law"] == law) & (table[set_col] == pset)
-                      & table["ic"].isin(list(e0_norm))]
+                      & table["initial_error_norm"].notna()]
             if r.empty:
                 continue
-            xs = np.array([e0_norm[ic] for ic in r["ic"]])
+            xs = r["initial_error_norm"].to_numpy(dtype=float)
             vals = r[settle_cols].to_numpy(dtype=float)
             never = np.isnan(vals).any(axis=1) | (r["status"] != "completed").to_numpy()
             # never-settled runs sit in a band above the run's end, one row per law and set

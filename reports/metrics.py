@@ -14,14 +14,18 @@ Keys (units; per-joint values are lists in joint order):
     observer_rmse               per joint: RMSE of delta_hat - delta over the window (rad/s^2),
                                 null for laws without an observer
     window_s                    [t_start, t_end] actually used (Table 4: [2, 20] s)
+    initial_error               per joint: e1(0) = q(0) - q_d(0), the first recorded sample
+                                (rad); an input of the run, so given for a diverged run too
+    sliding_bound_s             Eq. 23's sliding-phase bound t_s for the run's recorded
+                                FxNTSMC gains (named set + overrides of Gamma, q, eta) (s);
+                                null for the other laws; a design constant, given always
     status, reason              "completed", or "diverged" and why; for a diverged run every
-                                numeric key is null (its partial data is not a result)
+                                other numeric key is null (its partial data is not a result)
     law, params, ic, scale      from the recording's scenario
 """
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
@@ -64,13 +68,16 @@ def compute_metrics(frames: dict, scenario: dict, status: dict,
     }
     keys = ["rmse_ex", "rmse_ey", "rmse_ez", *[f"rmse_e{i + 1}" for i in range(n)],
             "settle_s", "peak_tau", "chattering", "observer_rmse"]
-    if base["status"] != "completed":
-        return {**base, **{k: None for k in keys}, "window_s": None}
-
-    t = js["t"].to_numpy()
     q = js[[f"q[{i + 1}]" for i in range(n)]].to_numpy()
     ref = frames["/reference"]
     q_d = ref[[f"q_d[{i + 1}]" for i in range(n)]].to_numpy()
+    inputs = {"initial_error": ([float(v) for v in q[0] - q_d[0]]
+                                if len(q) and len(q_d) else None),
+              "sliding_bound_s": sliding_bound(scenario, n)}
+    if base["status"] != "completed":
+        return {**base, **{k: None for k in keys}, "window_s": None, **inputs}
+
+    t = js["t"].to_numpy()
     ee = frames["/ee"]
     x = ee[[f"x[{i + 1}]" for i in range(3)]].to_numpy()
     x_d = ee[[f"x_d[{i + 1}]" for i in range(3)]].to_numpy()
@@ -103,7 +110,24 @@ def compute_metrics(frames: dict, scenario: dict, status: dict,
     else:
         out["observer_rmse"] = None
     out["window_s"] = [float(t[win][0]), float(t[win][-1])]
+    out.update(inputs)
     return out
+
+
+def sliding_bound(scenario: dict, n: int) -> float | None:
+    """Eq. 23's bound t_s <= max_i (t1s_i + t2s_i) (s) for the gains a run recorded: the
+    scenario's named set of FxNTSMC with its overrides of Gamma_i, q, eta (the exponents).
+    None for the laws without that surface. Only the analytic bound is taken from
+    `controllers`; the gains come from the recording's scenario."""
+    if scenario.get("law") != "FxNTSMC":
+        return None
+    from controllers import bounds, named_params
+
+    p = named_params("FxNTSMC", scenario.get("params") or "paper", n_dof=n)
+    over = scenario.get("param_overrides") or {}
+    gammas = (float(over["Gamma"]),) * n if "Gamma" in over else tuple(p.Gamma)
+    return bounds.sliding_time_bound(gammas, float(over.get("q", p.q)),
+                                     float(over.get("eta", p.eta)))
 
 
 def metrics_from_mcap(path: str | Path,
@@ -118,7 +142,3 @@ def metrics_from_mcap(path: str | Path,
         raise MetricsError(f"{path}: metadata 'fxsmc.run' lacks a scenario/status record")
     frames = read_run(path)
     return compute_metrics(frames, scenario, status, window_s)
-
-
-def is_number(x) -> bool:
-    return isinstance(x, int | float) and math.isfinite(x)

@@ -8,8 +8,6 @@ MCAP recordings); nothing is simulated here.
 from __future__ import annotations
 
 import base64
-import html
-import math
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +18,7 @@ from reports.atomic import atomic_write_text
 from reports.claims import all_verdicts
 from reports.deviations import DEVIATIONS
 from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS
+from reports.tables import fmt_number
 
 FIGURES: tuple[tuple[str, str, str], ...] = (
     ("fig3", "Figure 3", "Measured joint velocity and the FxDO's estimate v̂2 (FxNTSMC, paper "
@@ -35,6 +34,7 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
      "that shows the switching (chattering) of each law."),
     ("fig5_equal-gain", "Figure 5, equal gain", "As Figure 5 with the equal-gain set "
      "(FxNTSMC's B = 13.1)."),
+    ("fig6_equal-gain", "Figure 6, equal gain", "As Figure 6 with the equal-gain set."),
     ("fig7_equal-gain", "Figure 7, equal gain", "As Figure 7 with the equal-gain set."),
     ("fig8_equal-gain", "Figure 8, equal gain", "As Figure 8 with the equal-gain set."),
     ("rmse_vs_scale", "Uncertainty study", "RMSE over [2, 20] s against the uncertainty scale "
@@ -50,15 +50,7 @@ _TEMPLATE = Path(__file__).with_name("templates") / "report.html.j2"
 
 
 def _fmt(x: Any) -> str:
-    if x is None:
-        return "—"
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return html.escape(str(x))
-    if math.isnan(v):
-        return "—"
-    return f"{v:.4g}"
+    return fmt_number(x)  # the template escapes the text
 
 
 def _img(path: Path) -> str | None:
@@ -91,20 +83,32 @@ def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = 
     return rows
 
 
-def metrics_rows(df: pd.DataFrame) -> list[dict]:
-    cols = [c for c in df.columns if c.startswith(("settle_s_", "peak_tau_", "chattering_",
-                                                  "observer_rmse_"))]
+def metrics_rows(df: pd.DataFrame) -> tuple[list[dict], list[str]]:
+    """The "All runs" table: (one dict per run with its key, status and formatted values,
+    the metric columns in display order)."""
+    rmse = [c for c in df.columns if c in TABLE4_COLUMNS or (c.startswith("rmse_e")
+                                                            and c[6:].isdigit())]
+    cols = rmse + [c for c in df.columns if c.startswith(("settle_s_", "peak_tau_",
+                                                          "chattering_", "observer_rmse_"))]
     out = []
     for _, r in df.iterrows():
         out.append({"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
-                    "status": r["status"],
-                    "values": [_fmt(r[c]) for c in TABLE4_COLUMNS] + [_fmt(r[c]) for c in cols]})
+                    "status": r["status"], "values": [_fmt(r[c]) for c in cols]})
     return out, cols
 
 
+def _paper_case_bounds(df: pd.DataFrame) -> list[dict]:
+    """Eq. 23's bound of each FxNTSMC paper-case run, from its recorded gains."""
+    from reports.tables import in_study
+
+    case = in_study(df, "paper_case")
+    rows = case[(case["law"] == "FxNTSMC") & case["sliding_bound_s"].notna()]
+    return [{"params": r["params"], "value": fmt_number(r["sliding_bound_s"])}
+            for _, r in rows.iterrows()]
+
+
 def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: dict,
-                 e0_norm: dict[str, float], bound_s: float, delta_rms: dict[str, float],
-                 config: dict, out_html: str | Path) -> Path:
+                 delta_rms: dict[str, float], config: dict, out_html: str | Path) -> Path:
     df = pd.read_csv(table_csv)
     figures_dir = Path(figures_dir)
     figs = []
@@ -113,7 +117,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         if src is not None:
             figs.append({"id": stem.replace("_", "-"), "title": title, "caption": caption,
                          "src": src})
-    verdicts = all_verdicts(df, e0_norm, bound_s, delta_rms)
+    verdicts = all_verdicts(df, delta_rms)
     failed = df[df["status"] != "completed"]
     mrows, mcols = metrics_rows(df)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
@@ -125,7 +129,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
         failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
-        n_runs=len(df), metrics=mrows, metrics_cols=list(TABLE4_COLUMNS) + mcols,
-        provenance=provenance, config=config, bound_s=bound_s,
+        n_runs=len(df), metrics=mrows, metrics_cols=mcols,
+        provenance=provenance, config=config, bounds=_paper_case_bounds(df),
     )
     return atomic_write_text(out_html, text)

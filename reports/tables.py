@@ -1,8 +1,9 @@
 """Table 4 from the per-run metrics files: results/tables/table4.csv and table4.md.
 
 table4.csv has one row per run: law, params, ic, scale, rmse_ex, rmse_ey, rmse_ez, rmse_e1,
-rmse_e2, rmse_e3 (the contract), then the other metrics flattened per joint (settle_s_1,
-peak_tau_1, chattering_1, observer_rmse_1, ...), status, reason, studies, path.
+rmse_e2, rmse_e3 (the contract; rmse_e4... for a larger arm), sliding_bound_s, the other
+metrics flattened per joint (settle_s_1, peak_tau_1, chattering_1, observer_rmse_1,
+initial_error_1, ...), status, reason, param_set, studies, path, initial_error_norm.
 table4.md puts the paper's Table 4 beside ours for the paper case (s = 0.2, p(0) of the
 paper, both parameter sets).
 """
@@ -22,9 +23,46 @@ KEY_COLUMNS = ["law", "params", "ic", "scale"]
 LAW_ORDER = {"NFTSMC1": 0, "NFTSMC2": 1, "FxNTSMC": 2}
 
 
+def joint_indices(names, prefix: str = "rmse_e") -> list[int]:
+    """The joint numbers i that `names` (a frame's columns, a row's index) has `<prefix><i>`
+    entries for: the recordings' joint count, not a fixed 3."""
+    names = names.columns if hasattr(names, "columns") else names
+    found = [str(c)[len(prefix):] for c in names if str(c).startswith(prefix)]
+    return sorted(int(i) for i in found if i.isdigit())
+
+
+def fmt_number(x) -> str:
+    """The one number format of the tables and the report: 3 significant digits,
+    scientific below 1e-3 and from 1e5 up ("3.74e-4"), "—" for a missing value."""
+    if x is None or isinstance(x, bool):
+        return "—" if x is None else str(x)
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return str(x)
+    if math.isnan(v):
+        return "—"
+    if math.isinf(v):
+        return "∞" if v > 0 else "−∞"
+    v = float(f"{v:.3g}")  # round first: 0.0099996 is 0.0100, 999.6 is 1000
+    if v == 0.0:
+        return "0"
+    a = abs(v)
+    if a < 1e-3 or a >= 1e5:
+        mantissa, exp = f"{v:.2e}".split("e")
+        return f"{mantissa}e{int(exp)}"
+    decimals = max(0, 2 - math.floor(math.log10(a)))
+    return f"{v:.{decimals}f}"
+
+
 def _flatten(m: dict) -> dict:
     row = {k: m.get(k) for k in (*KEY_COLUMNS, *TABLE4_COLUMNS)}
-    for key in ("settle_s", "peak_tau", "chattering", "observer_rmse"):
+    # joints beyond the three of Table 4 (a generated arm) follow the contract's columns
+    extra = sorted((k for k in m if k.startswith("rmse_e") and k[6:].isdigit()
+                    and k not in row), key=lambda k: int(k[6:]))
+    row.update({k: m[k] for k in extra})
+    row["sliding_bound_s"] = m.get("sliding_bound_s")
+    for key in ("settle_s", "peak_tau", "chattering", "observer_rmse", "initial_error"):
         vals = m.get(key)
         if isinstance(vals, list):
             for i, v in enumerate(vals):
@@ -50,6 +88,9 @@ def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> p
     df = pd.DataFrame(rows)
     if df.empty:
         return df
+    e0 = [f"initial_error_{i}" for i in joint_indices(df, "initial_error_")]
+    # ||e1(0)|| (rad), the x axis of the initial-condition study, from each recording
+    df["initial_error_norm"] = (df[e0].astype(float) ** 2).sum(axis=1, min_count=1) ** 0.5
     df["_order"] = df["law"].map(LAW_ORDER)
     df = df.sort_values(["_order", "params", "ic", "scale"]).drop(columns="_order")
     return df.reset_index(drop=True)
@@ -61,12 +102,6 @@ def in_study(df: pd.DataFrame, study: str) -> pd.DataFrame:
         return df.iloc[0:0]
     mask = df["studies"].fillna("").astype(str).str.split(",").apply(lambda s: study in s)
     return df[mask]
-
-
-def _fmt(x) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "—"
-    return f"{x:.4g}"
 
 
 def table4_markdown(df: pd.DataFrame) -> str:
@@ -82,7 +117,7 @@ def table4_markdown(df: pd.DataFrame) -> str:
         lines += [f"## Parameter set `{pset}`", "", head, sep]
         for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
             paper = TABLE4[law]
-            lines.append(f"| {law} | paper | " + " | ".join(_fmt(v) for v in paper) + " |")
+            lines.append(f"| {law} | paper | " + " | ".join(fmt_number(v) for v in paper) + " |")
             row = case[(case["law"] == law) & (case["param_set"] == pset)]
             if row.empty:
                 lines.append(f"| {law} | ours | " + " | ".join("not run" for _ in paper) + " |")
@@ -92,7 +127,7 @@ def table4_markdown(df: pd.DataFrame) -> str:
             else:
                 r = row.iloc[0]
                 lines.append(f"| {law} | ours ({r['params']}) | "
-                             + " | ".join(_fmt(r[c]) for c in TABLE4_COLUMNS) + " |")
+                             + " | ".join(fmt_number(r[c]) for c in TABLE4_COLUMNS) + " |")
         lines.append("")
     lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
               "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]
@@ -101,8 +136,8 @@ def table4_markdown(df: pd.DataFrame) -> str:
         lines += ["## The same case on the front/up IK branch (`ik_branch` study)", "",
                   "| law | set | " + head.split("| source | ")[1], sep]
         for _, r in branch.iterrows():
-            vals = (" | ".join(_fmt(r[c]) for c in TABLE4_COLUMNS) if r["status"] == "completed"
-                    else f"{r['status']}: {r['reason']}")
+            vals = (" | ".join(fmt_number(r[c]) for c in TABLE4_COLUMNS)
+                    if r["status"] == "completed" else f"{r['status']}: {r['reason']}")
             lines.append(f"| {r['law']} | {r['params']} | {vals} |")
         lines.append("")
     return "\n".join(lines)

@@ -176,7 +176,7 @@ def test_same_results_with_one_and_two_cores(tmp_path):
 def test_metrics_step_refuses_a_truncated_recording(tmp_path):
     from cosim.loop import simulate, write_run
     from cosim.scenario import Scenario
-    from reports.steps import metrics_step
+    from reports.pipeline import metrics_step
 
     path = write_run(simulate(Scenario(duration_s=0.3), progress=False), tmp_path / "run.mcap")
     data = path.read_bytes()

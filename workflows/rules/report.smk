@@ -78,7 +78,6 @@ rule study_figures:
             category="Studies beyond the paper",
         ),
     params:
-        config=config,
         outdir=lambda wildcards, output: os.path.dirname(output[0]),
     conda:
         "../envs/fxsmc.yaml"

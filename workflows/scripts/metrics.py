@@ -1,3 +1,3 @@
-from reports.steps import metrics_step
+from reports.pipeline import metrics_step
 
 metrics_step(snakemake.input.mcap, snakemake.output.json, snakemake.log[0])  # noqa: F821

@@ -1,4 +1,4 @@
-from reports.steps import report_step
+from reports.pipeline import report_step
 
 sm = snakemake  # noqa: F821
 report_step(sm.input.csv, sm.params.figures_dir, dict(sm.params.mcaps), dict(sm.params.config),

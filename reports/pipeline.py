@@ -1,4 +1,7 @@
-"""Workflow steps that read recordings (metrics, tables, figures, report); none simulates."""
+"""The report side of the workflow: the functions its scripts call (metrics, tables, figures,
+report). They read recordings and the files made from them only: nothing here simulates,
+and nothing imports `plant` or `fmus` (the reference, the initial errors and the gains come
+from each recording's channels and metadata)."""
 
 from __future__ import annotations
 
@@ -111,26 +114,8 @@ def _placeholder_figures(out: Path, pset: str, skipped: list[str]) -> None:
     _placeholder_figures_named(out, names, ", ".join(skipped))
 
 
-def initial_error_norms(config: dict) -> dict[str, float]:
-    """||e1(0)|| (rad) of each named initial condition of the config."""
-    from plant.trajectory import PAPER_INITIAL_STATE_RAD, paper_reference
-
-    qd0 = paper_reference().on_path_initial_state()
-    out = {"on-path": 0.0,
-           "paper": float(np.linalg.norm(np.array(PAPER_INITIAL_STATE_RAD) - qd0))}
-    for name, spec in (config.get("initial_conditions") or {}).items():
-        out[name] = float(np.linalg.norm(spec["offset_rad"]))
-    return out
-
-
-def sliding_bound(config: dict) -> float:
-    from controllers import bounds, named_params
-
-    p = named_params("FxNTSMC", "paper")
-    return bounds.sliding_time_bound(p.Gamma, p.q, p.eta)
-
-
-def study_figures_step(table_csv: str, config: dict, outdir: str, log: str) -> None:
+def study_figures_step(table_csv: str, outdir: str, log: str) -> None:
+    """The sweep figures from table4.csv (which carries each run's ||e1(0)|| and bound)."""
     import pandas as pd
 
     from reports import figures as F
@@ -138,20 +123,22 @@ def study_figures_step(table_csv: str, config: dict, outdir: str, log: str) -> N
     df = pd.read_csv(table_csv)
     out = Path(outdir)
     F.rmse_vs_scale(df, out / "rmse_vs_scale")
-    e0 = initial_error_norms(config)
-    dur = float(config["defaults"].get("duration_s", 20.0))
     from reports.tables import in_study
 
     ic_df = pd.concat([in_study(df, s) for s in ("paper_case", "initial_condition",
                                                  "initial_condition_equal_gain")])
     ic_df = ic_df.drop_duplicates(subset=["law", "params", "ic", "scale"])
-    F.settle_vs_initial_error(ic_df, e0, out / "settle_vs_ic",
-                              bound_s=sliding_bound(config), duration_s=dur)
+    F.settle_vs_initial_error(ic_df, out / "settle_vs_ic")
     F.beta_sensitivity(df, out / "beta_sensitivity")
     _log(log, f"study figures from {len(df)} runs")
 
 
-def _delta_rms(mcaps: dict[str, str], window=(2.0, 20.0)) -> dict[str, float]:
+def _delta_rms(mcaps: dict[str, str], window=None) -> dict[str, float]:
+    """RMS of the true lumped uncertainty delta_i over Table 4's window (rad/s^2), keyed
+    '<set>/<joint>', from the FxNTSMC paper-case recordings."""
+    from reports.metrics import TABLE4_WINDOW_S
+
+    window = TABLE4_WINDOW_S if window is None else window
     out = {}
     for pset in ("paper", "equal-gain"):
         key = f"FxNTSMC/{pset}"
@@ -162,7 +149,8 @@ def _delta_rms(mcaps: dict[str, str], window=(2.0, 20.0)) -> dict[str, float]:
         w = (t >= window[0]) & (t <= window[1])
         if w.sum() < 2:
             w = t >= 0.2 * t[-1]
-        for i in range(1, 4):
+        n = sum(1 for c in un.columns if c.startswith("delta["))
+        for i in range(1, n + 1):
             d = un[f"delta[{i}]"].to_numpy()[w]
             out[f"{pset}/{i}"] = float(math.sqrt(float(np.mean(d**2))))
     return out
@@ -180,6 +168,5 @@ def report_step(table_csv: str, figures_dir: str, mcaps: dict[str, str], config:
                   "versions": run.get("versions", {}),
                   "host": ", ".join(f"{k}={v}" for k, v in sorted(host.items()))}
     build_report(table_csv=table_csv, figures_dir=figures_dir, provenance=provenance,
-                 e0_norm=initial_error_norms(config), bound_s=sliding_bound(config),
                  delta_rms=_delta_rms(mcaps), config=config, out_html=out_html)
     _log(log, f"wrote {out_html}")
