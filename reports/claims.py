@@ -95,9 +95,12 @@ def claim_convergence(df: pd.DataFrame) -> Verdict:
         n, never, late, worst = out[pset]
         if n == 0:
             return f"{pset}: not run"
-        settled = f"{n - never} of {n} runs settle" if never else f"all {n} runs settle"
         if never == n:
-            return f"{pset}: none of the {n} runs settles within the run"
+            return (f"{pset}: the run does not settle" if n == 1 else
+                    f"{pset}: none of the {n} runs settles")
+        if n == 1:
+            return f"{pset}: the one run settles after {fmt_number(worst)} s"
+        settled = f"{n - never} of {n} runs settle" if never else f"all {n} runs settle"
         slow = f", the slowest after {fmt_number(worst)} s"
         return f"{pset}: {settled}{slow}" + (f" ({late} after the limit)" if late else "")
 
