@@ -83,18 +83,36 @@ def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = 
     return rows
 
 
-def metrics_rows(df: pd.DataFrame) -> tuple[list[dict], list[str]]:
-    """The "All runs" table: (one dict per run with its key, status and formatted values,
-    the metric columns in display order)."""
-    rmse = [c for c in df.columns if c in TABLE4_COLUMNS or (c.startswith("rmse_e")
-                                                            and c[6:].isdigit())]
-    cols = rmse + [c for c in df.columns if c.startswith(("settle_s_", "peak_tau_",
-                                                          "chattering_", "observer_rmse_"))]
+# The "All runs" table's column groups: (column prefix, heading, unit).
+_GROUPS = (("rmse_e", "RMSE, tool point", "m"), ("rmse_e", "RMSE, joints", "rad"),
+           ("settle_s_", "settling time", "s"), ("peak_tau_", "peak |τ|", "N m"),
+           ("chattering_", "chattering", "N m/s"), ("observer_rmse_", "observer RMSE",
+                                                    "rad/s²"))
+
+
+def metrics_rows(df: pd.DataFrame) -> tuple[list[dict], list[dict]]:
+    """The "All runs" table: (one dict per run: its key parts, status and formatted values;
+    the column groups in display order, each {"label", "unit", "cols", "subs"} with the
+    sub-headings x, y, z or the joint numbers)."""
+    from reports.tables import joint_indices
+
+    groups = []
+    for prefix, label, unit in _GROUPS:
+        if unit == "m":
+            subs = [a for a in ("x", "y", "z") if f"rmse_e{a}" in df.columns]
+            cols = [f"rmse_e{a}" for a in subs]
+        else:
+            subs = [str(i) for i in joint_indices(df, prefix)]
+            cols = [f"{prefix}{i}" for i in subs]
+        if cols:
+            groups.append({"label": label, "unit": unit, "cols": cols, "subs": subs})
+    cols = [c for g in groups for c in g["cols"]]
     out = []
     for _, r in df.iterrows():
-        out.append({"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
+        out.append({"key": [str(r["law"]), str(r["params"]), str(r["ic"]),
+                            f"s{float(r['scale']):g}"],
                     "status": r["status"], "values": [_fmt(r[c]) for c in cols]})
-    return out, cols
+    return out, groups
 
 
 def _paper_case_bounds(df: pd.DataFrame) -> list[dict]:
@@ -119,7 +137,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
                          "src": src})
     verdicts = all_verdicts(df, delta_rms)
     failed = df[df["status"] != "completed"]
-    mrows, mcols = metrics_rows(df)
+    mrows, mgroups = metrics_rows(df)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
                              autoescape=jinja2.select_autoescape(["html", "j2"]))
     text = env.get_template(_TEMPLATE.name).render(
@@ -129,7 +147,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
         failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
-        n_runs=len(df), metrics=mrows, metrics_cols=mcols,
+        n_runs=len(df), metrics=mrows, metrics_groups=mgroups,
         provenance=provenance, config=config, bounds=_paper_case_bounds(df),
     )
     return atomic_write_text(out_html, text)

@@ -131,3 +131,28 @@ def test_markdown_lists_the_diverged_run_with_its_reason(tmp_path):
 
     md = table4_markdown(pd.read_csv(sweep["csv"]))
     assert "| FxNTSMC | ours (paper) | diverged: |dq|" in md
+
+
+def test_contents_anchors_resolve_and_config_is_folded(tmp_path):
+    html = render(tmp_path)
+    toc = html[html.index('<nav class="toc"'):html.index("</nav>")]
+    targets = re.findall(r'href="#([^"]+)"', toc)
+    ids = set(re.findall(r'id="([^"]+)"', html))
+    assert len(targets) >= 8 and not [t for t in targets if t not in ids]
+    assert "fig6-equal-gain" in targets
+    prov = html[html.index('id="provenance"'):]
+    assert re.search(r"<details>\s*<summary[^>]*>[^<]*configuration[^<]*</summary>\s*<pre",
+                     prov)
+
+
+def test_all_runs_table_has_every_column_under_a_sticky_header(tmp_path):
+    html = render(tmp_path)
+    runs = _section(html, "all-runs", "provenance")
+    head = runs[runs.index("<thead>"):runs.index("</thead>")]
+    body_row = runs[runs.index("<tbody>"):].split("</tr>")[0]
+    # x, y, z + 3 joints x 5 groups of metrics, each under its own sub-heading
+    assert head.count("<th>") == 3 + 3 * 5 == body_row.count("<td>")
+    assert "RMSE, joints (rad)" in head and "observer RMSE (rad/s²)" in head
+    css = html[html.index("<style>"):html.index("</style>")]
+    assert re.search(r"\.runs thead th \{[^}]*position: sticky", css)
+    assert re.search(r"\.runs \{[^}]*overflow: auto", css)
