@@ -86,10 +86,10 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
                 F.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
             else:
                 _placeholder_figures_named(out, ["fig3", "fig4"], "FxNTSMC/paper")
-        F.fig5_path3d(runs, out / f"fig5{suffix}")
-        F.fig6_cartesian_errors(runs, out / f"fig6{suffix}")
-        F.fig7_joint_errors(runs, out / f"fig7{suffix}")
-        F.fig8_torques(runs, out / f"fig8{suffix}")
+        F.fig5_path3d(runs, out / f"fig5{suffix}", pset=pset)
+        F.fig6_cartesian_errors(runs, out / f"fig6{suffix}", pset=pset)
+        F.fig7_joint_errors(runs, out / f"fig7{suffix}", pset=pset)
+        F.fig8_torques(runs, out / f"fig8{suffix}", pset=pset)
         _log(log, f"figures 5-8 for {pset}: {sorted(runs)}")
 
 
@@ -118,7 +118,7 @@ def study_figures_step(table_csv: str, outdir: str, log: str) -> None:
     """The sweep figures from table4.csv (which carries each run's ||e1(0)|| and bound)."""
     import pandas as pd
 
-    from reports import figures as F
+    from reports import sweep_figures as F
 
     df = pd.read_csv(table_csv)
     out = Path(outdir)

@@ -101,5 +101,6 @@ SIM_CODE = _code("plant/*.py", "controllers/*.py", "fmus/*.py", "fmus/c/*",
                  "cosim/steps.py")
 FMU_CODE = _code("controllers/*.py", "fmus/*.py", "fmus/c/*")
 METRICS_CODE = _code("reports/metrics.py", "cosim/recorder.py")
-FIGURE_CODE = _code("reports/figures.py", "reports/pipeline.py", "reports/atomic.py")
+FIGURE_CODE = _code("reports/figures.py", "reports/sweep_figures.py", "reports/tables.py",
+                    "reports/pipeline.py", "reports/atomic.py")
 REPORT_CODE = _code("reports/*.py", "reports/templates/*", "controllers/bounds.py")
