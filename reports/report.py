@@ -79,7 +79,8 @@ def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = 
                 vals = [f"{r['status']}"] * len(TABLE4_COLUMNS)
             else:
                 vals = [_fmt(r[c]) for c in TABLE4_COLUMNS]
-            rows.append({"law": law, "source": f"ours, {label}", "values": vals, "cls": pset})
+            rows.append({"law": law, "source": f"ours, {label}", "values": vals,
+                         "cls": f"ours-{pset}"})
     return rows
 
 
