@@ -28,10 +28,12 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
     ("fig5", "Figure 5", "Reference circle and the tool paths of the three laws from p(0) = "
      "(−1.6, −1, −0.5) rad (paper gains)."),
     ("fig6", "Figure 6", "Tool-point errors e_x, e_y, e_z of the three laws (paper gains); "
-     "right: Table 4's window on a symmetric log scale."),
-    ("fig7", "Figure 7", "Joint errors of the three laws (paper gains); right: Table 4's window."),
-    ("fig8", "Figure 8", "Control torques of the three laws (paper gains) with a 100 ms zoom "
-     "that shows the switching (chattering) of each law."),
+     "right: |e| over Table 4's window on a log scale (NFTSMC2 dashed)."),
+    ("fig7", "Figure 7", "Joint errors of the three laws (paper gains); right: |e| over "
+     "Table 4's window on a log scale."),
+    ("fig8", "Figure 8", "Control torques of the three laws (paper gains): over the whole run "
+     "the mean and the min-max band per 100 ms, and a 100 ms zoom that shows the switching "
+     "(chattering) of each law step by step."),
     ("fig5_equal-gain", "Figure 5, equal gain", "As Figure 5 with the equal-gain set "
      "(FxNTSMC's B = 13.1)."),
     ("fig6_equal-gain", "Figure 6, equal gain", "As Figure 6 with the equal-gain set."),
@@ -40,8 +42,9 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
     ("rmse_vs_scale", "Uncertainty study", "RMSE over [2, 20] s against the uncertainty scale "
      "s (nominal model (1 − s) × true; the paper uses s = 0.2), paper gains."),
     ("settle_vs_ic", "Initial-condition study", "Settling time (all joints within 1e-3 rad "
-     "for good) against the initial joint error, with Eq. 23's sliding-phase bound; open "
-     "markers: never settled within the run."),
+     "for good) against the initial joint error ‖e1(0)‖ read from each recording, with "
+     "Eq. 23's sliding-phase bound of the recorded gains; filled markers: paper gains, open: "
+     "equal-gain; the strip on top lists the runs that never settled."),
     ("beta_sensitivity", "β sensitivity", "FxNTSMC's RMSE and chattering for β ∈ {2.2, 2.5, 3} "
      "(the paper gives only β > 2)."),
 )
