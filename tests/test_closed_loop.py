@@ -2,7 +2,8 @@
 
 The twelve 20-second runs are simulated once per session, two at a time, and written to
 MCAP; the metrics are computed from the files. The tests assert properties (finite,
-bounded torque, the baselines track, the two plants agree), never the paper's numbers.
+bounded torque, the two plants agree) and pin this reproduction's headline results within a
+factor of 3 of what was measured (`HEADLINE`), never the paper's numbers.
 """
 
 from __future__ import annotations
@@ -63,25 +64,142 @@ def test_paper_scenario_runs_finite_and_bounded(paper_runs, law, pset, plant):
     assert len(frames["/joint_state"]) == 20000
     # a real actuator bound is not in the paper; this only catches a blown-up law
     assert max(m["peak_tau"]) < 5000.0
-    if law == "FxNTSMC" and pset == "paper":
-        # rad/s^2. (With equal-gain the true delta itself chatters, through the 0.2 M ddq
-        # part of the lumped uncertainty, at the 13.1 rad/s^2 switching amplitude, and a
-        # smooth estimate cannot follow it: there the RMSE is ~2.7 and only finite.)
-        assert all(v < 0.5 for v in m["observer_rmse"])
+
+
+# Table 4's metrics of this reproduction, measured 2026-12-15 (PyBullet; the RK4 reference
+# plant agrees within 1 %, see test_the_two_plants_agree_on_table4), pinned within a factor
+# of 3 either way: a change of the law, the plant, the reference or the metrics that moves a
+# headline result by more than that fails here. Columns: RMSE over [2, 20] s of e_x, e_y, e_z
+# (m) and e_1, e_2, e_3 (rad).
+#   - baselines, nearest branch (the paper case): 1e-4 rad on joints 2, 3 but ~1e-2 rad on
+#     joint 1, which they lose for a few seconds: near q1 = -pi the -2.2 q1^3 disturbance
+#     term pushes joint 1's lumped uncertainty above their switching gain 13.1 rad/s^2;
+#     e_y follows joint 1 (the tool swings about z).
+#   - baselines, front-up branch: the uncertainty stays below 13.1, all joints ~3e-5-1e-4.
+#   - FxNTSMC, paper set (B = 0.1): the reaching phase stalls (Phi = Gamma |e2|^(gamma-1)
+#     -> 0 with B = 0.1 too small for |delta| ~ 13): errors of ~0.26 rad on both branches.
+#   - FxNTSMC, equal-gain (B = 13.1): ~2e-5 rad, a chattering floor of the 1 ms sampling.
+#   The baselines' equal-gain set is their paper set, so their rows are the same runs.
+HEADLINE = {
+    ("NFTSMC1", "nearest"): (8.19e-4, 1.04e-2, 2.70e-5, 1.40e-2, 1.25e-4, 2.09e-4),
+    ("NFTSMC2", "nearest"): (6.11e-4, 7.82e-3, 2.03e-5, 1.05e-2, 8.27e-5, 1.41e-4),
+    ("FxNTSMC/paper", "nearest"): (0.212, 0.123, 0.353, 0.263, 0.262, 0.276),
+    ("FxNTSMC/equal-gain", "nearest"): (1.24e-5, 1.48e-5, 2.14e-5, 1.97e-5, 2.32e-5, 2.05e-5),
+    ("NFTSMC1", "front-up"): (5.59e-5, 4.77e-5, 4.27e-5, 5.55e-5, 3.86e-5, 1.36e-4),
+    ("NFTSMC2", "front-up"): (3.83e-5, 2.58e-5, 2.94e-5, 3.24e-5, 2.55e-5, 9.16e-5),
+    ("FxNTSMC/paper", "front-up"): (0.157, 0.202, 0.0147, 0.264, 0.160, 0.264),
+    ("FxNTSMC/equal-gain", "front-up"): (1.01e-5, 5.88e-6, 2.04e-5, 5.87e-6, 2.18e-5, 2.04e-5),
+}
+TABLE4_KEYS = ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1", "rmse_e2", "rmse_e3")
+# RMSE(delta_hat - delta) over [2, 20] s (rad/s^2), every joint. Paper set: the observer
+# follows the smooth true delta closely. Equal-gain: the 13.1 rad/s^2 switching makes the
+# true delta chatter through its 0.2 M ddq part, which no smooth estimate follows (~2.7).
+OBSERVER = {"paper": 0.043, "equal-gain": 2.66}
+
+
+def _within_3x(value: float, pinned: float) -> bool:
+    return pinned / 3.0 <= value <= 3.0 * pinned
+
+
+@pytest.fixture(scope="module")
+def front_up_runs(tmp_path_factory) -> dict[tuple[str, str], dict]:
+    """The paper case on the front/up IK branch (the `ik_branch` study): the four distinct
+    runs (the baselines' two sets are one set), PyBullet, simulated once per module."""
+    root = tmp_path_factory.mktemp("front_up")
+    keys = [("FxNTSMC", "paper"), ("FxNTSMC", "equal-gain"), ("NFTSMC1", "paper"),
+            ("NFTSMC2", "paper")]
+    jobs = [(law, pset, str(root / f"{law}_{pset}.mcap")) for law, pset in keys]
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        paths = list(pool.map(_run_front_up, jobs))
+    return {k: {"path": p, "metrics": metrics_from_mcap(p)}
+            for k, p in zip(keys, paths, strict=True)}
+
+
+def _run_front_up(args) -> str:
+    law, pset, out = args
+    result = simulate(Scenario(law=law, params=pset, ik_branch="front-up"), progress=False)
+    write_run(result, out, host=HOST)
+    return out
+
+
+def _headline_key(law, pset):
+    return f"{law}/{pset}" if law == "FxNTSMC" else law
 
 
 @pytest.mark.parametrize("plant", PLANTS)
-@pytest.mark.parametrize("law", ("NFTSMC1", "NFTSMC2"))
-def test_baselines_track_the_circle(paper_runs, law, plant):
-    m = paper_runs[(law, "paper", plant)]["metrics"]
-    assert max(m["rmse_e1"], m["rmse_e2"], m["rmse_e3"]) < 0.05  # rad
-    assert max(m["rmse_ex"], m["rmse_ey"], m["rmse_ez"]) < 0.05  # m
+@pytest.mark.parametrize("law, pset", [(law, pset) for law in LAWS for pset in PSETS])
+def test_headline_results_nearest_branch(paper_runs, law, pset, plant):
+    m = paper_runs[(law, pset, plant)]["metrics"]
+    pinned = HEADLINE[(_headline_key(law, pset), "nearest")]
+    got = {k: m[k] for k in TABLE4_KEYS}
+    assert all(_within_3x(got[k], v) for k, v in zip(TABLE4_KEYS, pinned, strict=True)), (
+        got, pinned)
 
 
-def test_equal_gain_fxntsmc_tracks(paper_runs):
-    for plant in PLANTS:
-        m = paper_runs[("FxNTSMC", "equal-gain", plant)]["metrics"]
-        assert max(m["rmse_e1"], m["rmse_e2"], m["rmse_e3"]) < 1e-3
+@pytest.mark.parametrize("law, pset", [("FxNTSMC", "paper"), ("FxNTSMC", "equal-gain"),
+                                       ("NFTSMC1", "paper"), ("NFTSMC2", "paper")])
+def test_headline_results_front_up_branch(front_up_runs, law, pset):
+    m = front_up_runs[(law, pset)]["metrics"]
+    assert m["status"] == "completed", m["reason"]
+    pinned = HEADLINE[(_headline_key(law, pset), "front-up")]
+    got = {k: m[k] for k in TABLE4_KEYS}
+    assert all(_within_3x(got[k], v) for k, v in zip(TABLE4_KEYS, pinned, strict=True)), (
+        got, pinned)
+
+
+def test_the_pins_are_tight_enough_to_tell_the_cases_apart():
+    """A factor-3 band around each value: the baselines on the two branches, and FxNTSMC
+    with the two sets, fall in disjoint bands on their worst joint."""
+    def worst(key):
+        return max(HEADLINE[key][3:])
+
+    for a, b in ((("NFTSMC2", "nearest"), ("NFTSMC2", "front-up")),
+                 (("FxNTSMC/paper", "nearest"), ("FxNTSMC/equal-gain", "nearest")),
+                 (("NFTSMC1", "nearest"), ("NFTSMC2", "front-up"))):
+        assert worst(a) / worst(b) > 9 or worst(b) / worst(a) > 9, (a, b)
+
+
+def _joint_error(path):
+    frames = read_run(path)
+    t = frames["/joint_state"]["t"].to_numpy()
+    q = frames["/joint_state"][[f"q[{i}]" for i in (1, 2, 3)]].to_numpy()
+    q_d = frames["/reference"][[f"q_d[{i}]" for i in (1, 2, 3)]].to_numpy()
+    return t, q - q_d
+
+
+@pytest.mark.parametrize("branch", ("nearest", "front-up"))
+def test_fxntsmc_with_the_papers_gains_stalls(paper_runs, front_up_runs, branch):
+    """With Table 3's B = 0.1 the proposed law does not converge: no joint settles, every
+    joint still errs by more than 0.1 rad (100 x the settling tolerance) in the last second,
+    and over 17 s the error shrinks by less than a factor of 2 (measured: ~0.32 -> ~0.23
+    rad), while Eq. 23 promises the surface in 1.87 s. The equal-gain run of the same case
+    settles on every joint within 2 s and stays below 1e-3 rad in the last second."""
+    runs = {"paper": paper_runs[("FxNTSMC", "paper", "pybullet")],
+            "equal-gain": paper_runs[("FxNTSMC", "equal-gain", "pybullet")]}
+    if branch == "front-up":
+        runs = {p: front_up_runs[("FxNTSMC", p)] for p in PSETS}
+    m = runs["paper"]["metrics"]
+    assert m["settle_s"] == [None, None, None]
+    t, e = _joint_error(runs["paper"]["path"])
+    early = np.abs(e[(t >= 2.0) & (t < 3.0)]).mean(axis=0)
+    late = np.abs(e[t >= 19.0]).mean(axis=0)
+    assert np.all(late > 0.1) and np.all(late > 0.5 * early), (early, late)
+    good = runs["equal-gain"]["metrics"]
+    assert all(s is not None and s < 2.0 for s in good["settle_s"]), good["settle_s"]
+    t, e = _joint_error(runs["equal-gain"]["path"])
+    assert np.all(np.abs(e[t >= 19.0]) < 1e-3)
+
+
+@pytest.mark.parametrize("pset", PSETS)
+def test_observer_error_both_sets(paper_runs, front_up_runs, pset):
+    """The FxDO's error on every joint, both branches and plants, within 3x of OBSERVER."""
+    runs = [paper_runs[("FxNTSMC", pset, plant)] for plant in PLANTS]
+    runs.append(front_up_runs[("FxNTSMC", pset)])
+    for run in runs:
+        obs = run["metrics"]["observer_rmse"]
+        assert len(obs) == 3 and all(_within_3x(v, OBSERVER[pset]) for v in obs), obs
+    for law in ("NFTSMC1", "NFTSMC2"):  # no observer, no number
+        assert paper_runs[(law, pset, "pybullet")]["metrics"]["observer_rmse"] is None
 
 
 TOL_REL, TOL_ABS = 0.10, 1e-6
