@@ -8,8 +8,6 @@ MCAP recordings); nothing is simulated here.
 from __future__ import annotations
 
 import base64
-import html
-import math
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +18,7 @@ from plant.files import atomic_write_text
 from reports.claims import all_verdicts
 from reports.deviations import DEVIATIONS
 from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS
+from reports.tables import fmt_number
 
 FIGURES: tuple[tuple[str, str, str], ...] = (
     ("fig3", "Figure 3", "Measured joint velocity and the FxDO's estimate v̂2 (FxNTSMC, paper "
@@ -29,19 +28,23 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
     ("fig5", "Figure 5", "Reference circle and the tool paths of the three laws from p(0) = "
      "(−1.6, −1, −0.5) rad (paper gains)."),
     ("fig6", "Figure 6", "Tool-point errors e_x, e_y, e_z of the three laws (paper gains); "
-     "right: Table 4's window on a symmetric log scale."),
-    ("fig7", "Figure 7", "Joint errors of the three laws (paper gains); right: Table 4's window."),
-    ("fig8", "Figure 8", "Control torques of the three laws (paper gains) with a 100 ms zoom "
-     "that shows the switching (chattering) of each law."),
+     "right: |e| over Table 4's window on a log scale (NFTSMC2 dashed)."),
+    ("fig7", "Figure 7", "Joint errors of the three laws (paper gains); right: |e| over "
+     "Table 4's window on a log scale."),
+    ("fig8", "Figure 8", "Control torques of the three laws (paper gains): over the whole run "
+     "the mean and the min-max band per 100 ms, and a 100 ms zoom that shows the switching "
+     "(chattering) of each law step by step."),
     ("fig5_equal-gain", "Figure 5, equal gain", "As Figure 5 with the equal-gain set "
      "(FxNTSMC's B = 13.1)."),
+    ("fig6_equal-gain", "Figure 6, equal gain", "As Figure 6 with the equal-gain set."),
     ("fig7_equal-gain", "Figure 7, equal gain", "As Figure 7 with the equal-gain set."),
     ("fig8_equal-gain", "Figure 8, equal gain", "As Figure 8 with the equal-gain set."),
     ("rmse_vs_scale", "Uncertainty study", "RMSE over [2, 20] s against the uncertainty scale "
      "s (nominal model (1 − s) × true; the paper uses s = 0.2), paper gains."),
     ("settle_vs_ic", "Initial-condition study", "Settling time (all joints within 1e-3 rad "
-     "for good) against the initial joint error, with Eq. 23's sliding-phase bound; open "
-     "markers: never settled within the run."),
+     "for good) against the initial joint error ‖e1(0)‖ read from each recording, with "
+     "Eq. 23's sliding-phase bound of the recorded gains; filled markers: paper gains, open: "
+     "equal-gain; the strip on top lists the runs that never settled."),
     ("beta_sensitivity", "β sensitivity", "FxNTSMC's RMSE and chattering for β ∈ {2.2, 2.5, 3} "
      "(the paper gives only β > 2)."),
 )
@@ -50,15 +53,7 @@ _TEMPLATE = Path(__file__).with_name("templates") / "report.html.j2"
 
 
 def _fmt(x: Any) -> str:
-    if x is None:
-        return "—"
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return html.escape(str(x))
-    if math.isnan(v):
-        return "—"
-    return f"{v:.4g}"
+    return fmt_number(x)  # the template escapes the text
 
 
 def _img(path: Path) -> str | None:
@@ -87,24 +82,55 @@ def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = 
                 vals = [f"{r['status']}"] * len(TABLE4_COLUMNS)
             else:
                 vals = [_fmt(r[c]) for c in TABLE4_COLUMNS]
-            rows.append({"law": law, "source": f"ours, {label}", "values": vals, "cls": pset})
+            rows.append({"law": law, "source": f"ours, {label}", "values": vals,
+                         "cls": f"ours-{pset}"})
     return rows
 
 
-def metrics_rows(df: pd.DataFrame) -> list[dict]:
-    cols = [c for c in df.columns if c.startswith(("settle_s_", "peak_tau_", "chattering_",
-                                                  "observer_rmse_"))]
+# The "All runs" table's column groups: (column prefix, heading, unit).
+_GROUPS = (("rmse_e", "RMSE, tool point", "m"), ("rmse_e", "RMSE, joints", "rad"),
+           ("settle_s_", "settling time", "s"), ("peak_tau_", "peak |τ|", "N m"),
+           ("chattering_", "chattering", "N m/s"), ("observer_rmse_", "observer RMSE",
+                                                    "rad/s²"))
+
+
+def metrics_rows(df: pd.DataFrame) -> tuple[list[dict], list[dict]]:
+    """The "All runs" table: (one dict per run: its key parts, status and formatted values;
+    the column groups in display order, each {"label", "unit", "cols", "subs"} with the
+    sub-headings x, y, z or the joint numbers)."""
+    from reports.tables import joint_indices
+
+    groups = []
+    for prefix, label, unit in _GROUPS:
+        if unit == "m":
+            subs = [a for a in ("x", "y", "z") if f"rmse_e{a}" in df.columns]
+            cols = [f"rmse_e{a}" for a in subs]
+        else:
+            subs = [str(i) for i in joint_indices(df, prefix)]
+            cols = [f"{prefix}{i}" for i in subs]
+        if cols:
+            groups.append({"label": label, "unit": unit, "cols": cols, "subs": subs})
+    cols = [c for g in groups for c in g["cols"]]
     out = []
     for _, r in df.iterrows():
-        out.append({"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
-                    "status": r["status"],
-                    "values": [_fmt(r[c]) for c in TABLE4_COLUMNS] + [_fmt(r[c]) for c in cols]})
-    return out, cols
+        out.append({"key": [str(r["law"]), str(r["params"]), str(r["ic"]),
+                            f"s{float(r['scale']):g}"],
+                    "status": r["status"], "values": [_fmt(r[c]) for c in cols]})
+    return out, groups
+
+
+def _paper_case_bounds(df: pd.DataFrame) -> list[dict]:
+    """Eq. 23's bound of each FxNTSMC paper-case run, from its recorded gains."""
+    from reports.tables import in_study
+
+    case = in_study(df, "paper_case")
+    rows = case[(case["law"] == "FxNTSMC") & case["sliding_bound_s"].notna()]
+    return [{"params": r["params"], "value": fmt_number(r["sliding_bound_s"])}
+            for _, r in rows.iterrows()]
 
 
 def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: dict,
-                 e0_norm: dict[str, float], bound_s: float, delta_rms: dict[str, float],
-                 config: dict, out_html: str | Path) -> Path:
+                 delta_rms: dict[str, float], config: dict, out_html: str | Path) -> Path:
     df = pd.read_csv(table_csv)
     figures_dir = Path(figures_dir)
     figs = []
@@ -113,9 +139,9 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         if src is not None:
             figs.append({"id": stem.replace("_", "-"), "title": title, "caption": caption,
                          "src": src})
-    verdicts = all_verdicts(df, e0_norm, bound_s, delta_rms)
+    verdicts = all_verdicts(df, delta_rms)
     failed = df[df["status"] != "completed"]
-    mrows, mcols = metrics_rows(df)
+    mrows, mgroups = metrics_rows(df)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
                              autoescape=jinja2.select_autoescape(["html", "j2"]))
     text = env.get_template(_TEMPLATE.name).render(
@@ -125,7 +151,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
         failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
-        n_runs=len(df), metrics=mrows, metrics_cols=list(TABLE4_COLUMNS) + mcols,
-        provenance=provenance, config=config, bound_s=bound_s,
+        n_runs=len(df), metrics=mrows, metrics_groups=mgroups,
+        provenance=provenance, config=config, bounds=_paper_case_bounds(df),
     )
     return atomic_write_text(out_html, text)

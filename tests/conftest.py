@@ -9,8 +9,6 @@ import pytest
 from plant.robot import TABLE2_ARM, generic_arm
 from plant.urdf import write_urdf, write_urdf_file
 
-PAPER_Q0 = (-1.6, -1.0, -0.5)
-
 
 @pytest.fixture(scope="session")
 def arm3_urdf(tmp_path_factory):
