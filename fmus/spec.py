@@ -29,7 +29,7 @@ from controllers.params import LawParams
 
 # Bumped whenever the generated C, the glue or the model description changes meaning;
 # part of the FMU cache key (cosim/master.py) and of generationTool.
-CODEGEN_VERSION = "1"
+CODEGEN_VERSION = "2"
 
 DEFAULT_START_S = 0.0
 DEFAULT_STOP_S = 20.0
@@ -72,6 +72,7 @@ PARAMETER_RENAMES = {"q": "q_exp"}
 LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
     ("logStatusError", "refused calls: invalid parameters, non-finite inputs or outputs, "
                        "calls in the wrong state (always sent)"),
+    ("logStatusDiscard", "status queries of a kind this FMU does not provide (always sent)"),
     ("logStatusWarning", "parameters outside a sufficient condition of the paper (Eq. 28)"),
     ("logCalls", "every FMI call (debug logging)"),
 )

@@ -6,7 +6,9 @@
 Checks (each reported as passed or with its problems):
     fmpy validation     fmpy.validation.validate_fmu: schema, names, structure, units
     interface           FMI 2.0, co-simulation, needsExecutionTool false, state capabilities
-    binary              binaries/<platform>/<id> present; on Linux `ldd` shows no libpython
+    binary              binaries/<platform>/<id> present
+    no Python needed    on Linux `ldd` shows no libpython, and the binary leaves no symbol
+                        of the Python C API (Py*, _Py*) for its host to provide (`nm -D`)
     sources             every <SourceFiles> entry is in sources/
     parameters          (fxsmc FMUs) the start values obey the law's rules
     smoke run           instantiate, initialise with the start values, 100 steps of the
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import math
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -207,11 +210,35 @@ def check_fmu(path: str | Path) -> ValidationReport:
     return report
 
 
+# A Python-hosted FMU (pythonfmu and the like) links no libpython: it leaves the Python C
+# API's symbols undefined and takes them from the process that loads it, so it runs only
+# inside a Python host. Its undefined dynamic symbols give it away.
+_PYTHON_SYMBOL = re.compile(r"^_?Py[A-Z_]")
+
+
+def python_symbols(lib: Path) -> tuple[list[str] | None, str]:
+    """(undefined dynamic symbols of `lib` from the Python C API, how they were read).
+
+    None (and the reason) when no tool to list them is on PATH.
+    """
+    nm = shutil.which("nm")
+    if nm is None:
+        return None, "nm not available"
+    out = subprocess.run([nm, "-D", "--undefined-only", str(lib)], capture_output=True,
+                         text=True)
+    if out.returncode != 0:
+        return None, f"nm -D failed: {(out.stderr or out.stdout).strip()}"
+    names = [ln.split()[-1].partition("@")[0] for ln in out.stdout.splitlines() if ln.strip()]
+    return sorted({n for n in names if _PYTHON_SYMBOL.match(n)}), "nm -D --undefined-only"
+
+
 def _ldd_check(report: ValidationReport, lib: Path) -> None:
     c = Check("no Python needed")
     ldd = shutil.which("ldd")
-    if platform.system() != "Linux" or ldd is None:
-        c.skipped, c.note = True, "ldd not available"
+    notes = []
+    ran_ldd = platform.system() == "Linux" and ldd is not None
+    if not ran_ldd:
+        notes.append("ldd not available")
     else:
         out = subprocess.run([ldd, str(lib)], capture_output=True, text=True)
         text = out.stdout + out.stderr
@@ -220,7 +247,19 @@ def _ldd_check(report: ValidationReport, lib: Path) -> None:
             c.problems.append(f"the binary links Python: {text.strip()}")
         if "not found" in text:
             c.problems.append(f"unresolved libraries: {text.strip()}")
-        c.note = "ldd: " + ", ".join(deps)
+        notes.append("ldd: " + ", ".join(deps))
+    symbols, how = python_symbols(lib)
+    if symbols is None:
+        notes.append(how)
+    elif symbols:
+        shown = ", ".join(symbols[:8]) + (f" and {len(symbols) - 8} more" if len(symbols) > 8
+                                           else "")
+        c.problems.append(f"the binary needs {len(symbols)} symbols of the Python C API from "
+                          f"its host ({shown}): it runs only inside a Python process")
+    else:
+        notes.append("no undefined Py* symbols")
+    c.skipped = not ran_ldd and symbols is None  # nothing could be looked at
+    c.note = "; ".join(notes)
     report.checks.append(c)
 
 

@@ -84,6 +84,7 @@ BAD_SETS = [
     ("FxNTSMC", {"uncertainty_scale": 1.0}),       # scale
     ("FxNTSMC", {"uncertainty_scale": -0.1}),      # scale
     ("FxNTSMC", {"lam": 0.0}),                     # positive
+    ("FxNTSMC", {"lam": 0.0, "kappa2": (0.0, 180.0, 180.0)}),  # positive; no Eq. 28 warning
     ("NFTSMC1", {"omega1": 1.0}),                  # interval
     ("NFTSMC1", {"e_min": 0.0, "K1": -5.0}),       # positive
     ("NFTSMC2", {"omega2": 0.0}),                  # interval
@@ -449,3 +450,223 @@ def test_debug_logging_categories(session_of):
     declared = {c.name for c in s.md.logCategories}
     used = {cat for _, cat, _ in s.messages}
     assert used <= declared
+
+
+def test_debug_logging_without_categories_applies_to_all_of_them(session_of):
+    """FMI 2.0: nCategories = 0 switches every category, warnings included."""
+    with pytest.warns(ParameterWarning):
+        p = named_params("FxNTSMC", kappa2=(180.0, 10.0, 180.0))  # outside Eq. 28
+    s = session_of("FxNTSMC", logging_on=True)
+    assert s.status("fmi2SetDebugLogging", 0, 0, None) == OK
+    n0 = len(s.messages)
+    u0 = support.input_sequence(3, 0)[0]
+    assert support.initialise(s, u0, _fmu_values(p)) == WARNING  # the status stays
+    assert [cat for _, cat, _ in s.messages[n0:]] == []  # nothing logged, not the warning
+    s.fmu.terminate()
+    s.fmu.reset()
+    assert s.status("fmi2SetDebugLogging", 1, 0, None) == OK
+    assert support.initialise(s, u0, _fmu_values(p)) == WARNING
+    cats = {cat for _, cat, _ in s.messages}
+    assert {"logStatusWarning", "logCalls"} <= cats
+
+
+STATUS_QUERIES = [  # (function, kind, ctypes type of the value, provided?)
+    ("fmi2GetStatus", 0, "c_int", False),             # fmi2DoStepStatus
+    ("fmi2GetRealStatus", 2, "c_double", True),       # fmi2LastSuccessfulTime
+    ("fmi2GetRealStatus", 0, "c_double", False),
+    ("fmi2GetIntegerStatus", 0, "c_int", False),
+    ("fmi2GetBooleanStatus", 3, "c_int", True),       # fmi2Terminated
+    ("fmi2GetBooleanStatus", 1, "c_int", False),
+    ("fmi2GetStringStatus", 1, "c_char_p", False),
+]
+
+
+@pytest.mark.parametrize("fn, kind, ctype, provided", STATUS_QUERIES,
+                         ids=[f"{f}-{k}" for f, k, _, _ in STATUS_QUERIES])
+def test_status_queries_log_with_the_status_they_return(session_of, fn, kind, ctype, provided):
+    import ctypes
+
+    s = session_of("NFTSMC2")
+    assert support.initialise(s, support.input_sequence(3, 0)[0]) == OK
+    value = getattr(ctypes, ctype)()
+    n0 = len(s.messages)
+    st = s.status(fn, kind, ctypes.byref(value))
+    new = s.messages[n0:]
+    if provided:
+        assert st == OK and new == []
+    else:
+        assert st == 2  # fmi2Discard: a kind this FMU does not provide
+        assert [(m_st, cat) for m_st, cat, _ in new] == [(2, "logStatusDiscard")]
+        assert new[0][2].startswith(fn + ": ")
+    n0 = len(s.messages)
+    assert s.status(fn, kind, None) == ERROR  # NULL value: the caller's error, as logged
+    assert [(m_st, m) for m_st, _, m in s.messages[n0:]] == [(ERROR, f"{fn}: value is NULL")]
+
+
+def _blob_layout(md) -> dict[str, int]:
+    """Byte offsets in a serialized state (the layout documented in fxsmc_fmi2.c)."""
+    n_guid = len(md.guid)
+    head = 8 + 4 + n_guid + 4 + 4
+    nv = len(md.modelVariables)
+    return {"mode": head, "x_valid": head + 4, "time": head + 8, "h_last": head + 16,
+            "vars": head + 24, "x": head + 24 + 8 * nv}
+
+
+def _patched(blob: bytes, offset: int, value: float) -> bytes:
+    import struct
+
+    return blob[:offset] + struct.pack("=d", value) + blob[offset + 8:]
+
+
+def _deserialize(s: FMUSession, data: bytes) -> int:
+    import ctypes
+
+    from fmpy.fmi2 import fmi2FMUstate
+
+    buf = ctypes.create_string_buffer(data, len(data))
+    st = fmi2FMUstate()
+    return s.status("fmi2DeSerializeFMUstate", buf, len(data), ctypes.byref(st))
+
+
+def test_deserialized_state_is_revalidated(session_of):
+    a = session_of("FxNTSMC", "a")
+    u = support.input_sequence(3, 10)
+    assert support.initialise(a, u[0]) == OK
+    support.run(a, u[1:])
+    blob = a.fmu.serializeFMUstate(a.fmu.getFMUstate())
+    lay = _blob_layout(a.md)
+    b = session_of("FxNTSMC", "b")
+    assert _deserialize(b, blob) == OK  # the premise: the untouched bytes are accepted
+    vr = a.vr
+    cases = [
+        (lay["vars"] + 8 * vr["beta"], 1.5,
+         "FxNTSMC.beta = 1.5 violates the rule: beta > 2 (Eq. 30)"),
+        (lay["vars"] + 8 * vr["Gamma[2]"], math.nan, "FxNTSMC.Gamma must be finite, got nan"),
+        (lay["vars"] + 8 * vr["tau[3]"], math.inf, "output tau[3] = inf is not finite"),
+        (lay["x"] + 8 * 4, math.nan, "internal state delta_hat[2] = nan is not finite"),
+        (lay["time"], math.inf, "time inf is not finite"),
+        (lay["h_last"], -1e-3, "last step -0.001 is not a finite number > 0"),
+    ]
+    for offset, value, fragment in cases:
+        n0 = len(b.errors())
+        assert _deserialize(b, _patched(blob, offset, value)) == ERROR, fragment
+        new = b.errors()[n0:]
+        assert any(fragment in m for m in new), (fragment, new)
+        assert all(m.startswith("fmi2DeSerializeFMUstate: ") for m in new)
+
+
+def test_set_fmu_state_revalidates_and_leaves_the_instance_as_it_was(session_of):
+    """A corrupted in-memory state is refused by fmi2SetFMUstate; the run goes on unchanged."""
+    import ctypes
+
+    s = session_of("FxNTSMC")
+    u = support.input_sequence(3, 40)
+    assert support.initialise(s, u[0]) == OK
+    y1 = support.run(s, u[1:21])
+    state = s.fmu.getFMUstate()
+    n_vars, n_x = len(s.md.modelVariables), 6
+
+    class Data(ctypes.Structure):
+        _fields_ = [("mode", ctypes.c_int), ("x_valid", ctypes.c_int),
+                    ("time", ctypes.c_double), ("h_last", ctypes.c_double),
+                    ("vars", ctypes.c_double * n_vars), ("x", ctypes.c_double * n_x)]
+
+    class Snapshot(ctypes.Structure):  # fx_snapshot of fxsmc_fmi2.c
+        _fields_ = [("magic", ctypes.c_uint), ("guid", ctypes.c_char * (len(s.md.guid) + 1)),
+                    ("d", Data)]
+
+    snap = Snapshot.from_address(state.value)
+    assert snap.magic == 0x46585354 and snap.guid == s.md.guid.encode()  # the layout
+    assert snap.d.time == pytest.approx(20 * support.H, abs=1e-15)
+    for field_, index, value, fragment in [
+        ("vars", s.vr["uncertainty_scale"], 1.0, "FxNTSMC.uncertainty_scale = 1 violates"),
+        ("x", 0, math.inf, "internal state v2_hat[1] = inf is not finite"),
+        ("vars", s.vr["s[1]"], math.nan, "output s[1] = nan is not finite"),
+    ]:
+        arr = getattr(snap.d, field_)
+        old = arr[index]
+        arr[index] = value
+        n0 = len(s.errors())
+        assert s.status("fmi2SetFMUstate", state) == ERROR
+        assert any(fragment in m for m in s.errors()[n0:]), (fragment, s.errors()[n0:])
+        arr[index] = old
+    y2 = support.run(s, u[21:], k0=20)  # nothing was restored: the uninterrupted run
+    ref = support.python_outputs("FxNTSMC", named_params("FxNTSMC").to_vector(), u)
+    np.testing.assert_array_equal(np.vstack([y1, y2]), ref)
+    s.fmu.freeFMUstate(state)
+
+
+def test_outputs_in_initialization_mode_check_the_parameters_first(session_of):
+    s = session_of("FxNTSMC")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    u0 = support.input_sequence(3, 0)[0]
+    s.set_real(dict(zip(support.names(s, "input"), u0, strict=True)))
+    assert s.set_real({"uncertainty_scale": 1.5}) == OK  # any value may be set here
+    st, vals = s.get_real(["tau[1]", "s[1]"])
+    assert st == ERROR
+    assert vals == [0.0, 0.0]  # the start values: nothing was evaluated
+    errs = _strip("fmi2GetReal", s.errors())
+    assert errs[0].startswith("FxNTSMC.uncertainty_scale = 1.5 violates the rule")
+    assert errs[-1] == "invalid parameters (see above); the outputs are not evaluated"
+    assert not [m for st_, _, m in s.messages if st_ == WARNING]
+    # a valid value: the outputs are those of the Python law
+    assert s.set_real({"uncertainty_scale": 0.2}) == OK
+    st, y = s.get_real(support.names(s, "output"))
+    ref = support.python_outputs("FxNTSMC", named_params("FxNTSMC").to_vector(),
+                                 np.vstack([u0, u0]))
+    assert st == OK
+    np.testing.assert_array_equal(y, ref[0])
+
+
+@pytest.mark.parametrize("given", ["alloc-only", "free-only", "both"])
+def test_memory_callbacks_are_used_as_a_pair_or_not_at_all(unzipped, given):
+    """Memory from one allocator is never handed to the other's free."""
+    import ctypes
+
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2FMUstate,
+    )
+
+    ours: set[int] = set()
+    calls = {"alloc": 0, "free": 0, "foreign_free": 0}
+
+    def host_alloc(nobj, size):
+        calls["alloc"] += 1
+        ptr = calloc(nobj, size)
+        ours.add(ptr)
+        return ptr
+
+    def host_free(ptr):
+        if ptr is None:
+            return
+        calls["free"] += 1
+        if ptr not in ours:
+            calls["foreign_free"] += 1  # not ours: leaked rather than freed wrongly
+            return
+        ours.discard(ptr)
+        free(ptr)
+
+    with FMUSession(unzipped["NFTSMC1"]) as s:
+        cb = fmi2CallbackFunctions()
+        cb.logger = s.callbacks.logger
+        if given in ("alloc-only", "both"):
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(host_alloc)
+        if given in ("free-only", "both"):
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(host_free)
+        dll = s.fmu.dll
+        comp = dll.fmi2Instantiate(b"pair", 1, s.md.guid.encode(), b"", ctypes.byref(cb), 0, 0)
+        assert comp
+        state = fmi2FMUstate()
+        assert dll.fmi2GetFMUstate(comp, ctypes.byref(state)) == OK
+        assert dll.fmi2FreeFMUstate(comp, ctypes.byref(state)) == OK
+        dll.fmi2FreeInstance(comp)
+    assert calls["foreign_free"] == 0
+    if given == "both":
+        assert calls["alloc"] == 3 and calls["free"] == 3 and not ours  # instance, name, state
+    else:
+        assert calls["alloc"] == 0 and calls["free"] == 0

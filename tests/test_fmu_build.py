@@ -113,8 +113,8 @@ def test_model_description_comes_from_the_law_and_its_dataclass(fmus, law, pset)
     assert cosim.modelIdentifier == law and not cosim.needsExecutionTool
     assert cosim.canGetAndSetFMUstate and cosim.canSerializeFMUstate
     assert cosim.canHandleVariableCommunicationStepSize and not cosim.canInterpolateInputs
-    assert [c.name for c in md.logCategories] == ["logStatusError", "logStatusWarning",
-                                                  "logCalls"]
+    assert [c.name for c in md.logCategories] == ["logStatusError", "logStatusDiscard",
+                                                  "logStatusWarning", "logCalls"]
     assert [u.variable.name for u in md.outputs] == [v.name for v in outputs]
     assert [u.variable.name for u in md.initialUnknowns] == [v.name for v in outputs]
     assert md.variableNamingConvention == "structured"

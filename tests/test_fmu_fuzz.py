@@ -748,12 +748,22 @@ class Model:
         n = self.lay.nu // 5
         return np.asarray(self.f.init(u[:n], u[n:2 * n], p), dtype=float).ravel()
 
-    def _evaluate(self, h: float) -> int:
-        """fx_evaluate: the outputs at (x, u, theta); on success x_next is kept."""
+    def _evaluate(self, h: float, fn: str = "fmi2DoStep") -> int:
+        """fx_evaluate: the outputs at (x, u, theta); on success x_next is kept.
+
+        Before fmi2ExitInitializationMode the parameters are checked first (errors only:
+        the warnings come at the exit); `self.validation` says what is logged then.
+        """
         lay, d = self.lay, self.d
         u, p = d.vars[:lay.nu], d.vars[lay.vr_p:]
+        self.validation = None
         if not np.all(np.isfinite(u)):
             return ERROR
+        if not d.x_valid:
+            errs, _ = expected_violations(lay.law, p)
+            if errs:
+                self.validation = (fn, errs, [])
+                return ERROR
         x = d.x if d.x_valid else self._init(u, p)
         n = lay.nu // 5
         r = self.f.step(x, *[u[k * n:(k + 1) * n] for k in range(5)], d.time, h, p)
@@ -854,10 +864,12 @@ class Model:
         lay, d = self.lay, self.d
         if not self._in(INIT | STEP | TERMINATED) or any(vr >= lay.nv for vr in vrs):
             return self._err()
-        status = OK
+        status, validation = OK, None
         if any(lay.vr_y <= vr < lay.vr_p for vr in vrs):
-            status = self._evaluate(d.h_last)
-        return Expect(status={status}, values=[d.vars[vr] for vr in vrs])
+            status = self._evaluate(d.h_last, "fmi2GetReal")
+            validation = self.validation
+        return Expect(status={status}, values=[d.vars[vr] for vr in vrs],
+                      validation=validation)
 
     def op_step(self, t, h, no_set_prior):
         d = self.d
@@ -929,8 +941,8 @@ class Model:
         return Expect(status={OK}, statuses=(OK, OK, OK))
 
     def op_logging(self, on, cats):
-        if cats is None:
-            self.log_calls = bool(on)
+        if cats is None:  # FMI 2.0: nCategories = 0 means every category
+            self.log_calls = self.log_warnings = bool(on)
             return Expect(status={OK})
         calls, warnings_ = self.log_calls, self.log_warnings
         for c in cats:
@@ -938,7 +950,7 @@ class Model:
                 calls = bool(on)
             elif c == "logStatusWarning":
                 warnings_ = bool(on)
-            elif c != "logStatusError":
+            elif c not in ("logStatusError", "logStatusDiscard"):  # these are always on
                 return self._err()
         self.log_calls, self.log_warnings = calls, warnings_
         return Expect(status={OK})
@@ -1017,10 +1029,13 @@ def check_call(lay: Layout, i: int, op, e: Expect, r: dict) -> list[str]:
     msgs = r["messages"]
     errors = [m for st_, _, m in msgs if st_ >= ERROR]
     warns = [m for st_, _, m in msgs if st_ == WARNING]
-    if e["logged"] and not errors:
+    refusals = [(st_, m) for st_, _, m in msgs if st_ >= DISCARD]
+    if e["logged"] and not refusals:
         bad.append("refused without logging why")
-    if status == OK and op[0] not in ("bad_instantiate",) and (errors or warns):
-        bad.append(f"fmi2OK, but logged {errors + warns}")
+    if status == DISCARD and any(st_ != DISCARD for st_, _ in refusals):
+        bad.append(f"fmi2Discard, but logged with another status: {refusals}")
+    if status == OK and op[0] not in ("bad_instantiate",) and (refusals or warns):
+        bad.append(f"fmi2OK, but logged {refusals + warns}")
     if "validation" in e and e["validation"] is not None:
         fn, py_errs, py_warns = e["validation"]
         exp_w = [f"{fn}: {w}" for w in py_warns] if e["log_warnings"] else []
@@ -1192,7 +1207,8 @@ def st_donor_state(m: Model):
 
 
 def st_logging(m: Model):
-    cat = st.sampled_from(("logCalls", "logStatusWarning", "logStatusError", "logBogus", None))
+    cat = st.sampled_from(("logCalls", "logStatusWarning", "logStatusError", "logStatusDiscard",
+                           "logBogus", None))
     cats = weighted((1, st.none()), (3, st.lists(cat, min_size=1, max_size=3)))
     return st.tuples(st.just("logging"), st.sampled_from((0, 1)), cats)
 

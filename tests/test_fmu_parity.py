@@ -5,8 +5,9 @@ The FMU is driven by the master (cosim/master.py) through fmpy, the plant is PyB
 CasADi's own code, compiled without fast-math or FMA contraction, the two paths agree to
 the last bit; the assertion is the stated target, <= 1e-12 relative at every step.
 
-Default: every law and parameter set over 5 s (~15 s on 2 cores). `-m slow`: the full
-20 s, and the per-step cost benchmark.
+Every law and parameter set over the paper's full 20 s, in the default suite: twelve
+closed loops (six FMU, six in process) on two worker processes, about 50 s on 2 cores.
+`-m slow` adds the per-step cost benchmark.
 """
 
 from __future__ import annotations
@@ -66,8 +67,8 @@ def _run_pairs(tmp_path_factory, duration: float) -> dict:
 
 
 @pytest.fixture(scope="module")
-def parity_5s(tmp_path_factory):
-    return _run_pairs(tmp_path_factory, 5.0)
+def parity_20s(tmp_path_factory):
+    return _run_pairs(tmp_path_factory, 20.0)
 
 
 def _check(r: dict, steps: int) -> None:
@@ -78,15 +79,8 @@ def _check(r: dict, steps: int) -> None:
 
 
 @pytest.mark.parametrize("law, pset", PAIRS)
-def test_fmu_and_python_give_the_same_torques_5s(parity_5s, law, pset):
-    _check(parity_5s[(law, pset)], 5000)
-
-
-@pytest.mark.slow
-def test_fmu_and_python_give_the_same_torques_20s(tmp_path_factory):
-    results = _run_pairs(tmp_path_factory, 20.0)
-    for r in results.values():
-        _check(r, 20000)
+def test_fmu_and_python_give_the_same_torques_20s(parity_20s, law, pset):
+    _check(parity_20s[(law, pset)], 20000)
 
 
 def test_fmu_controller_follows_the_python_controller_protocol(tmp_path_factory):

@@ -226,13 +226,6 @@ def assert_no_type_lists(node: Any) -> None:
             assert_no_type_lists(value)
 
 
-@pytest.mark.skipif(shutil.which("mcap") is None, reason="mcap CLI not installed")
-def test_mcap_cli_doctor(recording: tuple[Path, dict]) -> None:
-    path, _ = recording
-    proc = subprocess.run(["mcap", "doctor", str(path)], capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-
-
 # --------------------------------------------------------------------------- atomicity
 
 

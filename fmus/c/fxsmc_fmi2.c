@@ -107,6 +107,8 @@ static void fx_log(fx_inst* c, fmi2Status status, const char* category, const ch
 }
 
 #define FX_ERROR(c, ...) fx_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+/* a refused query that leaves the FMU usable: logged with the status it returns */
+#define FX_DISCARD(c, ...) fx_log((c), fmi2Discard, "logStatusDiscard", __VA_ARGS__)
 #define FX_CALL(c, ...)                                                                    \
     do {                                                                                   \
         if ((c)->log_calls) fx_log((c), fmi2OK, "logCalls", __VA_ARGS__);                  \
@@ -183,6 +185,38 @@ static int fx_check_finite(fx_inst* c, const char* fn, const double* v, int n,
     return 1;
 }
 
+typedef struct {
+    fx_inst* c;
+    const char* fn;
+    int errors_only; /* re-checks (outputs in initialization mode, restored states): the
+                        warnings were or will be given at fmi2ExitInitializationMode */
+} fx_report_ctx;
+
+static void fx_report(void* ctx, int is_error, const char* message) {
+    fx_report_ctx* r = (fx_report_ctx*)ctx;
+    if (is_error) fx_log(r->c, fmi2Error, "logStatusError", "%s: %s", r->fn, message);
+    else if (!r->errors_only)
+        fx_log(r->c, fmi2Warning, "logStatusWarning", "%s: %s", r->fn, message);
+}
+
+/* The parameter rules of controllers/params.py: returns fmi2OK, fmi2Warning or fmi2Error
+ * (with errors_only, fmi2OK or fmi2Error: a warning is neither logged nor returned). */
+static fmi2Status fx_check_theta(fx_inst* c, const double* theta, const char* fn,
+                                 int errors_only) {
+    fx_report_ctx r;
+    int n_warn = 0, n_err;
+    r.c = c;
+    r.fn = fn;
+    r.errors_only = errors_only;
+    n_err = fx_check_params(theta, fx_report, &r, &n_warn);
+    if (n_err) return fmi2Error;
+    return (n_warn && !errors_only) ? fmi2Warning : fmi2OK;
+}
+
+static fmi2Status fx_validate(fx_inst* c, const double* theta, const char* fn) {
+    return fx_check_theta(c, theta, fn, 0);
+}
+
 /* Evaluate the step function at the current (x, u, theta) with step h; on success the
  * outputs are updated and x_next cached. On failure nothing changes. */
 static fmi2Status fx_evaluate(fx_inst* c, double h, const char* fn) {
@@ -192,6 +226,13 @@ static fmi2Status fx_evaluate(fx_inst* c, double h, const char* fn) {
     char b[32];
     int i;
     if (!fx_check_finite(c, fn, u, FX_NU, fx_var_names + FX_VR_U, "input")) return fmi2Error;
+    /* Before fmi2ExitInitializationMode the parameters have not been checked yet (they may
+     * be set in any order there): outputs from parameters that break a rule would be
+     * numbers of no meaning, so they are refused as the exit would refuse them. */
+    if (!c->d.x_valid && fx_check_theta(c, p, fn, 1) == fmi2Error) {
+        FX_ERROR(c, "%s: invalid parameters (see above); the outputs are not evaluated", fn);
+        return fmi2Error;
+    }
     c->eval_valid = 0; /* x_next and y are overwritten below: a failure must not leave a
                           cached evaluation behind that fmi2DoStep would then use */
     if (!c->d.x_valid) { /* initialization mode: the state x0 the current inputs would give */
@@ -227,27 +268,6 @@ static fmi2Status fx_evaluate(fx_inst* c, double h, const char* fn) {
     return fmi2OK;
 }
 
-typedef struct {
-    fx_inst* c;
-    const char* fn;
-} fx_report_ctx;
-
-static void fx_report(void* ctx, int is_error, const char* message) {
-    fx_report_ctx* r = (fx_report_ctx*)ctx;
-    if (is_error) fx_log(r->c, fmi2Error, "logStatusError", "%s: %s", r->fn, message);
-    else fx_log(r->c, fmi2Warning, "logStatusWarning", "%s: %s", r->fn, message);
-}
-
-/* The parameter rules of controllers/params.py: returns fmi2OK, fmi2Warning or fmi2Error. */
-static fmi2Status fx_validate(fx_inst* c, const double* theta, const char* fn) {
-    fx_report_ctx r;
-    int n_warn = 0, n_err;
-    r.c = c;
-    r.fn = fn;
-    n_err = fx_check_params(theta, fx_report, &r, &n_warn);
-    if (n_err) return fmi2Error;
-    return n_warn ? fmi2Warning : fmi2OK;
-}
 
 /* ---------------------------------------------------------------------------------------
  * creation and destruction */
@@ -286,8 +306,15 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                  FX_GUID);
         return NULL;
     }
-    tmp.alloc = functions && functions->allocateMemory ? functions->allocateMemory : fx_calloc;
-    tmp.dealloc = functions && functions->freeMemory ? functions->freeMemory : free;
+    /* the host's pair, or ours: memory from one allocator is never handed to the other's
+       free (a host that gives only one of the two gets neither used) */
+    if (functions && functions->allocateMemory && functions->freeMemory) {
+        tmp.alloc = functions->allocateMemory;
+        tmp.dealloc = functions->freeMemory;
+    } else {
+        tmp.alloc = fx_calloc;
+        tmp.dealloc = free;
+    }
     c = (fx_inst*)tmp.alloc(1, sizeof(fx_inst));
     if (!c) {
         FX_ERROR(&tmp, "fmi2Instantiate: out of memory");
@@ -323,8 +350,10 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
     size_t i;
     int calls, warnings;
     FX_ENTER("fmi2SetDebugLogging", M_ANY);
-    if (nCategories == 0) {
+    if (nCategories == 0) { /* FMI 2.0: loggingOn applies to all categories (the refusals,
+                               logStatusError and logStatusDiscard, are always sent) */
         c->log_calls = loggingOn ? 1 : 0;
+        c->log_warnings = loggingOn ? 1 : 0;
         return fmi2OK;
     }
     calls = c->log_calls;
@@ -333,10 +362,11 @@ fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t
         const char* cat = categories ? categories[i] : NULL;
         if (cat && strcmp(cat, "logCalls") == 0) calls = loggingOn ? 1 : 0;
         else if (cat && strcmp(cat, "logStatusWarning") == 0) warnings = loggingOn ? 1 : 0;
-        else if (cat && strcmp(cat, "logStatusError") == 0) continue; /* always on */
+        else if (cat && (strcmp(cat, "logStatusError") == 0 ||
+                         strcmp(cat, "logStatusDiscard") == 0)) continue; /* always on */
         else {
             FX_ERROR(c, "fmi2SetDebugLogging: unknown log category %s (known: logStatusError, "
-                     "logStatusWarning, logCalls)", cat ? cat : "(null)");
+                     "logStatusDiscard, logStatusWarning, logCalls)", cat ? cat : "(null)");
             return fmi2Error;
         }
     }
@@ -546,6 +576,49 @@ fmi2Status fmi2SetString(fmi2Component comp, const fmi2ValueReference vr[], size
 /* ---------------------------------------------------------------------------------------
  * FMU state: the whole fx_data (mode, time, inputs, outputs, parameters, observer state) */
 
+/* Whether `d` is a state this FMU could be in: what fmi2SetFMUstate and
+ * fmi2DeSerializeFMUstate accept. The checks are those the live instance keeps by
+ * construction: a finite time and step, finite outputs (refusals keep the last finite
+ * ones), and once initialised (step mode, terminated) a finite internal state and
+ * parameters that pass the rules. Inputs are not checked: a non-finite input may be set,
+ * it is refused when it is used. */
+static int fx_state_ok(fx_inst* c, const char* fn, const fx_data* d) {
+    char b[32];
+    int initialised = (d->mode & (M_STEP | M_TERMINATED)) != 0;
+    if (!(d->mode == M_INSTANTIATED || d->mode == M_INIT || d->mode == M_STEP ||
+          d->mode == M_TERMINATED)) {
+        FX_ERROR(c, "%s: corrupt state (mode %d)", fn, d->mode);
+        return 0;
+    }
+    if (d->x_valid != initialised) {
+        FX_ERROR(c, "%s: corrupt state (%s with x_valid = %d)", fn, fx_mode_name(d->mode),
+                 d->x_valid);
+        return 0;
+    }
+    if (!isfinite(d->time)) {
+        FX_ERROR(c, "%s: the state's time %s is not finite; the state is refused", fn,
+                 fx_num(d->time, b, sizeof b));
+        return 0;
+    }
+    if (!(isfinite(d->h_last) && d->h_last > 0.0)) {
+        FX_ERROR(c, "%s: the state's last step %s is not a finite number > 0; the state is "
+                 "refused", fn, fx_num(d->h_last, b, sizeof b));
+        return 0;
+    }
+    if (!fx_check_finite(c, fn, d->vars + FX_VR_Y, FX_NY, fx_var_names + FX_VR_Y,
+                         "the state's output"))
+        return 0;
+    if (!initialised) return 1;
+    if (!fx_check_finite(c, fn, d->x, FX_NX, fx_state_names, "the state's internal state"))
+        return 0;
+    if (fx_check_theta(c, d->vars + FX_VR_P, fn, 1) == fmi2Error) {
+        FX_ERROR(c, "%s: the state's parameters break the rules (see above); the state is "
+                 "refused", fn);
+        return 0;
+    }
+    return 1;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate* FMUstate) {
     fx_snapshot* s;
     FX_ENTER("fmi2GetFMUstate", M_ANY);
@@ -581,6 +654,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
         FX_ERROR(c, "fmi2SetFMUstate: not a state of this FMU");
         return fmi2Error;
     }
+    if (!fx_state_ok(c, "fmi2SetFMUstate", &s->d)) return fmi2Error;
     c->d = s->d;
     c->eval_valid = 0;
     return fmi2OK;
@@ -703,6 +777,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
     memcpy(d.vars, p, FX_NV * sizeof(double));
     p += FX_NV * sizeof(double);
     memcpy(d.x, p, FX_NX * sizeof(double));
+    if (!fx_state_ok(c, fn, &d)) return fmi2Error;
     s = (fx_snapshot*)*FMUstate;
     if (s && !fx_own_state(s)) {
         FX_ERROR(c, "%s: *FMUstate is not NULL and not a state of this FMU", fn);
@@ -801,43 +876,56 @@ fmi2Status fmi2CancelStep(fmi2Component comp) {
     return fmi2Error;
 }
 
+/* The status queries: a kind this FMU does not provide is fmi2Discard (FMI 2.0), logged
+ * with that status; a NULL value pointer is the caller's error. */
+static fmi2Status fx_no_status(fx_inst* c, const char* fn, const char* what) {
+    FX_DISCARD(c, "%s: %s", fn, what);
+    return fmi2Discard;
+}
+
+static int fx_status_ptr(fx_inst* c, const char* fn, const void* value) {
+    if (value) return 1;
+    FX_ERROR(c, "%s: value is NULL", fn);
+    return 0;
+}
+
 fmi2Status fmi2GetStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Status* value) {
     FX_ENTER("fmi2GetStatus", M_STEP | M_TERMINATED);
-    (void)s; (void)value;
-    FX_ERROR(c, "fmi2GetStatus: no asynchronous step, no status to report");
-    return fmi2Discard;
+    (void)s;
+    if (!fx_status_ptr(c, "fmi2GetStatus", value)) return fmi2Error;
+    return fx_no_status(c, "fmi2GetStatus", "no asynchronous step, no status to report");
 }
 
 fmi2Status fmi2GetRealStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Real* value) {
     FX_ENTER("fmi2GetRealStatus", M_STEP | M_TERMINATED);
-    if (s == fmi2LastSuccessfulTime && value) {
+    if (!fx_status_ptr(c, "fmi2GetRealStatus", value)) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime) {
         *value = c->d.time;
         return fmi2OK;
     }
-    FX_ERROR(c, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
-    return fmi2Discard;
+    return fx_no_status(c, "fmi2GetRealStatus", "only fmi2LastSuccessfulTime is available");
 }
 
 fmi2Status fmi2GetIntegerStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Integer* value) {
     FX_ENTER("fmi2GetIntegerStatus", M_STEP | M_TERMINATED);
-    (void)s; (void)value;
-    FX_ERROR(c, "fmi2GetIntegerStatus: no integer status is defined");
-    return fmi2Discard;
+    (void)s;
+    if (!fx_status_ptr(c, "fmi2GetIntegerStatus", value)) return fmi2Error;
+    return fx_no_status(c, "fmi2GetIntegerStatus", "no integer status is defined");
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind s, fmi2Boolean* value) {
     FX_ENTER("fmi2GetBooleanStatus", M_STEP | M_TERMINATED);
-    if (s == fmi2Terminated && value) {
-        *value = fmi2False; /* the controller never asks to stop the simulation */
+    if (!fx_status_ptr(c, "fmi2GetBooleanStatus", value)) return fmi2Error;
+    if (s == fmi2Terminated) {
+        *value = fmi2False; /* the FMU never asks to stop the simulation */
         return fmi2OK;
     }
-    FX_ERROR(c, "fmi2GetBooleanStatus: only fmi2Terminated is available");
-    return fmi2Discard;
+    return fx_no_status(c, "fmi2GetBooleanStatus", "only fmi2Terminated is available");
 }
 
 fmi2Status fmi2GetStringStatus(fmi2Component comp, const fmi2StatusKind s, fmi2String* value) {
     FX_ENTER("fmi2GetStringStatus", M_STEP | M_TERMINATED);
-    (void)s; (void)value;
-    FX_ERROR(c, "fmi2GetStringStatus: no asynchronous step, no status to report");
-    return fmi2Discard;
+    (void)s;
+    if (!fx_status_ptr(c, "fmi2GetStringStatus", value)) return fmi2Error;
+    return fx_no_status(c, "fmi2GetStringStatus", "no asynchronous step, no status to report");
 }

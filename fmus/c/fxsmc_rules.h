@@ -104,6 +104,8 @@ fx_rule_eq28(fx_report_fn report, void* ctx, const char* law, const char* label1
              const char* label2, double kappa1, double kappa2, double lam,
              const char* text, const char* suffix) {
     char msg[FX_MSG_LEN];
+    /* as Python: lambda's own rule (positive) reports lambda <= 0; Eq. 28 needs lambda > 0 */
+    if (!(lam > 0.0)) return 0;
     if (fx_eq28_holds(kappa1, kappa2, lam)) return 0;
     snprintf(msg, sizeof msg,
              "%s: (%s, %s) = (%g, %g) lies outside the set of Eq. 28 for lambda = %g (%s); "
