@@ -27,7 +27,14 @@ from pathlib import Path
 
 from controllers import PARAM_CLASSES, LawParams, build_law, named_params
 from controllers.params import ParameterError
-from fmus.codegen import FMI2_HEADERS, GLUE_DIR, GLUE_FILES, casadi_source, write_sources
+from fmus.codegen import (
+    FMI2_HEADERS,
+    GLUE_DIR,
+    GLUE_FILES,
+    casadi_source,
+    law_body,
+    write_sources,
+)
 from fmus.model_description import documentation_html, model_description_xml
 from fmus.spec import CODEGEN_VERSION, FMUSpec, make_spec
 
@@ -146,19 +153,55 @@ def build_fmu(law: str, urdf_text: str, out: str | Path, *, params: str | LawPar
     if out.suffix != ".fmu":
         raise FMUBuildError(f"{out}: an FMU file name must end in .fmu")
     functions, spec = build_spec(law, urdf_text, params, gravity_mps2=gravity_mps2)
+    casadi_text = casadi_source(functions, f"{spec.model_identifier}_casadi.c")
+    origin = (f"the law's CasADi functions and its parameter dataclass "
+              f"(controllers/{law.lower()}.py, controllers/params.py)")
+    return package_fmu(spec, casadi_text, law_body(spec, functions), out, origin=origin, cc=cc)
+
+
+COMPONENTS = ("plant", "reference")
+
+
+def build_component_fmu(component: str, urdf_text: str, out: str | Path, *,
+                        cc: str | None = None) -> Path:
+    """Build `out` (a .fmu) of the plant or the reference for the arm of `urdf_text`.
+
+    Raises NominalModelError for a URDF that is not a serial arm, FMUBuildError when
+    compiling fails; `out` is then untouched.
+    """
+    out = Path(out)
+    if out.suffix != ".fmu":
+        raise FMUBuildError(f"{out}: an FMU file name must end in .fmu")
+    if component == "plant":
+        from fmus.plant_fmu import plant_component as make
+        origin = "the arm's dynamics (adam) and plant/disturbance.py's friction and torque"
+    elif component == "reference":
+        from fmus.reference_fmu import reference_component as make
+        origin = "the Section 4 reference (circle and closed-form IK, or joint sines)"
+    else:
+        raise FMUBuildError(f"unknown component {component!r}; choose one of {list(COMPONENTS)}")
+    spec, functions, body = make(urdf_text)
+    casadi_text = casadi_source(functions, f"{spec.model_identifier}_casadi.c",
+                                prefix=f"{spec.model_identifier}_cg_")
+    return package_fmu(spec, casadi_text, body, out, origin=origin, cc=cc)
+
+
+def package_fmu(spec: FMUSpec, casadi_text: str, body: str, out: Path, *, origin: str,
+                cc: str | None = None) -> Path:
+    """Sources, modelDescription.xml, documentation and the compiled binary of `spec`,
+    zipped into `out` through a temporary file (a failed build leaves `out` untouched)."""
     plat, ext = binary_platform()
     find_compiler(cc)  # fail before any work
     ident = spec.model_identifier
-    casadi_text = casadi_source(functions, f"{ident}_casadi.c")
     tool = generation_tool()
     version = _package_version()
     probe = model_description_xml(spec, "{GUID}", [f"{ident}.c"], generation_tool=tool,
                                   version=version)
-    guid = _guid(probe, casadi_text, glue_fingerprint())
+    guid = _guid(probe, casadi_text, body, glue_fingerprint())
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fxsmc-fmu-{ident}-") as tmp:
         root = Path(tmp) / "fmu"
-        sources = write_sources(spec, functions, guid, casadi_text, root / "sources")
+        sources = write_sources(spec, guid, casadi_text, body, root / "sources", origin=origin)
         xml = model_description_xml(spec, guid, sources, generation_tool=tool, version=version)
         (root / "modelDescription.xml").write_text(xml, encoding="utf-8")
         (root / "documentation").mkdir()
@@ -192,4 +235,4 @@ def _package_version() -> str:
 
 
 __all__ = ["CFLAGS", "FMUBuildError", "FMUSpec", "build_fmu", "build_spec", "compile_binary",
-           "find_compiler", "glue_fingerprint"]
+           "find_compiler", "glue_fingerprint", "package_fmu", "build_component_fmu"]

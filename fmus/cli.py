@@ -1,6 +1,7 @@
 """`fxsmc fmu build` and `fxsmc fmu validate`, registered into the fxsmc command line.
 
     fxsmc fmu build --law FxNTSMC [--params paper] [--urdf arm.urdf] --out DIR
+    fxsmc fmu build --component plant|reference [--urdf arm.urdf] --out DIR
     fxsmc fmu validate DIR/FxNTSMC.fmu
 
 Exit codes as for the other commands: 0 success (validate: no problem found), 2 rejected
@@ -15,6 +16,7 @@ import sys
 from pathlib import Path
 
 LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+COMPONENTS = {"plant": "Plant", "reference": "Reference"}  # --component -> file stem
 PARAM_SETS = ("paper", "equal-gain")
 EXIT_OK = 0
 EXIT_FAIL = 2
@@ -31,13 +33,20 @@ def register(sub) -> None:
     actions.required = True
 
     b = actions.add_parser(
-        "build", help="build DIR/<LAW>.fmu",
-        description="Generate C from the law's CasADi functions, wrap it in the FMI 2.0 "
-                    "glue, compile it ($CC or cc) and write DIR/<LAW>.fmu (binary for this "
-                    "platform plus sources/ for `fmpy compile` elsewhere).")
-    b.add_argument("--law", required=True, choices=LAWS)
-    b.add_argument("--params", default="paper", choices=PARAM_SETS,
-                   help="parameter set for the start values (default: paper = Table 3)")
+        "build", help="build DIR/<LAW>.fmu, DIR/Plant.fmu or DIR/Reference.fmu",
+        description="Generate C from the CasADi functions of a law (--law), of the arm's "
+                    "true dynamics with the paper's disturbance (--component plant) or of "
+                    "the Section 4 reference (--component reference: the circle and its "
+                    "closed-form IK on the Table 2 arm, joint sines on other arms), wrap it "
+                    "in the FMI 2.0 glue, compile it ($CC or cc) and write DIR/<LAW>.fmu, "
+                    "DIR/Plant.fmu or DIR/Reference.fmu (binary for this platform plus "
+                    "sources/ for `fmpy compile` elsewhere).")
+    what = b.add_mutually_exclusive_group(required=True)
+    what.add_argument("--law", choices=LAWS)
+    what.add_argument("--component", choices=tuple(COMPONENTS))
+    b.add_argument("--params", default=None, choices=PARAM_SETS,
+                   help="a law's parameter set for the start values (default: paper = "
+                        "Table 3)")
     b.add_argument("--urdf", metavar="PATH",
                    help="URDF of a fixed-base serial arm of revolute joints (default: the "
                         "paper's Table 2 arm)")
@@ -61,12 +70,17 @@ def _fail(action: str, message: str) -> int:
 def _cmd_build(args: argparse.Namespace) -> int:
     from controllers.nominal import NominalModelError
     from controllers.params import ParameterError
-    from fmus.build import FMUBuildError, build_fmu
+    from fmus.build import FMUBuildError, build_component_fmu, build_fmu
 
     out_dir = Path(args.out)
+    stem = args.law or COMPONENTS[args.component]
+    if args.component and args.params is not None:
+        return _fail("build", f"--params {args.params} is for --law; the {args.component} "
+                              f"FMU's parameters are its own (see its modelDescription)")
+    params = args.params or "paper"
     if out_dir.exists() and not out_dir.is_dir():
         return _fail("build", f"--out {out_dir} is a file; give a directory (the FMU is "
-                              f"written as {out_dir}/{args.law}.fmu)")
+                              f"written as {out_dir}/{stem}.fmu)")
     if args.urdf is None:
         from plant.robot import TABLE2_ARM
         from plant.urdf import write_urdf
@@ -80,13 +94,16 @@ def _cmd_build(args: argparse.Namespace) -> int:
             return _fail("build", f"--urdf {urdf}: no such file")
         except (OSError, UnicodeDecodeError) as exc:
             return _fail("build", f"--urdf {urdf}: cannot read it ({exc})")
-    target = out_dir / f"{args.law}.fmu"
+    target = out_dir / f"{stem}.fmu"
     try:
-        path = build_fmu(args.law, urdf_text, target, params=args.params)
+        if args.law:
+            path = build_fmu(args.law, urdf_text, target, params=params)
+        else:
+            path = build_component_fmu(args.component, urdf_text, target)
     except NominalModelError as exc:
         return _fail("build", f"--urdf {origin}: {exc}")
     except ParameterError as exc:
-        return _fail("build", f"--params {args.params}: {exc}")
+        return _fail("build", f"--params {params}: {exc}")
     except FMUBuildError as exc:
         return _fail("build", str(exc))
     except OSError as exc:
@@ -96,7 +113,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
     md = read_model_description(str(path))
     counts = {c: sum(v.causality == c for v in md.modelVariables)
               for c in ("input", "output", "parameter")}
-    print(f"wrote {path}: {args.law} ({args.params}) for {origin}; {counts['input']} inputs, "
+    what = f"{args.law} ({params})" if args.law else f"the {args.component}"
+    print(f"wrote {path}: {what} for {origin}; {counts['input']} inputs, "
           f"{counts['output']} outputs, {counts['parameter']} parameters")
     return EXIT_OK
 

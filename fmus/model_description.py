@@ -29,7 +29,7 @@ def model_description_xml(spec: FMUSpec, guid: str, source_files: list[str], *,
         "fmiVersion": "2.0",
         "modelName": spec.model_identifier,
         "guid": guid,
-        "description": (
+        "description": spec.description or (
             f"{spec.law} control law for the {spec.n_dof}-DOF arm '{spec.robot_name}' "
             f"(fxsmc reproduction): a sampled controller with direct feedthrough. Set the "
             f"inputs at t_k, read tau (to hold over [t_k, t_k + h]), then fmi2DoStep(t_k, h) "
@@ -67,6 +67,14 @@ def model_description_xml(spec: FMUSpec, guid: str, source_files: list[str], *,
     if missing:
         raise ValueError(f"units without a definition: {sorted(missing)}")
 
+    if spec.enumerations:
+        types = ET.SubElement(root, "TypeDefinitions")
+        for name, items in spec.enumerations.items():
+            st = ET.SubElement(types, "SimpleType", {"name": name})
+            enum = ET.SubElement(st, "Enumeration")
+            for k, item in enumerate(items):
+                ET.SubElement(enum, "Item", {"name": item, "value": str(k)})
+
     cats = ET.SubElement(root, "LogCategories")
     for name, text in LOG_CATEGORIES:
         ET.SubElement(cats, "Category", {"name": name, "description": text})
@@ -85,12 +93,14 @@ def model_description_xml(spec: FMUSpec, guid: str, source_files: list[str], *,
         if v.initial is not None and v.causality != "input":
             attrs["initial"] = v.initial
         sv = ET.SubElement(mv, "ScalarVariable", attrs)
-        real = {}
+        typed = {}
+        if v.declared_type:
+            typed["declaredType"] = v.declared_type
         if v.unit:
-            real["unit"] = v.unit
+            typed["unit"] = v.unit
         if v.start is not None:
-            real["start"] = _num(v.start)
-        ET.SubElement(sv, "Real", real)
+            typed["start"] = _num(v.start) if v.type == "Real" else str(int(v.start))
+        ET.SubElement(sv, v.type, typed)
 
     ms = ET.SubElement(root, "ModelStructure")
     outs = ET.SubElement(ms, "Outputs")
@@ -111,6 +121,9 @@ def documentation_html(spec: FMUSpec, guid: str) -> str:
     """documentation/index.html: the variables and the step convention, self-contained."""
     from html import escape
 
+    intro = spec.description or (
+        f"Control law {spec.law} of the fxsmc reproduction for the {spec.n_dof}-DOF arm "
+        f"'{spec.robot_name}', generated from the law's CasADi step function.")
     rows = "\n".join(
         f"<tr><td><code>{escape(v.name)}</code></td><td>{v.vr}</td><td>{v.causality}</td>"
         f"<td>{escape(v.unit or '')}</td><td>{'' if v.start is None else repr(v.start)}</td>"
@@ -121,11 +134,19 @@ def documentation_html(spec: FMUSpec, guid: str) -> str:
 td,th{{border-bottom:1px solid #ccc;padding:2px 8px;text-align:left;vertical-align:top}}
 table{{border-collapse:collapse}}</style></head><body>
 <h1>{escape(spec.law)} &mdash; FMI 2.0 co-simulation FMU</h1>
-<p>Control law {escape(spec.law)} of the fxsmc reproduction for the {spec.n_dof}-DOF arm
-<code>{escape(spec.robot_name)}</code>, generated from the law's CasADi step function.
-GUID <code>{escape(guid)}</code>. No Python or other run-time is needed: the binary
-depends only on the C library and libm.</p>
+<p>{escape(intro)} GUID <code>{escape(guid)}</code>. No Python or other run-time is needed:
+the binary depends only on the C library and libm.</p>
 <h2>Step convention</h2>
+{spec.convention or LAW_CONVENTION}
+<h2>Variables</h2>
+<table><tr><th>name</th><th>vr</th><th>causality</th><th>unit</th><th>start</th>
+<th>description</th></tr>
+{rows}
+</table></body></html>
+"""
+
+
+LAW_CONVENTION = """
 <p>A sampled controller with direct feedthrough. At communication point t<sub>k</sub>:</p>
 <ol><li>set the inputs q, dq (measured at t<sub>k</sub>) and q_d, dq_d, ddq_d
 (the reference at t<sub>k</sub>);</li>
@@ -137,9 +158,4 @@ over h with these inputs.</li></ol>
 then. Parameters are tunable: a change in step mode is checked against the law's rules and
 refused (fmi2Error) if it breaks one. Non-finite inputs, or outputs that would not be
 finite, make the call return fmi2Error; the outputs keep their last finite values.</p>
-<h2>Variables</h2>
-<table><tr><th>name</th><th>vr</th><th>causality</th><th>unit</th><th>start</th>
-<th>description</th></tr>
-{rows}
-</table></body></html>
 """

@@ -64,6 +64,10 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "rad/s2": {"rad": 1, "s": -2},
     "rad/s3": {"rad": 1, "s": -3},
     "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
 }
 
 # Parameter fields whose Python name is also a signal name (structured-name clash).
@@ -94,6 +98,13 @@ class Variable:
     initial: str | None = None
     field: str | None = None  # parameters: the dataclass field (Python name)
     base: str = ""            # signal or parameter base name (FMU spelling)
+    type: str = "Real"        # Real | Integer | Enumeration (held as an exact double in C)
+    declared_type: str | None = None  # Enumeration: its type in FMUSpec.enumerations
+
+    @property
+    def flags(self) -> int:
+        """fx_var_flags of the glue: 1 an Integer/Enumeration, 2 a fixed parameter."""
+        return (1 if self.type != "Real" else 0) | (2 if self.variability == "fixed" else 0)
 
 
 @dataclass(frozen=True)
@@ -103,13 +114,17 @@ class FMUSpec:
     robot_name: str
     n_dof: int
     nx: int
-    params: LawParams
+    params: LawParams | None  # laws only
     variables: tuple[Variable, ...]
     state_names: tuple[str, ...]
     diag_names: tuple[str, ...]
     # structure: vr -> vrs it depends on (structurally)
     output_dependencies: dict[int, tuple[int, ...]] = field(default_factory=dict)
     initial_dependencies: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    kind: str = "law"         # law | plant | reference: what the glue calls it in messages
+    description: str = ""     # modelDescription's description (laws: written from `law`)
+    enumerations: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> items
+    convention: str = ""      # documentation/index.html: how to drive it (HTML)
 
     def of(self, causality: str) -> tuple[Variable, ...]:
         return tuple(v for v in self.variables if v.causality == causality)

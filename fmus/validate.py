@@ -15,7 +15,8 @@ Checks (each reported as passed or with its problems):
                         default step with finite outputs, get/set and serialized FMU state
                         reproduce the outputs, reset, free; twice, to exercise reloading
     refuses bad input   (fxsmc FMUs) an invalid parameter fails exitInitializationMode
-                        with a logged message; a non-finite input fails fmi2DoStep
+                        with a logged message; a non-finite input fails fmi2DoStep (laws:
+                        a value their rules refuse; plant, reference: a non-finite one)
 """
 
 from __future__ import annotations
@@ -183,6 +184,8 @@ def check_fmu(path: str | Path) -> ValidationReport:
     c = Check("parameters")
     if not fxsmc:
         c.skipped, c.note = True, "not an fxsmc FMU"
+    elif _param_class(md) is None:  # the plant or the reference: no Python dataclass
+        c.note = "start values checked by the FMU's own rules (the smoke run initialises)"
     else:
         import warnings
 
@@ -330,30 +333,41 @@ def _bad_input_run(md, unzipdir: str) -> Check:
 
     c = Check("refuses bad input")
     var = {v.name: v for v in md.modelVariables}
+    # a law: a value its rules refuse; the plant and the reference: a non-finite parameter
+    if _param_class(md) is not None:
+        param, bad = "uncertainty_scale", 1.5
+    else:
+        param = next(v.name for v in md.modelVariables
+                     if v.causality == "parameter" and v.type == "Real")
+        bad = math.nan
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     try:
         s = FMUSession(unzipdir, instance_name="validate-bad", model_description=md)
         try:
             fmu = s.fmu
-            start = float(var["uncertainty_scale"].start)
+            start = float(var[param].start)
             fmu.setupExperiment(startTime=0.0)
-            s.set_real({"uncertainty_scale": 1.5})
+            s.set_real({param: bad})
             fmu.enterInitializationMode()
             st = s.status("fmi2ExitInitializationMode")
-            if st != fmi2Error or not any("uncertainty_scale" in m for m in s.errors()):
-                c.problems.append(f"uncertainty_scale = 1.5: exitInitializationMode returned "
+            if st != fmi2Error or not any(param in m for m in s.errors()):
+                c.problems.append(f"{param} = {bad}: exitInitializationMode returned "
                                   f"{st}, messages {s.errors()}")
-            s.set_real({"uncertainty_scale": start})
+            s.set_real({param: start})
             fmu.exitInitializationMode()
-            s.set_real({"q[1]": math.nan})
-            st = s.status("fmi2DoStep", 0.0, 1e-3, 1)
-            if st != fmi2Error or not any("q[1]" in m for m in s.errors()):
-                c.problems.append(f"q[1] = nan: fmi2DoStep returned {st}")
+            if inputs:
+                s.set_real({inputs[0]: math.nan})
+                st = s.status("fmi2DoStep", 0.0, 1e-3, 1)
+                if st != fmi2Error or not any(inputs[0] in m for m in s.errors()):
+                    c.problems.append(f"{inputs[0]} = nan: fmi2DoStep returned {st}")
             st = s.status("fmi2DoStep", 0.0, -1e-3, 1)
             if st != fmi2Error:
                 c.problems.append(f"a negative step: fmi2DoStep returned {st}")
         finally:
             s.close()
-        c.note = "invalid parameter, non-finite input, negative step all refused with a message"
+        c.note = (f"invalid parameter ({param}), "
+                  + ("non-finite input, " if inputs else "")
+                  + "negative step all refused with a message")
     except Exception as exc:
         c.problems.append(f"{type(exc).__name__}: {exc}")
     return c

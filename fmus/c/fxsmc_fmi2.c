@@ -1,28 +1,32 @@
-/* fxsmc_fmi2.c - FMI 2.0 co-simulation interface of one fxsmc control law.
+/* fxsmc_fmi2.c - FMI 2.0 co-simulation interface of the fxsmc FMUs (laws, plant, reference).
  *
  * Written for this project (fmus/ of the fxsmc reproduction). It is not compiled on its
- * own: the generated <modelIdentifier>.c first defines the law and its tables
+ * own: the generated <modelIdentifier>.c first defines the component and its tables
  *
- *   FX_LAW, FX_GUID, FX_NU, FX_NY, FX_NP, FX_NX, FX_NX1, FX_VR_U, FX_VR_Y, FX_VR_P, FX_NV,
- *   FX_DEFAULT_STEP, fx_var_names[], fx_start[], fx_state_names[],
- *   fx_eval_step(), fx_eval_init(), fx_check_params()
+ *   FX_MODEL, FX_KIND, FX_GUID, FX_NU, FX_NY, FX_NP, FX_NX, FX_NX1, FX_VR_U, FX_VR_Y,
+ *   FX_VR_P, FX_NV, FX_DEFAULT_STEP, FX_DEFAULT_STOP, fx_var_names[], fx_var_flags[],
+ *   fx_start[], fx_state_names[],
+ *   fx_eval_init(), fx_eval_outputs(), fx_eval_advance(), fx_check_inputs(),
+ *   fx_check_params()
  *
  * and then includes this file, so the FMU is a single translation unit in which only the
- * fmi2* functions are exported.
- *
- * Step convention (fmus/README.md): a sampled controller with direct feedthrough.
- *   - The outputs at communication point t_k are g(x_k, u(t_k); theta): computed from the
- *     inputs set at t_k, lazily, by the first fmi2GetReal of an output after a change.
- *     tau is the torque to hold over [t_k, t_k + h].
- *   - fmi2DoStep(t_k, h) advances the internal state, x_{k+1} = f(x_k, u(t_k), h; theta),
- *     with the inputs held over the step (the law's explicit-Euler observer update).
- *   - x_0 = init(q, dq; theta) at fmi2ExitInitializationMode, from the inputs set by then.
+ * fmi2* functions are exported. One discrete-time convention serves every component:
+ *   - x_0 = init(u, theta) at fmi2ExitInitializationMode, from the inputs and parameters
+ *     set by then (a law: its observer from q, dq; the plant: q0, dq0; the reference: its
+ *     IK branch, after checking the whole experiment for reach and singularity);
+ *   - the outputs at communication point t_k are y_k = g(x_k, u(t_k), t_k; theta),
+ *     computed lazily by the first fmi2GetReal of an output after a change (a law's tau is
+ *     the torque to hold over [t_k, t_k + h]; the plant's ddq its acceleration at t_k);
+ *   - fmi2DoStep(t_k, h) advances the internal state, x_{k+1} = f(x_k, u(t_k), t_k, h;
+ *     theta), with the inputs held over the step (a law: its explicit-Euler observer; the
+ *     plant: `substeps` RK4 steps; the reference: its IK branch followed continuously).
  * A master that sets u(t_k), gets the outputs and then calls fmi2DoStep(t_k, h) obtains
- * exactly the torque sequence of the in-process step function.
+ * exactly the sequence of the in-process step functions.
  *
- * Failure behaviour: a refused call returns fmi2Error, logs why (category logStatusError,
- * always sent) and changes nothing, so the FMU stays in the state it was in (a master may
- * also restore a saved FMU state or call fmi2Reset, as FMI 2.0 prescribes after an error).
+ * Failure behaviour: a refused call returns fmi2Error (fmi2Discard where FMI 2.0 asks for
+ * it), logs why (categories logStatusError / logStatusDiscard, always sent) and changes
+ * nothing, so the FMU stays in the state it was in (a master may also restore a saved FMU
+ * state or call fmi2Reset, as FMI 2.0 prescribes after an error).
  */
 
 #include <math.h>
@@ -41,6 +45,10 @@
 #define M_ANY (M_INSTANTIATED | M_INIT | M_STEP | M_TERMINATED)
 
 #define FX_STATE_MAGIC 0x46585354u /* "FXST" */
+/* fx_var_flags: an Integer (or Enumeration) variable, held as an exact double in vars[];
+   a parameter that cannot change after initialization (variability fixed) */
+#define FX_FLAG_INTEGER 1
+#define FX_FLAG_FIXED 2
 #define FX_SERIAL_MAGIC "FXSMCST1"
 #define FX_LOG_LEN 1024
 
@@ -70,6 +78,7 @@ typedef struct {
     fx_data d;
     /* cache of the last evaluation of the step function at (x, u, theta) with h = eval_h */
     int eval_valid;
+    int next_valid; /* x_next (for h = eval_h) came with the outputs */
     double eval_h;
     double x_next[FX_NX1];
     double y[FX_NY];
@@ -82,6 +91,8 @@ typedef struct {
     fmi2ComponentEnvironment env;
     int log_calls;
     int log_warnings;
+    double t_stop; /* the experiment's end as set up (or start + FX_DEFAULT_STOP): what
+                      fx_eval_init checks a reference over */
 } fx_inst;
 
 /* ---------------------------------------------------------------------------------------
@@ -167,6 +178,7 @@ static void fx_defaults(fx_inst* c) {
     memcpy(c->d.vars, fx_start, sizeof c->d.vars);
     c->d.mode = M_INSTANTIATED;
     c->d.h_last = FX_DEFAULT_STEP;
+    c->t_stop = FX_DEFAULT_STOP;
     c->eval_valid = 0;
 }
 
@@ -192,11 +204,23 @@ typedef struct {
                         warnings were or will be given at fmi2ExitInitializationMode */
 } fx_report_ctx;
 
-static void fx_report(void* ctx, int is_error, const char* message) {
+/* level: FX_REPORT_WARNING, FX_REPORT_ERROR or FX_REPORT_DISCARD (fxsmc_rules.h) */
+static void fx_report(void* ctx, int level, const char* message) {
     fx_report_ctx* r = (fx_report_ctx*)ctx;
-    if (is_error) fx_log(r->c, fmi2Error, "logStatusError", "%s: %s", r->fn, message);
+    if (level == FX_REPORT_ERROR)
+        fx_log(r->c, fmi2Error, "logStatusError", "%s: %s", r->fn, message);
+    else if (level == FX_REPORT_DISCARD)
+        fx_log(r->c, fmi2Discard, "logStatusDiscard", "%s: %s", r->fn, message);
     else if (!r->errors_only)
         fx_log(r->c, fmi2Warning, "logStatusWarning", "%s: %s", r->fn, message);
+}
+
+static fx_report_ctx fx_ctx(fx_inst* c, const char* fn) {
+    fx_report_ctx r;
+    r.c = c;
+    r.fn = fn;
+    r.errors_only = 0;
+    return r;
 }
 
 /* The parameter rules of controllers/params.py: returns fmi2OK, fmi2Warning or fmi2Error
@@ -217,15 +241,19 @@ static fmi2Status fx_validate(fx_inst* c, const double* theta, const char* fn) {
     return fx_check_theta(c, theta, fn, 0);
 }
 
-/* Evaluate the step function at the current (x, u, theta) with step h; on success the
- * outputs are updated and x_next cached. On failure nothing changes. */
+/* Evaluate the outputs at the current (x, u, t, theta) (initialization mode: at the x0 the
+ * current inputs and parameters would give); on success the outputs are updated, and
+ * x_next cached if the component gives it with the outputs (for step h). On failure
+ * nothing changes. */
 static fmi2Status fx_evaluate(fx_inst* c, double h, const char* fn) {
     const double* u = c->d.vars + FX_VR_U;
     const double* p = c->d.vars + FX_VR_P;
     const double* x = c->d.x;
+    fx_report_ctx r = fx_ctx(c, fn);
     char b[32];
-    int i;
+    int i, rc;
     if (!fx_check_finite(c, fn, u, FX_NU, fx_var_names + FX_VR_U, "input")) return fmi2Error;
+    if (fx_check_inputs(u, p, fx_report, &r)) return fmi2Error;
     /* Before fmi2ExitInitializationMode the parameters have not been checked yet (they may
      * be set in any order there): outputs from parameters that break a rule would be
      * numbers of no meaning, so they are refused as the exit would refuse them. */
@@ -235,39 +263,43 @@ static fmi2Status fx_evaluate(fx_inst* c, double h, const char* fn) {
     }
     c->eval_valid = 0; /* x_next and y are overwritten below: a failure must not leave a
                           cached evaluation behind that fmi2DoStep would then use */
-    if (!c->d.x_valid) { /* initialization mode: the state x0 the current inputs would give */
-        if (fx_eval_init(u, p, c->x0) != 0) {
-            FX_ERROR(c, "%s: evaluating %s_init failed", fn, FX_LAW);
+    if (!c->d.x_valid) { /* initialization mode: the state x0 the current values would give */
+        if (fx_eval_init(u, p, c->d.time, c->t_stop, c->x0, fx_report, &r) != 0) {
+            FX_ERROR(c, "%s: the initial state of %s could not be formed (see above)", fn,
+                     FX_MODEL);
             return fmi2Error;
         }
         x = c->x0;
     }
-    if (fx_eval_step(x, u, c->d.time, h, p, c->x_next, c->y) != 0) {
-        FX_ERROR(c, "%s: evaluating %s_step failed", fn, FX_LAW);
+    rc = fx_eval_outputs(x, u, c->d.time, h, p, c->y, c->x_next);
+    if (rc < 0) {
+        FX_ERROR(c, "%s: evaluating the outputs of %s failed", fn, FX_MODEL);
         return fmi2Error;
     }
     for (i = 0; i < FX_NY; i++) {
         if (!isfinite(c->y[i])) {
-            FX_ERROR(c, "%s: the law's output %s = %s is not finite for finite inputs at t = %g; "
+            FX_ERROR(c, "%s: the %s's output %s = %s is not finite for finite inputs at t = %g; "
                      "the call is refused and the outputs keep their last finite values", fn,
-                     fx_var_names[FX_VR_Y + i], fx_num(c->y[i], b, sizeof b), c->d.time);
+                     FX_KIND, fx_var_names[FX_VR_Y + i], fx_num(c->y[i], b, sizeof b),
+                     c->d.time);
             return fmi2Error;
         }
     }
-    for (i = 0; i < FX_NX; i++) {
+    for (i = 0; rc == 1 && i < FX_NX; i++) {
         if (!isfinite(c->x_next[i])) {
-            FX_ERROR(c, "%s: the law's next state %s = %s is not finite for finite inputs at "
+            FX_ERROR(c, "%s: the %s's next state %s = %s is not finite for finite inputs at "
                      "t = %g; the call is refused and the outputs keep their last finite values",
-                     fn, fx_state_names[i], fx_num(c->x_next[i], b, sizeof b), c->d.time);
+                     fn, FX_KIND, fx_state_names[i], fx_num(c->x_next[i], b, sizeof b),
+                     c->d.time);
             return fmi2Error;
         }
     }
     memcpy(c->d.vars + FX_VR_Y, c->y, sizeof c->y);
     c->eval_valid = 1;
+    c->next_valid = rc == 1;
     c->eval_h = h;
     return fmi2OK;
 }
-
 
 /* ---------------------------------------------------------------------------------------
  * creation and destruction */
@@ -297,7 +329,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     if (fmuType != fmi2CoSimulation) {
         FX_ERROR(&tmp, "fmi2Instantiate: %s is a co-simulation FMU only (fmuType = %d, expected "
-                 "fmi2CoSimulation)", FX_LAW, (int)fmuType);
+                 "fmi2CoSimulation)", FX_MODEL, (int)fmuType);
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, FX_GUID) != 0) {
@@ -331,7 +363,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->log_calls = loggingOn ? 1 : 0;
     fx_defaults(c);
     FX_CALL(c, "fmi2Instantiate(instanceName = %s, loggingOn = %d): %s, %d inputs, %d outputs, "
-            "%d parameters", name, (int)loggingOn, FX_LAW, FX_NU, FX_NY, FX_NP);
+            "%d parameters", name, (int)loggingOn, FX_MODEL, FX_NU, FX_NY, FX_NP);
     return c;
 }
 
@@ -382,7 +414,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
     FX_ENTER("fmi2SetupExperiment", M_INSTANTIATED);
-    (void)toleranceDefined; /* a discrete-time law: there is nothing to tolerate */
+    (void)toleranceDefined; /* fixed-step components: there is nothing to tolerate */
     (void)tolerance;
     FX_CALL(c, "fmi2SetupExperiment(startTime = %g, stopTimeDefined = %d, stopTime = %g)",
             startTime, (int)stopTimeDefined, stopTime);
@@ -391,6 +423,10 @@ fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined,
         return fmi2Error;
     }
     c->d.time = startTime;
+    /* the span a reference is checked over at initialization; an unusable stop time (FMI
+       2.0 asks for stopTime >= startTime) means the default experiment's length */
+    c->t_stop = (stopTimeDefined && isfinite(stopTime) && stopTime >= startTime)
+                    ? stopTime : startTime + FX_DEFAULT_STOP;
     c->eval_valid = 0;
     return fmi2OK;
 }
@@ -406,6 +442,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     static const char* fn = "fmi2ExitInitializationMode";
     const double* u;
     const double* p;
+    fx_report_ctx r;
     fmi2Status status;
     FX_ENTER(fn, M_INIT);
     FX_CALL(c, "fmi2ExitInitializationMode()");
@@ -418,9 +455,11 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
         return fmi2Error;
     }
     if (!fx_check_finite(c, fn, u, FX_NU, fx_var_names + FX_VR_U, "input")) return fmi2Error;
-    if (fx_eval_init(u, p, c->x0) != 0 ||
+    r = fx_ctx(c, fn);
+    if (fx_eval_init(u, p, c->d.time, c->t_stop, c->x0, fx_report, &r) != 0 ||
         !fx_check_finite(c, fn, c->x0, FX_NX, fx_state_names, "initial state")) {
-        FX_ERROR(c, "%s: the initial state init(q, dq; theta) could not be evaluated", fn);
+        FX_ERROR(c, "%s: the initial state of %s could not be evaluated; the FMU stays in "
+                 "initialization mode", fn, FX_MODEL);
         return fmi2Error;
     }
     memcpy(c->d.x, c->x0, sizeof c->d.x);
@@ -474,6 +513,12 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
         FX_ERROR(c, "%s: value is NULL", fn);
         return fmi2Error;
     }
+    for (i = 0; i < nvr; i++) {
+        if (fx_var_flags[vr[i]] & FX_FLAG_INTEGER) {
+            FX_ERROR(c, "%s: %s is an Integer, not a Real variable", fn, fx_var_names[vr[i]]);
+            return fmi2Error;
+        }
+    }
     if (!c->eval_valid) {
         for (i = 0; i < nvr; i++) {
             if (vr[i] >= FX_VR_Y && vr[i] < FX_VR_P) {
@@ -487,30 +532,35 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     return status;
 }
 
-fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                       const fmi2Real value[]) {
-    static const char* fn = "fmi2SetReal";
-    double theta[FX_NP];
+/* Set variables of one FMI type (Real or Integer, given as doubles); the checks of
+ * fmi2SetReal and fmi2SetInteger. */
+static fmi2Status fx_set(fx_inst* c, const char* fn, const fmi2ValueReference vr[], size_t nvr,
+                         const double* value, int integer) {
+    double theta[FX_NP1];
     int params_changed = 0;
     fmi2Status status = fmi2OK;
     size_t i;
-    FX_ENTER(fn, M_INSTANTIATED | M_INIT | M_STEP);
-    if (!fx_check_vrs(c, fn, vr, nvr)) return fmi2Error;
-    if (nvr > 0 && !value) {
-        FX_ERROR(c, "%s: value is NULL", fn);
-        return fmi2Error;
-    }
-    FX_CALL(c, "fmi2SetReal(nvr = %u)", (unsigned)nvr);
     for (i = 0; i < nvr; i++) {
+        int flags = fx_var_flags[vr[i]];
         if (vr[i] >= FX_VR_Y && vr[i] < FX_VR_P) {
             FX_ERROR(c, "%s: %s is an output and cannot be set", fn, fx_var_names[vr[i]]);
+            return fmi2Error;
+        }
+        if (((flags & FX_FLAG_INTEGER) != 0) != integer) {
+            FX_ERROR(c, "%s: %s is %s variable", fn, fx_var_names[vr[i]],
+                     integer ? "a Real, not an Integer" : "an Integer, not a Real");
+            return fmi2Error;
+        }
+        if ((flags & FX_FLAG_FIXED) && c->d.mode == M_STEP) {
+            FX_ERROR(c, "%s: %s is a fixed parameter: it can be set only before "
+                     "fmi2ExitInitializationMode", fn, fx_var_names[vr[i]]);
             return fmi2Error;
         }
         if (vr[i] >= FX_VR_P) params_changed = 1;
     }
     if (params_changed && c->d.mode == M_STEP) {
         /* tunable parameters: the new set must pass the rules before it replaces the old */
-        memcpy(theta, c->d.vars + FX_VR_P, sizeof theta);
+        memcpy(theta, c->d.vars + FX_VR_P, FX_NP * sizeof(double));
         for (i = 0; i < nvr; i++)
             if (vr[i] >= FX_VR_P) theta[vr[i] - FX_VR_P] = value[i];
         status = fx_validate(c, theta, fn);
@@ -525,6 +575,25 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     return status;
 }
 
+fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    static const char* fn = "fmi2SetReal";
+    FX_ENTER(fn, M_INSTANTIATED | M_INIT | M_STEP);
+    if (!fx_check_vrs(c, fn, vr, nvr)) return fmi2Error;
+    if (nvr > 0 && !value) {
+        FX_ERROR(c, "%s: value is NULL", fn);
+        return fmi2Error;
+    }
+    FX_CALL(c, "fmi2SetReal(nvr = %u)", (unsigned)nvr);
+    return fx_set(c, fn, vr, nvr, value, 0);
+}
+
+static int fx_n_integer(void) {
+    int k, n = 0;
+    for (k = 0; k < FX_NV; k++) n += (fx_var_flags[k] & FX_FLAG_INTEGER) != 0;
+    return n;
+}
+
 static fmi2Status fx_no_variables(fx_inst* c, const char* fn, const char* type, size_t nvr) {
     if (nvr == 0) return fmi2OK;
     FX_ERROR(c, "%s: this FMU has no %s variables", fn, type);
@@ -533,9 +602,44 @@ static fmi2Status fx_no_variables(fx_inst* c, const char* fn, const char* type, 
 
 fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[]) {
-    FX_ENTER("fmi2GetInteger", M_INIT | M_STEP | M_TERMINATED);
-    (void)vr; (void)value;
-    return fx_no_variables(c, "fmi2GetInteger", "Integer", nvr);
+    static const char* fn = "fmi2GetInteger";
+    size_t i;
+    FX_ENTER(fn, M_INIT | M_STEP | M_TERMINATED);
+    if (!fx_n_integer()) return fx_no_variables(c, fn, "Integer", nvr);
+    if (!fx_check_vrs(c, fn, vr, nvr)) return fmi2Error;
+    if (nvr > 0 && !value) {
+        FX_ERROR(c, "%s: value is NULL", fn);
+        return fmi2Error;
+    }
+    for (i = 0; i < nvr; i++) {
+        if (!(fx_var_flags[vr[i]] & FX_FLAG_INTEGER)) {
+            FX_ERROR(c, "%s: %s is not an Integer variable", fn, fx_var_names[vr[i]]);
+            return fmi2Error;
+        }
+    }
+    for (i = 0; i < nvr; i++) value[i] = (fmi2Integer)c->d.vars[vr[i]];
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    static const char* fn = "fmi2SetInteger";
+    double v[FX_NV];
+    size_t i;
+    FX_ENTER(fn, M_INSTANTIATED | M_INIT | M_STEP);
+    if (!fx_n_integer()) return fx_no_variables(c, fn, "Integer", nvr);
+    if (!fx_check_vrs(c, fn, vr, nvr)) return fmi2Error;
+    if (nvr > 0 && !value) {
+        FX_ERROR(c, "%s: value is NULL", fn);
+        return fmi2Error;
+    }
+    if (nvr > FX_NV) {
+        FX_ERROR(c, "%s: %u values for %d variables", fn, (unsigned)nvr, FX_NV);
+        return fmi2Error;
+    }
+    FX_CALL(c, "fmi2SetInteger(nvr = %u)", (unsigned)nvr);
+    for (i = 0; i < nvr; i++) v[i] = (double)value[i];
+    return fx_set(c, fn, vr, nvr, v, 1);
 }
 
 fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
@@ -550,13 +654,6 @@ fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size
     FX_ENTER("fmi2GetString", M_INIT | M_STEP | M_TERMINATED);
     (void)vr; (void)value;
     return fx_no_variables(c, "fmi2GetString", "String", nvr);
-}
-
-fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
-                          const fmi2Integer value[]) {
-    FX_ENTER("fmi2SetInteger", M_INSTANTIATED | M_INIT | M_STEP);
-    (void)vr; (void)value;
-    return fx_no_variables(c, "fmi2SetInteger", "Integer", nvr);
 }
 
 fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
@@ -861,6 +958,23 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real currentCommunicationPoint,
     if (!(c->eval_valid && c->eval_h == h)) {
         status = fx_evaluate(c, h, fn);
         if (status != fmi2OK) return status;
+    }
+    if (!c->next_valid) { /* the state update is a computation of its own (the plant's RK4) */
+        fx_report_ctx r = fx_ctx(c, fn);
+        char b[32];
+        int i;
+        status = (fmi2Status)fx_eval_advance(c->d.x, c->d.vars + FX_VR_U, t, h,
+                                             c->d.vars + FX_VR_P, c->x_next, fx_report, &r);
+        if (status != fmi2OK) return status; /* logged; the state stays at t */
+        for (i = 0; i < FX_NX; i++) {
+            if (!isfinite(c->x_next[i])) {
+                FX_ERROR(c, "%s: the %s's state %s = %s at t = %.17g is not finite (it blew "
+                         "up over the step); the step is refused and the state stays at t = "
+                         "%.17g", fn, FX_KIND, fx_state_names[i],
+                         fx_num(c->x_next[i], b, sizeof b), t + h, t);
+                return fmi2Error;
+            }
+        }
     }
     memcpy(c->d.x, c->x_next, sizeof c->d.x);
     c->d.time = t + h;

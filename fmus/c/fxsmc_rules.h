@@ -13,7 +13,11 @@
 #include <math.h>
 #include <stdio.h>
 
-typedef void (*fx_report_fn)(void* ctx, int is_error, const char* message);
+/* level: how the glue logs and what the call returns */
+#define FX_REPORT_WARNING 0
+#define FX_REPORT_ERROR 1
+#define FX_REPORT_DISCARD 2
+typedef void (*fx_report_fn)(void* ctx, int level, const char* message);
 
 #define FX_MSG_LEN 512
 
@@ -87,6 +91,20 @@ fx_rule_ratio(fx_report_fn report, void* ctx, const char* law, const char* num_n
              den_name, num, den, text, suffix);
     report(ctx, 1, msg);
     return 1;
+}
+
+static inline int
+fx_rule_at_least(fx_report_fn report, void* ctx, const char* law, const char* label,
+                 double x, double lo, const char* text, const char* suffix) {
+    return x >= lo ? 0 : fx_violation(report, ctx, law, label, x, text, suffix);
+}
+
+/* an integer in [lo, hi] (an Integer variable is an exact double in the glue) */
+static inline int
+fx_rule_integer(fx_report_fn report, void* ctx, const char* law, const char* label,
+                double x, double lo, double hi, const char* text, const char* suffix) {
+    int ok = x == floor(x) && lo <= x && x <= hi;
+    return ok ? 0 : fx_violation(report, ctx, law, label, x, text, suffix);
 }
 
 /* Eq. 28, as controllers.params.eq28_holds (same operations, same order). */
