@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -25,6 +24,7 @@ from plant.disturbance import PaperDisturbance
 from plant.reference_plant import ReferencePlant
 from plant.robot import TABLE2_ARM, generic_arm
 from plant.urdf import write_urdf
+from tests.fmu_host import support
 
 OK, DISCARD, ERROR = 0, 2, 3
 H = 1e-3
@@ -182,34 +182,8 @@ def test_no_libpython_and_fmpy_simulate_without_project_python(plant3, tmp_path)
     lib = tmp_path / "unz" / "binaries" / "linux64" / "Plant.so"
     ldd = subprocess.run(["ldd", str(lib)], capture_output=True, text=True, check=True).stdout
     assert "python" not in ldd.lower()
-    empty = tmp_path / "bin"
-    empty.mkdir()
-    env = {"PATH": str(empty), "LANG": "C", "HOME": str(tmp_path)}
-    assert not any(shutil.which(p, path=env["PATH"]) for p in ("python", "python3"))
-    # fmpy's own command line, with every package of this project (and its numerical
-    # dependencies) made unimportable: the FMU runs on its binary alone
-    code = (
-        "import sys\n"
-        "class Block:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name.split('.')[0] in BLOCKED:\n"
-        "            raise ImportError(f'{name} is blocked in this test')\n"
-        "BLOCKED = {'fmus', 'controllers', 'plant', 'cosim', 'reports', 'casadi', 'adam',\n"
-        "           'pinocchio', 'pybullet'}\n"
-        "sys.meta_path.insert(0, Block())\n"
-        "from fmpy.cli import main\n"
-        "sys.argv = ['fmpy', 'simulate', sys.argv[1], '--stop-time', '2',\n"
-        "            '--output-file', sys.argv[2]]\n"
-        "main()\n")
-    out = tmp_path / "result.csv"
-    r = subprocess.run([sys.executable, "-I", "-c", code, str(plant3), str(out)], env=env,
-                       cwd=tmp_path, capture_output=True, text=True)
-    assert r.returncode == 0, r.stdout + r.stderr
-    lines = out.read_text().splitlines()
-    header = [h.strip('"') for h in lines[0].split(",")]
-    assert header[0] == "time" and "q[2]" in header
-    rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
-    assert rows[-1, 0] == pytest.approx(2.0)
+    header, rows = support.fmpy_simulate_isolated(plant3, tmp_path, stop_time=2.0)
+    assert "q[2]" in header and rows[-1, 0] == pytest.approx(2.0)
     assert np.all(np.isfinite(rows)) and np.ptp(rows[:, header.index("q[2]")]) > 0.1  # falls
 
 

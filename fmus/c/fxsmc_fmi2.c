@@ -49,6 +49,8 @@
    a parameter that cannot change after initialization (variability fixed) */
 #define FX_FLAG_INTEGER 1
 #define FX_FLAG_FIXED 2
+/* an output's value reference (unsigned arithmetic: no comparison with 0 when FX_VR_Y = 0) */
+#define FX_IS_OUTPUT(v) ((fmi2ValueReference)((v) - FX_VR_Y) < (fmi2ValueReference)FX_NY)
 #define FX_SERIAL_MAGIC "FXSMCST1"
 #define FX_LOG_LEN 1024
 
@@ -521,7 +523,7 @@ fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     }
     if (!c->eval_valid) {
         for (i = 0; i < nvr; i++) {
-            if (vr[i] >= FX_VR_Y && vr[i] < FX_VR_P) {
+            if (FX_IS_OUTPUT(vr[i])) {
                 status = fx_evaluate(c, c->d.h_last, fn);
                 break;
             }
@@ -542,7 +544,7 @@ static fmi2Status fx_set(fx_inst* c, const char* fn, const fmi2ValueReference vr
     size_t i;
     for (i = 0; i < nvr; i++) {
         int flags = fx_var_flags[vr[i]];
-        if (vr[i] >= FX_VR_Y && vr[i] < FX_VR_P) {
+        if (FX_IS_OUTPUT(vr[i])) {
             FX_ERROR(c, "%s: %s is an output and cannot be set", fn, fx_var_names[vr[i]]);
             return fmi2Error;
         }

@@ -6,6 +6,9 @@ session, so the test modules share the builds.
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -99,3 +102,39 @@ def run(session: FMUSession, u: np.ndarray, h: float = H, k0: int = 0) -> np.nda
         out.append(fmu.getReal(vout))
         fmu.doStep((k0 + k) * h, h)
     return np.array(out)
+
+
+# fmpy's command line with every package of this project (and its numerical dependencies)
+# made unimportable, in an environment whose PATH has no Python: an FMU that runs there
+# needs nothing of ours but its binary
+_ISOLATED_SIMULATE = """\
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in BLOCKED:
+            raise ImportError(f'{name} is blocked in this test')
+BLOCKED = {'fmus', 'controllers', 'plant', 'cosim', 'reports', 'tests', 'casadi', 'adam',
+           'pinocchio', 'pybullet'}
+sys.meta_path.insert(0, Block())
+from fmpy.cli import main
+sys.argv = ['fmpy', 'simulate', sys.argv[1], '--stop-time', sys.argv[3],
+            '--output-file', sys.argv[2]]
+main()
+"""
+
+
+def fmpy_simulate_isolated(fmu: Path, tmp_path: Path, stop_time: float):
+    """`fmpy simulate FMU` as above; (column names, rows (N, columns)) of its CSV result."""
+    empty = tmp_path / "bin"
+    empty.mkdir(exist_ok=True)
+    env = {"PATH": str(empty), "LANG": "C", "HOME": str(tmp_path)}
+    assert not any(shutil.which(p, path=env["PATH"]) for p in ("python", "python3"))
+    out = tmp_path / f"{Path(fmu).stem}.csv"
+    r = subprocess.run([sys.executable, "-I", "-c", _ISOLATED_SIMULATE, str(fmu), str(out),
+                        repr(stop_time)], env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lines = out.read_text().splitlines()
+    header = [h.strip('"') for h in lines[0].split(",")]
+    rows = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
+    assert header[0] == "time" and np.all(np.isfinite(rows))
+    return header, rows
