@@ -395,3 +395,38 @@ def test_cli_validate_reports_problems_with_exit_2(tmp_path, fmus, capsys):
                 dst.writestr(item, src.read(item))
     assert main(["fmu", "validate", str(broken)]) == 2
     assert "binaries/linux64/NFTSMC1.so is missing" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("component, stem, counts", [
+    ("plant", "Plant", "3 inputs, 12 outputs, 25 parameters"),
+    ("reference", "Reference", "0 inputs, 12 outputs, 11 parameters"),
+])
+def test_cli_builds_the_plant_and_the_reference(tmp_path, capsys, component, stem, counts):
+    out = tmp_path / "fmus"
+    assert main(["fmu", "build", "--component", component, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert f"wrote {out / (stem + '.fmu')}: the {component} for the Table 2 arm; {counts}" \
+        in text
+    assert sorted(p.name for p in out.iterdir()) == [f"{stem}.fmu"]
+    assert main(["fmu", "validate", str(out / f"{stem}.fmu")]) == 0
+    assert "clean: no problems found" in capsys.readouterr().out
+    # --params belongs to --law; --law and --component exclude each other: exit 2, no file
+    bad = tmp_path / "bad"
+    assert main(["fmu", "build", "--component", component, "--params", "paper", "--out",
+                 str(bad)]) == 2
+    assert "--params paper is for --law" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["fmu", "build", "--component", component, "--law", "NFTSMC1", "--out",
+              str(bad)])
+    assert info.value.code == 2
+    assert not bad.exists()
+
+
+def test_cli_component_with_a_urdf_that_is_not_an_arm(tmp_path, capsys):
+    urdf = tmp_path / "bad.urdf"
+    urdf.write_text("<robot name='x'><link name='a'/></robot>", encoding="utf-8")
+    assert main(["fmu", "build", "--component", "plant", "--urdf", str(urdf), "--out",
+                 str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"fxsmc fmu build: error: --urdf {urdf}: ")
+    assert not (tmp_path / "out" / "Plant.fmu").exists()
