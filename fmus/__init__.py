@@ -1,6 +1,8 @@
-"""Native FMI 2.0 co-simulation FMUs of the control laws (see fmus/README.md).
+"""Native FMI 2.0 co-simulation FMUs of the control laws, the plant and the reference
+(see fmus/README.md).
 
     from fmus.build import build_fmu        # build_fmu(law, urdf_text, "out/FxNTSMC.fmu")
+    from fmus.build import build_component_fmu  # ("plant" | "reference", urdf_text, out)
     from fmus.validate import check_fmu     # fmpy's validation plus run-time checks
     from fmus.session import FMUSession     # one instance, its log captured
 
