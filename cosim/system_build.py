@@ -70,10 +70,19 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
     from cosim.parts import robot_for
     from cosim.scenario import IK_BRANCHES
 
+    def variables(component: str, fmu) -> dict:
+        try:
+            md = read_model_description(str(fmu))
+        except Exception as exc:  # fmpy raises zip, XML and its own errors alike
+            raise SystemSpecError(f"component {component!r}: {fmu} is not a valid FMU: "
+                                  f"{(str(exc).splitlines() or [type(exc).__name__])[0]}"
+                                  ) from None
+        return {v.name: v for v in md.modelVariables}
+
     n = robot_for(scenario).n_dof
-    law_vars = {v.name for v in read_model_description(str(law_fmu)).modelVariables}
-    plant_vars = {v.name: v for v in read_model_description(str(plant_fmu)).modelVariables}
-    ref_vars = {v.name: v for v in read_model_description(str(reference_fmu)).modelVariables}
+    law_vars = set(variables("law", law_fmu))
+    plant_vars = variables("plant", plant_fmu)
+    ref_vars = variables("reference", reference_fmu)
     connections = []
     for base in ("q_d", "dq_d", "ddq_d"):
         connections += array_connections("reference", base, "law", base, n)

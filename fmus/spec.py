@@ -29,7 +29,7 @@ from controllers.params import LawParams
 
 # Bumped whenever the generated C, the glue or the model description changes meaning;
 # part of the FMU cache key (cosim/master.py) and of generationTool.
-CODEGEN_VERSION = "1"
+CODEGEN_VERSION = "2"
 
 DEFAULT_START_S = 0.0
 DEFAULT_STOP_S = 20.0
@@ -64,6 +64,10 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "rad/s2": {"rad": 1, "s": -2},
     "rad/s3": {"rad": 1, "s": -3},
     "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
 }
 
 # Parameter fields whose Python name is also a signal name (structured-name clash).
@@ -78,6 +82,7 @@ def fmu_parameter_name(python_name: str) -> str:
 LOG_CATEGORIES: tuple[tuple[str, str], ...] = (
     ("logStatusError", "refused calls: invalid parameters, non-finite inputs or outputs, "
                        "calls in the wrong state (always sent)"),
+    ("logStatusDiscard", "status queries of a kind this FMU does not provide (always sent)"),
     ("logStatusWarning", "parameters outside a sufficient condition of the paper (Eq. 28)"),
     ("logCalls", "every FMI call (debug logging)"),
 )
@@ -99,6 +104,13 @@ class Variable:
     initial: str | None = None
     field: str | None = None  # parameters: the dataclass field (Python name)
     base: str = ""            # signal or parameter base name (FMU spelling)
+    type: str = "Real"        # Real | Integer | Enumeration (held as an exact double in C)
+    declared_type: str | None = None  # Enumeration: its type in FMUSpec.enumerations
+
+    @property
+    def flags(self) -> int:
+        """fx_var_flags of the glue: 1 an Integer/Enumeration, 2 a fixed parameter."""
+        return (1 if self.type != "Real" else 0) | (2 if self.variability == "fixed" else 0)
 
 
 @dataclass(frozen=True)
@@ -108,13 +120,17 @@ class FMUSpec:
     robot_name: str
     n_dof: int
     nx: int
-    params: LawParams
+    params: LawParams | None  # laws only
     variables: tuple[Variable, ...]
     state_names: tuple[str, ...]
     diag_names: tuple[str, ...]
     # structure: vr -> vrs it depends on (structurally)
     output_dependencies: dict[int, tuple[int, ...]] = field(default_factory=dict)
     initial_dependencies: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    kind: str = "law"         # law | plant | reference: what the glue calls it in messages
+    description: str = ""     # modelDescription's description (laws: written from `law`)
+    enumerations: dict[str, tuple[str, ...]] = field(default_factory=dict)  # name -> items
+    convention: str = ""      # documentation/index.html: how to drive it (HTML)
 
     def of(self, causality: str) -> tuple[Variable, ...]:
         return tuple(v for v in self.variables if v.causality == causality)

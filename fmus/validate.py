@@ -6,20 +6,24 @@
 Checks (each reported as passed or with its problems):
     fmpy validation     fmpy.validation.validate_fmu: schema, names, structure, units
     interface           FMI 2.0, co-simulation, needsExecutionTool false, state capabilities
-    binary              binaries/<platform>/<id> present; on Linux `ldd` shows no libpython
+    binary              binaries/<platform>/<id> present
+    no Python needed    on Linux `ldd` shows no libpython, and the binary leaves no symbol
+                        of the Python C API (Py*, _Py*) for its host to provide (`nm -D`)
     sources             every <SourceFiles> entry is in sources/
     parameters          (fxsmc FMUs) the start values obey the law's rules
     smoke run           instantiate, initialise with the start values, 100 steps of the
                         default step with finite outputs, get/set and serialized FMU state
                         reproduce the outputs, reset, free; twice, to exercise reloading
     refuses bad input   (fxsmc FMUs) an invalid parameter fails exitInitializationMode
-                        with a logged message; a non-finite input fails fmi2DoStep
+                        with a logged message; a non-finite input fails fmi2DoStep (laws:
+                        a value their rules refuse; plant, reference: a non-finite one)
 """
 
 from __future__ import annotations
 
 import math
 import platform
+import re
 import shutil
 import subprocess
 import tempfile
@@ -180,6 +184,8 @@ def check_fmu(path: str | Path) -> ValidationReport:
     c = Check("parameters")
     if not fxsmc:
         c.skipped, c.note = True, "not an fxsmc FMU"
+    elif _param_class(md) is None:  # the plant or the reference: no Python dataclass
+        c.note = "start values checked by the FMU's own rules (the smoke run initialises)"
     else:
         import warnings
 
@@ -207,11 +213,35 @@ def check_fmu(path: str | Path) -> ValidationReport:
     return report
 
 
+# A Python-hosted FMU (pythonfmu and the like) links no libpython: it leaves the Python C
+# API's symbols undefined and takes them from the process that loads it, so it runs only
+# inside a Python host. Its undefined dynamic symbols give it away.
+_PYTHON_SYMBOL = re.compile(r"^_?Py[A-Z_]")
+
+
+def python_symbols(lib: Path) -> tuple[list[str] | None, str]:
+    """(undefined dynamic symbols of `lib` from the Python C API, how they were read).
+
+    None (and the reason) when no tool to list them is on PATH.
+    """
+    nm = shutil.which("nm")
+    if nm is None:
+        return None, "nm not available"
+    out = subprocess.run([nm, "-D", "--undefined-only", str(lib)], capture_output=True,
+                         text=True)
+    if out.returncode != 0:
+        return None, f"nm -D failed: {(out.stderr or out.stdout).strip()}"
+    names = [ln.split()[-1].partition("@")[0] for ln in out.stdout.splitlines() if ln.strip()]
+    return sorted({n for n in names if _PYTHON_SYMBOL.match(n)}), "nm -D --undefined-only"
+
+
 def _ldd_check(report: ValidationReport, lib: Path) -> None:
     c = Check("no Python needed")
     ldd = shutil.which("ldd")
-    if platform.system() != "Linux" or ldd is None:
-        c.skipped, c.note = True, "ldd not available"
+    notes = []
+    ran_ldd = platform.system() == "Linux" and ldd is not None
+    if not ran_ldd:
+        notes.append("ldd not available")
     else:
         out = subprocess.run([ldd, str(lib)], capture_output=True, text=True)
         text = out.stdout + out.stderr
@@ -220,7 +250,19 @@ def _ldd_check(report: ValidationReport, lib: Path) -> None:
             c.problems.append(f"the binary links Python: {text.strip()}")
         if "not found" in text:
             c.problems.append(f"unresolved libraries: {text.strip()}")
-        c.note = "ldd: " + ", ".join(deps)
+        notes.append("ldd: " + ", ".join(deps))
+    symbols, how = python_symbols(lib)
+    if symbols is None:
+        notes.append(how)
+    elif symbols:
+        shown = ", ".join(symbols[:8]) + (f" and {len(symbols) - 8} more" if len(symbols) > 8
+                                           else "")
+        c.problems.append(f"the binary needs {len(symbols)} symbols of the Python C API from "
+                          f"its host ({shown}): it runs only inside a Python process")
+    else:
+        notes.append("no undefined Py* symbols")
+    c.skipped = not ran_ldd and symbols is None  # nothing could be looked at
+    c.note = "; ".join(notes)
     report.checks.append(c)
 
 
@@ -291,30 +333,41 @@ def _bad_input_run(md, unzipdir: str) -> Check:
 
     c = Check("refuses bad input")
     var = {v.name: v for v in md.modelVariables}
+    # a law: a value its rules refuse; the plant and the reference: a non-finite parameter
+    if _param_class(md) is not None:
+        param, bad = "uncertainty_scale", 1.5
+    else:
+        param = next(v.name for v in md.modelVariables
+                     if v.causality == "parameter" and v.type == "Real")
+        bad = math.nan
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
     try:
         s = FMUSession(unzipdir, instance_name="validate-bad", model_description=md)
         try:
             fmu = s.fmu
-            start = float(var["uncertainty_scale"].start)
+            start = float(var[param].start)
             fmu.setupExperiment(startTime=0.0)
-            s.set_real({"uncertainty_scale": 1.5})
+            s.set_real({param: bad})
             fmu.enterInitializationMode()
             st = s.status("fmi2ExitInitializationMode")
-            if st != fmi2Error or not any("uncertainty_scale" in m for m in s.errors()):
-                c.problems.append(f"uncertainty_scale = 1.5: exitInitializationMode returned "
+            if st != fmi2Error or not any(param in m for m in s.errors()):
+                c.problems.append(f"{param} = {bad}: exitInitializationMode returned "
                                   f"{st}, messages {s.errors()}")
-            s.set_real({"uncertainty_scale": start})
+            s.set_real({param: start})
             fmu.exitInitializationMode()
-            s.set_real({"q[1]": math.nan})
-            st = s.status("fmi2DoStep", 0.0, 1e-3, 1)
-            if st != fmi2Error or not any("q[1]" in m for m in s.errors()):
-                c.problems.append(f"q[1] = nan: fmi2DoStep returned {st}")
+            if inputs:
+                s.set_real({inputs[0]: math.nan})
+                st = s.status("fmi2DoStep", 0.0, 1e-3, 1)
+                if st != fmi2Error or not any(inputs[0] in m for m in s.errors()):
+                    c.problems.append(f"{inputs[0]} = nan: fmi2DoStep returned {st}")
             st = s.status("fmi2DoStep", 0.0, -1e-3, 1)
             if st != fmi2Error:
                 c.problems.append(f"a negative step: fmi2DoStep returned {st}")
         finally:
             s.close()
-        c.note = "invalid parameter, non-finite input, negative step all refused with a message"
+        c.note = (f"invalid parameter ({param}), "
+                  + ("non-finite input, " if inputs else "")
+                  + "negative step all refused with a message")
     except Exception as exc:
         c.problems.append(f"{type(exc).__name__}: {exc}")
     return c

@@ -43,12 +43,15 @@ def test_build_refuses_bad_input_naming_it(tmp_path, args, message):
     assert not out.exists()
 
 
-def test_build_without_component_fmus_fails_cleanly(tmp_path):
-    """Until `fxsmc fmu build --component plant` exists the build stops at the plant, with
-    exit 2 and nothing left in (or of) the output directory."""
+def test_build_with_a_broken_component_fmu_fails_cleanly(tmp_path):
+    """A component that is not an FMU stops the build with exit 2, one line naming it, and
+    nothing left in (or of) the output directory."""
+    bad = tmp_path / "Plant.fmu"
+    bad.write_text("not a zip")
     out = tmp_path / "out"
-    rc, err = _run(["system", "build", "--law", "NFTSMC1", "--out", str(out)])
-    assert rc == 2 and "Plant.fmu" in err and len(err.strip().splitlines()) == 1
+    rc, err = _run(["system", "build", "--law", "NFTSMC1", "--plant-fmu", str(bad),
+                    "--out", str(out)])
+    assert rc == 2 and "Plant.fmu" in err and len(err.strip().splitlines()) == 1, err
     assert not out.exists()
 
 

@@ -13,7 +13,11 @@
 #include <math.h>
 #include <stdio.h>
 
-typedef void (*fx_report_fn)(void* ctx, int is_error, const char* message);
+/* level: how the glue logs and what the call returns */
+#define FX_REPORT_WARNING 0
+#define FX_REPORT_ERROR 1
+#define FX_REPORT_DISCARD 2
+typedef void (*fx_report_fn)(void* ctx, int level, const char* message);
 
 #define FX_MSG_LEN 512
 
@@ -89,6 +93,20 @@ fx_rule_ratio(fx_report_fn report, void* ctx, const char* law, const char* num_n
     return 1;
 }
 
+static inline int
+fx_rule_at_least(fx_report_fn report, void* ctx, const char* law, const char* label,
+                 double x, double lo, const char* text, const char* suffix) {
+    return x >= lo ? 0 : fx_violation(report, ctx, law, label, x, text, suffix);
+}
+
+/* an integer in [lo, hi] (an Integer variable is an exact double in the glue) */
+static inline int
+fx_rule_integer(fx_report_fn report, void* ctx, const char* law, const char* label,
+                double x, double lo, double hi, const char* text, const char* suffix) {
+    int ok = x == floor(x) && lo <= x && x <= hi;
+    return ok ? 0 : fx_violation(report, ctx, law, label, x, text, suffix);
+}
+
 /* Eq. 28, as controllers.params.eq28_holds (same operations, same order). */
 static inline int
 fx_eq28_holds(double kappa1, double kappa2, double lam) {
@@ -104,6 +122,8 @@ fx_rule_eq28(fx_report_fn report, void* ctx, const char* law, const char* label1
              const char* label2, double kappa1, double kappa2, double lam,
              const char* text, const char* suffix) {
     char msg[FX_MSG_LEN];
+    /* as Python: lambda's own rule (positive) reports lambda <= 0; Eq. 28 needs lambda > 0 */
+    if (!(lam > 0.0)) return 0;
     if (fx_eq28_holds(kappa1, kappa2, lam)) return 0;
     snprintf(msg, sizeof msg,
              "%s: (%s, %s) = (%g, %g) lies outside the set of Eq. 28 for lambda = %g (%s); "
