@@ -8,7 +8,9 @@ One communication step k (t_k = k h):
        tau_k, the true lumped uncertainty delta_k = ddq_k - (Z u + A)_k with ddq_k the
        plant's true acceleration at t_k (pin.aba on the applied torque), the tool position.
 A run stops early, with status "diverged" and a reason, when the torque or the state becomes
-non-finite or |dq| exceeds the scenario's bound; what was simulated until then is recorded.
+non-finite, |dq| exceeds the scenario's bound, or the controller refuses a step
+(`cosim.parts.StepRefused`: an FMU's fmi2Discard or fmi2Error, e.g. the glue refusing a
+torque that is not finite); what was simulated until then is recorded.
 
 The controller is anything with `reset(q0, dq0)` and `step(t, q, dq, q_d, dq_d, ddq_d) ->
 (tau, diag)`: `cosim.parts.PythonController` calls the CasADi step function in process;
@@ -27,7 +29,14 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from cosim.parts import PythonController, disturbance_for, law_params, reference_for, robot_for
+from cosim.parts import (
+    PythonController,
+    StepRefused,
+    disturbance_for,
+    law_params,
+    reference_for,
+    robot_for,
+)
 from cosim.scenario import Scenario
 from plant._common import PlantInputError, load_pinocchio
 from plant.urdf import write_urdf
@@ -152,7 +161,11 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
             isfinite = np.isfinite  # the ufunc's own .all(): np.all's wrapper costs more here
             for k in range(K):
                 q, dq = plant.q, plant.dq
-                tau, diag = controller.step(t[k], q, dq, q_d[k], dq_d[k], ddq_d[k])
+                try:
+                    tau, diag = controller.step(t[k], q, dq, q_d[k], dq_d[k], ddq_d[k])
+                except StepRefused as exc:  # an FMU's fmi2Discard / fmi2Error mid-run
+                    status, reason = STATUS_DIVERGED, f"controller refused the step {exc}"
+                    break
                 if not isfinite(tau).all():
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.parts import StepRefused
 from cosim.scenario import Scenario
 from plant import files
 
@@ -47,6 +48,16 @@ CACHE_ENV = "FXSMC_FMU_CACHE"
 
 class FMUError(RuntimeError):
     """An FMI call failed; the message carries what the FMU logged."""
+
+
+class FMUStepRefused(FMUError, StepRefused):
+    """The FMU answered fmi2Discard or fmi2Error to a call of a step: it could not go on
+    from this state (e.g. a torque that is not finite). The loop records a diverged run."""
+
+
+# FMI 2.0 statuses a step may end in that mean "not from here", not "broken": fmi2Discard
+# (2) and fmi2Error (3). fmi2Fatal (4) leaves the instance unusable: an FMU fault.
+_REFUSED = (2, 3)
 
 
 def default_cache_dir() -> Path:
@@ -206,7 +217,7 @@ class FMUController:
             self._get_real(self._c, self._vr_out, self._n_out, self._y_ptr)
             self._do_step(self._c, float(t), self.h, 1)
         except Exception as exc:
-            raise self._error(exc) from None
+            raise self._error(exc, t) from None
         y = self._y.copy()
         return y[:self.n], y[self.n:]
 
@@ -230,9 +241,16 @@ class FMUController:
         except Exception as exc:
             raise self._error(exc) from None
 
-    def _error(self, exc: Exception) -> FMUError:
-        return FMUError(f"{self.model_description.modelName} FMU: {exc}: "
-                        f"{self.session.last_message()}")
+    def _error(self, exc: Exception, t: float | None = None) -> FMUError:
+        """The failure as an FMUError; a discard or error inside a step (t given) as an
+        FMUStepRefused naming t, the call, its status and what the FMU logged."""
+        text = f"{self.model_description.modelName} FMU: {str(exc).rstrip('.')}"
+        logged = self.session.last_message()
+        if logged:
+            text += f": {logged}"
+        if t is not None and getattr(exc, "status", None) in _REFUSED:
+            return FMUStepRefused(f"at t = {float(t):.6g} s: {text}")
+        return FMUError(text)
 
     def __enter__(self) -> FMUController:
         return self

@@ -24,6 +24,11 @@ from plant.robot import TABLE2_ARM, SerialArm, generic_arm
 from plant.trajectory import JointReference, JointSineReference, paper_reference
 
 
+class StepRefused(RuntimeError):
+    """A controller refused one step mid-run (an FMU's fmi2Discard or fmi2Error): the loop
+    stops the run as diverged with this message as the reason, keeping the steps before."""
+
+
 def robot_for(scenario: Scenario) -> SerialArm:
     """The scenario's arm: Table 2 for "arm3", else a generated n-joint arm."""
     n = int(scenario.robot[3:])
