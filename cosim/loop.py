@@ -32,14 +32,13 @@ import pinocchio as pin
 from cosim.parts import (
     PythonController,
     StepRefused,
+    arm_for,
     disturbance_for,
     law_params,
     reference_for,
-    robot_for,
 )
 from cosim.scenario import Scenario
 from plant._common import PlantInputError, load_pinocchio
-from plant.urdf import write_urdf
 
 STATUS_COMPLETED = "completed"
 STATUS_DIVERGED = "diverged"
@@ -118,9 +117,9 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     `via="fmu"` drives the law's FMU (`fmu_path`, or one built into the cache). A
     `controller` given explicitly takes precedence.
     """
-    robot = robot_for(scenario)
+    robot = arm_for(scenario)
     n = robot.n_dof
-    urdf_text = write_urdf(robot)
+    urdf_text = robot.urdf_text
     params = law_params(scenario, n)
     ref = reference_for(scenario, robot)
     h, K = scenario.step_s, scenario.n_steps
@@ -141,6 +140,9 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     elif controller is None:
         controller = PythonController(scenario.law, urdf_text, params, h,
                                       gravity_mps2=robot.gravity_mps2)
+    if getattr(controller, "n", n) != n:
+        controller.close()
+        raise ValueError(f"the controller is for {controller.n} joints; the arm has {n}")
     has_observer = scenario.law == "FxNTSMC"
 
     qs, dqs, taus = np.empty((K, n)), np.empty((K, n)), np.empty((K, n))
@@ -150,7 +152,7 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     wall0 = time.perf_counter()
     bar = _progress(K, scenario, progress)
     with tempfile.TemporaryDirectory(prefix="fxsmc-") as tmp:
-        urdf_path = Path(tmp) / f"{robot.name}.urdf"
+        urdf_path = Path(tmp) / "arm.urdf"
         urdf_path.write_text(urdf_text, encoding="utf-8")
         plant = make_plant(scenario, urdf_path, disturbance_for(scenario, n),
                            robot.gravity_mps2)

@@ -101,15 +101,14 @@ def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float | None =
 
 
 def fmu_for_scenario(scenario: Scenario, *, cache_dir: str | Path | None = None) -> Path:
-    """The (cached) FMU of the scenario's law and named parameter set, for its robot."""
+    """The (cached) FMU of the scenario's law and named parameter set, for its arm."""
     from controllers import named_params
-    from cosim.parts import robot_for
-    from plant.urdf import write_urdf
+    from cosim.parts import arm_for
 
-    robot = robot_for(scenario)
-    params = named_params(scenario.law, scenario.params, n_dof=robot.n_dof)
-    return cached_fmu(scenario.law, write_urdf(robot), params,
-                      gravity_mps2=robot.gravity_mps2, cache_dir=cache_dir)
+    arm = arm_for(scenario)
+    params = named_params(scenario.law, scenario.params, n_dof=arm.n_dof)
+    return cached_fmu(scenario.law, arm.urdf_text, params,
+                      gravity_mps2=arm.gravity_mps2, cache_dir=cache_dir)
 
 
 def fmu_controller(scenario: Scenario, *, cache_dir: str | Path | None = None) -> FMUController:
@@ -118,10 +117,9 @@ def fmu_controller(scenario: Scenario, *, cache_dir: str | Path | None = None) -
     The parameters are the scenario's (`cosim.parts.law_params`: the named set, its
     overrides and the scenario's uncertainty scale), set at every `reset`.
     """
-    from cosim.parts import law_params, robot_for
+    from cosim.parts import arm_for, law_params
 
-    robot = robot_for(scenario)
-    params = law_params(scenario, robot.n_dof)
+    params = law_params(scenario, arm_for(scenario).n_dof)
     return FMUController(fmu_for_scenario(scenario, cache_dir=cache_dir), params,
                          scenario.step_s)
 

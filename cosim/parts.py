@@ -1,10 +1,11 @@
 """What a scenario is made of: its arm, reference, disturbance, parameters, and the
 in-process controller; the pieces both closed-loop paths share.
 
-    robot = robot_for(scenario)                   # plant.robot.SerialArm
-    ref = reference_for(scenario, robot)          # .sample(t) -> q_d, dq_d, ddq_d (K, n)
-    params = law_params(scenario, robot.n_dof)    # the law's parameter dataclass
-    controller = PythonController(law, urdf_text, params, h, gravity_mps2=robot.gravity_mps2)
+    arm = arm_for(scenario)                       # Arm: name, urdf_text, n_dof, gravity_mps2
+    robot = robot_for(scenario)                   # plant.robot.SerialArm (generated arms)
+    ref = reference_for(scenario, arm)            # .sample(t) -> q_d, dq_d, ddq_d (K, n)
+    params = law_params(scenario, arm.n_dof)      # the law's parameter dataclass
+    controller = PythonController(law, urdf_text, params, h, gravity_mps2=arm.gravity_mps2)
 
 `cosim.loop` (the loop) and `cosim.master` (the FMU controller) both build on this module,
 so neither needs the other's internals: the loop picks the controller, the master only
@@ -13,6 +14,7 @@ drives an FMU.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,7 +22,7 @@ import numpy as np
 from controllers import build_law, named_params
 from cosim.scenario import Scenario
 from plant.disturbance import PaperDisturbance
-from plant.robot import TABLE2_ARM, SerialArm, generic_arm
+from plant.robot import GRAVITY_MPS2, TABLE2_ARM, SerialArm, generic_arm
 from plant.trajectory import JointReference, JointSineReference, paper_reference
 
 
@@ -30,12 +32,44 @@ class StepRefused(RuntimeError):
 
 
 def robot_for(scenario: Scenario) -> SerialArm:
-    """The scenario's arm: Table 2 for "arm3", else a generated n-joint arm."""
+    """The scenario's arm: Table 2 for "arm3", else a generated n-joint arm. A URDF arm
+    (robot "urdf") is known only through its URDF: see `arm_for`."""
+    if scenario.robot == "urdf":
+        raise ValueError("robot 'urdf' is an arm from a URDF file: use cosim.parts.arm_for")
     n = int(scenario.robot[3:])
     return TABLE2_ARM if scenario.robot == "arm3" else generic_arm(n)
 
 
-def reference_for(scenario: Scenario, robot: SerialArm):
+@dataclass(frozen=True)
+class Arm:
+    """What a run needs of its arm: the URDF every piece reads, and the facts it implies."""
+
+    name: str
+    urdf_text: str
+    n_dof: int
+    gravity_mps2: float  # m/s^2, along -z of the root link
+
+
+def arm_for(scenario: Scenario) -> Arm:
+    """The scenario's arm: a generated one (`robot_for`, written as URDF), or the URDF text
+    of robot "urdf" (its moving joints counted along the chain, the plants' gravity)."""
+    if scenario.robot != "urdf":
+        from plant.urdf import write_urdf
+
+        robot = robot_for(scenario)
+        return Arm(robot.name, write_urdf(robot), robot.n_dof, robot.gravity_mps2)
+    import xml.etree.ElementTree as ET
+
+    from controllers.nominal import read_chain
+
+    text = scenario.urdf_text
+    assert text is not None  # the scenario checks it
+    n = len(read_chain(text).joint_names)
+    name = ET.fromstring(text).get("name") or "arm"
+    return Arm(name, text, n, GRAVITY_MPS2)
+
+
+def reference_for(scenario: Scenario, robot: SerialArm | Arm):
     """q_d(t): the paper's circle through the IK (arm3), else a joint-space sine."""
     if scenario.reference == "circle":
         if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0:

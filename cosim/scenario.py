@@ -37,7 +37,7 @@ class ScenarioError(ValueError):
 class Scenario:
     law: str = "FxNTSMC"
     params: str = "paper"                        # the named parameter set (param_set)
-    robot: str = "arm3"                          # arm3 (Table 2) | arm<N> (generated, N >= 1)
+    robot: str = "arm3"          # arm3 (Table 2) | arm<N> (generated, N >= 1) | urdf (urdf_text)
     reference: str = "circle"                    # circle (Section 4; arm3 only) | joint-sine
     # IK branch of the circle: the one nearest p(0) at t = 0 (the paper's case), or a named one
     ik_branch: str = "nearest"  # nearest | front-up | front-down | back-up | back-down
@@ -55,6 +55,9 @@ class Scenario:
     via: str = "fmu"
     max_velocity_rps: float = 1e3                # |dq| beyond this stops the run as diverged
     seed: int = 0                                # nothing is random yet; kept for sweeps
+    # robot "urdf": the arm's URDF text (a fixed-base serial arm of revolute joints with a
+    # link "ee"), kept in the scenario so that a recording says which arm it ran
+    urdf_text: str | None = None
 
     def __post_init__(self) -> None:
         problems = _problems(self)
@@ -80,10 +83,14 @@ class Scenario:
         return self.q0_rad
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready; `urdf_text` only when set, so the scenarios of the generated arms
+        (every workflow run) read as before it existed."""
         d = asdict(self)
         for k in ("q0_rad", "dq0_rps"):
             if d[k] is not None:
                 d[k] = list(d[k])
+        if d["urdf_text"] is None:
+            del d["urdf_text"]
         return d
 
     @classmethod
@@ -123,10 +130,17 @@ def _problems(s: Scenario) -> list[str]:
     choice("via", VIAS)
     choice("reference", REFERENCES)
     choice("ik_branch", IK_BRANCHES)
-    if not (isinstance(s.robot, str) and re.fullmatch(r"arm[1-9][0-9]?", s.robot)):
-        p.append(f"robot: {s.robot!r} is not arm3 or arm<N> (a generated N-joint arm)")
+    if not (isinstance(s.robot, str) and re.fullmatch(r"arm[1-9][0-9]?|urdf", s.robot)):
+        p.append(f"robot: {s.robot!r} is not arm3, arm<N> (a generated N-joint arm) or urdf")
     elif s.reference == "circle" and s.robot != "arm3":
         p.append(f"reference: 'circle' needs robot arm3 (closed-form IK), got {s.robot!r}")
+    if s.robot == "urdf" and not (isinstance(s.urdf_text, str) and s.urdf_text.strip()):
+        p.append("urdf_text: required (the arm's URDF) when robot is 'urdf'")
+    if s.robot != "urdf" and s.urdf_text is not None:
+        p.append(f"urdf_text: given but robot is {s.robot!r}; use robot: urdf")
+    if s.ik_branch != "nearest" and s.reference != "circle":
+        p.append(f"ik_branch: {s.ik_branch!r} is a branch of the circle's IK; the "
+                 f"{s.reference!r} reference has none")
     if not isinstance(s.param_overrides, dict):
         p.append("param_overrides: must be a mapping of parameter name to number")
     else:

@@ -50,8 +50,8 @@ def _median(fn, repeats: int) -> float:
 
 def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10) -> float:
     """One timed pass of PyBullet alone (the plant's setup, then engine-side substepping)."""
-    import pybullet as pb
-
+    from plant.native import import_pybullet
+    pb = import_pybullet()
     from plant.pybullet_plant import PyBulletPlant
     from plant.robot import TABLE2_ARM
     from plant.trajectory import PAPER_INITIAL_STATE_RAD

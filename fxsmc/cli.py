@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from controllers.params import LAWS, PARAM_SETS
-from cosim.scenario import VIAS
+from cosim.scenario import IK_BRANCHES, VIAS
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -24,9 +24,33 @@ class UsageError(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
+    """argparse with our exit code, and errors from the (sub)command they belong to.
+
+    A subcommand's parser leaves the arguments it does not know to its parent, which would
+    report them under the top-level usage (`fxsmc run --parms paper` -> "usage: fxsmc
+    COMMAND ..."). Here every parser refuses them itself, with its own usage and the
+    nearest option it does know."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        ns, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}{self._suggest(extras)}")
+        return ns, extras
+
+    def _suggest(self, extras: list[str]) -> str:
+        import difflib
+
+        known = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+        for word in extras:
+            if word.startswith("--"):
+                close = difflib.get_close_matches(word.partition("=")[0], known, n=1)
+                if close:
+                    return f" (did you mean {close[0]}?)"
+        return ""
+
     def error(self, message: str):  # argparse's own errors: same format, same exit code
         self.print_usage(sys.stderr)
-        print(f"fxsmc: error: {message}", file=sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT)
 
 
@@ -63,10 +87,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="named parameter set (default: paper = Table 3, beta = 2.5)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter of the set, e.g. --set beta=3 (repeatable)")
-    p.add_argument("--ic", default="paper", choices=("paper", "on-path"),
-                   help="initial position: the paper's p(0) = (-1.6, -1, -0.5) rad, or on the "
-                        "reference path")
-    p.add_argument("--q0", metavar="A,B,C", help="initial joint positions in rad (overrides --ic)")
+    p.add_argument("--ic", choices=("paper", "on-path"),
+                   help="initial position: the paper's p(0) = (-1.6, -1, -0.5) rad (default "
+                        "for the Table 2 arm), or on the reference path (default for another "
+                        "--urdf arm)")
+    p.add_argument("--q0", metavar="Q1,Q2,...",
+                   help="initial joint positions in rad, one per joint (overrides --ic)")
+    p.add_argument("--dq0", metavar="V1,V2,...",
+                   help="initial joint velocities in rad/s, one per joint (default 0)")
+    p.add_argument("--urdf", metavar="ARM.urdf",
+                   help="the arm: a fixed-base serial arm of revolute joints with a link 'ee' "
+                        "(default: the paper's Table 2 arm). Any other arm follows a "
+                        "joint-space sine reference; with --via fmu, --fmu names its FMU "
+                        "(`fxsmc fmu build --urdf`) or one is built into the cache")
+    p.add_argument("--ik-branch", default="nearest", choices=IK_BRANCHES,
+                   help="IK branch of the Table 2 arm's circle: the one nearest p(0) at t = 0 "
+                        "(default, the paper's case) or a named one")
     p.add_argument("--scale", type=float, default=0.2, metavar="S",
                    help="uncertainty scale s: nominal model = (1 - s) x true (default 0.2)")
     p.add_argument("--disturbance-scale", type=float, default=1.0, metavar="D",
@@ -157,8 +193,41 @@ def _floats(option: str, text: str, n: int | None = None) -> list[float]:
     return vals
 
 
+def _arm_from_args(args: argparse.Namespace) -> dict:
+    """The scenario's arm keys for --urdf: none for the Table 2 arm (also when the file is
+    its URDF), else robot "urdf" with the text, checked as every plant and law will read it."""
+    if args.urdf is None:
+        return {}
+    from controllers.nominal import NominalModelError, read_chain
+    from plant._common import load_pinocchio
+    from plant.robot import TABLE2_ARM
+    from plant.urdf import write_urdf
+
+    path = Path(args.urdf)
+    if not path.is_file():
+        raise UsageError(f"--urdf {path}: no such file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeError) as exc:
+        raise UsageError(f"--urdf {path}: cannot read it ({exc})") from None
+    if text == write_urdf(TABLE2_ARM):
+        return {}
+    try:
+        read_chain(text)
+        model = load_pinocchio(text)
+    except (NominalModelError, ValueError, RuntimeError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise UsageError(f"--urdf {path}: {msg}") from None
+    if model.nq != model.nv:
+        raise UsageError(f"--urdf {path}: continuous joints are not supported (revolute only)")
+    if not model.existFrame("ee"):
+        raise UsageError(f"--urdf {path}: no link named 'ee' (the tool point)")
+    return {"robot": "urdf", "urdf_text": text, "reference": "joint-sine"}
+
+
 def _scenario_from_args(args: argparse.Namespace):
     from controllers import ParameterError
+    from cosim.parts import arm_for
     from cosim.scenario import Scenario, ScenarioError
 
     overrides = {}
@@ -167,18 +236,31 @@ def _scenario_from_args(args: argparse.Namespace):
         if not sep:
             raise UsageError(f"--set {item!r}: expected NAME=VALUE, e.g. --set beta=3")
         overrides[name.strip()] = _floats(f"--set {name}", value, 1)[0]
-    kw = dict(law=args.law, params=args.params, param_overrides=overrides, ic=args.ic,
+    arm = _arm_from_args(args)
+    table2 = not arm
+    n = 3 if table2 else arm_for(Scenario(**arm)).n_dof
+    if not table2 and args.ic == "paper":
+        raise UsageError(f"--ic paper: the paper's p(0) is for the 3-joint Table 2 arm; this "
+                         f"arm has {n} joints: give --q0 or --ic on-path")
+    if not table2 and args.ik_branch != "nearest":
+        raise UsageError(f"--ik-branch {args.ik_branch}: only for the Table 2 arm's circle; "
+                         f"{args.urdf} follows a joint-space sine")
+    kw = dict(law=args.law, params=args.params, param_overrides=overrides,
+              ic=args.ic or ("paper" if table2 else "on-path"), ik_branch=args.ik_branch,
               uncertainty_scale=args.scale, disturbance_scale=args.disturbance_scale,
               duration_s=args.duration, step_s=args.step, substeps=args.substeps,
-              plant=args.plant, via=args.via)
+              plant=args.plant, via=args.via, **arm)
     if args.q0 is not None:
-        kw.update(ic="custom", q0_rad=tuple(_floats("--q0", args.q0, 3)))
+        kw.update(ic="custom", q0_rad=tuple(_floats("--q0", args.q0, n)))
+    if args.dq0 is not None:
+        kw.update(dq0_rps=tuple(_floats("--dq0", args.dq0, n)))
     try:
         scenario = Scenario(**kw)
     except ScenarioError as exc:
         flag = {"uncertainty_scale": "--scale", "disturbance_scale": "--disturbance-scale",
                 "duration_s": "--duration", "step_s": "--step", "substeps": "--substeps",
-                "q0_rad": "--q0"}
+                "q0_rad": "--q0", "dq0_rps": "--dq0", "ik_branch": "--ik-branch",
+                "urdf_text": "--urdf"}
         msgs = []
         for prob in exc.problems:
             key, _, rule = prob.partition(":")
@@ -187,7 +269,7 @@ def _scenario_from_args(args: argparse.Namespace):
     try:
         from cosim.parts import law_params
 
-        law_params(scenario, 3)
+        law_params(scenario, n)
     except ParameterError as exc:
         raise UsageError(f"--params/--set/--scale: {exc}") from None
     return scenario
@@ -205,18 +287,42 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.fmu is not None:
         if scenario.via != "fmu":
             raise UsageError("--fmu: only with --via fmu")
-        if not Path(args.fmu).is_file():
-            raise UsageError(f"--fmu {args.fmu}: no such file")
+        _check_fmu(args.fmu, scenario)
     result = run_scenario(scenario, out, progress=False if args.no_progress else None,
                           fmu_path=args.fmu, encoding=args.encoding)
     rate = scenario.duration_s / result.wall_s if result.wall_s > 0 else float("inf")
+    what = ", ".join([scenario.params, *(f"{k}={v:g}" for k, v in
+                                         scenario.param_overrides.items())])
     if not result.completed:
-        print(f"fxsmc run: {scenario.law} diverged: {result.reason}; partial run written to "
-              f"{out}", file=sys.stderr)
+        print(f"fxsmc run: {scenario.law} ({what}) diverged: {result.reason}; partial run "
+              f"written to {out}", file=sys.stderr)
         return EXIT_DIVERGED
-    print(f"wrote {out}: {scenario.law} ({scenario.params}), {scenario.n_steps} steps in "
-          f"{result.wall_s:.2f} s ({rate:.1f}x real time)")
+    print(f"wrote {out}: {scenario.law} ({what}), {scenario.n_steps} steps in "
+          f"{result.wall_s:.2f} s ({rate:.3g}x real time)")
     return EXIT_OK
+
+
+def _check_fmu(fmu: str, scenario) -> None:
+    """--fmu must be a readable FMU of the scenario's law for as many joints as the arm."""
+    from cosim.parts import arm_for
+
+    path = Path(fmu)
+    if not path.is_file():
+        raise UsageError(f"--fmu {fmu}: no such file")
+    try:
+        from fmpy import read_model_description
+
+        md = read_model_description(str(path))
+    except Exception as exc:  # fmpy raises what zipfile/lxml raise: any is "not an FMU"
+        raise UsageError(f"--fmu {fmu}: not an FMU ({str(exc).splitlines()[0]})") from None
+    n_fmu = sum(1 for v in md.modelVariables
+                if v.causality == "output" and v.name.startswith("tau["))
+    n = arm_for(scenario).n_dof
+    if n_fmu != n:
+        raise UsageError(f"--fmu {fmu}: an FMU for {n_fmu} joints; the arm has {n} (build "
+                         f"one with `fxsmc fmu build --urdf`)")
+    if md.modelName != scenario.law:
+        raise UsageError(f"--fmu {fmu}: a {md.modelName} FMU; --law is {scenario.law}")
 
 
 def _cmd_metrics(args: argparse.Namespace) -> int:

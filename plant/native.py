@@ -27,6 +27,10 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from functools import cache
 from importlib import metadata
 from pathlib import Path
@@ -72,8 +76,60 @@ def default_cache_dir() -> Path:
     return cache_dir(env=CACHE_ENV, checkout="results/native", user="native")
 
 
+# What PyBullet's C module prints when Python loads it (its build date; on stderr in the
+# pinned version, on stdout in some others).
+PYBULLET_BANNER = b"pybullet build time:"
+
+
+@contextmanager
+def without_pybullet_banner() -> Iterator[None]:
+    """Run the block with file descriptors 1 and 2 going to temporary files, then write what
+    each received back to where it went before, less the lines that start with
+    PYBULLET_BANNER.
+
+    The banner comes from C (printf), below Python's sys.stdout and sys.stderr, so it can
+    only be caught at the descriptor; C's stdio buffers are flushed on both sides of the
+    swap so that nothing written before the block is lost and nothing of the block's leaks
+    out later. Only the banner is dropped: any other output, errors included, still shows.
+    """
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    libc.fflush(None)
+    saved: dict[int, tuple[int, object]] = {}
+    try:
+        for fd in (1, 2):
+            try:
+                keep = os.dup(fd)
+            except OSError:  # no such stream: nothing to keep clean
+                continue
+            tmp = tempfile.TemporaryFile()
+            os.dup2(tmp.fileno(), fd)
+            saved[fd] = (keep, tmp)
+        yield
+    finally:
+        libc.fflush(None)
+        for fd, (keep, tmp) in saved.items():
+            os.dup2(keep, fd)
+            os.close(keep)
+            tmp.seek(0)
+            kept = b"".join(line for line in tmp.read().splitlines(keepends=True)
+                            if not line.startswith(PYBULLET_BANNER))
+            tmp.close()
+            if kept:
+                os.write(fd, kept)
+
+
+def import_pybullet():
+    """The `pybullet` module, imported (once) without its build-time banner on stdout."""
+    if "pybullet" not in sys.modules:
+        with without_pybullet_banner():
+            import pybullet  # noqa: F401
+    return sys.modules["pybullet"]
+
+
 def pybullet_module() -> Path:
-    import pybullet
+    pybullet = import_pybullet()
 
     return Path(pybullet.__file__).resolve()
 
@@ -141,7 +197,7 @@ _D = ctypes.c_double
 @cache
 def load_library(cache_dir: str | None = None) -> ctypes.PyDLL:
     """The native loop, compiled if needed and loaded once per process."""
-    import pybullet  # noqa: F401  (the library must bind to the module Python already uses)
+    import_pybullet()  # the library must bind to the module Python already uses
 
     path = library_path(cache_dir)
     try:

@@ -43,7 +43,6 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import pybullet as pb
 
 from plant._common import (
     Disturbance,
@@ -54,7 +53,10 @@ from plant._common import (
     load_pinocchio,
 )
 from plant.disturbance import PaperDisturbance
+from plant.native import import_pybullet
 from plant.robot import GRAVITY_MPS2
+
+pb = import_pybullet()  # without the banner its C module prints on every run's stdout
 
 # The workarounds that shape stepping; the native loop applies each of them itself.
 STEP_WORKAROUNDS = frozenset(

@@ -63,6 +63,10 @@ def test_run_and_metrics(tmp_path):
     (["--set", "beta"], "expected NAME=VALUE"),
     (["--set", "nope=1"], "has no parameter 'nope'"),
     (["--duration", "nan"], "--duration: must be a finite number > 0"),
+    (["--dq0", "1,2"], "--dq0 '1,2': expected 3 numbers, got 2"),
+    (["--dq0", "0,inf,0"], "--dq0 '0,inf,0': every value must be finite"),
+    (["--ik-branch", "sideways"], "invalid choice: 'sideways'"),
+    (["--urdf", "nowhere.urdf"], "--urdf nowhere.urdf: no such file"),
 ])
 def test_run_rejects_bad_input_without_writing(tmp_path, args, fragment):
     out = tmp_path / "run.mcap"
@@ -129,3 +133,142 @@ def test_metrics_into_a_closed_pipe_is_quiet(tmp_path):
                        capture_output=True, text=True, env=env)
     assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
     assert r.returncode == 0, r.stderr
+
+
+@pytest.mark.parametrize("argv, usage, unknown", [
+    (["run", "--parms", "paper", "--out", "x.mcap"], "usage: fxsmc run ", "--parms paper"),
+    (["metrics", "a.mcap", "--windw", "1,2"], "usage: fxsmc metrics ", "--windw 1,2"),
+    (["fmu", "build", "--law", "FxNTSMC", "--out", "d", "--lw"], "usage: fxsmc fmu build ",
+     "--lw"),
+])
+def test_an_unknown_option_shows_the_usage_of_its_subcommand(argv, usage, unknown, capsys,
+                                                            tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(usage), err
+    assert f"unrecognized arguments: {unknown}" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_misspelt_option_gets_a_suggestion(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--parms", "paper", "--out", "x.mcap"])
+    assert "did you mean --params?" in capsys.readouterr().err
+
+
+def test_the_run_summary_names_the_overrides(tmp_path):
+    out = tmp_path / "run.mcap"
+    r = _fxsmc("run", "--via", "python", "--duration", "0.05", "--set", "beta=3", "--set",
+               "omega=2", "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "FxNTSMC (paper, beta=3, omega=2)" in r.stdout
+
+
+def test_a_run_prints_only_its_summary_on_stdout(tmp_path):
+    """PyBullet's C module prints "pybullet build time: ..." on stdout when it loads; a run
+    on the PyBullet plant shows its one summary line and nothing else."""
+    out = tmp_path / "run.mcap"
+    r = _fxsmc("run", "--via", "python", "--plant", "pybullet", "--duration", "0.05",
+               "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "build time" not in r.stdout + r.stderr
+    assert r.stdout.splitlines() == [ln for ln in r.stdout.splitlines() if ln.startswith("wrote")]
+    assert len(r.stdout.splitlines()) == 1
+
+
+def test_the_banner_filter_keeps_everything_else(capfd):
+    """What C code writes to fd 1 or 2 around the import, other than the banner, shows."""
+    import os
+
+    from plant.native import without_pybullet_banner
+
+    with without_pybullet_banner():
+        os.write(1, b"before\npybullet build time: Jan  1 2000 00:00:00\nafter\n")
+        os.write(2, b"pybullet build time: Jan  1 2000 00:00:00\nan error\n")
+    out, err = capfd.readouterr()
+    assert out == "before\nafter\n" and err == "an error\n"
+
+
+def test_ik_branch_picks_the_reference_branch(tmp_path):
+    from cosim.parts import reference_for
+    from cosim.recording import read_run
+    from cosim.scenario import Scenario
+    from plant.robot import TABLE2_ARM
+
+    out = tmp_path / "run.mcap"
+    r = _fxsmc("run", "--via", "python", "--plant", "reference", "--ik-branch", "back-down",
+               "--duration", "0.01", "--out", str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    ref = read_run(out)["/reference"]
+    q_d0 = ref[["q_d[1]", "q_d[2]", "q_d[3]"]].to_numpy()[0]
+    want = {b: reference_for(Scenario(ik_branch=b), TABLE2_ARM).sample([0.0])[0][0]
+            for b in ("nearest", "back-down")}
+    assert (q_d0 == want["back-down"]).all()
+    assert abs(want["back-down"] - want["nearest"]).max() > 0.1  # a different branch
+
+
+def test_a_urdf_arm_built_as_an_fmu_runs_from_the_cli(tmp_path, arm6_urdf):
+    """`fxsmc fmu build --urdf` then `fxsmc run --urdf --fmu`: the 6-DOF arm from the file,
+    its q0 and dq0, the joint-sine reference; the same torques as the in-process run of the
+    generated arm6 scenario (the same URDF) and as `--via python --urdf`."""
+    from cosim.loop import simulate
+    from cosim.recording import read_run
+    from cosim.scenario import Scenario
+
+    fmu_dir = tmp_path / "fmu"
+    b = _fxsmc("fmu", "build", "--law", "NFTSMC1", "--urdf", str(arm6_urdf), "--out",
+               str(fmu_dir))
+    assert b.returncode == 0, b.stderr
+    q0 = (0.3, 0.2, 0.1, -0.1, -0.2, -0.3)
+    dq0 = (0.1, 0.0, -0.1, 0.0, 0.05, 0.0)
+    common = ["--law", "NFTSMC1", "--urdf", str(arm6_urdf), "--q0", ",".join(map(str, q0)),
+              "--dq0", ",".join(map(str, dq0)), "--duration", "0.2", "--no-progress"]
+    runs = {"fmu": ["--fmu", str(fmu_dir / "NFTSMC1.fmu")], "python": ["--via", "python"]}
+    control = {}
+    for name, extra in runs.items():
+        out = tmp_path / f"{name}.mcap"
+        r = _fxsmc("run", *common, *extra, "--out", str(out))
+        assert r.returncode == 0, r.stderr
+        data = read_run(out)
+        js = data["/joint_state"]
+        assert list(js.columns) == ["t", *(f"q[{i}]" for i in range(1, 7)),
+                                    *(f"dq[{i}]" for i in range(1, 7))]
+        assert tuple(js.iloc[0, 1:7]) == q0 and tuple(js.iloc[0, 7:13]) == dq0
+        control[name] = data["/control"]
+    assert control["fmu"].equals(control["python"])
+    direct = simulate(Scenario(law="NFTSMC1", robot="arm6", reference="joint-sine",
+                               ic="custom", q0_rad=q0, dq0_rps=dq0, duration_s=0.2,
+                               via="python"))
+    assert (control["python"][[f"tau[{i}]" for i in range(1, 7)]].to_numpy()
+            == direct.signals["tau"]).all()
+
+
+@pytest.mark.parametrize("extra, fragment", [
+    (["--q0", "1,2,3"], "--q0 '1,2,3': expected 6 numbers, got 3"),
+    (["--dq0", "0,0,0"], "--dq0 '0,0,0': expected 6 numbers, got 3"),
+    (["--ic", "paper"], "--ic paper: the paper's p(0) is for the 3-joint Table 2 arm"),
+    (["--ik-branch", "front-up"], "--ik-branch front-up: only for the Table 2 arm"),
+])
+def test_run_with_a_urdf_rejects_bad_values(tmp_path, arm6_urdf, extra, fragment):
+    out = tmp_path / "run.mcap"
+    r = _fxsmc("run", "--urdf", str(arm6_urdf), *extra, "--out", str(out))
+    assert r.returncode == 2, r.stderr
+    assert fragment in r.stderr and "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_run_rejects_a_bad_urdf_or_a_mismatched_fmu(tmp_path, arm6_urdf):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='x'><link name='a'/></robot>")
+    r = _fxsmc("run", "--urdf", str(bad), "--out", str(tmp_path / "a.mcap"))
+    assert r.returncode == 2 and f"--urdf {bad}:" in r.stderr, r.stderr
+    fmu_dir = tmp_path / "fmu3"
+    assert _fxsmc("fmu", "build", "--law", "NFTSMC2", "--out", str(fmu_dir)).returncode == 0
+    r = _fxsmc("run", "--law", "NFTSMC2", "--urdf", str(arm6_urdf), "--fmu",
+               str(fmu_dir / "NFTSMC2.fmu"), "--out", str(tmp_path / "b.mcap"))
+    assert r.returncode == 2, r.stderr
+    assert "an FMU for 3 joints; the arm has 6" in r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.urdf", "fmu3"]
