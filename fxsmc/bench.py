@@ -29,6 +29,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import statistics
 import subprocess
 import sys
@@ -163,26 +164,60 @@ def _tree_mb(path: Path) -> float:
     return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
 
 
-def sweep_seconds(cores: int, studies: list[str] | None = None) -> tuple[float, float]:
+def sweep_seconds(cores: int, studies: list[str] | None = None, *,
+                  log=None) -> tuple[float, float]:
     """(wall time of the default sweep, from an empty directory to the report, on `cores`;
-    the size of its results/ in MB). `studies`: only these studies of the config."""
+    the size of its results/ in MB). `studies`: only these studies of the config. `log`
+    gets one line per finished job (jobs and runs done so far, the time)."""
     import yaml
 
     cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
     if studies:
         check_studies(studies)
         cfg["studies"] = {s: cfg["studies"][s] for s in studies}
+    return timed_sweep(cfg, cores, log=log, label=f"sweep, {cores} core(s)")
+
+
+# Snakemake's progress, which `--quiet rules` keeps (it hides the per-job announcements).
+_JOBS_DONE = re.compile(r"^(\d+) of (\d+) steps \(\d+%\) done")
+_RUN_DONE = re.compile(r"^Finished job(?:id)?:? \d+\.? ?\(Rule: simulate\)")
+
+
+def timed_sweep(cfg: dict, cores: int, *, log=None, label: str = "sweep") -> tuple[float, float]:
+    """Run the workflow on the config `cfg` in a scratch directory: (wall time in s, size of
+    its results/ in MB). Snakemake's progress goes to `log` as it comes, one line per
+    finished job: "<label>: 12/60 jobs, 9/52 runs done, 45 s"."""
+    import collections
+
+    import yaml
+
+    from cosim.sweep import expand
+
+    n_runs = len(expand(cfg))
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.yaml"
         path.write_text(yaml.safe_dump(cfg))
         cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-               "--directory", tmp, "--cores", str(cores), "--configfile", str(path), "--quiet"]
+               "--directory", tmp, "--cores", str(cores), "--quiet", "rules",
+               "--configfile", str(path)]
         env = dict(os.environ, PYTHONPATH=str(REPO))
+        tail: collections.deque[str] = collections.deque(maxlen=60)
+        runs = 0
         t0 = time.perf_counter()
-        r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              text=True, env=env) as proc:
+            assert proc.stderr is not None
+            for line in proc.stderr:
+                tail.append(line)
+                if _RUN_DONE.match(line):
+                    runs += 1
+                m = _JOBS_DONE.match(line)
+                if m and log is not None:
+                    log(f"  {label}: {m[1]}/{m[2]} jobs, {runs}/{n_runs} runs done, "
+                        f"{time.perf_counter() - t0:.0f} s")
         dt = time.perf_counter() - t0
-        if r.returncode != 0:
-            raise RuntimeError(f"the benchmark sweep failed:\n{r.stderr[-2000:]}")
+        if proc.returncode != 0:
+            raise RuntimeError("the benchmark sweep failed:\n" + "".join(tail)[-2000:])
         size = _tree_mb(Path(tmp) / "results")
     return dt, size
 
@@ -284,36 +319,51 @@ def bench_step_cost(law: str = "FxNTSMC", steps: int = 20_000, *,
 
 def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
               sweep_studies: list[str] | None = None) -> dict:
+    """Every figure of the module docstring. `log` gets a line when a stage starts, one
+    when it ends (with its wall time), and during the sweeps one per finished job."""
+    from contextlib import contextmanager
+
+    done = {"n": 0}
+
+    @contextmanager
+    def stage(what: str):
+        log(f"{what} ...")
+        t0 = time.perf_counter()
+        yield
+        done["n"] += 1
+        log(f"  done in {time.perf_counter() - t0:.1f} s ({done['n']} stages)")
+
     out: dict = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                              "python": platform.python_version()},
                  "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                  "repeats": repeats}
-    log("floor: PyBullet alone ...")
-    out["floor_s"] = _median(floor_seconds, repeats)
-    log("native controller cost (FMU set/get/doStep) ...")
-    costs = bench_step_cost("FxNTSMC")
+    with stage("floor: PyBullet alone"):
+        out["floor_s"] = _median(floor_seconds, repeats)
+    with stage("native controller cost (FMU set/get/doStep)"):
+        costs = bench_step_cost("FxNTSMC")
     out["fmu_step_us"] = costs["fmu_calls"]
     out["fmu_20s_s"] = costs["fmu_calls"] * 20_000 * 1e-6
     out["python_step_us"] = costs["python_step"]
-    log("the plant alone (disturbance at every substep) ...")
-    out["plant_s"] = _median(plant_seconds, repeats)
-    log("recording alone, and its JSON formatting ...")
-    out["record_s"], out["record_json_s"], out["record_ros1_s"] = record_seconds(repeats)
+    with stage("the plant alone (disturbance at every substep)"):
+        out["plant_s"] = _median(plant_seconds, repeats)
+    with stage("recording alone, and its JSON formatting"):
+        out["record_s"], out["record_json_s"], out["record_ros1_s"] = record_seconds(repeats)
     for via in ("fmu", "python"):
         for record in (True, False):
             key = f"run_{via}_s" if record else f"run_{via}_norec_s"
-            log(f"full run via {via}{'' if record else ', no recording'} ...")
-            out[key] = run_seconds(via, record, repeats)
-    log("full run via fmu, recorded as ros1 ...")
-    out["run_fmu_ros1_s"] = run_seconds("fmu", True, repeats, encoding="ros1")
-    log("peak memory of one run ...")
-    out["peak_rss_mb"] = peak_rss_mb()
+            with stage(f"full run via {via}{'' if record else ', no recording'}"):
+                out[key] = run_seconds(via, record, repeats)
+    with stage("full run via fmu, recorded as ros1"):
+        out["run_fmu_ros1_s"] = run_seconds("fmu", True, repeats, encoding="ros1")
+    with stage("peak memory of one run"):
+        out["peak_rss_mb"] = peak_rss_mb()
     if sweep:
         what = ("the default sweep" if not sweep_studies
                 else f"the studies {', '.join(sweep_studies)} of the default sweep")
         for cores in (1, 2):
-            log(f"{what} on {cores} core(s), from an empty directory to the report ...")
-            out[f"sweep_{cores}core_s"], out["results_mb"] = sweep_seconds(cores, sweep_studies)
+            with stage(f"{what} on {cores} core(s), from an empty directory to the report"):
+                out[f"sweep_{cores}core_s"], out["results_mb"] = sweep_seconds(
+                    cores, sweep_studies, log=log)
         out["sweep_subset"] = what + " (workflows/config.yaml), FMU builds to report"
     return out
 

@@ -8,11 +8,22 @@ reason in the metadata, so the sweep goes on and the report lists it.
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
 from cosim.scenario import Scenario
 from plant.files import append_log as _log
+
+
+def _shown(path: str | Path | None) -> str:
+    """A path for a log line: relative to the working directory (the workflow's) when it is
+    under it, so that logs read the same on every machine and in every checkout."""
+    if path is None:
+        return "-"
+    p = os.path.abspath(path)
+    here = os.getcwd()
+    return os.path.relpath(p, here) if p.startswith(here + os.sep) else str(path)
 
 
 def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
@@ -22,13 +33,13 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
     scenario = Scenario.from_dict(json.loads(scenario_json))
     _log(log, f"scenario: {scenario_json}")
     if scenario.via == "fmu":
-        _log(log, f"controller: {fmu}")
+        _log(log, f"controller: {_shown(fmu)}")
     t0 = time.perf_counter()
     result = run_scenario(scenario, out, progress=False,
                           fmu_path=fmu if scenario.via == "fmu" else None, encoding=encoding)
     _log(log, f"status: {result.status} {result.reason}".rstrip())
     _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, "
-              f"total {time.perf_counter() - t0:.2f} s -> {out} ({encoding})")
+              f"total {time.perf_counter() - t0:.2f} s -> {_shown(out)} ({encoding})")
 
 
 def urdf_step(out: str | Path, log: str | Path) -> None:

@@ -272,3 +272,30 @@ def test_run_rejects_a_bad_urdf_or_a_mismatched_fmu(tmp_path, arm6_urdf):
     assert r.returncode == 2, r.stderr
     assert "an FMU for 3 joints; the arm has 6" in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.urdf", "fmu3"]
+
+
+def test_bench_sweep_shows_progress_per_finished_job():
+    """`fxsmc bench` times whole sweeps through Snakemake: it reports each finished job (and
+    the runs among them) as Snakemake finishes it, instead of minutes of silence."""
+    import re
+    from pathlib import Path
+
+    import yaml
+
+    from fxsmc.bench import timed_sweep
+
+    repo = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((repo / "workflows/smoke.yaml").read_text())
+    cfg["defaults"].update(duration_s=0.05, via="python", plant="reference")
+    cfg["studies"]["paper_case"]["laws"] = ["NFTSMC1", "NFTSMC2"]
+    lines: list[str] = []
+    dt, size_mb = timed_sweep(cfg, 1, log=lines.append, label="tiny")
+    progress = [re.fullmatch(r"  tiny: (\d+)/(\d+) jobs, (\d+)/2 runs done, \d+ s", ln)
+                for ln in lines]
+    assert all(progress), lines
+    done = [int(m[1]) for m in progress]
+    total = {int(m[2]) for m in progress}
+    assert len(total) == 1 and done == list(range(1, total.pop() + 1))  # one line per job
+    assert int(progress[-1][3]) == 2 and [int(m[3]) for m in progress] == sorted(
+        int(m[3]) for m in progress)
+    assert dt > 0 and size_mb > 0

@@ -122,3 +122,24 @@ def test_workflow_lists_a_blown_up_fmu_run_as_failed(tmp_path):
     assert "blowup" in table and "diverged" in table
     log = (tmp_path / "results/logs/simulate/FxNTSMC/paper/blowup/s0.2.log").read_text()
     assert "status: diverged" in log
+    # the log names its files as the workflow sees them, relative to its directory
+    assert "controller: results/fmus/FxNTSMC.fmu" in log
+    assert str(tmp_path) not in log and str(REPO) not in log
+
+
+def test_workflow_step_records_a_blow_up_and_logs_relative_paths(tmp_path, monkeypatch):
+    """The simulate step as the rule calls it, here with absolute paths (a config whose
+    `results:` is absolute): no exception, the run recorded as diverged, and the log
+    naming the files relative to the workflow's directory."""
+    from cosim.scenario import Scenario
+    from fxsmc.workflow_steps import simulate_step
+
+    monkeypatch.chdir(tmp_path)
+    scenario = Scenario(ic="custom", q0_rad=(1e130, 0.0, 0.0), duration_s=0.01,
+                        plant="reference", via="python")
+    out, log = tmp_path / "results/runs/x/run.mcap", tmp_path / "results/logs/x.log"
+    simulate_step(json.dumps(scenario.to_dict()), out, log)
+    assert _status(out)["status"] == "diverged"
+    text = log.read_text()
+    assert "status: diverged non-finite torque" in text
+    assert "-> results/runs/x/run.mcap (json)" in text and str(tmp_path) not in text
