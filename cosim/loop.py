@@ -8,7 +8,9 @@ One communication step k (t_k = k h):
        tau_k, the true lumped uncertainty delta_k = ddq_k - (Z u + A)_k with ddq_k the
        plant's true acceleration at t_k (pin.aba on the applied torque), the tool position.
 A run stops early, with status "diverged" and a reason, when the torque or the state becomes
-non-finite or |dq| exceeds the scenario's bound; what was simulated until then is recorded.
+non-finite, |dq| exceeds the scenario's bound, or the controller refuses a step
+(`cosim.parts.StepRefused`: an FMU's fmi2Discard or fmi2Error, e.g. the glue refusing a
+torque that is not finite); what was simulated until then is recorded.
 
 The controller is anything with `reset(q0, dq0)` and `step(t, q, dq, q_d, dq_d, ddq_d) ->
 (tau, diag)`: `cosim.parts.PythonController` calls the CasADi step function in process;
@@ -27,10 +29,16 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from cosim.parts import PythonController, disturbance_for, law_params, reference_for, robot_for
+from cosim.parts import (
+    PythonController,
+    StepRefused,
+    arm_for,
+    disturbance_for,
+    law_params,
+    reference_for,
+)
 from cosim.scenario import Scenario
 from plant._common import PlantInputError, load_pinocchio
-from plant.urdf import write_urdf
 
 STATUS_COMPLETED = "completed"
 STATUS_DIVERGED = "diverged"
@@ -109,9 +117,9 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     `via="fmu"` drives the law's FMU (`fmu_path`, or one built into the cache). A
     `controller` given explicitly takes precedence.
     """
-    robot = robot_for(scenario)
+    robot = arm_for(scenario)
     n = robot.n_dof
-    urdf_text = write_urdf(robot)
+    urdf_text = robot.urdf_text
     params = law_params(scenario, n)
     ref = reference_for(scenario, robot)
     h, K = scenario.step_s, scenario.n_steps
@@ -132,6 +140,9 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     elif controller is None:
         controller = PythonController(scenario.law, urdf_text, params, h,
                                       gravity_mps2=robot.gravity_mps2)
+    if getattr(controller, "n", n) != n:
+        controller.close()
+        raise ValueError(f"the controller is for {controller.n} joints; the arm has {n}")
     has_observer = scenario.law == "FxNTSMC"
 
     qs, dqs, taus = np.empty((K, n)), np.empty((K, n)), np.empty((K, n))
@@ -141,7 +152,7 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     wall0 = time.perf_counter()
     bar = _progress(K, scenario, progress)
     with tempfile.TemporaryDirectory(prefix="fxsmc-") as tmp:
-        urdf_path = Path(tmp) / f"{robot.name}.urdf"
+        urdf_path = Path(tmp) / "arm.urdf"
         urdf_path.write_text(urdf_text, encoding="utf-8")
         plant = make_plant(scenario, urdf_path, disturbance_for(scenario, n),
                            robot.gravity_mps2)
@@ -152,7 +163,11 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
             isfinite = np.isfinite  # the ufunc's own .all(): np.all's wrapper costs more here
             for k in range(K):
                 q, dq = plant.q, plant.dq
-                tau, diag = controller.step(t[k], q, dq, q_d[k], dq_d[k], ddq_d[k])
+                try:
+                    tau, diag = controller.step(t[k], q, dq, q_d[k], dq_d[k], ddq_d[k])
+                except StepRefused as exc:  # an FMU's fmi2Discard / fmi2Error mid-run
+                    status, reason = STATUS_DIVERGED, f"controller refused the step {exc}"
+                    break
                 if not isfinite(tau).all():
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")

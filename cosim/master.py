@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.parts import StepRefused
 from cosim.scenario import Scenario
 from plant import files
 
@@ -47,6 +48,16 @@ CACHE_ENV = "FXSMC_FMU_CACHE"
 
 class FMUError(RuntimeError):
     """An FMI call failed; the message carries what the FMU logged."""
+
+
+class FMUStepRefused(FMUError, StepRefused):
+    """The FMU answered fmi2Discard or fmi2Error to a call of a step: it could not go on
+    from this state (e.g. a torque that is not finite). The loop records a diverged run."""
+
+
+# FMI 2.0 statuses a step may end in that mean "not from here", not "broken": fmi2Discard
+# (2) and fmi2Error (3). fmi2Fatal (4) leaves the instance unusable: an FMU fault.
+_REFUSED = (2, 3)
 
 
 def default_cache_dir() -> Path:
@@ -90,15 +101,14 @@ def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float | None =
 
 
 def fmu_for_scenario(scenario: Scenario, *, cache_dir: str | Path | None = None) -> Path:
-    """The (cached) FMU of the scenario's law and named parameter set, for its robot."""
+    """The (cached) FMU of the scenario's law and named parameter set, for its arm."""
     from controllers import named_params
-    from cosim.parts import robot_for
-    from plant.urdf import write_urdf
+    from cosim.parts import arm_for
 
-    robot = robot_for(scenario)
-    params = named_params(scenario.law, scenario.params, n_dof=robot.n_dof)
-    return cached_fmu(scenario.law, write_urdf(robot), params,
-                      gravity_mps2=robot.gravity_mps2, cache_dir=cache_dir)
+    arm = arm_for(scenario)
+    params = named_params(scenario.law, scenario.params, n_dof=arm.n_dof)
+    return cached_fmu(scenario.law, arm.urdf_text, params,
+                      gravity_mps2=arm.gravity_mps2, cache_dir=cache_dir)
 
 
 def fmu_controller(scenario: Scenario, *, cache_dir: str | Path | None = None) -> FMUController:
@@ -107,10 +117,9 @@ def fmu_controller(scenario: Scenario, *, cache_dir: str | Path | None = None) -
     The parameters are the scenario's (`cosim.parts.law_params`: the named set, its
     overrides and the scenario's uncertainty scale), set at every `reset`.
     """
-    from cosim.parts import law_params, robot_for
+    from cosim.parts import arm_for, law_params
 
-    robot = robot_for(scenario)
-    params = law_params(scenario, robot.n_dof)
+    params = law_params(scenario, arm_for(scenario).n_dof)
     return FMUController(fmu_for_scenario(scenario, cache_dir=cache_dir), params,
                          scenario.step_s)
 
@@ -206,7 +215,7 @@ class FMUController:
             self._get_real(self._c, self._vr_out, self._n_out, self._y_ptr)
             self._do_step(self._c, float(t), self.h, 1)
         except Exception as exc:
-            raise self._error(exc) from None
+            raise self._error(exc, t) from None
         y = self._y.copy()
         return y[:self.n], y[self.n:]
 
@@ -230,9 +239,16 @@ class FMUController:
         except Exception as exc:
             raise self._error(exc) from None
 
-    def _error(self, exc: Exception) -> FMUError:
-        return FMUError(f"{self.model_description.modelName} FMU: {exc}: "
-                        f"{self.session.last_message()}")
+    def _error(self, exc: Exception, t: float | None = None) -> FMUError:
+        """The failure as an FMUError; a discard or error inside a step (t given) as an
+        FMUStepRefused naming t, the call, its status and what the FMU logged."""
+        text = f"{self.model_description.modelName} FMU: {str(exc).rstrip('.')}"
+        logged = self.session.last_message()
+        if logged:
+            text += f": {logged}"
+        if t is not None and getattr(exc, "status", None) in _REFUSED:
+            return FMUStepRefused(f"at t = {float(t):.6g} s: {text}")
+        return FMUError(text)
 
     def __enter__(self) -> FMUController:
         return self
