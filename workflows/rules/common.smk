@@ -29,7 +29,7 @@ def run_key(wc):
 
 def simulate_inputs(wc):
     """A run needs the robot, the code, and for `via: fmu` its law's validated FMU."""
-    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": SIM_CODE}
+    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": code_of("simulate")}
     if RUNS[run_key(wc)].scenario.via == "fmu":
         inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
         inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
@@ -87,19 +87,28 @@ def set_figures(pset):
     return expand(f"{RES}/figures/{{name}}.{{ext}}", name=names, ext=["png", "svg"])
 
 
-def _code(*patterns):
-    """Source files a rule's results depend on: editing them reruns the rule (Snakemake's
-    own code trigger only sees the rule's script, not the packages it calls)."""
-    from glob import glob
+def _code_index():
+    """The project's packages, parsed once per load (workflows/code_inputs.py)."""
+    import importlib.util
 
-    root = os.path.dirname(workflow.main_snakefile)
-    return sorted({f for p in patterns for f in glob(os.path.join(root, p))})
+    path = os.path.join(ROOT, "workflows", "code_inputs.py")
+    spec = importlib.util.spec_from_file_location("fxsmc_workflow_code_inputs", path)
+    loaded = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(loaded)
+    return loaded.CodeIndex(ROOT)
 
 
-SIM_CODE = _code("plant/*.py", "controllers/*.py", "fmus/*.py", "fmus/c/*",
-                 "cosim/loop.py", "cosim/parts.py", "cosim/scenario.py", "cosim/recording/*.py",
-                 "cosim/master.py", "fxsmc/workflow_steps.py")
-FMU_CODE = _code("controllers/*.py", "fmus/*.py", "fmus/c/*")
-METRICS_CODE = _code("reports/metrics.py", "cosim/recording/*.py")
-FIGURE_CODE = _code("reports/figures.py", "reports/steps.py", "plant/files.py")
-REPORT_CODE = _code("reports/*.py", "reports/templates/*", "controllers/bounds.py")
+ROOT = os.path.dirname(os.path.abspath(workflow.main_snakefile))
+CODE_INDEX = _code_index()
+
+
+def code_of(script):
+    """The project files that workflows/scripts/<script>.py runs, as the code input of the
+    job that runs it: editing one reruns the job (Snakemake's own code trigger sees only
+    the script). Derived from the imports by workflows/code_inputs.py; tests check that
+    each job asks for the script it runs."""
+    files = CODE_INDEX.script_code(os.path.join(ROOT, "workflows", "scripts", f"{script}.py"))
+    # relative to the working directory when inside it: a checkout moved with its results
+    # keeps the same input set (a changed set reruns the rule)
+    here = os.getcwd()
+    return [os.path.relpath(f, here) if f.startswith(here + os.sep) else f for f in files]

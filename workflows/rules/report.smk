@@ -4,7 +4,7 @@
 rule tables:
     input:
         metrics=all_metrics(),
-        code=_code("reports/tables.py", "plant/files.py"),
+        code=code_of("tables"),
     output:
         csv=f"{RES}/tables/table4.csv",
         md=f"{RES}/tables/table4.md",
@@ -24,7 +24,7 @@ if set_mcaps("paper"):
     rule paper_figures:
         input:
             mcaps=list(set_mcaps("paper").values()),
-            code=FIGURE_CODE,
+            code=code_of("paper_figures"),
         output:
             report(
                 set_figures("paper"),
@@ -47,7 +47,7 @@ if set_mcaps("equal-gain"):
     rule paper_figures_equal_gain:
         input:
             mcaps=list(set_mcaps("equal-gain").values()),
-            code=FIGURE_CODE,
+            code=code_of("paper_figures"),
         output:
             report(
                 set_figures("equal-gain"),
@@ -68,7 +68,7 @@ if set_mcaps("equal-gain"):
 rule study_figures:
     input:
         csv=f"{RES}/tables/table4.csv",
-        code=FIGURE_CODE,
+        code=code_of("study_figures"),
     output:
         report(
             expand(f"{RES}/figures/{{name}}.{{ext}}",
@@ -94,7 +94,7 @@ rule report:
         figures=set_figures("paper") + set_figures("equal-gain"),
         studies=rules.study_figures.output,
         mcaps=list(paper_case_mcaps().values()),
-        code=REPORT_CODE,
+        code=code_of("report"),
     output:
         report(f"{RES}/report/report.html", caption="../report/report.rst",
                category="Report"),

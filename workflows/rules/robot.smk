@@ -2,6 +2,8 @@
 
 
 rule urdf:
+    input:
+        code=code_of("urdf"),
     output:
         f"{RES}/robot/arm3.urdf",
     conda:
@@ -15,7 +17,7 @@ rule urdf:
 rule fmu:
     input:
         urdf=f"{RES}/robot/arm3.urdf",
-        code=FMU_CODE,
+        code=code_of("fmu_build"),
     output:
         f"{RES}/fmus/{{law}}.fmu",
     conda:
@@ -29,6 +31,7 @@ rule fmu:
 rule validate_fmu:
     input:
         fmu=f"{RES}/fmus/{{law}}.fmu",
+        code=code_of("fmu_validate"),
     output:
         f"{RES}/fmus/{{law}}.validation.txt",
     conda:

@@ -21,7 +21,7 @@ rule simulate:
 rule metrics:
     input:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
-        code=METRICS_CODE,
+        code=code_of("metrics"),
     output:
         json=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/metrics.json",
     conda:
