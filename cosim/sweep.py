@@ -18,6 +18,7 @@ with different scenarios is an error.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -199,3 +200,67 @@ def load_config(path: str | Path) -> dict[str, Any]:
 
     with open(path, encoding="utf-8") as fh:
         return yaml.safe_load(fh)
+
+
+def deep_merge(base: Any, over: Any) -> Any:
+    """`over` on top of `base`: mappings merge key by key, anything else is replaced
+    (a list given again is the new list, not appended)."""
+    if isinstance(base, dict) and isinstance(over, dict):
+        out = dict(base)
+        for key, value in over.items():
+            out[key] = deep_merge(base[key], value) if key in base else value
+        return out
+    return over
+
+
+_INT = re.compile(r"[+-]?\d+")
+_TRUE, _FALSE = ("true", "yes", "on"), ("false", "no", "off")
+
+
+def typed(value: Any, node: dict[str, Any], schema: dict[str, Any]) -> Any:
+    """`value` typed as the schema `node` says. Snakemake parses a nested `--config` value
+    as YAML with every scalar a string ("5", "0.2", "true"); this gives them the types the
+    schema asks for. A value that does not convert is left as it is, for the schema check
+    to name."""
+    while "$ref" in node:  # only local references: '#/$defs/<name>'
+        node = schema["$defs"][node["$ref"].rsplit("/", 1)[-1]]
+    kind = node.get("type")
+    if isinstance(value, dict):
+        props, extra = node.get("properties", {}), node.get("additionalProperties")
+        return {k: typed(v, props.get(k, extra if isinstance(extra, dict) else {}), schema)
+                for k, v in value.items()}
+    if isinstance(value, list):
+        return [typed(v, node.get("items", {}), schema) for v in value]
+    if isinstance(value, str):
+        text = value.strip()
+        if kind == "integer" and _INT.fullmatch(text):
+            return int(text)
+        if kind == "number":
+            try:
+                return int(text) if _INT.fullmatch(text) else float(text)
+            except ValueError:
+                return value
+        if kind == "boolean" and text.lower() in _TRUE + _FALSE:
+            return text.lower() in _TRUE
+    elif kind == "string" and isinstance(value, int | float) and not isinstance(value, bool):
+        return str(value)  # a top-level `--config results=5` arrives as the number 5
+    return value
+
+
+def workflow_config(default: str | Path, configfiles: list[str | Path],
+                    overrides: dict[str, Any], schema_path: str | Path) -> dict[str, Any]:
+    """The workflow's config: the `default` file, or instead the `configfiles` merged in
+    order (a --configfile replaces the default, so a small config does not inherit the
+    default studies), then the `--config` `overrides` merged over it, typed per the schema.
+    """
+    import yaml
+
+    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    config: Any = {}
+    for path in [Path(f) for f in configfiles] or [Path(default)]:
+        layer = load_config(path)
+        if not isinstance(layer, dict):
+            raise SweepError([f"{path}: not a mapping of config keys (got "
+                              f"{type(layer).__name__})"])
+        config = deep_merge(config, layer)
+    return deep_merge(config, typed(dict(overrides), schema, schema))

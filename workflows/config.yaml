@@ -1,6 +1,16 @@
 # The default sweep: the paper's experiment and the studies that go past it.
 # Every key maps onto cosim.scenario.Scenario (units in the names); the schema is
 # workflows/config.schema.yaml. Runs land in results/runs/<law>/<params>/<ic>/s<scale>/.
+#
+# Which config a run uses (workflows/rules/common.smk):
+#   - without --configfile: this file;
+#   - with --configfile F (or several, merged in order): F instead of this file, nothing of
+#     it inherited (workflows/smoke.yaml runs its two runs, not the studies below);
+#   - then --config KEY=VALUE merged over that, mappings key by key, anything else replaced,
+#     the values typed as the schema says, e.g.
+#       snakemake --cores all --config 'recording={"encoding": "ros1"}' 'defaults={"seed": 5}'
+#     is this file with ros1 recordings and seed 5.
+# A bad config stops the workflow before any job, one line per problem naming the key.
 
 results: results
 

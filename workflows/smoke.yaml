@@ -1,5 +1,7 @@
 # The same pipeline on two short runs, for CI:
 #   snakemake --cores 2 --configfile workflows/smoke.yaml
+# A --configfile replaces workflows/config.yaml (nothing of it is inherited); --config on
+# top merges over this file.
 results: results
 defaults:
   duration_s: 2.5

@@ -1,23 +1,53 @@
 # Configuration, its validation, and the table of runs every other rule draws from.
 import json
 import os
+import sys
 
 from snakemake.utils import validate
 
-from cosim.sweep import check_config
+from cosim.sweep import SweepError, check_config, workflow_config
+
+ROOT = os.path.dirname(os.path.abspath(workflow.main_snakefile))
+DEFAULT_CONFIGFILE = os.path.join(ROOT, "workflows", "config.yaml")
+SCHEMA = os.path.join(ROOT, "workflows", "config.schema.yaml")
+
+# Which config (as the header of workflows/config.yaml says): the default
+# sweep, or instead the --configfile(s), merged in order (a --configfile replaces the
+# default, so the smoke config does not inherit the default studies); then --config
+# KEY=VALUE merged over that, typed per the schema. (Snakemake's own merge keeps the
+# default under a --configfile, drops it under --config alone, and leaves nested --config
+# values as strings.)
+if not workflow.config_settings.configfiles:
+
+    configfile: DEFAULT_CONFIGFILE
 
 
-# The default sweep, unless --configfile names another (which then replaces it: Snakemake
-# would otherwise merge the two, and the smoke config would inherit the default studies).
-if not config:
+def _shown(path):
+    """A path as the user would type it: relative when under the working directory."""
+    path, here = os.path.abspath(path), os.getcwd()
+    return os.path.relpath(path, here) if path.startswith(here + os.sep) else path
 
-    configfile: "workflows/config.yaml"
+
+def _config_source():
+    names = [_shown(f) for f in workflow.config_settings.configfiles or [DEFAULT_CONFIGFILE]]
+    return " + ".join(names + (["--config"] if workflow.config_settings.config else []))
 
 
-# Every problem at once (schema, then the typed scenarios), before any job starts; then
-# Snakemake's own validation of the same schema.
-RUNS = check_config(config, workflow.source_path("../config.schema.yaml"))
-validate(config, schema="../config.schema.yaml")
+# Every problem at once (schema, then the typed scenarios), before any job starts, one line
+# each naming the config and the key, and no traceback; then Snakemake's own validation of
+# the same schema.
+try:
+    _config = workflow_config(DEFAULT_CONFIGFILE, workflow.config_settings.configfiles,
+                              dict(workflow.config_settings.config), SCHEMA)
+    RUNS = check_config(_config, SCHEMA)
+except (SweepError, OSError, ValueError) as exc:
+    problems = exc.problems if isinstance(exc, SweepError) else [str(exc).splitlines()[0]]
+    for problem in problems:
+        print(f"{_config_source()}: {problem}", file=sys.stderr)
+    raise SystemExit(1)
+config.clear()
+config.update(_config)
+validate(config, schema=SCHEMA)
 
 RES = config["results"]
 LAWS_RUN = sorted({r.law for r in RUNS.values()})
@@ -98,7 +128,6 @@ def _code_index():
     return loaded.CodeIndex(ROOT)
 
 
-ROOT = os.path.dirname(os.path.abspath(workflow.main_snakefile))
 CODE_INDEX = _code_index()
 
 
@@ -110,5 +139,4 @@ def code_of(script):
     files = CODE_INDEX.script_code(os.path.join(ROOT, "workflows", "scripts", f"{script}.py"))
     # relative to the working directory when inside it: a checkout moved with its results
     # keeps the same input set (a changed set reruns the rule)
-    here = os.getcwd()
-    return [os.path.relpath(f, here) if f.startswith(here + os.sep) else f for f in files]
+    return [_shown(f) for f in files]

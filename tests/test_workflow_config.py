@@ -1,0 +1,143 @@
+"""Which config the workflow runs (issue 12, item 11): the default, or a --configfile
+instead of it, then --config merged over that with its values typed per the schema; a bad
+config ends in one line per problem naming the config and the key, with no traceback."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from cosim.sweep import SweepError, deep_merge, expand, load_config, typed, workflow_config
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT = REPO / "workflows/config.yaml"
+SMOKE = REPO / "workflows/smoke.yaml"
+SCHEMA_PATH = REPO / "workflows/config.schema.yaml"
+SCHEMA = yaml.safe_load(SCHEMA_PATH.read_text())
+
+
+def _smk(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+           "--directory", str(cwd), "-n", *args]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
+
+
+def _simulate_jobs(r: subprocess.CompletedProcess) -> int:
+    for line in (r.stdout + r.stderr).splitlines():
+        if line.split()[:1] == ["simulate"]:
+            return int(line.split()[1])
+    raise AssertionError(r.stdout + r.stderr)
+
+
+def test_deep_merge_merges_mappings_and_replaces_the_rest():
+    base = {"a": {"x": 1, "y": [1, 2]}, "b": 2}
+    assert deep_merge(base, {"a": {"y": [3]}, "c": 4}) == {"a": {"x": 1, "y": [3]}, "b": 2,
+                                                           "c": 4}
+    assert base == {"a": {"x": 1, "y": [1, 2]}, "b": 2}  # not modified
+
+
+def test_values_are_typed_as_the_schema_says():
+    # as Snakemake hands over --config 'defaults={...}' 'studies={...}': strings throughout
+    raw = {"defaults": {"substeps": "5", "duration_s": "2.5", "step_s": "1e-3", "seed": "7",
+                        "plant": "reference"},
+           "gains": {"NFTSMC2": {"K2": "6"}},
+           "initial_conditions": {"e": {"offset_rad": ["0.1", "-0.2", "3"]}},
+           "studies": {"s": {"scales": ["0.1", "0.2"], "laws": ["FxNTSMC"]}},
+           "results": 5}
+    got = typed(raw, SCHEMA, SCHEMA)
+    assert got == {"defaults": {"substeps": 5, "duration_s": 2.5, "step_s": 1e-3, "seed": 7,
+                                "plant": "reference"},
+                   "gains": {"NFTSMC2": {"K2": 6}},
+                   "initial_conditions": {"e": {"offset_rad": [0.1, -0.2, 3]}},
+                   "studies": {"s": {"scales": [0.1, 0.2], "laws": ["FxNTSMC"]}},
+                   "results": "5"}
+    assert type(got["defaults"]["substeps"]) is int and type(got["defaults"]["seed"]) is int
+    # what does not convert stays, for the schema check to name
+    assert typed({"defaults": {"substeps": "five"}}, SCHEMA, SCHEMA) == {
+        "defaults": {"substeps": "five"}}
+
+
+def test_config_alone_merges_over_the_default():
+    over = {"recording": {"encoding": "ros1"}, "defaults": {"substeps": "5"}}
+    got = workflow_config(DEFAULT, [], over, SCHEMA_PATH)
+    want = load_config(DEFAULT)
+    want["recording"]["encoding"] = "ros1"
+    want["defaults"]["substeps"] = 5
+    assert got == want
+
+
+def test_a_configfile_replaces_the_default(tmp_path):
+    assert workflow_config(DEFAULT, [SMOKE], {}, SCHEMA_PATH) == load_config(SMOKE)
+    extra = tmp_path / "extra.yaml"
+    extra.write_text(yaml.safe_dump({"defaults": {"duration_s": 1.0}}))
+    got = workflow_config(DEFAULT, [SMOKE, extra], {"recording": {"encoding": "ros1"}},
+                          SCHEMA_PATH)
+    want = load_config(SMOKE)
+    want["defaults"]["duration_s"] = 1.0
+    want["recording"] = {"encoding": "ros1"}
+    assert got == want and set(got["studies"]) == {"paper_case"}
+
+
+def test_a_configfile_that_is_not_a_mapping_is_one_problem(tmp_path):
+    bad = tmp_path / "list.yaml"
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(SweepError) as info:
+        workflow_config(DEFAULT, [bad], {}, SCHEMA_PATH)
+    assert info.value.problems == [f"{bad}: not a mapping of config keys (got list)"]
+
+
+def test_nested_config_without_configfile_keeps_the_default_studies(tmp_path):
+    r = _smk("--config", 'recording={"encoding": "ros1"}', 'defaults={"substeps": "5"}',
+             cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    default_runs = expand(load_config(DEFAULT))
+    assert _simulate_jobs(r) == len(default_runs) > 2
+
+
+def test_config_over_a_configfile_does_not_bring_the_default_back(tmp_path):
+    r = _smk("--configfile", str(SMOKE), "--config", 'defaults={"duration_s": "1.5"}',
+             cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert _simulate_jobs(r) == len(expand(load_config(SMOKE))) == 2
+
+
+@pytest.mark.parametrize("args, key", [
+    (["--config", 'defaults={"substeps": "x"}'], "defaults.substeps"),
+    (["--config", 'recording={"encoding": "ros2"}'], "recording.encoding"),
+    (["--configfile", "BAD"], "studies.paper_case"),
+])
+def test_a_bad_config_is_one_line_naming_the_config_and_the_key(tmp_path, args, key):
+    if "BAD" in args:
+        cfg = yaml.safe_load(SMOKE.read_text())
+        cfg["studies"]["paper_case"]["ics"] = ["nowhere"]
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(yaml.safe_dump(cfg))
+        args = [str(bad) if a == "BAD" else a for a in args]
+        source = "bad.yaml"
+    else:
+        source = "workflows/config.yaml + --config"
+    r = _smk(*args, cwd=tmp_path)
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert source in lines[0] and key in lines[0], lines[0]
+    assert "Traceback" not in r.stdout + r.stderr and 'File "' not in r.stderr
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "Snakemake 9.27 loads --configfile in its command line, before the Snakefile is read, "
+    "and opens the file outside the try block meant to turn a missing file into one line "
+    "(snakemake/common/configfile.py), so the workflow never sees a misspelt name; this "
+    "xpasses, and then fails as strict, once Snakemake reports it in one line"))
+def test_a_misspelt_configfile_is_one_line(tmp_path):
+    r = _smk("--configfile", "workflows/smoke.yml", cwd=tmp_path)
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr and "smoke.yml" in r.stderr.strip().splitlines()[-1]
+    assert len(r.stderr.strip().splitlines()) == 1
