@@ -51,6 +51,7 @@ CONFIG = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
 CONFIG["defaults"]["duration_s"] = 8.0
 CONFIG["studies"]["paper_case"]["laws"] = ["FxNTSMC", "NFTSMC2"]
 CONFIG["studies"]["paper_case"]["scales"] = [0.1, 0.2]
+CONFIG["results"] = "results"  # the paths below (the smoke config's own is results/smoke)
 RUNS = [f"results/runs/{law}/paper/paper/s{s}/run.mcap"
         for law in ("FxNTSMC", "NFTSMC2") for s in ("0.1", "0.2")]
 MCAP_TMP_RE = re.compile(r"\.run\.mcap\.tmp-\w+")  # cosim.recording's temporary file

@@ -24,6 +24,7 @@ from cosim.sweep import SweepError, check_config
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = REPO / "workflows/config.schema.yaml"
 SMOKE = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+SMOKE["results"] = "results"  # the paths below (the smoke config's own is results/smoke)
 
 # --- configs -----------------------------------------------------------------------------
 

@@ -343,6 +343,13 @@ def assert_same_results(local: Path, cluster: Path) -> None:
 WORKFLOWS = [pytest.param(REPO / "workflows/smoke.yaml", (), id="smoke")]
 
 
+def _results_dir(configfile: Path) -> str:
+    """The config's `results:` folder (the smoke config's is results/smoke)."""
+    import yaml
+
+    return yaml.safe_load(configfile.read_text())["results"]
+
+
 @pytest.mark.slurm
 @pytest.mark.slow
 @pytest.mark.parametrize("configfile, extra_config", WORKFLOWS)
@@ -368,8 +375,9 @@ def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path, configfile,
     used = slurm_cluster.client("squeue", "-h", "-t", "all", "-j", ",".join(ids), "-o", "%M")
     print(f"{len(ids)} Slurm jobs, each running (m:ss) {' '.join(used.stdout.split())}; the rest"
           " is the plugin's status polling (every 2, 12, 22, ... s after a submission)")
-    assert (remote / "results/report/report.html").is_file()
-    assert_same_results(local / "results", remote / "results")
+    res = _results_dir(configfile)
+    assert (remote / res / "report/report.html").is_file()
+    assert_same_results(local / res, remote / res)
 
 
 # ---------------------------------------------------------------------- fast checks of the harness

@@ -108,9 +108,18 @@ def test_sweep_names_every_problem():
 def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
     cfg = tmp_path / "smoke.yaml"
     shutil.copy(REPO / "workflows/smoke.yaml", cfg)
+    # a full sweep's results already there: the smoke run must leave them alone
+    full = {rel: f"the full sweep's {rel}\n" for rel in (
+        "results/report/report.html", "results/tables/table4.csv", "results/tables/table4.md",
+        "results/runs/FxNTSMC/paper/paper/s0.2/run.mcap", "results/robot/arm3.urdf")}
+    for rel, text in full.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text)
     r = _smk("--cores", "2", cwd=tmp_path, config=cfg)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    res = tmp_path / "results"
+    assert {rel: (tmp_path / rel).read_text() for rel in full} == full
+    res = tmp_path / yaml.safe_load(cfg.read_text())["results"]
+    assert res.is_relative_to(tmp_path / "results") and res != tmp_path / "results"
     html = (res / "report/report.html").read_text()
     assert "<img src=\"data:image/png;base64," in html and "http://" not in html.replace(
         "http://www.w3.org", "")
@@ -118,7 +127,7 @@ def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
         "law,params,ic,scale,rmse_ex,rmse_ey,rmse_ez,rmse_e1,rmse_e2,rmse_e3")
     for law in ("FxNTSMC", "NFTSMC2"):
         assert (res / f"runs/{law}/paper/paper/s0.2/run.mcap").is_file()
-        assert (tmp_path / f"results/logs/simulate/{law}/paper/paper/s0.2.log").is_file()
+        assert (res / f"logs/simulate/{law}/paper/paper/s0.2.log").is_file()
     # a second invocation does nothing
     again = _smk("-n", cwd=tmp_path, config=cfg)
     assert "Nothing to be done" in again.stdout + again.stderr
@@ -144,7 +153,7 @@ def test_a_diverging_run_is_reported_and_the_sweep_goes_on(tmp_path):
     path.write_text(yaml.safe_dump(cfg))
     r = _smk("--cores", "2", cwd=tmp_path, config=path)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-    res = tmp_path / "results"
+    res = tmp_path / cfg["results"]
     import json
 
     m = json.loads((res / "runs/NFTSMC2/paper-K25000/paper/s0.2/metrics.json").read_text())

@@ -2,7 +2,8 @@
 #   snakemake --cores 2 --configfile workflows/smoke.yaml
 # A --configfile replaces workflows/config.yaml (nothing of it is inherited); --config on
 # top merges over this file.
-results: results
+# Its own results folder, so that it never overwrites the full sweep's report and tables:
+results: results/smoke
 defaults:
   duration_s: 2.5
   step_s: 0.001
