@@ -1,5 +1,5 @@
 # Runs the README's commands: the tests (with the smoke workflow, which writes the report)
-# and uploads results/report/ as an artifact.
+# and uploads its report folder, results/smoke/report/, as an artifact.
 name: ci
 on:
   push:
@@ -23,5 +23,5 @@ jobs:
         uses: actions/upload-artifact@v4
         with:
           name: report
-          path: results/report/
+          path: results/smoke/report/
           if-no-files-found: warn
