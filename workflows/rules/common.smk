@@ -1,23 +1,53 @@
 # Configuration, its validation, and the table of runs every other rule draws from.
 import json
 import os
+import sys
 
 from snakemake.utils import validate
 
-from cosim.sweep import check_config
+from cosim.sweep import SweepError, check_config, workflow_config
+
+ROOT = os.path.dirname(os.path.abspath(workflow.main_snakefile))
+DEFAULT_CONFIGFILE = os.path.join(ROOT, "workflows", "config.yaml")
+SCHEMA = os.path.join(ROOT, "workflows", "config.schema.yaml")
+
+# Which config (as the header of workflows/config.yaml says): the default
+# sweep, or instead the --configfile(s), merged in order (a --configfile replaces the
+# default, so the smoke config does not inherit the default studies); then --config
+# KEY=VALUE merged over that, typed per the schema. (Snakemake's own merge keeps the
+# default under a --configfile, drops it under --config alone, and leaves nested --config
+# values as strings.)
+if not workflow.config_settings.configfiles:
+
+    configfile: DEFAULT_CONFIGFILE
 
 
-# The default sweep, unless --configfile names another (which then replaces it: Snakemake
-# would otherwise merge the two, and the smoke config would inherit the default studies).
-if not config:
+def _shown(path):
+    """A path as the user would type it: relative when under the working directory."""
+    path, here = os.path.abspath(path), os.getcwd()
+    return os.path.relpath(path, here) if path.startswith(here + os.sep) else path
 
-    configfile: "workflows/config.yaml"
+
+def _config_source():
+    names = [_shown(f) for f in workflow.config_settings.configfiles or [DEFAULT_CONFIGFILE]]
+    return " + ".join(names + (["--config"] if workflow.config_settings.config else []))
 
 
-# Every problem at once (schema, then the typed scenarios), before any job starts; then
-# Snakemake's own validation of the same schema.
-RUNS = check_config(config, workflow.source_path("../config.schema.yaml"))
-validate(config, schema="../config.schema.yaml")
+# Every problem at once (schema, then the typed scenarios), before any job starts, one line
+# each naming the config and the key, and no traceback; then Snakemake's own validation of
+# the same schema.
+try:
+    _config = workflow_config(DEFAULT_CONFIGFILE, workflow.config_settings.configfiles,
+                              dict(workflow.config_settings.config), SCHEMA)
+    RUNS = check_config(_config, SCHEMA)
+except (SweepError, OSError, ValueError) as exc:
+    problems = exc.problems if isinstance(exc, SweepError) else [str(exc).splitlines()[0]]
+    for problem in problems:
+        print(f"{_config_source()}: {problem}", file=sys.stderr)
+    raise SystemExit(1)
+config.clear()
+config.update(_config)
+validate(config, schema=SCHEMA)
 
 RES = config["results"]
 LAWS_RUN = sorted({r.law for r in RUNS.values()})
@@ -29,7 +59,7 @@ def run_key(wc):
 
 def simulate_inputs(wc):
     """A run needs the robot, the code, and for `via: fmu` its law's validated FMU."""
-    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": SIM_CODE}
+    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": code_of("simulate")}
     if RUNS[run_key(wc)].scenario.via == "fmu":
         inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
         inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
@@ -87,20 +117,26 @@ def set_figures(pset):
     return expand(f"{RES}/figures/{{name}}.{{ext}}", name=names, ext=["png", "svg"])
 
 
-def _code(*patterns):
-    """Source files a rule's results depend on: editing them reruns the rule (Snakemake's
-    own code trigger only sees the rule's script, not the packages it calls)."""
-    from glob import glob
+def _code_index():
+    """The project's packages, parsed once per load (workflows/code_inputs.py)."""
+    import importlib.util
 
-    root = os.path.dirname(workflow.main_snakefile)
-    return sorted({f for p in patterns for f in glob(os.path.join(root, p))})
+    path = os.path.join(ROOT, "workflows", "code_inputs.py")
+    spec = importlib.util.spec_from_file_location("fxsmc_workflow_code_inputs", path)
+    loaded = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(loaded)
+    return loaded.CodeIndex(ROOT)
 
 
-SIM_CODE = _code("plant/*.py", "controllers/*.py", "fmus/*.py", "fmus/c/*",
-                 "cosim/loop.py", "cosim/parts.py", "cosim/scenario.py", "cosim/recording/*.py",
-                 "cosim/master.py", "fxsmc/workflow_steps.py")
-FMU_CODE = _code("controllers/*.py", "fmus/*.py", "fmus/c/*")
-METRICS_CODE = _code("reports/metrics.py", "cosim/recording/*.py")
-FIGURE_CODE = _code("reports/figures.py", "reports/sweep_figures.py", "reports/tables.py",
-                    "reports/pipeline.py", "plant/files.py")
-REPORT_CODE = _code("reports/*.py", "reports/templates/*", "controllers/bounds.py")
+CODE_INDEX = _code_index()
+
+
+def code_of(script):
+    """The project files that workflows/scripts/<script>.py runs, as the code input of the
+    job that runs it: editing one reruns the job (Snakemake's own code trigger sees only
+    the script). Derived from the imports by workflows/code_inputs.py; tests check that
+    each job asks for the script it runs."""
+    files = CODE_INDEX.script_code(os.path.join(ROOT, "workflows", "scripts", f"{script}.py"))
+    # relative to the working directory when inside it: a checkout moved with its results
+    # keeps the same input set (a changed set reruns the rule)
+    return [_shown(f) for f in files]
