@@ -246,6 +246,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
     encoding: "json" (JSON-schema channels, the default) or "ros1" (ros1msg channels: the
     same values, bit for bit, written in a tenth of the time and read in half; Foxglove
     reads both)."""
+    from cosim.frames import record_robot, recorder_extras
     from cosim.recording import RunRecorder
 
     s = result.signals
@@ -257,10 +258,13 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
                       "t_end_s": float(result.t[-1]) if result.t.size else 0.0}
     groups = {topic: names for topic, names in RECORDED_GROUPS.items()
               if has_observer or topic != "/observer"}
+    # the robot for Foxglove's 3-D panel: its URDF and link frames (cosim.frames)
+    urdf_text = write_urdf(robot_for(result.scenario))
     with RunRecorder(path, channels_for(n, has_observer), meta, host=host,
-                     encoding=encoding) as rec:
+                     encoding=encoding, **recorder_extras(urdf_text, encoding)) as rec:
         rec.write_rows(result.t, {topic: {nm: s[nm] for nm in names}
                                   for topic, names in groups.items()})
+        record_robot(rec, urdf_text, result.t, s)
     return Path(path)
 
 

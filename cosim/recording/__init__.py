@@ -51,6 +51,13 @@ the recorder stays usable, so a diverged run can stop and still `close()`); with
 schema keeps ``"type": "number"`` even then, because Foxglove rejects type lists such as
 ``["number", "null"]``; the channel's ``nonfinite`` metadata says that null may occur.
 
+Robot channels (Foxglove's types; `cosim.recording.robot`): the URDF as attachment
+``robot.urdf`` and on ``/robot_description`` (``std_msgs/String``), the link frames on ``/tf``
+(``foxglove.FrameTransforms``, 50 Hz), the reference path and the tool's trail on
+``/scene/reference`` and ``/scene/trail`` (``foxglove.SceneUpdate``), in the recording's
+encoding. `read_run` skips them; `cosim.recording.robot.read_frames` reads the frames.
+Recordings without them (older files) read as before.
+
 Failure behaviour: the writer writes to ``.<name>.tmp-<random>`` in the target directory and
 renames it to ``path`` only when `RunRecorder.close` (or a ``with`` block without exception)
 has finished the file and fsync'ed it. On an exception, on `RunRecorder.abort` and at
@@ -66,6 +73,7 @@ from cosim.recording.channel import (
     RUN_RECORD,
     SCALAR,
     Channel,
+    EncodedChannel,
     RecordingError,
 )
 from cosim.recording.provenance import git_commit, host_info, package_versions
@@ -79,6 +87,7 @@ __all__ = [
     "RUN_RECORD",
     "SCALAR",
     "Channel",
+    "EncodedChannel",
     "RecordingError",
     "RunRecorder",
     "git_commit",

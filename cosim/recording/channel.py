@@ -158,6 +158,16 @@ class Channel:
         }
 
 
+@dataclasses.dataclass(frozen=True)
+class EncodedChannel:
+    """A channel of `RunRecorder(encoded=...)` whose payloads the caller encodes: topic, (schema name, schema encoding,
+    schema data) and a description for the channel metadata."""
+
+    topic: str
+    schema: tuple[str, str, bytes]
+    description: str = ""
+
+
 def numbers(value: Any) -> np.ndarray:
     """float64 array of `value`; strings refused as `RunRecorder.write` refuses them (numpy
     would parse "1.5")."""

@@ -16,8 +16,8 @@ Layout, as `Writer` makes it (MCAP spec, https://mcap.dev/spec):
     the order they were added. A chunk is closed as soon as its uncompressed size exceeds
     `chunk_size` after a record was added; after it come one MessageIndex per channel in the
     order of the channel's first message in that chunk. DataEnd (with the CRC of everything
-    before it), summary (schemas, channels, statistics, chunk indexes, attachment indexes
-    (none), metadata indexes), summary offsets, Footer (summary CRC), magic.
+    before it), summary (schemas, channels, statistics, chunk indexes, attachment indexes,
+    metadata indexes), summary offsets, Footer (summary CRC), magic.
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
+    Attachment,
+    AttachmentIndex,
     Metadata,
     MetadataIndex,
     Schema,
@@ -77,6 +79,7 @@ class ChunkedWriter:
         self._channels: list[Channel] = []
         self._chunk_indexes: list[ChunkIndex] = []
         self._metadata_indexes: list[MetadataIndex] = []
+        self._attachment_indexes: list[AttachmentIndex] = []
         self._counts: dict[int, int] = defaultdict(int)
         self._message_count = 0
         self._start_time = 0
@@ -104,6 +107,18 @@ class ChunkedWriter:
         record = self._records(Metadata(name=name, metadata=data))
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=len(record),
                                                     name=name))
+        self._write(record)
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, log_time: int = 0,
+                       create_time: int = 0) -> None:
+        """An Attachment record in the data section (outside any chunk), indexed in the
+        summary, as `mcap.writer.Writer.add_attachment` writes it."""
+        offset = self._stream.tell()
+        record = self._records(Attachment(create_time=create_time, log_time=log_time,
+                                          name=name, media_type=media_type, data=data))
+        self._attachment_indexes.append(AttachmentIndex(
+            offset=offset, length=len(record), create_time=create_time, log_time=log_time,
+            data_size=len(data), name=name, media_type=media_type))
         self._write(record)
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -302,7 +317,7 @@ class ChunkedWriter:
 
         stats = Statistics(
             message_count=self._message_count, schema_count=len(self._schemas),
-            channel_count=len(self._channels), attachment_count=0,
+            channel_count=len(self._channels), attachment_count=len(self._attachment_indexes),
             metadata_count=len(self._metadata_indexes), chunk_count=self._chunk_count,
             message_start_time=self._start_time, message_end_time=self._end_time,
             channel_message_counts=self._counts)
@@ -310,7 +325,7 @@ class ChunkedWriter:
         group(Opcode.CHANNEL, self._channels)
         group(Opcode.STATISTICS, [stats])
         group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.ATTACHMENT_INDEX, self._attachment_indexes)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
         offset_start = summary_start + b.count
         for o in offsets:

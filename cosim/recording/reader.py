@@ -27,6 +27,7 @@ from mcap.summary import Summary
 import cosim.recording.json_encoding as json_encoding
 import cosim.recording.ros1_encoding as ros1_encoding
 from cosim.recording.channel import Encoding, FieldKind, RecordingError
+from cosim.recording.foxglove import SCHEMA_NAMES as ROBOT_SCHEMA_NAMES
 
 _MAGIC: Final = b"\x89MCAP0\r\n"
 _FOOTER_SIZE: Final = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, offset_start, crc
@@ -151,10 +152,17 @@ def _frame(
         raise RecordingError(f"{where}: field t disagrees with the messages' log times")
     return pd.DataFrame(columns)
 
+def _is_robot_channel(summary: Summary, channel_id: int) -> bool:
+    schema = summary.schemas.get(summary.channels[channel_id].schema_id)
+    return schema is not None and schema.name in ROBOT_SCHEMA_NAMES
+
+
 def read_run(
     path: str | os.PathLike[str], topics: Iterable[str] | None = None
 ) -> dict[str, pd.DataFrame]:
-    """One DataFrame per topic (all, or those in ``topics``), in channel order.
+    """One DataFrame per numeric topic (all, or those in ``topics``), in channel order.
+
+    The robot channels in Foxglove's types (`cosim.recording.robot`) are skipped here.
 
     Columns: ``t`` [s], then each vector field expanded 1-based (``q[1]``, ``q[2]``, ...),
     scalar fields as named. Vectors and `SCALAR` fields are float64, `INTEGER` int64.
@@ -168,7 +176,9 @@ def read_run(
     path, reader, summary = _open(path)
     stats = summary.statistics
     assert stats is not None  # checked by _open
-    by_topic = {summary.channels[cid].topic: cid for cid in sorted(summary.channels)}
+    # Foxglove's robot channels (frames, scene, URDF) are not DataFrames: `cosim.recording.robot`
+    by_topic = {summary.channels[cid].topic: cid for cid in sorted(summary.channels)
+                if not _is_robot_channel(summary, cid)}
     if topics is None:
         wanted = list(by_topic.values())
     else:
@@ -187,7 +197,10 @@ def read_run(
             topics=None if topics is None else [summary.channels[c].topic for c in wanted],
             log_time_order=False,
         ):
-            payloads[channel.id].append(message.data)
+            got = payloads.get(channel.id)
+            if got is None:  # a robot channel
+                continue
+            got.append(message.data)
             log_times[channel.id].append(message.log_time)
     except _DECODE_ERRORS as exc:
         raise RecordingError(f"{path}: corrupted MCAP data ({_describe(exc)})") from exc
@@ -199,7 +212,9 @@ def read_run(
                 f"{path}: topic {summary.channels[cid].topic!r} has {len(payloads[cid])} "
                 f"messages, the summary says {expected}"
             )
-    if topics is None and sum(map(len, payloads.values())) != stats.message_count:
+    robot = sum(stats.channel_message_counts.get(cid, 0) for cid in summary.channels
+                if _is_robot_channel(summary, cid))
+    if topics is None and sum(map(len, payloads.values())) + robot != stats.message_count:
         raise RecordingError(f"{path}: message count differs from the summary statistics")
 
     frames: dict[str, pd.DataFrame] = {}

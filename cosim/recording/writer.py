@@ -34,6 +34,7 @@ from cosim.recording.channel import (
     RUN_RECORD,
     SCALAR,
     Channel,
+    EncodedChannel,
     Encoding,
     FieldKind,
     NonFinite,
@@ -92,6 +93,10 @@ class RunRecorder:
             mapping to make two runs' files byte-identical.
         nonfinite: ``"raise"`` (default) refuses NaN/Inf; ``"null"`` writes them as null.
         chunk_size: uncompressed bytes per zstd chunk.
+        encoded: channels whose messages the caller encodes (`write_encoded`), registered
+            after ``channels`` (whose ids stay 1, 2, ...), in the recording's encoding:
+            Foxglove's types, `cosim.recording.robot`.
+        attachments: (name, media type, data) written as MCAP attachments before any message.
 
     Use as a context manager, or call `close` (success) / `abort` (discard) yourself.
     """
@@ -106,6 +111,8 @@ class RunRecorder:
         nonfinite: NonFinite = "raise",
         chunk_size: int = 1 << 20,
         encoding: Encoding = "json",
+        encoded: Sequence[EncodedChannel] = (),
+        attachments: Sequence[tuple[str, str, bytes]] = (),
     ) -> None:
         if nonfinite not in ("raise", "null"):
             raise ValueError(f"nonfinite must be 'raise' or 'null', got {nonfinite!r}")
@@ -114,7 +121,7 @@ class RunRecorder:
         self.encoding = encoding
         if encoding == "ros1":
             ros1_encoding.check(channels)
-        topics = [ch.topic for ch in channels]
+        topics = [ch.topic for ch in channels] + [ch.topic for ch in encoded]
         if len(set(topics)) != len(topics):
             raise ValueError(f"duplicate channel topics in {topics}")
         run_md = encode_metadata(RUN_RECORD, metadata)
@@ -138,6 +145,8 @@ class RunRecorder:
             self._writer.start(profile="", library=f"{_FORMAT} {LIBRARY_IDENTIFIER}")
             self._writer.add_metadata(RUN_RECORD, run_md)
             self._writer.add_metadata(HOST_RECORD, host_md)
+            for name, media_type, data in attachments:
+                self._writer.add_attachment(name, media_type, bytes(data))
             for ch in channels:
                 if encoding == "json":
                     schema_id = self._writer.register_schema(
@@ -167,9 +176,41 @@ class RunRecorder:
                         for _, k in plan)),
                     ros1_dtype=ros1_dtype(plan),
                 )
+            self._encoded: dict[str, list[int]] = {}  # topic -> [channel id, sequence, last ns]
+            for enc in encoded:
+                name, schema_encoding, data = enc.schema
+                schema_id = self._writer.register_schema(name=name, encoding=schema_encoding,
+                                                         data=data)
+                channel_id = self._writer.register_channel(
+                    topic=enc.topic, message_encoding=encoding, schema_id=schema_id,
+                    metadata={"description": enc.description})
+                self._encoded[enc.topic] = [channel_id, 0, -1]
         except BaseException:
             self.abort()
             raise
+
+    def write_encoded(self, topic: str, log_times_ns: Sequence[int],
+                      payloads: Sequence[bytes]) -> None:
+        """Record messages already encoded for an `EncodedChannel` (log time = publish time,
+        strictly increasing per channel, after any earlier call's)."""
+        if self._closed:
+            raise ValueError(f"{self.path}: recorder is closed; cannot write {topic!r}")
+        state = self._encoded.get(topic)
+        if state is None:
+            raise ValueError(f"unknown encoded topic {topic!r}; have {sorted(self._encoded)}")
+        ns = [int(v) for v in log_times_ns]
+        previous = [state[2], *ns][:-1]
+        if len(ns) != len(payloads) or any(b <= a for a, b in zip(previous, ns, strict=True)):
+            raise ValueError(f"{topic}: need one payload per log time, times >= 0 increasing "
+                             f"strictly after {state[2]} ns")
+        if not ns:
+            return
+        channel_id, seq = state[0], state[1]
+        self._writer.add_message_arrays(
+            np.full(len(ns), channel_id), np.array(ns, dtype=np.uint64), list(payloads),
+            np.array(ns, dtype=np.uint64), (np.arange(len(ns)) + seq) & 0xFFFFFFFF)
+        state[1] += len(ns)
+        state[2] = ns[-1]
 
     def _create_temp(self) -> tuple[str, int]:
         # honours the umask (mkstemp would leave the result 0600)
