@@ -202,3 +202,59 @@ def test_foxglove_rule_is_enforced(tmp_path, schema, message, problem):
     else:
         assert proc.returncode == 1, proc.stdout
         assert problem in proc.stderr
+
+
+# --------------------------------------------------------------------------- the robot channels
+
+
+def test_robot_channels_decode_with_foxglove_schemas_and_urdf_is_attached(real_run):
+    """Frames, scene and URDF text read with @foxglove/schemas' own definitions (robot.mjs)."""
+    from cosim.parts import robot_for
+    from cosim.recording import read_metadata
+    from cosim.scenario import Scenario
+    from plant.urdf import write_urdf
+
+    path, _channels, steps = real_run
+    summary = check_ok(path)
+    scenario = Scenario(**read_metadata(path)["fxsmc.run"]["scenario"])
+    urdf = write_urdf(robot_for(scenario))
+    robot = summary["robot"]
+    json_names = {"/tf": "foxglove.FrameTransforms", "/scene/reference": "foxglove.SceneUpdate",
+                  "/scene/trail": "foxglove.SceneUpdate", "/robot_description": "std_msgs/String"}
+    ros1 = robot["/tf"]["schema"].startswith("foxglove_msgs/")
+    assert {t: r["schema"] for t, r in robot.items()} == {
+        t: (n.replace("foxglove.", "foxglove_msgs/") if ros1 else n)
+        for t, n in json_names.items()}
+    assert robot["/robot_description"]["count"] == 1
+    assert robot["/robot_description"]["text"] == urdf
+    assert summary["attachments"] == [{"name": "robot.urdf", "media_type": "application/xml",
+                                       "size": len(urdf.encode()), "text": urdf}]
+    # one transform per link per message, the chain world -> base_link -> ... -> ee
+    chain = ["base_link", "link1", "link2", "link3", "ee"]
+    assert robot["/tf"]["frames"] == sorted(f"{p}>{c}" for p, c in
+                                            zip(["world", *chain[:-1]], chain, strict=True))
+    assert robot["/tf"]["count"] == (steps + 19) // 20  # 50 Hz of a 1 kHz run
+    assert robot["/tf"]["transforms"] == 5 * robot["/tf"]["count"]
+    assert robot["/scene/reference"]["count"] == 1 and robot["/scene/reference"]["points"] > 1
+    assert robot["/scene/trail"]["count"] == (steps + 99) // 100  # 10 Hz
+    assert summary["robot_message_count"] == sum(r["count"] for r in robot.values())
+
+
+@pytest.mark.parametrize("encoding", ["json", "ros1"])
+def test_a_schema_that_differs_from_foxglove_is_refused(tmp_path, monkeypatch, encoding):
+    import cosim.recording.foxglove as fx
+    from cosim.recording.robot import TF_TOPIC, robot_channels
+
+    title, ros1_name, fields = fx.TYPES["FrameTransform"]
+    renamed = [("child_frame", k, c) if n == "child_frame_id" else (n, k, c)
+               for n, k, c in fields]
+    monkeypatch.setitem(fx.TYPES, "FrameTransform", (title, ros1_name, renamed))
+    path = tmp_path / "bad.mcap"
+    with RunRecorder(path, [Channel("/a", {"v": 1})], {"case": "bad"}, host=FIXED_HOST,
+                     encoding=encoding, encoded=robot_channels(encoding)) as rec:
+        rec.write("/a", 0.0, v=[1.0])
+        rec.write_encoded(TF_TOPIC, [0], [fx.encode("FrameTransforms", {"transforms": [
+            {"parent_frame_id": "world", "child_frame": "base_link"}]}, encoding)])
+    proc = run_check(path)
+    assert proc.returncode == 1, proc.stdout
+    assert "differs from Foxglove's" in proc.stderr

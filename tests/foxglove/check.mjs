@@ -31,12 +31,17 @@
 // - message counts per channel, the total and the first/last log time equal the statistics;
 // - reading in time windows and reading backwards (as Foxglove does when seeking) give every
 //   message once: the chunk indexes' time ranges are right;
-// - the metadata records can be read.
+// - the metadata records can be read;
+// - the robot channels (frames, scene, URDF text in Foxglove's types) decode with Foxglove's
+//   own schemas (./robot.mjs), and the attachments read with their CRCs checked.
 //
 // Prints one JSON line on success:
-//   {"ok":true,"file":...,"library":...,"message_count":N,"metadata":[...],
+//   {"ok":true,"file":...,"library":...,"message_count":N (numeric channels),
+//    "robot_message_count":N,"metadata":[...],
 //    "topics":{"/joint_state":{"count":N,"schema":"fxsmc.joint_state","nulls":0,
-//              "fields":["/joint_state.t","/joint_state.q[0]",...]}}}
+//              "fields":["/joint_state.t","/joint_state.q[0]",...]}},
+//    "robot":{"/tf":{"count":N,"schema":"foxglove.FrameTransforms","kind":...,...}},
+//    "attachments":[{"name":"robot.urdf","media_type":...,"size":N,"text":...}]}
 // and exits 0. On any problem: one line "check.mjs: FILE: problem" on stderr, exit 1.
 
 import { open } from "node:fs/promises";
@@ -46,6 +51,8 @@ import { MessageReader as RosMessageReader } from "@foxglove/rosmsg-serializatio
 import { McapIndexedReader } from "@mcap/core";
 import { FileHandleReadable } from "@mcap/nodejs";
 import { loadDecompressHandlers } from "@mcap/support";
+
+import { readAttachments, robotPlan } from "./robot.mjs";
 
 class CheckError extends Error {}
 
@@ -193,6 +200,7 @@ async function check(file) {
     const plans = new Map(); // channel id -> {topic, schemaName, fields, nullable, ...}
     const topicsSeen = new Set();
     const schemaTextByName = new Map();
+    const robots = new Map(); // channel id -> robotPlan (./robot.mjs) of a robot channel
     for (const channel of reader.channelsById.values()) {
       const where = `channel ${channel.id} ${JSON.stringify(channel.topic)}`;
       if (topicsSeen.has(channel.topic)) fail(`${where}: topic used by two channels`);
@@ -227,6 +235,13 @@ async function check(file) {
           "schemas (Foxglove keeps one datatype per name)");
       }
       schemaTextByName.set(schema.name, text);
+      const robot = robotPlan({ where, schemaName: schema.name, encoding: channel.messageEncoding,
+        schemaText: text, fail });
+      if (robot !== undefined) {
+        robots.set(channel.id, Object.assign(robot, { topic: channel.topic,
+          schemaName: schema.name, lastLogTime: undefined }));
+        continue;
+      }
       const schemaWhere = `${where} schema ${JSON.stringify(schema.name)}`;
       const fields = ros1 ? ros1Fields(text, schemaWhere) : schemaFields(parsed, schemaWhere);
       if (!fields.some((f) => f.name === "t" && f.type === "number" && f.length === undefined)) {
@@ -250,7 +265,7 @@ async function check(file) {
         lastLogTime: undefined,
       });
     }
-    if (plans.size === 0) fail("no channels");
+    if (plans.size === 0) fail("no numeric channels");
 
     // Every message, in log-time order, chunk CRCs checked.
     const decoder = new TextDecoder("utf-8", { fatal: true });
@@ -258,6 +273,20 @@ async function check(file) {
     let first;
     let last;
     for await (const message of reader.readMessages({ validateCrcs: true })) {
+      const robot = robots.get(message.channelId);
+      if (robot !== undefined) {
+        const at = `${robot.topic} message ${robot.count} (log time ${message.logTime})`;
+        if (message.publishTime !== message.logTime) fail(`${at}: publish time != log time`);
+        if (robot.lastLogTime !== undefined && message.logTime <= robot.lastLogTime) {
+          fail(`${at}: log time does not increase`);
+        }
+        robot.lastLogTime = message.logTime;
+        robot.check(message.data, message.logTime, at);
+        total += 1n;
+        if (first === undefined || message.logTime < first) first = message.logTime;
+        if (last === undefined || message.logTime > last) last = message.logTime;
+        continue;
+      }
       const plan = plans.get(message.channelId);
       if (plan === undefined) fail(`message on unknown channel id ${message.channelId}`);
       const where = `${plan.topic} message ${plan.count} (log time ${message.logTime})`;
@@ -342,11 +371,17 @@ async function check(file) {
       }
       if (plan.count === 0n) fail(`${plan.topic}: no messages`);
     }
-    for (const id of stats.channelMessageCounts.keys()) {
-      if (!plans.has(id)) fail(`statistics count messages on unknown channel id ${id}`);
+    for (const [id, robot] of robots) {
+      const expected = stats.channelMessageCounts.get(id) ?? 0n;
+      if (expected !== BigInt(robot.count)) {
+        fail(`${robot.topic}: read ${robot.count} messages, statistics say ${expected}`);
+      }
     }
-    if (stats.channelCount !== plans.size) {
-      fail(`${plans.size} channels, statistics say ${stats.channelCount}`);
+    for (const id of stats.channelMessageCounts.keys()) {
+      if (!plans.has(id) && !robots.has(id)) fail(`statistics count messages on unknown channel id ${id}`);
+    }
+    if (stats.channelCount !== plans.size + robots.size) {
+      fail(`${plans.size + robots.size} channels, statistics say ${stats.channelCount}`);
     }
     if (total > 0n && (stats.messageStartTime !== first || stats.messageEndTime !== last)) {
       fail(`messages span ${first}..${last} ns, statistics say ` +
@@ -381,6 +416,17 @@ async function check(file) {
     const metadata = [];
     for await (const record of reader.readMetadata()) metadata.push(record.name);
 
+    const attachments = await readAttachments(reader);
+    if (BigInt(attachments.length) !== BigInt(stats.attachmentCount)) {
+      fail(`${attachments.length} attachments, statistics say ${stats.attachmentCount}`);
+    }
+    const robotCount = [...robots.values()].reduce((n, r) => n + r.count, 0);
+    const robotTopics = {};
+    for (const r of robots.values()) {
+      robotTopics[r.topic] = { count: r.count, schema: r.schemaName, kind: r.kind,
+        transforms: r.transforms, points: r.points, frames: [...r.frames].sort(),
+        text: r.text };
+    }
     const topics = {};
     for (const plan of [...plans.values()].sort((a, b) => (a.topic < b.topic ? -1 : 1))) {
       topics[plan.topic] = {
@@ -394,10 +440,13 @@ async function check(file) {
       ok: true,
       file,
       library: reader.header.library,
-      message_count: Number(total),
+      message_count: Number(total) - robotCount, // of the numeric channels
+      robot_message_count: robotCount,
       chunk_count: reader.chunkIndexes.length,
       metadata,
       topics,
+      robot: robotTopics,
+      attachments,
     };
   } finally {
     await handle.close();
