@@ -160,8 +160,8 @@ class Channel:
 
 @dataclasses.dataclass(frozen=True)
 class EncodedChannel:
-    """A channel of `RunRecorder(encoded=...)` whose payloads the caller encodes: topic, (schema name, schema encoding,
-    schema data) and a description for the channel metadata."""
+    """A channel of `RunRecorder(encoded=...)` whose payloads the caller encodes: topic,
+    (schema name, schema encoding, schema data) and a description for the channel metadata."""
 
     topic: str
     schema: tuple[str, str, bytes]

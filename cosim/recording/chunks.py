@@ -32,14 +32,14 @@ import zstandard
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
+    Attachment,
+    AttachmentIndex,
     Channel,
     Chunk,
     ChunkIndex,
     DataEnd,
     Footer,
     Header,
-    Attachment,
-    AttachmentIndex,
     Metadata,
     MetadataIndex,
     Schema,
