@@ -151,6 +151,18 @@ def _delta_rms(mcaps: dict[str, str], window=None) -> dict[str, float]:
     return out
 
 
+def _animations(mcaps: dict[str, str]) -> dict[str, dict | None]:
+    """The arms' animation of each set from its completed paper-case recordings."""
+    from reports.animation import arm_animation
+
+    out = {}
+    for pset in ("paper", "equal-gain"):
+        runs = {k.split("/")[0]: p for k, p in mcaps.items()
+                if k.split("/")[1] == pset and _completed(p)}
+        out[pset] = arm_animation(runs, pset) if runs else None
+    return out
+
+
 def report_step(table_csv: str, figures_dir: str, mcaps: dict[str, str], config: dict,
                 out_html: str, log: str) -> None:
     from cosim.recording import read_metadata
@@ -163,5 +175,6 @@ def report_step(table_csv: str, figures_dir: str, mcaps: dict[str, str], config:
                   "versions": run.get("versions", {}),
                   "host": ", ".join(f"{k}={v}" for k, v in sorted(host.items()))}
     build_report(table_csv=table_csv, figures_dir=figures_dir, provenance=provenance,
-                 delta_rms=_delta_rms(mcaps), config=config, out_html=out_html)
+                 delta_rms=_delta_rms(mcaps), config=config, out_html=out_html,
+                 animations=_animations(mcaps))
     _log(log, f"wrote {out_html}")

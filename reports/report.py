@@ -129,8 +129,30 @@ def _paper_case_bounds(df: pd.DataFrame) -> list[dict]:
             for _, r in rows.iterrows()]
 
 
+ANIMATION_TITLES = {"paper": "paper gains", "equal-gain": "equal-gain set"}
+
+
+def _animations(animations: dict[str, dict | None] | None) -> list[dict]:
+    """The template's animation entries, one per set: {pset, title, data, box, frames}
+    (data None: the section says the animation is absent)."""
+    out = []
+    for pset, title in ANIMATION_TITLES.items():
+        data = (animations or {}).get(pset)
+        entry = {"pset": pset, "title": title, "data": data}
+        if data is not None:
+            import json
+
+            parsed = json.loads(data["json"])
+            entry["box"] = " ".join(f"{b:g}" for b in parsed["box"])
+            entry["frames"] = len(parsed["t"])
+        out.append(entry)
+    return out
+
+
 def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: dict,
-                 delta_rms: dict[str, float], config: dict, out_html: str | Path) -> Path:
+                 delta_rms: dict[str, float], config: dict, out_html: str | Path,
+                 animations: dict[str, dict | None] | None = None) -> Path:
+    """animations: set -> `reports.animation.arm_animation` (None or missing: absent)."""
     df = pd.read_csv(table_csv)
     figures_dir = Path(figures_dir)
     figs = []
@@ -153,5 +175,6 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
         n_runs=len(df), metrics=mrows, metrics_groups=mgroups,
         provenance=provenance, config=config, bounds=_paper_case_bounds(df),
+        animations=_animations(animations),
     )
     return atomic_write_text(out_html, text)
