@@ -107,3 +107,22 @@ rule report:
         f"{RES}/logs/report.log",
     script:
         "../scripts/report.py"
+
+
+# A short clip of the paper case (the arms of the three laws, from the recordings' /tf frames).
+if set_mcaps("paper"):
+
+    rule paper_clip:
+        input:
+            mcaps=list(set_mcaps("paper").values()),
+            code=_code("reports/clip.py", "reports/animation.py", "cosim/recording/robot.py"),
+        output:
+            f"{RES}/figures/paper_arm.gif",
+        params:
+            mcaps=set_mcaps("paper"),
+        conda:
+            "../envs/fxsmc.yaml"
+        log:
+            f"{RES}/logs/paper_clip.log",
+        script:
+            "../scripts/paper_clip.py"

@@ -1,0 +1,4 @@
+from reports.clip import clip_step
+
+sm = snakemake  # noqa: F821
+clip_step(dict(sm.params.mcaps), sm.output[0], sm.log[0])
