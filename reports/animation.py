@@ -26,6 +26,7 @@ RATE_HZ: Final = 25.0
 STILL_TIMES_S: Final = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 _AZIMUTH_DEG: Final = -55.0
 _ELEVATION_DEG: Final = 22.0
+_REF_POINTS: Final = 400
 
 
 def _view(points: np.ndarray) -> np.ndarray:
@@ -66,7 +67,7 @@ def arm_animation(mcaps: Mapping[str, str | Path], pset: str) -> dict[str, Any] 
         if ref is None:
             ee = read_run(mcaps[law], ["/ee"])["/ee"]
             x_d = ee[["x_d[1]", "x_d[2]", "x_d[3]"]].to_numpy()
-            ref_stride = max(1, int(round(len(x_d) / max(1, len(frames.t)))))
+            ref_stride = max(1, len(x_d) // _REF_POINTS)  # a smooth curve: a few hundred
             ref = _view(x_d[::ref_stride])
     if not arms:
         return None
@@ -106,7 +107,7 @@ def _still_strip(data: dict) -> str:
         if t.size == 0 or ts > t[-1] + 1e-9:
             continue
         k = int(np.argmin(np.abs(t - ts)))
-        parts = [_polyline(data["ref"], "#999", w * 0.6)]
+        parts = [_polyline(data["ref"][::2], "#999", w * 0.6)]
         for law, arm in data["arms"].items():
             parts.append(_polyline(arm[k], data["colors"][law], w * 1.6,
                                    'stroke-opacity="0.85"'))
