@@ -274,7 +274,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
     groups = {topic: names for topic, names in RECORDED_GROUPS.items()
               if has_observer or topic != "/observer"}
     # the robot for Foxglove's 3-D panel: its URDF and link frames (cosim.frames)
-    urdf_text = write_urdf(robot_for(result.scenario))
+    urdf_text = arm_for(result.scenario).urdf_text
     with RunRecorder(path, channels_for(n, has_observer), meta, host=host,
                      encoding=encoding, **recorder_extras(urdf_text, encoding)) as rec:
         rec.write_rows(result.t, {topic: {nm: s[nm] for nm in names}

@@ -115,7 +115,7 @@ if set_mcaps("paper"):
     rule paper_clip:
         input:
             mcaps=list(set_mcaps("paper").values()),
-            code=_code("reports/clip.py", "reports/animation.py", "cosim/recording/robot.py"),
+            code=code_of("paper_clip"),
         output:
             f"{RES}/figures/paper_arm.gif",
         params:
