@@ -15,3 +15,5 @@ rule all:
         f"{RES}/report/report.html",
         f"{RES}/tables/table4.csv",
         f"{RES}/tables/table4.md",
+        # the clip of the paper case (reports/clip.py), where the paper set was run
+        [f"{RES}/figures/paper_arm.gif"] if set_mcaps("paper") else [],

@@ -101,6 +101,7 @@ def test_an_fmu_fatal_error_is_not_taken_for_divergence():
 
 def test_workflow_lists_a_blown_up_fmu_run_as_failed(tmp_path):
     cfg = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+    cfg["results"] = "results"  # the smoke config has a folder of its own; here the default
     cfg["defaults"].update(duration_s=0.01, plant="reference", via="fmu")
     cfg["initial_conditions"] = {"blowup": {"offset_rad": [1e130, 0.0, 0.0]}}
     cfg["studies"] = {"paper_case": {"laws": ["FxNTSMC"], "params": ["paper"],
