@@ -17,7 +17,8 @@ law.s[i], law.a_cmd[i], and law.v2_hat[i], law.delta_hat[i] where the law has th
 Parameter set: the law's parameters as cosim.loop.law_params makes them (named set,
 overrides, the scenario's uncertainty scale s; FMU names, q -> q_exp); the plant's q0[i],
 dq0[i] (the scenario's initial state), disturbance_scale and substeps; the reference's
-ik_branch (an Integer indexing cosim.scenario.IK_BRANCHES, or a String) where it has one.
+ik_branch (an Enumeration/Integer indexing cosim.scenario.IK_BRANCHES, or a String) and its
+q0[i], the p(0) that "nearest" is nearest to (the master's reference's initial_state_rad).
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def law_parameters(scenario, n: int) -> dict[str, float]:
 def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
     from fmpy import read_model_description
 
-    from cosim.parts import robot_for
+    from cosim.parts import reference_for, robot_for
     from cosim.scenario import IK_BRANCHES
 
     def variables(component: str, fmu) -> dict:
@@ -103,6 +104,13 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
     params["plant.substeps"] = int(scenario.substeps)
     if "substeps" in plant_vars and plant_vars["substeps"].type == "Real":
         params["plant.substeps"] = float(scenario.substeps)
+    # "nearest" is nearest to the reference's own p(0) (plant.trajectory.JointReference's
+    # initial_state_rad, the paper's p(0) whatever the plant starts from): bind that, so the
+    # reference FMU picks the branch the master's reference picks
+    ref_q0 = getattr(reference_for(scenario, robot_for(scenario)), "initial_state_rad", None)
+    if ref_q0 is not None and "q0[1]" in ref_vars:
+        for i, v in enumerate(np.asarray(ref_q0, dtype=float)):
+            params[f"reference.q0[{i + 1}]"] = float(v)
     if "ik_branch" in ref_vars:
         t = ref_vars["ik_branch"].type
         params["reference.ik_branch"] = (scenario.ik_branch if t == "String"

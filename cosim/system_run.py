@@ -17,6 +17,15 @@ relabelled t + h, and the stop time is given as T - h/2 so that the row count is
 component steps with the connector values of the previous step (all 0.0 before the first
 one, fmpy's initial value for every connector), then all connections are applied.
 
+.ssp with schedule="ordered": the same archive (FMUs, parameter set, connections,
+experiment) driven step by step with fmpy's FMU2Slave in the order the SSD lists its
+connections, which is the system FMU's schedule (fmus/system/container.py) and our master's:
+the bound values and then the connections are set in initialization mode (so the law's
+initial state is formed from q(0)), and after every fmi2DoStep(t_k, h) of all components
+the connections are applied in order (reference -> law, plant -> law, then law -> plant:
+the torque read is the law's output for the new inputs). Rows t0 .. T as for the system FMU.
+fmpy 0.3.32's simulate_ssp has no option for this and SSP 1.0 no element for a schedule.
+
 system .fmu: fmpy.simulate_fmu with step and output interval h; the bound parameters are
 the FMU's start values (read back after initialization before the run). Rows t0 .. T
 (K + 1 rows, t0 included: the outputs after initialization).
@@ -55,7 +64,7 @@ class SystemRunError(RuntimeError):
 
 @dataclass
 class SystemRun:
-    kind: str                                   # "ssp" | "fmu"
+    kind: str                                   # "ssp" | "ssp-ordered" | "fmu"
     path: Path
     t: np.ndarray                               # (K,) s
     values: dict[str, np.ndarray] = field(default_factory=dict)   # "comp.var" -> (K,)
@@ -67,10 +76,15 @@ class SystemRun:
     wall_s: float = 0.0
 
 
-def run_system(path: str | Path, **kw) -> SystemRun:
+SCHEDULES = ("jacobi", "ordered")     # .ssp: fmpy's simulate_ssp | the connection order
+
+
+def run_system(path: str | Path, *, schedule: str = "jacobi", **kw) -> SystemRun:
     path = Path(path)
+    if schedule not in SCHEDULES:
+        raise SystemRunError(f"schedule {schedule!r}: expected one of {', '.join(SCHEDULES)}")
     if path.suffix == ".ssp":
-        return run_ssp(path, **kw)
+        return run_ssp(path, **kw) if schedule == "jacobi" else run_ssp_ordered(path, **kw)
     if path.suffix == ".fmu":
         return run_system_fmu(path, **kw)
     raise SystemRunError(f"{path}: expected a .ssp or a .fmu file")
@@ -163,6 +177,119 @@ def run_ssp(path: str | Path, *, check_parameters: bool = True) -> SystemRun:
     # the row fmpy labels t_k holds the values after the step from t_k: they are at t_{k+1}
     t = t0 + (np.arange(n) + 1.0) * h
     return SystemRun("ssp", path, t, values, dict(spec.parameters), h, t0, t1, meta, wall)
+
+
+def _set_value(fmu, variable, value) -> None:
+    vr = [variable.valueReference]
+    if variable.type == "Real":
+        fmu.setReal(vr, [float(value)])
+    elif variable.type in ("Integer", "Enumeration"):
+        fmu.setInteger(vr, [int(value)])
+    elif variable.type == "Boolean":
+        fmu.setBoolean(vr, [bool(value)])
+    else:
+        fmu.setString(vr, [str(value)])
+
+
+def _get_value(fmu, variable):
+    vr = [variable.valueReference]
+    if variable.type == "Real":
+        return fmu.getReal(vr)[0]
+    if variable.type in ("Integer", "Enumeration"):
+        return fmu.getInteger(vr)[0]
+    if variable.type == "Boolean":
+        return bool(fmu.getBoolean(vr)[0])
+    return fmu.getString(vr)[0].decode()
+
+
+def run_ssp_ordered(path: str | Path, *, check_parameters: bool = True) -> SystemRun:
+    """The .ssp with fmpy's FMU2Slave in the SSD's connection order (module docstring)."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    from fmus.system.model import resolve
+    from fmus.system.ssp import read_ssp
+
+    path = Path(path)
+    with tempfile.TemporaryDirectory(prefix="fxsmc-ssp-") as tmp:
+        spec, meta = read_ssp(path, tmp)
+        system = resolve(spec)
+        h, t0, t1 = spec.step_s, spec.start_time_s, spec.stop_time_s
+        n = _n_steps(t0, t1, h, path.name)
+        parts: dict[str, FMU2Slave] = {}
+        for c in system.components:
+            md = c.model_description
+            d = extract(str(c.fmu), str(Path(tmp) / "run" / c.name))
+            parts[c.name] = FMU2Slave(guid=md.guid, unzipDirectory=d,
+                                      modelIdentifier=md.coSimulation.modelIdentifier,
+                                      instanceName=c.name)
+        # consecutive connections between the same two components share one get and one set
+        groups: list[tuple[str, str, list[int], list[int]]] = []
+        for a, b in spec.connections:
+            (ca, _), (cb, _) = a.split(".", 1), b.split(".", 1)
+            if not groups or groups[-1][:2] != (ca, cb):
+                groups.append((ca, cb, [], []))
+            groups[-1][2].append(system.variable(a).valueReference)
+            groups[-1][3].append(system.variable(b).valueReference)
+        wired = [(parts[ca], va, parts[cb], vb) for ca, cb, va, vb in groups]
+        exposed = [a for a, _ in spec.connections] + [o for o in spec.outputs
+                                                      if o not in {a for a, _ in spec.connections}]
+        reads = [(parts[c.name], [system.variable(p).valueReference for p in names], names)
+                 for c in system.components
+                 if (names := [p for p in exposed if p.split(".", 1)[0] == c.name])]
+        rows = np.empty((n + 1, len(exposed)))
+        col = {p: i for i, p in enumerate(p for _, _, names in reads for p in names)}
+
+        def propagate():
+            for src, vs, dst, vd in wired:
+                dst.setReal(vd, src.getReal(vs))
+
+        wall0 = time.perf_counter()
+        live = []
+        try:
+            for f in parts.values():
+                f.instantiate()
+                live.append(f)
+                f.setupExperiment(startTime=t0)
+            for p, value in spec.parameters.items():
+                _set_value(parts[p.split(".", 1)[0]], system.variable(p), value)
+            for f in parts.values():
+                f.enterInitializationMode()
+            propagate()
+            for f in parts.values():
+                f.exitInitializationMode()
+            if check_parameters:
+                for p, bound in spec.parameters.items():
+                    got = _get_value(parts[p.split(".", 1)[0]], system.variable(p))
+                    if not _close(got, bound):
+                        raise SystemRunError(f"{path.name}: parameter {p} = {bound!r} did not "
+                                             f"take effect (reads {got!r})")
+            for k in range(n + 1):
+                j = 0
+                for f, vrs, _ in reads:
+                    rows[k, j:j + len(vrs)] = f.getReal(vrs)
+                    j += len(vrs)
+                if k == n:
+                    break
+                t = t0 + k * h          # the container's and our master's t_k (no sums)
+                for f in parts.values():
+                    f.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+                propagate()
+        except SystemRunError:
+            raise
+        except Exception as exc:    # fmpy raises FMICallException with the FMU's status
+            raise SystemRunError(f"{path.name}: the ordered run failed: {exc}") from None
+        finally:
+            for f in live:
+                try:
+                    f.terminate()
+                finally:
+                    f.freeInstance()
+        wall = time.perf_counter() - wall0
+    t = t0 + np.arange(n + 1) * h
+    values = {p: rows[:, col[p]].copy() for p in exposed}
+    return SystemRun("ssp-ordered", path, t, values, dict(spec.parameters), h, t0, t1, meta,
+                     wall)
 
 
 def _container_metadata(path: Path) -> dict | None:

@@ -3,6 +3,7 @@
     fxsmc system build --law FxNTSMC [--params paper] [--set beta=3] [--scale 0.2]
                        [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest] --out DIR
     fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
+    fxsmc system run DIR/FxNTSMC.ssp --schedule ordered --out RUN.mcap
 
     add_parser(subparsers)      # adds the `system` command (args.func = main)
     main(args)                  # runs the parsed command; returns the exit code
@@ -28,6 +29,7 @@ class _Usage(Exception):
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     from cosim.scenario import IK_BRANCHES, LAWS, PARAM_SETS
+    from cosim.system_run import SCHEDULES
 
     p = subparsers.add_parser(
         "system", help="the experiment as a standard FMI system (SSP, one system FMU)",
@@ -70,6 +72,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     r.add_argument("system", metavar="SYSTEM.ssp|SYSTEM.fmu")
     r.add_argument("--out", required=True, metavar="RUN.mcap")
     r.add_argument("--encoding", default="json", choices=("json", "ros1"))
+    r.add_argument("--schedule", default="jacobi", choices=SCHEDULES,
+                   help="for an .ssp: jacobi = fmpy's simulate_ssp (every component steps "
+                        "with the previous step's values); ordered = the SSD's connection "
+                        "order with fmpy's FMU classes, the system FMU's schedule")
     r.set_defaults(system_func=_cmd_run)
     return p
 
@@ -163,7 +169,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         raise _Usage(f"{path}: resources/fxsmc-system.json: {exc}") from None
     try:
-        run = run_system(path)
+        run = run_system(path, schedule=args.schedule)
     except SystemSpecError as exc:
         raise _Usage(str(exc)) from None
     except SystemRunError as exc:

@@ -47,6 +47,12 @@ CONTAINER_ID = "container_fmu"
 _JSON_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 
 
+def _fmi_type(variable) -> str:
+    """The container's type of a component variable: an Enumeration is exposed as Integer
+    (FMI 2.0 sets both with fmi2SetInteger; the binary knows no enumerations)."""
+    return "Integer" if variable.type == "Enumeration" else variable.type
+
+
 def container_variables(system: ResolvedSystem) -> list[tuple[str, str]]:
     """(path, causality) of the system FMU's variables after `time`, in value-reference
     order 1..N: the exposed outputs (component order, then model order), then the bound
@@ -109,11 +115,11 @@ def _model_description(system: ResolvedSystem, guid: str) -> etree._Element:
         else:
             attrs["variability"] = v.variability or "continuous"
         sv = etree.SubElement(mv, "ScalarVariable", **attrs)
-        typ = etree.SubElement(sv, v.type)
+        typ = etree.SubElement(sv, _fmi_type(v))
         if v.type == "Real" and v.unit:
             typ.set("unit", v.unit)
         if causality != "output":
-            typ.set("start", literal(v.type, spec.parameters[path]))
+            typ.set("start", literal(_fmi_type(v), spec.parameters[path]))
     ms = etree.SubElement(md, "ModelStructure")
     outs = [i for i, (_, c) in enumerate(variables, start=2) if c == "output"]
     if outs:
@@ -142,9 +148,9 @@ def _configuration(system: ResolvedSystem, guid: str, path: Path) -> None:
     for vr, (p, causality) in enumerate(container_variables(system), start=1):
         comp, var = p.split(".", 1)
         v = system.variable(p)
-        cv = ModelVariable(name=p, valueReference=vr, type=v.type, causality=causality)
+        cv = ModelVariable(name=p, valueReference=vr, type=_fmi_type(v), causality=causality)
         if causality != "output":
-            cv.start = literal(v.type, spec.parameters[p])
+            cv.start = literal(_fmi_type(v), spec.parameters[p])
         mappings[cv] = [(comps[comp], v)]
     connections = []
     for a, b in spec.connections:
@@ -286,7 +292,7 @@ def check_system_fmu(path: str | Path, system: ResolvedSystem, *, steps: int = 1
             for f in parts.values():
                 f.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             propagate()
-            t += h
+            t = spec.start_time_s + (k + 1) * h  # as the container counts its steps
         for f in [box, *parts.values()]:
             f.terminate()
             f.freeInstance()

@@ -48,7 +48,29 @@ OMS_ANNOTATION = "org.openmodelica"
 METADATA = "resources/fxsmc-system.json"
 SSD = "SystemStructure.ssd"
 ROOT_SYSTEM = "root"
-_TYPE_ELEMENT = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
+_TYPE_ELEMENT = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String",
+                 "Enumeration": "Enumeration"}
+
+
+def _enum_items(variable) -> list[tuple[str, int]]:
+    """(item name, value) of an Enumeration variable's declared type (fmpy SimpleType)."""
+    t = variable.declaredType
+    return [(i.name, int(i.value)) for i in (t.items if t is not None else [])]
+
+
+def _param_value(variable, value) -> str:
+    """The SSV literal: an Enumeration's item name (SSP 1.0), else fmus.system.literal."""
+    if variable.type == "Enumeration":
+        names = [n for n, v in _enum_items(variable) if v == int(value)]
+        if not names:
+            raise SystemSpecError(f"parameter {variable.name} = {value!r}: not an item of "
+                                  f"its enumeration")
+        return names[0]
+    return literal(variable.type, value)
+
+
+class _EnumItem(str):
+    """An SSV Enumeration value (an item name), mapped to its number by the FMU's type."""
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -91,6 +113,7 @@ def ssd_tree(system: ResolvedSystem, ssv_source: str) -> etree._Element:
     etree.SubElement(bindings, _q("ssd", "ParameterBinding"), source=ssv_source)
     elements = etree.SubElement(sys_el, _q("ssd", "Elements"))
     units: dict[str, object] = {}
+    enums: dict[str, list[tuple[str, int]]] = {}
     for c in system.components:
         comp = etree.SubElement(elements, _q("ssd", "Component"), name=c.name,
                                 type="application/x-fmu-sharedlibrary", source=c.source)
@@ -106,6 +129,10 @@ def ssd_tree(system: ResolvedSystem, ssv_source: str) -> etree._Element:
                                           f"connector here")
                 el = etree.SubElement(holder, _q("ssd", "Connector"), name=var, kind=kind)
                 t = etree.SubElement(el, _q("ssc", _TYPE_ELEMENT[v.type]))
+                if v.type == "Enumeration":
+                    # the enumeration's items are declared once on the root (ssd:Enumerations)
+                    t.set("name", v.declaredType.name)
+                    enums.setdefault(v.declaredType.name, _enum_items(v))
                 if v.type == "Real" and v.unit:
                     t.set("unit", v.unit)
                     for u in c.model_description.unitDefinitions:
@@ -123,7 +150,7 @@ def ssd_tree(system: ResolvedSystem, ssv_source: str) -> etree._Element:
                 v = c.variables[var]
                 p = etree.SubElement(params, _q("ssv", "Parameter"), name=var)
                 etree.SubElement(p, _q("ssv", _TYPE_ELEMENT.get(v.type, v.type)),
-                                 value=literal(v.type, value))
+                                 value=_param_value(v, value))
     if spec.connections:
         conns_el = etree.SubElement(sys_el, _q("ssd", "Connections"))
         for a, b in spec.connections:
@@ -137,6 +164,12 @@ def ssd_tree(system: ResolvedSystem, ssv_source: str) -> etree._Element:
                            _q("oms", "SimulationInformation"))
     etree.SubElement(sim, _q("oms", "FixedStepMaster"), description="oms-ma",
                      stepSize=repr(float(spec.step_s)))
+    if enums:
+        enums_el = etree.SubElement(root, _q("ssd", "Enumerations"))
+        for name, items in enums.items():
+            e = etree.SubElement(enums_el, _q("ssc", "Enumeration"), name=name)
+            for item, value in items:
+                etree.SubElement(e, _q("ssc", "Item"), name=item, value=str(value))
     used_units = sorted(n for n in units
                         if root.find(f".//ssc:Real[@unit='{n}']", NS) is not None)
     if used_units:
@@ -169,7 +202,7 @@ def ssv_tree(system: ResolvedSystem) -> etree._Element:
         v = system.variable(path)
         p = etree.SubElement(params, _q("ssv", "Parameter"), name=path)
         etree.SubElement(p, _q("ssv", _TYPE_ELEMENT.get(v.type, v.type)),
-                         value=literal(v.type, value))
+                         value=_param_value(v, value))
     return root
 
 
@@ -233,7 +266,7 @@ def _parse(zf: zipfile.ZipFile, name: str, where: str) -> etree._Element:
 
 def _value(p: etree._Element, where: str):
     for tag, conv in (("Real", float), ("Integer", int), ("Boolean", lambda s: s == "true"),
-                      ("String", str)):
+                      ("String", str), ("Enumeration", _EnumItem)):
         el = p.find(f"ssv:{tag}", NS)
         if el is not None:
             return conv(el.get("value"))
@@ -326,6 +359,7 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
                                           f"declares no connector {conn!r}")
             connections.append((a, b))
         meta = json.loads(zf.read(METADATA)) if METADATA in names else None
+    _enumerations_to_numbers(parameters, components)
     connected = {x for ab in connections for x in ab}
     outputs = [f"{c}.{n}" for c, conns in declared.items() for n, kind in conns.items()
                if kind == "output" and f"{c}.{n}" not in connected]
@@ -344,6 +378,34 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
                 raise SystemSpecError(f"connector {comp}.{name}: declared {kind}, but the "
                                       f"FMU's variable is a {variables[name].causality}")
     return spec, meta
+
+
+def _enumerations_to_numbers(parameters: dict, components: list[Component]) -> None:
+    """Replace every SSV Enumeration item name by its number in the component FMU's type."""
+    from fmpy import read_model_description
+
+    fmus = {c.name: c.fmu for c in components}
+    cache: dict[str, dict] = {}
+    for path, value in parameters.items():
+        if not isinstance(value, _EnumItem):
+            continue
+        comp, var = path.split(".", 1)
+        if comp not in fmus:
+            continue                        # resolve() names the unknown component
+        if comp not in cache:
+            try:
+                md = read_model_description(str(fmus[comp]))
+            except Exception:               # resolve() names the broken FMU
+                continue
+            cache[comp] = {v.name: v for v in md.modelVariables}
+        v = cache[comp].get(var)
+        if v is None or v.type != "Enumeration":
+            continue                        # resolve() names the variable or the type
+        items = dict(_enum_items(v))
+        if value not in items:
+            raise SystemSpecError(f"parameter {path} = {str(value)!r}: not an item of "
+                                  f"{v.declaredType.name} ({', '.join(items)})")
+        parameters[path] = items[value]
 
 
 def check_ssp(path: str | Path) -> SystemSpec:

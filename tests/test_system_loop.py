@@ -1,0 +1,155 @@
+"""The paper's closed loop as a system (Reference.fmu -> law FMU <-> Plant.fmu) vs our master.
+
+Three ways to run the same file:
+- the system FMU under fmpy.simulate_fmu (fmpy's container binary schedules the FMUs);
+- the .ssp with schedule="ordered" (the SSD's connection order, fmpy's FMU2Slave): the
+  same schedule, so the same series bit for bit (same binaries, same calls, same t_k);
+- the .ssp under fmpy's simulate_ssp (Jacobi: every connection one step late, all 0.0
+  before the first step), which is not our master's schedule.
+
+Our master (`fxsmc run --plant reference --via fmu`) agrees with the ordered schedules to
+about 1e-12 in torque for the first second (the plant FMU and the RK4 reference plant agree
+to 1e-9 open loop); after that the laws' switching terms amplify rounding, so the series
+are compared through the Table 4 metrics (within 2 %), as the issue asks.
+
+Default suite: one 2 s case (FxNTSMC, paper; metrics over [0.5, 2] s). `-m slow`: every law
+and set, 20 s, Table 4's window.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controllers import LAWS, PARAM_SETS
+from cosim.loop import simulate, write_run
+from cosim.scenario import Scenario
+from cosim.system_build import build_system
+from cosim.system_run import (
+    readback_ssp,
+    readback_system_fmu,
+    run_result,
+    run_ssp,
+    run_ssp_ordered,
+    run_system_fmu,
+)
+from reports.metrics import TABLE4_WINDOW_S, metrics_from_mcap
+
+METRIC_KEYS = ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1", "rmse_e2", "rmse_e3", "settle_s",
+               "peak_tau", "chattering", "observer_rmse")
+TOL = 0.02
+
+
+def _flat(m: dict) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    for k in METRIC_KEYS:
+        v = m.get(k)
+        if isinstance(v, list):
+            out.update({f"{k}[{i + 1}]": x for i, x in enumerate(v)})
+        else:
+            out[k] = v
+    return out
+
+
+def relative_differences(ref: dict, got: dict) -> dict[str, float]:
+    """{metric: |got - ref| / |ref|} over every Table 4 metric (inf if one is missing)."""
+    a, b = _flat(ref), _flat(got)
+    out = {}
+    for k, r in a.items():
+        g = b.get(k)
+        if r is None or g is None:
+            out[k] = 0.0 if r == g else math.inf
+        else:
+            out[k] = abs(g - r) / abs(r) if r else abs(g - r)
+    return out
+
+
+def _metrics(result, path, window):
+    write_run(result, path)
+    return metrics_from_mcap(path, window_s=window)
+
+
+def compare_case(law: str, params: str, tmp, *, duration: float, window, jacobi: bool):
+    """Metrics of our master, the system FMU, the ordered .ssp (and fmpy's Jacobi .ssp)."""
+    sc = Scenario(law=law, params=params, plant="reference", via="fmu", duration_s=duration)
+    ssp, fmu = build_system(sc, tmp / "system")
+    runs = {"fmu": run_system_fmu(fmu), "ordered": run_ssp_ordered(ssp)}
+    if jacobi:
+        runs["jacobi"] = run_ssp(ssp)
+    out = {"master": _metrics(simulate(sc, progress=False), tmp / "master.mcap", window)}
+    for name, run in runs.items():
+        assert run.t[-1] == pytest.approx(duration, abs=1e-12), name   # reaches the stop time
+        out[name] = _metrics(run_result(run, sc, 3), tmp / f"{name}.mcap", window)
+    return out, runs
+
+
+@pytest.fixture(scope="module")
+def short_case(tmp_path_factory):
+    return compare_case("FxNTSMC", "paper", tmp_path_factory.mktemp("loop"), duration=2.0,
+                        window=(0.5, 2.0), jacobi=True)
+
+
+def test_system_fmu_is_the_ordered_ssp_run_bit_for_bit(short_case):
+    _, runs = short_case
+    f, s = runs["fmu"], runs["ordered"]
+    assert np.array_equal(f.t, s.t)
+    assert set(s.values) <= set(f.values)
+    for name, series in s.values.items():
+        assert np.array_equal(f.values[name], series), name
+
+
+def test_short_paper_case_metrics_within_2_percent_of_our_master(short_case):
+    metrics, _ = short_case
+    for name in ("fmu", "ordered"):
+        diff = relative_differences(metrics["master"], metrics[name])
+        worst = max(diff, key=diff.get)
+        assert diff[worst] <= TOL, f"{name}: {worst} differs by {diff[worst]:.2%}"
+    assert metrics["master"]["status"] == "completed"
+
+
+def test_ordered_run_follows_our_master_step_for_step_before_the_switching_amplifies(tmp_path):
+    """0.5 s: the torque series of the system FMU and of our master agree to 1e-9 N m
+    (measured: about 1e-12); fmpy's Jacobi run does not (one step late)."""
+    sc = Scenario(law="NFTSMC1", params="paper", plant="reference", via="fmu", duration_s=0.5)
+    ssp, fmu = build_system(sc, tmp_path)
+    master = simulate(sc, progress=False).signals["tau"]
+    f = run_system_fmu(fmu)
+    tau = np.column_stack([f.values[f"law.tau[{i}]"] for i in (1, 2, 3)])[:-1]
+    assert np.max(np.abs(tau - master)) <= 1e-9
+    j = run_ssp(ssp)
+    tau_j = np.column_stack([j.values[f"law.tau[{i}]"] for i in (1, 2, 3)])
+    # the Jacobi row at t_{k+1} is the law's output after its step from the inputs of t_k
+    assert np.max(np.abs(tau_j[:-1] - master[1:])) > 1e-6
+
+
+def test_every_bound_parameter_of_a_non_default_scenario_takes_effect(tmp_path):
+    sc = Scenario(law="FxNTSMC", params="equal-gain", param_overrides={"beta": 3.0},
+                  uncertainty_scale=0.3, disturbance_scale=0.5, substeps=7, ic="custom",
+                  q0_rad=(-1.5, -0.9, -0.6), plant="reference", via="fmu", duration_s=0.02)
+    ssp, fmu = build_system(sc, tmp_path)
+    for got in (readback_ssp(ssp), readback_system_fmu(fmu)):
+        assert {"law.beta", "law.uncertainty_scale", "plant.disturbance_scale",
+                "plant.substeps", "plant.q0[1]", "reference.q0[1]", "reference.ik_branch"
+                } <= set(got)
+        for name, (bound, read) in got.items():
+            assert read == bound, name
+    got = readback_ssp(ssp)
+    assert got["law.beta"][0] == 3.0 and got["plant.q0[3]"][0] == -0.6
+    assert got["plant.substeps"][0] == 7 and got["plant.disturbance_scale"][0] == 0.5
+    # the runs start from the bound state: the plant's q at t0 is q0
+    f = run_system_fmu(fmu)
+    assert [f.values[f"plant.q[{i}]"][0] for i in (1, 2, 3)] == [-1.5, -0.9, -0.6]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("params", PARAM_SETS)
+@pytest.mark.parametrize("law", LAWS)
+def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path):
+    metrics, _ = compare_case(law, params, tmp_path, duration=20.0, window=TABLE4_WINDOW_S,
+                              jacobi=False)
+    for name in ("fmu", "ordered"):
+        diff = relative_differences(metrics["master"], metrics[name])
+        worst = max(diff, key=diff.get)
+        assert diff[worst] <= TOL, f"{law}/{params} {name}: {worst} by {diff[worst]:.2%}"
