@@ -153,3 +153,34 @@ def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path):
         diff = relative_differences(metrics["master"], metrics[name])
         worst = max(diff, key=diff.get)
         assert diff[worst] <= TOL, f"{law}/{params} {name}: {worst} by {diff[worst]:.2%}"
+
+
+def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_libpython(
+        tmp_path):
+    """`fmpy simulate` of the system FMU in a process whose PATH has no Python and where
+    no package of this project (nor casadi, pinocchio, ...) imports; ldd of the container
+    binary and of every nested FMU binary shows no libpython."""
+    import subprocess
+    import zipfile
+
+    from tests.fmu_host import support
+
+    sc = Scenario(law="FxNTSMC", params="paper", plant="reference", via="fmu", duration_s=0.2)
+    _, fmu = build_system(sc, tmp_path / "system")
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(tmp_path / "unz")
+        libs = [n for n in zf.namelist() if n.endswith(".so")]
+    # the container's own binary, then Reference.so, FxNTSMC.so, Plant.so inside it
+    assert "binaries/linux64/container_fmu.so" in libs and len(libs) == 4, libs
+    for lib in libs:
+        ldd = subprocess.run(["ldd", str(tmp_path / "unz" / lib)], capture_output=True,
+                             text=True, check=True).stdout
+        assert "python" not in ldd.lower(), (lib, ldd)
+    header, rows = support.fmpy_simulate_isolated(fmu, tmp_path, stop_time=0.2)
+    assert rows[-1, 0] == pytest.approx(0.2)
+    # the same values as fmpy's simulate_fmu in this process, at the rows both have
+    ours = run_system_fmu(fmu)
+    col = header.index("plant.q[2]")
+    at = np.searchsorted(ours.t, rows[:, 0] - 1e-12)
+    assert np.allclose(ours.t[at], rows[:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(rows[:, col], ours.values["plant.q[2]"][at])
