@@ -7,6 +7,7 @@
 include: "workflows/rules/common.smk"
 include: "workflows/rules/robot.smk"
 include: "workflows/rules/simulate.smk"
+include: "workflows/rules/system.smk"
 include: "workflows/rules/report.smk"
 
 

@@ -210,6 +210,42 @@ def system_metadata(path: Path) -> dict | None:
         raise SystemSpecError(f"{path}: not an FMU (not a zip file)") from None
 
 
+# -- workflow steps (workflows/rules/system.smk: one call each from workflows/scripts/) ----
+
+def system_build_step(scenario_json: str, out_dir: str | Path, log: str | Path,
+                      law_fmu: str | Path | None = None) -> None:
+    """DIR/<Law>.ssp and DIR/<Law>-system.fmu of the scenario (its plant made the FMU's)."""
+    import json
+    import time
+    from dataclasses import replace
+
+    from cosim.scenario import Scenario
+    from cosim.system_build import build_system
+    from plant.files import append_log
+
+    scenario = replace(Scenario.from_dict(json.loads(scenario_json)), plant="reference",
+                       via="fmu")
+    t0 = time.perf_counter()
+    ssp, fmu = build_system(scenario, out_dir, law_fmu=law_fmu)
+    append_log(log, f"wrote {ssp} and {fmu} ({scenario.law}, {scenario.params}; law FMU "
+                    f"{law_fmu or 'from the cache'}) in {time.perf_counter() - t0:.2f} s")
+
+
+def system_run_step(system: str | Path, schedule: str, out: str | Path, log: str | Path,
+                    encoding: str = "json") -> None:
+    """`fxsmc system run SYSTEM --schedule S --out OUT`; a refusal or failure raises."""
+    from plant.files import append_log
+
+    parser = argparse.ArgumentParser(prog="fxsmc")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["system", "run", str(system), "--schedule", schedule,
+                              "--out", str(out), "--encoding", encoding])
+    rc = main(args)
+    append_log(log, f"fxsmc system run {system} --schedule {schedule}: exit {rc} -> {out}")
+    if rc == EXIT_BAD_INPUT:
+        raise RuntimeError(f"fxsmc system run {system}: rejected (exit 2); see the log")
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the parsed `system` command; errors are one line on stderr."""
     try:

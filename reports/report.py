@@ -18,6 +18,7 @@ from plant.files import atomic_write_text
 from reports.claims import all_verdicts
 from reports.deviations import DEVIATIONS
 from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS
+from reports.system_report import system_section
 from reports.tables import fmt_number
 
 FIGURES: tuple[tuple[str, str, str], ...] = (
@@ -153,5 +154,6 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
         n_runs=len(df), metrics=mrows, metrics_groups=mgroups,
         provenance=provenance, config=config, bounds=_paper_case_bounds(df),
+        system=system_section(config, df),
     )
     return atomic_write_text(out_html, text)

@@ -12,6 +12,28 @@ $defs:
     type: object
     description: "parameter name -> value (e.g. beta = 3.0); names are checked against the law"
     additionalProperties: {type: number}
+  study:
+    type: object
+    additionalProperties: false
+    required: [laws, params, ics, scales]
+    properties:
+      laws: {type: array, items: {$ref: "#/$defs/law"}, minItems: 1, uniqueItems: true}
+      params:
+        type: array
+        items: {type: string, enum: [paper, equal-gain]}
+        minItems: 1
+        uniqueItems: true
+      ics: {type: array, items: {type: string}, minItems: 1, uniqueItems: true}
+      scales:
+        type: array
+        items: {type: number, minimum: 0, exclusiveMaximum: 1}
+        minItems: 1
+        uniqueItems: true
+      overrides: {type: array, items: {$ref: "#/$defs/overrides"}, minItems: 1}
+      ik_branch:
+        type: string
+        enum: [nearest, front-up, front-down, back-up, back-down]
+        description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
   recording:
@@ -56,25 +78,17 @@ properties:
   studies:
     type: object
     minProperties: 1
-    additionalProperties:
-      type: object
-      additionalProperties: false
-      required: [laws, params, ics, scales]
-      properties:
-        laws: {type: array, items: {$ref: "#/$defs/law"}, minItems: 1, uniqueItems: true}
-        params:
-          type: array
-          items: {type: string, enum: [paper, equal-gain]}
-          minItems: 1
-          uniqueItems: true
-        ics: {type: array, items: {type: string}, minItems: 1, uniqueItems: true}
-        scales:
-          type: array
-          items: {type: number, minimum: 0, exclusiveMaximum: 1}
-          minItems: 1
-          uniqueItems: true
-        overrides: {type: array, items: {$ref: "#/$defs/overrides"}, minItems: 1}
-        ik_branch:
-          type: string
-          enum: [nearest, front-up, front-down, back-up, back-down]
-          description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
+    properties:
+      fmi_system:
+        description: >-
+          The paper case as a standard FMI system (workflows/rules/system.smk): per law and
+          set, results/system/<law>/<set>/<Law>.ssp and <Law>-system.fmu, run under fmpy
+          (system FMU; SSP in its connection order and under fmpy's simulate_ssp) beside
+          our master on the same plant model; one initial condition and one scale
+        allOf:
+          - {$ref: "#/$defs/study"}
+          - properties:
+              ics: {maxItems: 1}
+              scales: {maxItems: 1}
+              overrides: {maxItems: 1}
+    additionalProperties: {$ref: "#/$defs/study"}

@@ -71,3 +71,11 @@ studies:
     ics: [paper]
     scales: [0.2]
     overrides: [{beta: 2.2}, {beta: 2.5}, {beta: 3.0}]
+  # The paper case as a standard FMI system, run by fmpy instead of our master: the .ssp and
+  # the system FMU of each law and set land in results/system/<law>/<set>/ (artifacts), and
+  # the report compares their metrics with our master on the same plant model.
+  fmi_system:
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    params: [paper, equal-gain]
+    ics: [paper]
+    scales: [0.2]

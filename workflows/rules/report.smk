@@ -93,6 +93,7 @@ rule report:
         figures=set_figures("paper") + set_figures("equal-gain"),
         studies=rules.study_figures.output,
         mcaps=list(paper_case_mcaps().values()),
+        system=SYSTEM_TABLE,
         code=REPORT_CODE,
     output:
         report(f"{RES}/report/report.html", caption="../report/report.rst",

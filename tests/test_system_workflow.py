@@ -1,0 +1,102 @@
+"""The `fmi_system` study end to end (workflows/rules/system.smk) on one short case.
+
+Default suite: the table's arithmetic. `-m slow` (about 1 min, 20 s of CPU): Snakemake
+builds the law FMU, the .ssp and the system FMU (artifacts in
+results/system/<law>/<set>/), runs them under fmpy and our master on the same plant model,
+writes results/system/system.csv; the report's block shows those rows beside Table 4.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from reports.system_report import VIAS, system_section
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _metrics(scale: float, status: str = "completed") -> dict:
+    m = {k: [scale * (i + 1) for i in range(3)] for k in ("settle_s", "peak_tau", "chattering")}
+    m.update({k: scale * 1e-3 for k in ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1",
+                                         "rmse_e2", "rmse_e3")})
+    m.update(observer_rmse=[None] * 3, status=status)
+    return m
+
+
+def test_system_table_gives_each_run_its_worst_difference_to_our_master(tmp_path):
+    from reports.system_report import system_table_step
+
+    runs = {"master": _metrics(1.0), "fmu": _metrics(1.001), "ssp": _metrics(1.0),
+            "ssp-jacobi": _metrics(1.5)}
+    runs["ssp"]["chattering"] = [1.0, 2.0, 3.3]          # one metric off by 10 %
+    files = {}
+    for via, m in runs.items():
+        (tmp_path / f"{via}.json").write_text(__import__("json").dumps(m))
+        files[f"NFTSMC1/paper/{via}"] = str(tmp_path / f"{via}.json")
+    system_table_step(dict(reversed(files.items())), tmp_path / "s.csv", tmp_path / "s.md",
+                      tmp_path / "log")
+    df = pd.read_csv(tmp_path / "s.csv")
+    assert list(df["via"]) == list(VIAS)                 # master first, whatever the order
+    got = dict(zip(df["via"], zip(df["rel_diff"], df["rel_diff_key"], strict=True),
+                   strict=True))
+    assert df[["rel_diff", "rel_diff_key"]].iloc[0].isna().all()      # master
+    assert got["fmu"][0] == pytest.approx(0.001) and got["ssp"][1] == "chattering[3]"
+    assert got["ssp"][0] == pytest.approx(0.1) and got["ssp-jacobi"][0] == pytest.approx(0.5)
+    assert "10 % (chattering[3])" in (tmp_path / "s.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def workflow_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("fmi_system")
+    cfg = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+    cfg["studies"] = {"fmi_system": {"laws": ["NFTSMC2"], "params": ["paper"],
+                                     "ics": ["paper"], "scales": [0.2]}}
+    cfg_path = tmp / "cfg.yaml"
+    cfg_path.write_text(yaml.safe_dump(cfg))
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+           "--directory", str(tmp), "--configfile", str(cfg_path), "--cores", "2",
+           "results/system/system.csv", "results/tables/table4.csv"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp,
+                       env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    return tmp, cfg
+
+
+@pytest.mark.slow
+def test_the_study_ships_the_ssp_and_the_system_fmu_and_a_row_per_run(workflow_run):
+    tmp, _ = workflow_run
+    case = tmp / "results/system/NFTSMC2/paper"
+    for name in ("NFTSMC2.ssp", "NFTSMC2-system.fmu"):
+        assert zipfile.is_zipfile(case / name), name
+    df = pd.read_csv(tmp / "results/system/system.csv")
+    assert list(df["via"]) == list(VIAS)
+    assert (df["status"] == "completed").all()
+    # the system FMU and the ordered SSP run are our schedule: within 2 % of our master
+    for via in ("fmu", "ssp"):
+        assert df.loc[df["via"] == via, "rel_diff"].item() <= 0.02, via
+    # fmpy's Jacobi loop is one step late: measured, not bounded (reported in the table)
+    assert df.loc[df["via"] == "ssp-jacobi", "rel_diff"].item() > 0.0
+
+
+@pytest.mark.slow
+def test_report_block_shows_the_rows_beside_table4(workflow_run):
+    tmp, cfg = workflow_run
+    table4 = pd.read_csv(tmp / "results/tables/table4.csv")
+    cwd = os.getcwd()
+    os.chdir(tmp)                       # the config's results path is relative to the run
+    try:
+        section = system_section(cfg | {"studies": {"fmi_system": {}}}, table4)
+    finally:
+        os.chdir(cwd)
+    sources = [r["source"] for r in section["rows"]]
+    assert sources[0].startswith("Table 4") and len(sources) == 5
+    assert all(r["diff"].endswith(")") for r in section["rows"][2:])
+    assert system_section({"studies": {"paper_case": {}}}, table4) is None
