@@ -21,6 +21,13 @@ Measured in one process and one sitting, each figure the median of `repeats` run
     sweep_2core_s      from FMU builds to the report, with --cores 1 and --cores 2, in a
                        scratch directory; results_mb: the size of its results/
     peak_rss_mb        peak resident memory of one recorded FMU run (a fresh process)
+    run_reference_s    the paper case (FxNTSMC) via the FMU on the RK4 reference plant in our
+                       master, not recorded: what the system runs are compared with
+    system_fmu_s       the same closed loop as one system FMU under fmpy.simulate_fmu
+                       (Reference.fmu -> law FMU <-> Plant.fmu inside fmpy's container)
+    system_ssp_s       the .ssp in its connection order with fmpy's FMU classes
+    system_ssp_jacobi_s  the .ssp under fmpy's simulate_ssp (Jacobi), all three unrecorded,
+                       each from the file (extraction and the parameter read-back included)
 Ratios to the floor are printed; `--json PATH` writes everything for later comparison.
 """
 
@@ -282,6 +289,44 @@ def bench_step_cost(law: str = "FxNTSMC", steps: int = 20_000, *,
     return out
 
 
+def system_seconds(repeats: int, law: str = "FxNTSMC", log=print) -> dict[str, float]:
+    """run_reference_s, system_fmu_s, system_ssp_s, system_ssp_jacobi_s (module docstring):
+    the system is built once (not timed), each run is the median of `repeats`."""
+    from cosim.loop import simulate
+    from cosim.scenario import Scenario
+    from cosim.system_build import build_system
+    from cosim.system_run import run_ssp, run_ssp_ordered, run_system_fmu
+
+    scenario = Scenario(law=law, plant="reference", via="fmu")
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        log(f"{law} as a system: building the .ssp and the system FMU ...")
+        ssp, fmu = build_system(scenario, tmp)
+        for key, fn in (("run_reference_s", lambda: simulate(scenario, progress=False)),
+                        ("system_fmu_s", lambda: run_system_fmu(fmu)),
+                        ("system_ssp_s", lambda: run_ssp_ordered(ssp)),
+                        ("system_ssp_jacobi_s", lambda: run_ssp(ssp))):
+            log(f"{key} ...")
+            fn()  # warm: imports, extraction caches, first calls
+            out[key] = _median(fn, repeats)
+    return out
+
+
+def system_table(res: dict) -> list[str]:
+    """The system rows of `table`, with each run's cost relative to our master's."""
+    keys = [("our master, reference plant (no recording)", "run_reference_s"),
+            ("system FMU under fmpy", "system_fmu_s"),
+            ("SSP, connection order (fmpy FMU2Slave)", "system_ssp_s"),
+            ("SSP, fmpy simulate_ssp (Jacobi)", "system_ssp_jacobi_s")]
+    if "run_reference_s" not in res:
+        return []
+    ref = res["run_reference_s"]
+    lines = [f"{'20 s paper case, FxNTSMC':42s} {'seconds':>9s} {'x master':>9s}"]
+    lines += [f"{label:42s} {res[key]:9.3f} {res[key] / ref:9.2f}" for label, key in keys
+              if key in res]
+    return lines
+
+
 def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
               sweep_studies: list[str] | None = None) -> dict:
     out: dict = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
@@ -308,6 +353,7 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
     out["run_fmu_ros1_s"] = run_seconds("fmu", True, repeats, encoding="ros1")
     log("peak memory of one run ...")
     out["peak_rss_mb"] = peak_rss_mb()
+    out.update(system_seconds(repeats, log=log))
     if sweep:
         what = ("the default sweep" if not sweep_studies
                 else f"the studies {', '.join(sweep_studies)} of the default sweep")
@@ -350,6 +396,7 @@ def table(res: dict) -> str:
                      f" ({res['sweep_subset']}; results/ {res['results_mb']:.0f} MB)")
     lines.append(f"peak RSS of one run: {res['peak_rss_mb']:.0f} MB; FMU step "
                  f"{res['fmu_step_us']:.1f} us, python step {res['python_step_us']:.1f} us")
+    lines += system_table(res)
     return "\n".join(lines)
 
 

@@ -19,6 +19,7 @@ and set, 20 s, Table 4's window.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -184,3 +185,86 @@ def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_l
     at = np.searchsorted(ours.t, rows[:, 0] - 1e-12)
     assert np.allclose(ours.t[at], rows[:, 0], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(rows[:, col], ours.values["plant.q[2]"][at])
+
+
+SYSTEM_HOST_C = r"""
+/* The system FMU in a plain C host: no inputs, its resource location, outputs per step. */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include "fmi2Functions.h"
+
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c,
+                   fmi2String m, ...) {
+    va_list ap; (void)e; fprintf(stderr, "[%s] %s (%d): ", c, n, (int)s);
+    va_start(ap, m); vfprintf(stderr, m, ap); va_end(ap); fputc('\n', stderr);
+}
+#define SYM(T, name) T* name = (T*)dlsym(lib, #name); if (!name) return 2;
+#define OK(call) if ((call) > fmi2Warning) { fprintf(stderr, "%s failed\n", #call); return 3; }
+int main(int argc, char** argv) {  /* LIB GUID RESOURCES STEPS H STOP VR... */
+    void* lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    int steps = atoi(argv[4]), nv = argc - 7, k, i;
+    double h = atof(argv[5]), stop = atof(argv[6]);
+    fmi2ValueReference* vr = calloc((size_t)nv, sizeof *vr);
+    fmi2Real* y = calloc((size_t)nv, sizeof *y);
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2Component c;
+    if (!lib) { fprintf(stderr, "%s\n", dlerror()); return 2; }
+    SYM(fmi2InstantiateTYPE, fmi2Instantiate) SYM(fmi2SetupExperimentTYPE, fmi2SetupExperiment)
+    SYM(fmi2EnterInitializationModeTYPE, fmi2EnterInitializationMode)
+    SYM(fmi2ExitInitializationModeTYPE, fmi2ExitInitializationMode)
+    SYM(fmi2GetRealTYPE, fmi2GetReal) SYM(fmi2DoStepTYPE, fmi2DoStep)
+    SYM(fmi2TerminateTYPE, fmi2Terminate) SYM(fmi2FreeInstanceTYPE, fmi2FreeInstance)
+    for (i = 0; i < nv; i++) vr[i] = (fmi2ValueReference)atoi(argv[7 + i]);
+    c = fmi2Instantiate("system", fmi2CoSimulation, argv[2], argv[3], &cb, fmi2False, fmi2False);
+    if (!c) return 3;
+    OK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2True, stop));
+    OK(fmi2EnterInitializationMode(c));
+    OK(fmi2ExitInitializationMode(c));
+    for (k = 0; k <= steps; k++) {
+        OK(fmi2GetReal(c, vr, (size_t)nv, y));
+        for (i = 0; i < nv; i++) printf(i ? " %.17g" : "%.17g", y[i]);
+        printf("\n");
+        if (k < steps) OK(fmi2DoStep(c, k * h, h, fmi2True));
+    }
+    OK(fmi2Terminate(c));
+    fmi2FreeInstance(c);
+    return 0;
+}
+"""
+
+
+def test_system_fmu_runs_in_a_plain_c_host_as_in_fmpy(tmp_path):
+    """The README's C-host recipe: dlopen the container binary, instantiate with the
+    unzipped resources' file URI, no inputs; the outputs equal fmpy's run bit for bit."""
+    import shutil
+    import subprocess
+    import zipfile
+
+    from fmpy import read_model_description
+
+    sc = Scenario(law="NFTSMC2", params="paper", plant="reference", via="fmu", duration_s=0.3)
+    _, fmu = build_system(sc, tmp_path / "system")
+    unz = tmp_path / "unz"
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(unz)
+    md = read_model_description(str(fmu))
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    headers = Path(__import__("fmpy").__file__).parent / "c-code"
+    host = tmp_path / "system_host"
+    (tmp_path / "host.c").write_text(SYSTEM_HOST_C)
+    cc = shutil.which("gcc") or shutil.which("cc")
+    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Werror", "-I", str(headers), "-o",
+                    str(host), str(tmp_path / "host.c"), "-ldl"], check=True)
+    steps = 300
+    r = subprocess.run([str(host), str(unz / "binaries/linux64/container_fmu.so"), md.guid,
+                        (unz / "resources").as_uri(), str(steps), "0.001", "0.3",
+                        *[str(v.valueReference) for v in outputs]],
+                       capture_output=True, text=True, env={"PATH": "/nonexistent"})
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = np.array([[float(x) for x in ln.split()] for ln in r.stdout.splitlines()])
+    ours = run_system_fmu(fmu)
+    assert rows.shape == (steps + 1, len(outputs))
+    for j, v in enumerate(outputs):
+        np.testing.assert_array_equal(rows[:, j], ours.values[v.name], err_msg=v.name)
