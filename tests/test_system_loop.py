@@ -268,3 +268,14 @@ def test_system_fmu_runs_in_a_plain_c_host_as_in_fmpy(tmp_path):
     assert rows.shape == (steps + 1, len(outputs))
     for j, v in enumerate(outputs):
         np.testing.assert_array_equal(rows[:, j], ours.values[v.name], err_msg=v.name)
+
+
+def test_bench_rows_give_each_system_run_its_cost_relative_to_our_master():
+    from fxsmc.bench import system_table
+
+    res = {"run_reference_s": 20.0, "system_fmu_s": 5.0, "system_ssp_s": 8.0,
+           "system_ssp_jacobi_s": 30.0}
+    lines = system_table(res)
+    assert len(lines) == 5
+    assert lines[2].split()[-2:] == ["5.000", "0.25"] and lines[4].split()[-1] == "1.50"
+    assert system_table({}) == []
