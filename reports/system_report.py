@@ -120,7 +120,10 @@ def system_section(config: dict, table4: pd.DataFrame) -> dict | None:
     from reports.tables import in_study
 
     df = pd.read_csv(csv, keep_default_na=True)
-    case = in_study(table4, STUDY)
+    # Table 4 is the paper_case study; a config without it has the study's own master runs
+    case = in_study(table4, "paper_case")
+    if case.empty:
+        case = in_study(table4, STUDY)
     rows = []
     for (law, pset), group in df.groupby(["law", "params"], sort=False):
         t4 = case[(case["law"] == law) & (case["param_set"] == pset)] if not case.empty else case

@@ -1,9 +1,10 @@
 """The system machinery (fmus/system, cosim/system_run.py) on real law FMUs.
 
-Until Plant.fmu and Reference.fmu exist, the systems here are made of law FMUs: one law
-whose inputs are constants of the parameter set ("a"), and a second law fed by the first
-(a.a_cmd[i] -> b.ddq_d[i]). The component list is a parameter of every function, so the
-closed loop of tests/test_system_loop.py uses the same code.
+The systems here are made of law FMUs only: one law whose inputs are constants of the
+parameter set ("a"), and a second law fed by the first (a.a_cmd[i] -> b.ddq_d[i]), so that
+what fmpy computes can be checked against the law in process. The component list is a
+parameter of every function; the closed loop with Plant.fmu and Reference.fmu is
+tests/test_system_loop.py.
 """
 
 from __future__ import annotations

@@ -100,3 +100,36 @@ def test_report_block_shows_the_rows_beside_table4(workflow_run):
     assert sources[0].startswith("Table 4") and len(sources) == 5
     assert all(r["diff"].endswith(")") for r in section["rows"][2:])
     assert system_section({"studies": {"paper_case": {}}}, table4) is None
+
+
+def test_the_report_shows_the_block_beside_table4_only_when_the_study_ran(tmp_path):
+    from reports.report import build_report
+    from reports.system_report import system_table_step
+    from tests.test_report import write_sweep
+
+    sweep = write_sweep(tmp_path)
+    files = {}
+    for via, scale in (("master", 1.0), ("fmu", 1.001), ("ssp", 1.001), ("ssp-jacobi", 2.0)):
+        path = tmp_path / f"{via}.json"
+        path.write_text(__import__("json").dumps(_metrics(scale)))
+        files[f"NFTSMC1/paper/{via}"] = str(path)
+    results = tmp_path / "results"
+    system_table_step(files, results / "system/system.csv", results / "system/system.md",
+                      tmp_path / "log")
+
+    def render(studies):
+        out = tmp_path / "report.html"
+        build_report(table_csv=sweep["csv"], figures_dir=sweep["figures"],
+                     provenance={"git_commit": "abc", "versions": {}, "host": "h"},
+                     delta_rms={f"{p}/{i}": 2.0 for p in ("paper", "equal-gain")
+                                for i in (1, 2, 3)},
+                     config={"results": str(results), "studies": studies}, out_html=out)
+        return out.read_text(encoding="utf-8")
+
+    html = render({"paper_case": {}, "fmi_system": {}})
+    block = html[html.index('id="fmi-system"'):html.index('id="figures"')]
+    assert block.count("<tr class=") == 5          # Table 4's row, then the four runs
+    assert "Table 4: our master, PyBullet" in block and "system FMU (fmpy)" in block
+    assert "100 % (" in block and "0.1 % (" in block  # Jacobi x2, the FMU +0.1 %
+    assert "To run them elsewhere" in block
+    assert 'id="fmi-system"' not in render({"paper_case": {}})
