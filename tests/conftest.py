@@ -7,6 +7,7 @@ from collections.abc import Iterator
 import pytest
 
 from plant.robot import TABLE2_ARM, generic_arm
+from plant.trajectory import PAPER_INITIAL_STATE_RAD as PAPER_Q0  # noqa: F401  (for the tests)
 from plant.urdf import write_urdf, write_urdf_file
 
 
