@@ -158,9 +158,10 @@ def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path):
 
 def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_libpython(
         tmp_path):
-    """`fmpy simulate` of the system FMU in a process whose PATH has no Python and where
-    no package of this project (nor casadi, pinocchio, ...) imports; ldd of the container
-    binary and of every nested FMU binary shows no libpython."""
+    """`fmpy validate` passes; `fmpy simulate` of the system FMU runs in a process whose
+    PATH has no Python and where no package of this project (nor casadi, pinocchio, ...)
+    imports; ldd of the container binary and of every nested FMU binary shows no
+    libpython."""
     import subprocess
     import zipfile
 
@@ -177,6 +178,11 @@ def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_l
         ldd = subprocess.run(["ldd", str(tmp_path / "unz" / lib)], capture_output=True,
                              text=True, check=True).stdout
         assert "python" not in ldd.lower(), (lib, ldd)
+    import sys
+
+    proc = subprocess.run([str(Path(sys.executable).parent / "fmpy"), "validate", str(fmu)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and "No problems found" in proc.stdout, proc.stdout
     header, rows = support.fmpy_simulate_isolated(fmu, tmp_path, stop_time=0.2)
     assert rows[-1, 0] == pytest.approx(0.2)
     # the same values as fmpy's simulate_fmu in this process, at the rows both have
