@@ -72,10 +72,22 @@ def _metrics(result, path, window):
     return metrics_from_mcap(path, window_s=window)
 
 
-def compare_case(law: str, params: str, tmp, *, duration: float, window, jacobi: bool):
+@pytest.fixture(scope="module")
+def parts(tmp_path_factory) -> dict[str, Path]:
+    """Plant.fmu and Reference.fmu built once (`fxsmc fmu build --component`), for every
+    system of this module (each build_system would otherwise compile both again)."""
+    from cosim.system_build import component_fmu
+
+    d = tmp_path_factory.mktemp("parts")
+    return {"plant_fmu": component_fmu("plant", d),
+            "reference_fmu": component_fmu("reference", d)}
+
+
+def compare_case(law: str, params: str, tmp, parts, *, duration: float, window,
+                 jacobi: bool):
     """Metrics of our master, the system FMU, the ordered .ssp (and fmpy's Jacobi .ssp)."""
     sc = Scenario(law=law, params=params, plant="reference", via="fmu", duration_s=duration)
-    ssp, fmu = build_system(sc, tmp / "system")
+    ssp, fmu = build_system(sc, tmp / "system", **parts)
     runs = {"fmu": run_system_fmu(fmu), "ordered": run_ssp_ordered(ssp)}
     if jacobi:
         runs["jacobi"] = run_ssp(ssp)
@@ -87,8 +99,9 @@ def compare_case(law: str, params: str, tmp, *, duration: float, window, jacobi:
 
 
 @pytest.fixture(scope="module")
-def short_case(tmp_path_factory):
-    return compare_case("FxNTSMC", "paper", tmp_path_factory.mktemp("loop"), duration=2.0,
+def short_case(tmp_path_factory, parts):
+    return compare_case("FxNTSMC", "paper", tmp_path_factory.mktemp("loop"), parts,
+                        duration=2.0,
                         window=(0.5, 2.0), jacobi=True)
 
 
@@ -110,11 +123,12 @@ def test_short_paper_case_metrics_within_2_percent_of_our_master(short_case):
     assert metrics["master"]["status"] == "completed"
 
 
-def test_ordered_run_follows_our_master_step_for_step_before_the_switching_amplifies(tmp_path):
+def test_system_fmu_follows_our_master_step_for_step_until_switching_amplifies(tmp_path,
+                                                                             parts):
     """0.5 s: the torque series of the system FMU and of our master agree to 1e-9 N m
     (measured: about 1e-12); fmpy's Jacobi run does not (one step late)."""
     sc = Scenario(law="NFTSMC1", params="paper", plant="reference", via="fmu", duration_s=0.5)
-    ssp, fmu = build_system(sc, tmp_path)
+    ssp, fmu = build_system(sc, tmp_path, **parts)
     master = simulate(sc, progress=False).signals["tau"]
     f = run_system_fmu(fmu)
     tau = np.column_stack([f.values[f"law.tau[{i}]"] for i in (1, 2, 3)])[:-1]
@@ -125,11 +139,11 @@ def test_ordered_run_follows_our_master_step_for_step_before_the_switching_ampli
     assert np.max(np.abs(tau_j[:-1] - master[1:])) > 1e-6
 
 
-def test_every_bound_parameter_of_a_non_default_scenario_takes_effect(tmp_path):
+def test_every_bound_parameter_of_a_non_default_scenario_takes_effect(tmp_path, parts):
     sc = Scenario(law="FxNTSMC", params="equal-gain", param_overrides={"beta": 3.0},
                   uncertainty_scale=0.3, disturbance_scale=0.5, substeps=7, ic="custom",
                   q0_rad=(-1.5, -0.9, -0.6), plant="reference", via="fmu", duration_s=0.02)
-    ssp, fmu = build_system(sc, tmp_path)
+    ssp, fmu = build_system(sc, tmp_path, **parts)
     for got in (readback_ssp(ssp), readback_system_fmu(fmu)):
         assert {"law.beta", "law.uncertainty_scale", "plant.disturbance_scale",
                 "plant.substeps", "plant.q0[1]", "reference.q0[1]", "reference.ik_branch"
@@ -147,8 +161,8 @@ def test_every_bound_parameter_of_a_non_default_scenario_takes_effect(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("params", PARAM_SETS)
 @pytest.mark.parametrize("law", LAWS)
-def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path):
-    metrics, _ = compare_case(law, params, tmp_path, duration=20.0, window=TABLE4_WINDOW_S,
+def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path, parts):
+    metrics, _ = compare_case(law, params, tmp_path, parts, duration=20.0, window=TABLE4_WINDOW_S,
                               jacobi=False)
     for name in ("fmu", "ordered"):
         diff = relative_differences(metrics["master"], metrics[name])
@@ -157,7 +171,7 @@ def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path):
 
 
 def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_libpython(
-        tmp_path):
+        tmp_path, parts):
     """`fmpy validate` passes; `fmpy simulate` of the system FMU runs in a process whose
     PATH has no Python and where no package of this project (nor casadi, pinocchio, ...)
     imports; ldd of the container binary and of every nested FMU binary shows no
@@ -168,7 +182,7 @@ def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_l
     from tests.fmu_host import support
 
     sc = Scenario(law="FxNTSMC", params="paper", plant="reference", via="fmu", duration_s=0.2)
-    _, fmu = build_system(sc, tmp_path / "system")
+    _, fmu = build_system(sc, tmp_path / "system", **parts)
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(tmp_path / "unz")
         libs = [n for n in zf.namelist() if n.endswith(".so")]
@@ -241,7 +255,7 @@ int main(int argc, char** argv) {  /* LIB GUID RESOURCES STEPS H STOP VR... */
 """
 
 
-def test_system_fmu_runs_in_a_plain_c_host_as_in_fmpy(tmp_path):
+def test_system_fmu_runs_in_a_plain_c_host_as_in_fmpy(tmp_path, parts):
     """The README's C-host recipe: dlopen the container binary, instantiate with the
     unzipped resources' file URI, no inputs; the outputs equal fmpy's run bit for bit."""
     import shutil
@@ -251,7 +265,7 @@ def test_system_fmu_runs_in_a_plain_c_host_as_in_fmpy(tmp_path):
     from fmpy import read_model_description
 
     sc = Scenario(law="NFTSMC2", params="paper", plant="reference", via="fmu", duration_s=0.3)
-    _, fmu = build_system(sc, tmp_path / "system")
+    _, fmu = build_system(sc, tmp_path / "system", **parts)
     unz = tmp_path / "unz"
     with zipfile.ZipFile(fmu) as zf:
         zf.extractall(unz)
