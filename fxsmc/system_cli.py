@@ -3,6 +3,7 @@
     fxsmc system build --law FxNTSMC [--params paper] [--set beta=3] [--scale 0.2]
                        [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest] --out DIR
     fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
+    fxsmc system run DIR/FxNTSMC.ssp --schedule ordered --out RUN.mcap
 
     add_parser(subparsers)      # adds the `system` command (args.func = main)
     main(args)                  # runs the parsed command; returns the exit code
@@ -28,6 +29,7 @@ class _Usage(Exception):
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     from cosim.scenario import IK_BRANCHES, LAWS, PARAM_SETS
+    from cosim.system_run import SCHEDULES
 
     p = subparsers.add_parser(
         "system", help="the experiment as a standard FMI system (SSP, one system FMU)",
@@ -70,6 +72,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     r.add_argument("system", metavar="SYSTEM.ssp|SYSTEM.fmu")
     r.add_argument("--out", required=True, metavar="RUN.mcap")
     r.add_argument("--encoding", default="json", choices=("json", "ros1"))
+    r.add_argument("--schedule", default="jacobi", choices=SCHEDULES,
+                   help="for an .ssp: jacobi = fmpy's simulate_ssp (every component steps "
+                        "with the previous step's values); ordered = the SSD's connection "
+                        "order with fmpy's FMU classes, the system FMU's schedule")
     r.set_defaults(system_func=_cmd_run)
     return p
 
@@ -163,7 +169,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         raise _Usage(f"{path}: resources/fxsmc-system.json: {exc}") from None
     try:
-        run = run_system(path)
+        run = run_system(path, schedule=args.schedule)
     except SystemSpecError as exc:
         raise _Usage(str(exc)) from None
     except SystemRunError as exc:
@@ -202,6 +208,42 @@ def system_metadata(path: Path) -> dict | None:
             return json.loads(zf.read(METADATA))
     except zipfile.BadZipFile:
         raise SystemSpecError(f"{path}: not an FMU (not a zip file)") from None
+
+
+# -- workflow steps (workflows/rules/system.smk: one call each from workflows/scripts/) ----
+
+def system_build_step(scenario_json: str, out_dir: str | Path, log: str | Path,
+                      law_fmu: str | Path | None = None) -> None:
+    """DIR/<Law>.ssp and DIR/<Law>-system.fmu of the scenario (its plant made the FMU's)."""
+    import json
+    import time
+    from dataclasses import replace
+
+    from cosim.scenario import Scenario
+    from cosim.system_build import build_system
+    from plant.files import append_log
+
+    scenario = replace(Scenario.from_dict(json.loads(scenario_json)), plant="reference",
+                       via="fmu")
+    t0 = time.perf_counter()
+    ssp, fmu = build_system(scenario, out_dir, law_fmu=law_fmu)
+    append_log(log, f"wrote {ssp} and {fmu} ({scenario.law}, {scenario.params}; law FMU "
+                    f"{law_fmu or 'from the cache'}) in {time.perf_counter() - t0:.2f} s")
+
+
+def system_run_step(system: str | Path, schedule: str, out: str | Path, log: str | Path,
+                    encoding: str = "json") -> None:
+    """`fxsmc system run SYSTEM --schedule S --out OUT`; a refusal or failure raises."""
+    from plant.files import append_log
+
+    parser = argparse.ArgumentParser(prog="fxsmc")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["system", "run", str(system), "--schedule", schedule,
+                              "--out", str(out), "--encoding", encoding])
+    rc = main(args)
+    append_log(log, f"fxsmc system run {system} --schedule {schedule}: exit {rc} -> {out}")
+    if rc == EXIT_BAD_INPUT:
+        raise RuntimeError(f"fxsmc system run {system}: rejected (exit 2); see the log")
 
 
 def main(args: argparse.Namespace) -> int:
