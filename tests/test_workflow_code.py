@@ -59,7 +59,7 @@ if "/.snakemake/scripts/" in os.path.abspath(sys.argv[0] if sys.argv else ""):
 TOUCHED = {
     "plant/_native_plant.c": {"simulate"},
     "cosim/recording/writer.py": {"simulate", "metrics", "paper_figures", "report"},
-    "reports/paper_values.py": {"tables", "paper_figures", "study_figures", "report"},
+    "reports/paper_values.py": {"tables", "study_figures", "report"},
     "reports/templates/report.html.j2": {"report"},
     "controllers/nftsmc2.py": {"fmu", "validate_fmu", "simulate", "paper_figures",
                                "study_figures", "report", "urdf"},
@@ -137,7 +137,10 @@ def test_every_file_a_job_used_is_a_code_input_of_its_rule(smoke_copy):
         assert used, trace.name  # the trace works: every step imports the project
         assert used <= derived, (script, sorted(used - derived))
         seen.add(script)
-    assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")}
+    # the fmi_system study's steps are not in the smoke config (they build three more FMUs
+    # and run four masters); their derived inputs are checked by test_derived_inputs_*
+    system_only = {"system_build", "system_run", "system_table"}
+    assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")} - system_only
 
 
 def test_derived_inputs_are_not_everything():
@@ -153,6 +156,10 @@ def test_derived_inputs_are_not_everything():
         assert not {f for f in code[rule] if f.startswith(("fmus/", "plant/_native"))}, rule
     assert not {f for f in code["urdf"] if f.startswith(("fmus/", "reports/", "cosim/loop"))}
     assert "reports/paper_values.py" not in code["metrics"]
+    assert {"cosim/system_build.py", "fmus/system/ssp.py",
+            "fmus/c/fxsmc_fmi2.c"} <= code["system_build"]
+    assert {"cosim/system_run.py", "fmus/system/ssp.py"} <= code["system_run"]
+    assert "reports/system_report.py" in code["system_table"]
 
 
 def _rules_of_every_smk() -> list[tuple[str, str | None, str | None]]:
