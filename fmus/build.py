@@ -78,9 +78,12 @@ def glue_fingerprint() -> str:
     """A hash of everything hand-written that goes into an FMU (glue, headers, flags)."""
     from fmus.codegen import fmi2_header_dir
 
+    from fmus.codegen import FMI3_GLUE, FMI3_HEADERS
+
     h = hashlib.sha256(CODEGEN_VERSION.encode())
-    for path in [GLUE_DIR / f for f in GLUE_FILES] + [fmi2_header_dir() / f
-                                                      for f in FMI2_HEADERS]:
+    hdr = fmi2_header_dir()
+    for path in [GLUE_DIR / f for f in GLUE_FILES + (FMI3_GLUE,)] + \
+            [hdr / f for f in FMI2_HEADERS + FMI3_HEADERS]:
         h.update(path.name.encode())
         h.update(path.read_bytes())
     h.update(" ".join(CFLAGS + LDFLAGS + LIBS).encode())
@@ -144,13 +147,16 @@ def build_spec(law: str, urdf_text: str, params: str | LawParams = "paper", *,
 
 
 def build_fmu(law: str, urdf_text: str, out: str | Path, *, params: str | LawParams = "paper",
-              gravity_mps2: float = GRAVITY_MPS2, cc: str | None = None) -> Path:
+              gravity_mps2: float = GRAVITY_MPS2, cc: str | None = None,
+              fmi_version: int = 2) -> Path:
     """Build `out` (a .fmu file) for `law` on the arm of `urdf_text`; returns its path.
 
     `params`: a named set ("paper", "equal-gain") or a parameter dataclass instance; its
     values become the parameters' start values. Raises ParameterError / NominalModelError
     for bad input and FMUBuildError when compiling fails; `out` is then untouched.
+    fmi_version: 2 (FMI 2.0, scalars q[1] ..) or 3 (FMI 3.0, arrays q with a Dimension).
     """
+    _check_version(fmi_version)
     out = Path(out)
     if out.suffix != ".fmu":
         raise FMUBuildError(f"{out}: an FMU file name must end in .fmu")
@@ -158,19 +164,29 @@ def build_fmu(law: str, urdf_text: str, out: str | Path, *, params: str | LawPar
     casadi_text = casadi_source(functions, f"{spec.model_identifier}_casadi.c")
     origin = (f"the law's CasADi functions and its parameter dataclass "
               f"(controllers/{law.lower()}.py, controllers/params.py)")
-    return package_fmu(spec, casadi_text, law_body(spec, functions), out, origin=origin, cc=cc)
+    return package_fmu(spec, casadi_text, law_body(spec, functions), out, origin=origin, cc=cc,
+                       fmi_version=fmi_version)
+
+
+FMI_VERSIONS = (2, 3)
+
+
+def _check_version(fmi_version) -> None:
+    if fmi_version not in FMI_VERSIONS:
+        raise FMUBuildError(f"fmi_version {fmi_version!r}: choose 2 (FMI 2.0) or 3 (FMI 3.0)")
 
 
 COMPONENTS = ("plant", "reference")
 
 
 def build_component_fmu(component: str, urdf_text: str, out: str | Path, *,
-                        cc: str | None = None) -> Path:
+                        cc: str | None = None, fmi_version: int = 2) -> Path:
     """Build `out` (a .fmu) of the plant or the reference for the arm of `urdf_text`.
 
     Raises NominalModelError for a URDF that is not a serial arm, FMUBuildError when
-    compiling fails; `out` is then untouched.
+    compiling fails; `out` is then untouched. fmi_version: 2 or 3, as for build_fmu.
     """
+    _check_version(fmi_version)
     out = Path(out)
     if out.suffix != ".fmu":
         raise FMUBuildError(f"{out}: an FMU file name must end in .fmu")
@@ -185,26 +201,47 @@ def build_component_fmu(component: str, urdf_text: str, out: str | Path, *,
     spec, functions, body = make(urdf_text)
     casadi_text = casadi_source(functions, f"{spec.model_identifier}_casadi.c",
                                 prefix=f"{spec.model_identifier}_cg_")
-    return package_fmu(spec, casadi_text, body, out, origin=origin, cc=cc)
+    return package_fmu(spec, casadi_text, body, out, origin=origin, cc=cc,
+                       fmi_version=fmi_version)
+
+
+def _describe(spec: FMUSpec, token: str, sources: list[str], fmi_version: int, tool: str,
+              version: str) -> str:
+    if fmi_version == 3:
+        from fmus.fmi3 import model_description3_xml
+
+        return model_description3_xml(spec, token, generation_tool=tool, version=version)
+    return model_description_xml(spec, token, sources, generation_tool=tool, version=version)
 
 
 def package_fmu(spec: FMUSpec, casadi_text: str, body: str, out: Path, *, origin: str,
-                cc: str | None = None) -> Path:
+                cc: str | None = None, fmi_version: int = 2) -> Path:
     """Sources, modelDescription.xml, documentation and the compiled binary of `spec`,
-    zipped into `out` through a temporary file (a failed build leaves `out` untouched)."""
+    zipped into `out` through a temporary file (a failed build leaves `out` untouched).
+    FMI 3.0 (fmi_version 3): the binary under binaries/<platform tuple>/ (x86_64-linux)
+    and sources/buildDescription.xml."""
+    import fmpy
+
     plat, ext = binary_platform()
+    if fmi_version == 3:
+        plat = fmpy.platform_tuple
     find_compiler(cc)  # fail before any work
     ident = spec.model_identifier
     tool = generation_tool()
     version = _package_version()
-    probe = model_description_xml(spec, "{GUID}", [f"{ident}.c"], generation_tool=tool,
-                                  version=version)
+    probe = _describe(spec, "{GUID}", [f"{ident}.c"], fmi_version, tool, version)
     guid = _guid(probe, casadi_text, body, glue_fingerprint())
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"fxsmc-fmu-{ident}-") as tmp:
         root = Path(tmp) / "fmu"
-        sources = write_sources(spec, guid, casadi_text, body, root / "sources", origin=origin)
-        xml = model_description_xml(spec, guid, sources, generation_tool=tool, version=version)
+        sources = write_sources(spec, guid, casadi_text, body, root / "sources", origin=origin,
+                                fmi_version=fmi_version)
+        xml = _describe(spec, guid, sources, fmi_version, tool, version)
+        if fmi_version == 3:
+            from fmus.fmi3 import build_description_xml
+
+            (root / "sources" / "buildDescription.xml").write_text(
+                build_description_xml(ident, CFLAGS), encoding="utf-8")
         (root / "modelDescription.xml").write_text(xml, encoding="utf-8")
         (root / "documentation").mkdir()
         (root / "documentation" / "index.html").write_text(documentation_html(spec, guid),

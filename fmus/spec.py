@@ -68,6 +68,7 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "m": {"m": 1},
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
+    "s": {"s": 1},
 }
 
 # Parameter fields whose Python name is also a signal name (structured-name clash).
@@ -109,8 +110,10 @@ class Variable:
 
     @property
     def flags(self) -> int:
-        """fx_var_flags of the glue: 1 an Integer/Enumeration, 2 a fixed parameter."""
-        return (1 if self.type != "Real" else 0) | (2 if self.variability == "fixed" else 0)
+        """fx_var_flags of the glue: 1 an Integer/Enumeration, 2 a fixed parameter, 4 an
+        Enumeration."""
+        return ((1 if self.type != "Real" else 0) | (2 if self.variability == "fixed" else 0)
+                | (4 if self.type == "Enumeration" else 0))
 
 
 @dataclass(frozen=True)
