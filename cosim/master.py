@@ -119,6 +119,78 @@ def _names(base: str, n: int) -> list[str]:
     return [f"{base}[{i + 1}]" for i in range(n)]
 
 
+def _bind_variables(md, param_names: list[str], where: str) -> dict:
+    """The value references the controller uses, for an FMI 2.0 (scalars q[1] ..) or FMI 3.0
+    (arrays q, tau, ...) FMU: inputs q, dq, q_d, dq_d, ddq_d, outputs tau then the
+    diagnostics (diag_names always element names, s[1] ..), parameters in theta order."""
+    variables = {v.name: v for v in md.modelVariables}
+    version = 3 if str(md.fmiVersion).startswith("3") else 2
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    if version == 3:
+        n = int(variables["n"].start) if "n" in variables else 0
+        if not outs or outs[0].name != "tau":
+            raise FMUError(f"{where}: the first output must be the array tau")
+        diag = [f"{v.name}[{i + 1}]" for v in outs[1:] for i in range(n)]
+        try:
+            inputs = [variables[b].valueReference for b in FMUController.INPUTS]
+        except KeyError as exc:
+            raise FMUError(f"{where}: input {exc.args[0]} missing") from None
+        bases = list(dict.fromkeys(p.partition("[")[0] for p in param_names))
+        missing = [p for p in bases if p not in variables]
+        params = [variables[p].valueReference for p in bases if p in variables]
+        n_out = n * len(outs)
+    else:
+        names = [v.name for v in outs]
+        n = sum(1 for name in names if name.startswith("tau["))
+        if names[:n] != _names("tau", n):
+            raise FMUError(f"{where}: the first outputs must be tau[1..{n}], got {names}")
+        diag = names[n:]
+        try:
+            inputs = [variables[name].valueReference
+                      for base in FMUController.INPUTS for name in _names(base, n)]
+        except KeyError as exc:
+            raise FMUError(f"{where}: input {exc.args[0]} missing") from None
+        missing = [p for p in param_names if p not in variables]
+        params = [variables[p].valueReference for p in param_names if p in variables]
+        n_out = len(outs)
+    if missing:
+        raise FMUError(f"{where}: no parameters {missing} (a {md.modelName} FMU?)")
+    return {"version": version, "n": n, "diag_names": tuple(diag), "input_vrs": inputs,
+            "output_vrs": [v.valueReference for v in outs], "param_vrs": params,
+            "n_out": n_out}
+
+
+def _bind_calls(fmu, version: int, input_vrs, output_vrs, u: np.ndarray, y: np.ndarray,
+                h: float):
+    """exchange(t): set the inputs from `u`, read the outputs into `y`, step h from t; one
+    set, one get and one step call on ctypes buffers allocated here, once."""
+    vr_t, real_t = ctypes.c_uint, ctypes.c_double
+    vr_in = (vr_t * len(input_vrs))(*input_vrs)
+    vr_out = (vr_t * len(output_vrs))(*output_vrs)
+    u_ptr = u.ctypes.data_as(ctypes.POINTER(real_t))
+    y_ptr = y.ctypes.data_as(ctypes.POINTER(real_t))
+    c, n_in, n_out, n_u, n_y = fmu.component, len(input_vrs), len(output_vrs), u.size, y.size
+    if version == 3:
+        set_, get, step = fmu.fmi3SetFloat64, fmu.fmi3GetFloat64, fmu.fmi3DoStep
+        flags = [ctypes.c_bool() for _ in range(3)]
+        last = ctypes.c_double()
+        refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
+
+        def exchange(t: float) -> None:
+            set_(c, vr_in, n_in, u_ptr, n_u)
+            get(c, vr_out, n_out, y_ptr, n_y)
+            step(c, t, h, True, *refs)
+    else:
+        set_, get, step = fmu.fmi2SetReal, fmu.fmi2GetReal, fmu.fmi2DoStep
+
+        def exchange(t: float) -> None:
+            set_(c, vr_in, n_in, u_ptr)
+            get(c, vr_out, n_out, y_ptr)
+            step(c, t, h, 1)
+    exchange.buffers = (vr_in, vr_out)  # kept alive with the closure
+    return exchange
+
+
 class FMUController:
     """One instance of a control-law FMU behind the closed loop's controller protocol.
 
@@ -141,34 +213,14 @@ class FMUController:
             raise ValueError(f"step_s = {step_s!r} must be a finite number > 0")
         md = read_model_description(str(fmu_path))
         self.model_description = md
-        variables = {v.name: v for v in md.modelVariables}
-        outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-        n = sum(1 for name in outputs if name.startswith("tau["))
-        self.n = n
-        if outputs[:n] != _names("tau", n):
-            raise FMUError(f"{fmu_path}: the first outputs must be tau[1..{n}], got {outputs}")
-        self.diag_names = tuple(outputs[n:])
-        try:
-            self.input_vrs = [variables[name].valueReference
-                              for base in self.INPUTS for name in _names(base, n)]
-        except KeyError as exc:
-            raise FMUError(f"{fmu_path}: input {exc.args[0]} missing") from None
-        self.output_vrs = [variables[name].valueReference for name in outputs]
         param_names = [fmu_parameter_name(name) for name in params.names()]
-        missing = [p for p in param_names if p not in variables]
-        if missing:
-            raise FMUError(f"{fmu_path}: no parameters {missing} (a {md.modelName} FMU?)")
-        self.param_vrs = [variables[p].valueReference for p in param_names]
+        b = _bind_variables(md, param_names, str(fmu_path))
+        self.fmi_version, self.n, self.diag_names = b["version"], b["n"], b["diag_names"]
+        self.input_vrs, self.output_vrs = b["input_vrs"], b["output_vrs"]
+        self.param_vrs = b["param_vrs"]
         self.theta = np.array(params.to_vector(), dtype=float)
-
-        # ctypes buffers, allocated once; numpy views fill and read them without copies
-        vr_t, real_t = ctypes.c_uint, ctypes.c_double
-        self._vr_in = (vr_t * len(self.input_vrs))(*self.input_vrs)
-        self._vr_out = (vr_t * len(self.output_vrs))(*self.output_vrs)
-        self._u = np.zeros(len(self.input_vrs))
-        self._y = np.zeros(len(self.output_vrs))
-        self._u_ptr = self._u.ctypes.data_as(ctypes.POINTER(real_t))
-        self._y_ptr = self._y.ctypes.data_as(ctypes.POINTER(real_t))
+        self._u = np.zeros(5 * self.n)
+        self._y = np.zeros(b["n_out"])
 
         self.session = FMUSession(fmu_path, instance_name=instance_name,
                                   logging_on=logging_on, model_description=md)
@@ -176,11 +228,8 @@ class FMUController:
         self.messages = self.session.messages
         self._initialised = False
         self._closed = False
-        self._c = self.fmu.component
-        self._set_real = self.fmu.fmi2SetReal
-        self._get_real = self.fmu.fmi2GetReal
-        self._do_step = self.fmu.fmi2DoStep
-        self._n_in, self._n_out = len(self.input_vrs), len(self.output_vrs)
+        self._exchange = _bind_calls(self.fmu, self.fmi_version, self.input_vrs,
+                                     self.output_vrs, self._u, self._y, self.h)
 
     # -- the controller protocol -------------------------------------------------------
     def reset(self, q0, dq0) -> None:
@@ -188,13 +237,18 @@ class FMUController:
         fmu = self.fmu
         if self._initialised:
             self._call(fmu.reset)
-        self._call(fmu.setupExperiment, startTime=0.0)
-        self._call(fmu.setReal, self.param_vrs, self.theta.tolist())
-        self._call(fmu.enterInitializationMode)
         n = self.n
         u = np.zeros(5 * n)
         u[:n], u[n:2 * n] = np.asarray(q0, dtype=float), np.asarray(dq0, dtype=float)
-        self._call(fmu.setReal, self.input_vrs, u.tolist())
+        if self.fmi_version == 3:  # arrays: one value reference per signal, all elements
+            self._call(fmu.setFloat64, self.param_vrs, self.theta.tolist())
+            self._call(fmu.enterInitializationMode, startTime=0.0)
+            self._call(fmu.setFloat64, self.input_vrs, u.tolist())
+        else:
+            self._call(fmu.setupExperiment, startTime=0.0)
+            self._call(fmu.setReal, self.param_vrs, self.theta.tolist())
+            self._call(fmu.enterInitializationMode)
+            self._call(fmu.setReal, self.input_vrs, u.tolist())
         self._call(fmu.exitInitializationMode)
         self._initialised = True
 
@@ -202,9 +256,7 @@ class FMUController:
         """tau_k (n,) from the inputs at t_k, and the diagnostics; then advance the FMU."""
         np.concatenate((q, dq, q_d, dq_d, ddq_d), out=self._u)
         try:
-            self._set_real(self._c, self._vr_in, self._n_in, self._u_ptr)
-            self._get_real(self._c, self._vr_out, self._n_out, self._y_ptr)
-            self._do_step(self._c, float(t), self.h, 1)
+            self._exchange(float(t))
         except Exception as exc:
             raise self._error(exc) from None
         y = self._y.copy()

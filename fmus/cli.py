@@ -51,6 +51,9 @@ def register(sub) -> None:
                    help="URDF of a fixed-base serial arm of revolute joints (default: the "
                         "paper's Table 2 arm)")
     b.add_argument("--out", required=True, metavar="DIR", help="directory to write the FMU to")
+    b.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="2: FMI 2.0, scalars q[1] .. (default); 3: FMI 3.0, per-joint arrays "
+                        "q, tau, ... with a Dimension")
     b.set_defaults(func=_cmd_build)
 
     v = actions.add_parser(
@@ -97,9 +100,11 @@ def _cmd_build(args: argparse.Namespace) -> int:
     target = out_dir / f"{stem}.fmu"
     try:
         if args.law:
-            path = build_fmu(args.law, urdf_text, target, params=params)
+            path = build_fmu(args.law, urdf_text, target, params=params,
+                             fmi_version=args.fmi_version)
         else:
-            path = build_component_fmu(args.component, urdf_text, target)
+            path = build_component_fmu(args.component, urdf_text, target,
+                                       fmi_version=args.fmi_version)
     except NominalModelError as exc:
         return _fail("build", f"--urdf {origin}: {exc}")
     except ParameterError as exc:
@@ -114,7 +119,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     counts = {c: sum(v.causality == c for v in md.modelVariables)
               for c in ("input", "output", "parameter")}
     what = f"{args.law} ({params})" if args.law else f"the {args.component}"
-    print(f"wrote {path}: {what} for {origin}; {counts['input']} inputs, "
+    print(f"wrote {path}: FMI {md.fmiVersion} {what} for {origin}; {counts['input']} inputs, "
           f"{counts['output']} outputs, {counts['parameter']} parameters")
     return EXIT_OK
 

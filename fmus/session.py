@@ -1,4 +1,5 @@
-"""One FMU instance through fmpy's `FMU2Slave`, with everything the FMU logs captured.
+"""One FMU instance through fmpy's `FMU2Slave` (or `FMU3Slave` for an FMI 3.0 FMU: the
+version is read from its modelDescription.xml), with everything the FMU logs captured.
 
     with FMUSession("FxNTSMC.fmu") as s:
         s.fmu.setupExperiment(startTime=0.0)          # fmpy's API (raises on fmi2Error)
@@ -38,6 +39,10 @@ class FMUSession:
             raise ValueError(f"{path}: not a co-simulation FMU")
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.messages: list[tuple[int, str, str]] = []
+        self.fmi_version = 3 if str(self.md.fmiVersion).startswith("3") else 2
+        if self.fmi_version == 3:
+            self._open3(path, instance_name, logging_on)
+            return
 
         def log(_env, _name, status, category, message):
             # the fxsmc glue passes a finished text as the printf format, '%' doubled
@@ -74,6 +79,34 @@ class FMUSession:
             self.fmu.freeLibrary()
             self._remove_dir()
             raise RuntimeError(f"fmi2Instantiate failed: {self.last_message()}")
+
+    def _open3(self, path: Path, instance_name: str, logging_on: bool) -> None:
+        """The FMI 3.0 instance: fmpy's FMU3Slave, our logger (FMI 3.0 passes plain text)."""
+        from fmpy import extract
+        from fmpy.fmi3 import FMU3Slave
+
+        def log(_env, status, category, message):
+            self.messages.append((int(status), (category or b"").decode(errors="replace"),
+                                  (message or b"").decode(errors="replace")))
+
+        self._log3 = log
+        self._own_dir = path.is_file()
+        self.unzipdir = extract(str(path)) if self._own_dir else str(path)
+        self._closed = False
+        try:
+            self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                 instanceName=instance_name)
+        except BaseException:
+            self._remove_dir()
+            raise
+        try:
+            self.fmu.instantiate(loggingOn=logging_on, logMessage=log)
+        except BaseException:
+            self.fmu.freeLibrary()
+            self._remove_dir()
+            raise RuntimeError(f"fmi3InstantiateCoSimulation failed: {self.last_message()}") \
+                from None
 
     # -- calls ---------------------------------------------------------------------------
     def status(self, function: str, *args) -> int:

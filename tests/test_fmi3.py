@@ -1,0 +1,279 @@
+"""FMI 3.0 FMUs (`fxsmc fmu build --fmi-version 3`): arrays, validation, parity, boundary.
+
+The FMI 3.0 FMU of a component shares the C core with its FMI 2.0 FMU (fmus/c/fxsmc_core.c),
+so the torques must be the same bits; these tests compare three independent paths (FMI 3.0
+FMU, FMI 2.0 FMU, the CasADi law in process) and read the FMU's log for every refusal.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+
+from cosim.loop import run_scenario, simulate
+from cosim.master import FMUController
+from cosim.parts import law_params, robot_for
+from cosim.scenario import Scenario
+from fmus.build import build_component_fmu, build_fmu
+from fmus.session import FMUSession
+from tests.fmu_host import support
+
+FMPY_CLI = Path(sys.executable).parent / "fmpy"
+
+
+def _fmi3(tmp_path_factory, law: str, pset: str = "paper", n_dof: int = 3) -> Path:
+    out = tmp_path_factory.mktemp(f"fmi3-{law}-{pset}-{n_dof}") / f"{law}.fmu"
+    return build_fmu(law, support.urdf_text(n_dof), out, params=pset, fmi_version=3)
+
+
+@pytest.fixture(scope="module")
+def fx3(tmp_path_factory) -> Path:
+    return _fmi3(tmp_path_factory, "FxNTSMC")
+
+
+@pytest.fixture(scope="module")
+def components3(tmp_path_factory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("fmi3-components")
+    return {c: build_component_fmu(c, support.urdf_text(3), d / f"{c}.fmu", fmi_version=3)
+            for c in ("plant", "reference")}
+
+
+def test_fmi3_model_description_has_arrays_units_and_structure(fx3):
+    md = read_model_description(str(fx3))
+    assert md.fmiVersion == "3.0"
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(fx3) as z:
+        cs = ET.fromstring(z.read("modelDescription.xml")).find("CoSimulation").attrib
+    assert cs["canGetAndSetFMUState"] == cs["canSerializeFMUState"] == "true"
+    assert cs["providesIntermediateUpdate"] == cs["hasEventMode"] == "false"
+    v = {x.name: x for x in md.modelVariables}
+    assert v["n"].causality == "structuralParameter" and int(v["n"].start) == 3
+    for name in ("q", "dq", "q_d", "dq_d", "ddq_d", "tau", "s", "v2_hat", "Gamma"):
+        assert [d.variable.name for d in v[name].dimensions] == ["n"], name
+    assert v["q"].unit == "rad" and v["q"].displayUnit == "deg"
+    assert v["tau"].unit == "N.m" and v["tau"].initial == "calculated"
+    assert v["q_exp"].causality == "parameter" and v["q_exp"].variability == "tunable"
+    outs = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert "q" in outs["tau"] and "dq" in outs["tau"]
+    assert outs["v2_hat"] == set()  # an observer state: no direct feedthrough
+    assert [u.variable.name for u in md.initialUnknowns][:1] == ["tau"]
+    with zipfile.ZipFile(fx3) as z:
+        names = z.namelist()
+    assert "binaries/x86_64-linux/FxNTSMC.so" in names
+    assert "sources/buildDescription.xml" in names
+
+
+@pytest.mark.parametrize("which", ["law", "plant", "reference"])
+def test_fmpy_validate_is_clean(fx3, components3, which):
+    path = fx3 if which == "law" else components3[which]
+    assert validate_fmu(str(path)) == []
+    assert "No problems found" in subprocess.run(
+        [str(FMPY_CLI), "validate", str(path)], capture_output=True, text=True).stdout
+
+
+def test_fmpy_simulate_without_project_python_and_no_libpython(fx3, tmp_path):
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    env = {"PATH": str(empty), "LANG": "C", "HOME": str(tmp_path)}
+    assert not shutil.which("fxsmc", path=env["PATH"])
+    out = tmp_path / "out.csv"
+    proc = subprocess.run([sys.executable, "-c", "import sys; from fmpy.cli import main; sys.argv[0] = \"fmpy\"; sys.exit(main())", "simulate", str(fx3),
+                           "--stop-time", "0.05", "--output-file", str(out)],
+                          capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_text().splitlines()[0].startswith('"time","tau"')
+    with zipfile.ZipFile(fx3) as z:
+        lib = tmp_path / "FxNTSMC.so"
+        lib.write_bytes(z.read("binaries/x86_64-linux/FxNTSMC.so"))
+    ldd = subprocess.run(["ldd", str(lib)], capture_output=True, text=True, check=True).stdout
+    assert "python" not in ldd.lower()
+
+
+def _three_paths(tmp_path_factory, law: str, pset: str, duration: float):
+    scenario = Scenario(law=law, params=pset, duration_s=duration, via="fmu")
+    params = law_params(scenario, robot_for(scenario).n_dof)
+    fmu3 = _fmi3(tmp_path_factory, law, pset)
+    r3 = simulate(scenario, progress=False,
+                  controller=FMUController(fmu3, params, scenario.step_s))
+    r2 = run_scenario(scenario, progress=False)  # the FMI 2.0 FMU (cached build)
+    rp = run_scenario(Scenario(law=law, params=pset, duration_s=duration, via="python"),
+                      progress=False)
+    return r3, r2, rp
+
+
+def _assert_identical(r3, r2, rp, steps: int):
+    assert r3.status == r2.status == rp.status == "completed"
+    assert r3.signals["tau"].shape == (steps, 3)
+    for k in rp.signals:
+        assert np.array_equal(r3.signals[k], r2.signals[k]), k
+        assert np.array_equal(r3.signals[k], rp.signals[k]), k
+
+
+def test_paper_case_fmi3_bit_identical_to_fmi2_and_in_process(tmp_path_factory):
+    _assert_identical(*_three_paths(tmp_path_factory, "FxNTSMC", "paper", 20.0), 20000)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("law", support.LAWS)
+@pytest.mark.parametrize("pset", support.PSETS)
+def test_every_law_and_set_fmi3_bit_identical(tmp_path_factory, law, pset):
+    _assert_identical(*_three_paths(tmp_path_factory, law, pset, 20.0), 20000)
+
+
+def _session(path, **kw) -> FMUSession:
+    s = FMUSession(path, **kw)
+    assert s.fmi_version == 3
+    return s
+
+
+def _vr(s: FMUSession, name: str) -> int:
+    return s.vr[name]
+
+
+def _init(s: FMUSession, q0=(0.1, 0.2, 0.3)):
+    s.fmu.enterInitializationMode(startTime=0.0)
+    s.fmu.setFloat64([_vr(s, "q")], list(q0))
+    s.fmu.exitInitializationMode()
+
+
+def test_state_save_restore_and_serialize(fx3):
+    with _session(fx3) as s:
+        _init(s)
+        tau, v2 = _vr(s, "tau"), _vr(s, "v2_hat")
+        s.fmu.setFloat64([_vr(s, "dq")], [0.5, -0.2, 0.1])
+        s.fmu.doStep(0.0, 1e-3)
+        state = s.fmu.getFMUState()
+        blob = s.fmu.serializeFMUState(state)
+        first = [s.fmu.getFloat64([tau, v2], 6) for _ in range(1)]
+        for k in range(1, 5):
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        after = s.fmu.getFloat64([tau, v2], 6)
+        s.fmu.setFMUState(state)
+        assert s.fmu.getFloat64([tau, v2], 6) == first[0]
+        restored = s.fmu.deserializeFMUState(blob)
+        for k in range(1, 5):
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        assert s.fmu.getFloat64([tau, v2], 6) == after
+        s.fmu.setFMUState(restored)
+        assert s.fmu.getFloat64([tau, v2], 6) == first[0]
+        assert after != first[0]
+        s.fmu.freeFMUState(state)
+        s.fmu.freeFMUState(restored)
+
+
+def _status(s: FMUSession, fn: str, *args) -> int:
+    return s.status(fn, *args)
+
+
+def _f64(values):
+    return (ctypes.c_double * len(values))(*values)
+
+
+def _vrs(*vrs):
+    return (ctypes.c_uint32 * len(vrs))(*vrs)
+
+
+def test_invalid_parameter_refused_at_exit_init_naming_it(fx3):
+    with _session(fx3) as s:
+        s.fmu.enterInitializationMode(startTime=0.0)
+        assert _status(s, "fmi3SetFloat64", _vrs(_vr(s, "beta")), 1, _f64([1.0]), 1) == 0
+        assert _status(s, "fmi3ExitInitializationMode") == 3
+        assert any("FxNTSMC.beta = 1 violates the rule" in m for m in s.errors())
+        assert _status(s, "fmi3SetFloat64", _vrs(_vr(s, "beta")), 1, _f64([3.0]), 1) == 0
+        assert _status(s, "fmi3ExitInitializationMode") in (0, 1)
+
+
+def test_non_finite_input_refused_with_its_name(fx3):
+    with _session(fx3) as s:
+        _init(s)
+        q = _vr(s, "q")
+        assert _status(s, "fmi3SetFloat64", _vrs(q), 1, _f64([0.1, float("nan"), 0.3]), 3) == 0
+        out = (ctypes.c_double * 3)()
+        assert _status(s, "fmi3GetFloat64", _vrs(_vr(s, "tau")), 1, out, 3) == 3
+        assert any("input q[2] = nan is not finite" in m for m in s.errors())
+        b = ctypes.c_bool()
+        t = ctypes.c_double()
+        assert _status(s, "fmi3DoStep", 0.0, 1e-3, True, ctypes.byref(b), ctypes.byref(b),
+                       ctypes.byref(b), ctypes.byref(t)) == 3
+        assert t.value == 0.0  # the state was not advanced
+
+
+def test_wrong_counts_types_and_structural_parameter_are_refused(fx3):
+    with _session(fx3) as s:
+        q = _vr(s, "q")
+        assert _status(s, "fmi3SetFloat64", _vrs(q), 1, _f64([0.1, 0.2]), 2) == 3
+        assert "nValues = 2, but the 1 value references have 3 elements" in s.errors()[-1]
+        n = (ctypes.c_uint64 * 1)(4)
+        assert _status(s, "fmi3SetUInt64", _vrs(_vr(s, "n")), 1, n, 1) == 3
+        assert "structural parameter n is fixed at 3" in s.errors()[-1]
+        assert _status(s, "fmi3SetFloat64", _vrs(_vr(s, "tau")), 1, _f64([0.0] * 3), 3) == 3
+        assert "is an output and cannot be set" in s.errors()[-1]
+
+
+def test_instantiation_token_checked(fx3, tmp_path):
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Slave
+
+    md = read_model_description(str(fx3))
+    d = extract(str(fx3), unzipdir=str(tmp_path / "x"))
+    messages = []
+    fmu = FMU3Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=d,
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
+    with pytest.raises(Exception):
+        fmu.instantiate(logMessage=lambda env, st, cat, msg: messages.append(msg.decode()))
+    assert any("instantiationToken" in m and "does not match" in m for m in messages)
+    fmu.freeLibrary()
+
+
+def test_reset_many_cycles_and_several_instances(fx3):
+    with _session(fx3, instance_name="a") as a, _session(fx3, instance_name="b") as b:
+        _init(a, (0.1, 0.2, 0.3))
+        _init(b, (0.3, 0.2, 0.1))
+        ta, tb = a.fmu.getFloat64([_vr(a, "tau")], 3), b.fmu.getFloat64([_vr(b, "tau")], 3)
+        assert ta != tb
+        a.fmu.reset()
+        _init(a, (0.3, 0.2, 0.1))
+        assert a.fmu.getFloat64([_vr(a, "tau")], 3) == tb
+    for _ in range(50):
+        with _session(fx3) as s:
+            _init(s)
+            s.fmu.doStep(0.0, 1e-3)
+
+
+def test_six_dof_arm_fmi3_builds_validates_and_runs(tmp_path_factory):
+    path = _fmi3(tmp_path_factory, "FxNTSMC", n_dof=6)
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert int({v.name: v for v in md.modelVariables}["n"].start) == 6
+    from controllers import named_params
+
+    c = FMUController(path, named_params("FxNTSMC", "paper", n_dof=6), 1e-3)
+    try:
+        c.reset(np.full(6, 0.1), np.zeros(6))
+        tau, diag = c.step(0.0, np.full(6, 0.1), np.zeros(6), np.zeros(6), np.zeros(6),
+                           np.zeros(6))
+        assert tau.shape == (6,) and np.all(np.isfinite(tau)) and np.any(tau != 0)
+        assert len(c.diag_names) == diag.size
+    finally:
+        c.close()
+
+
+def test_cli_builds_fmi3(tmp_path, capsys):
+    from fxsmc.cli import main
+
+    assert main(["fmu", "build", "--law", "NFTSMC1", "--fmi-version", "3", "--out",
+                 str(tmp_path)]) == 0
+    assert "FMI 3.0" in capsys.readouterr().out
+    assert read_model_description(str(tmp_path / "NFTSMC1.fmu")).fmiVersion == "3.0"
+
+
