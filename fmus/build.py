@@ -76,9 +76,7 @@ def binary_platform() -> tuple[str, str]:
 
 def glue_fingerprint() -> str:
     """A hash of everything hand-written that goes into an FMU (glue, headers, flags)."""
-    from fmus.codegen import fmi2_header_dir
-
-    from fmus.codegen import FMI3_GLUE, FMI3_HEADERS
+    from fmus.codegen import FMI3_GLUE, FMI3_HEADERS, fmi2_header_dir
 
     h = hashlib.sha256(CODEGEN_VERSION.encode())
     hdr = fmi2_header_dir()

@@ -87,7 +87,8 @@ def test_fmpy_simulate_without_project_python_and_no_libpython(fx3, tmp_path):
     env = {"PATH": str(empty), "LANG": "C", "HOME": str(tmp_path)}
     assert not shutil.which("fxsmc", path=env["PATH"])
     out = tmp_path / "out.csv"
-    proc = subprocess.run([sys.executable, "-c", "import sys; from fmpy.cli import main; sys.argv[0] = \"fmpy\"; sys.exit(main())", "simulate", str(fx3),
+    fmpy_main = "import sys; from fmpy.cli import main; sys.argv[0] = 'fmpy'; sys.exit(main())"
+    proc = subprocess.run([sys.executable, "-c", fmpy_main, "simulate", str(fx3),
                            "--stop-time", "0.05", "--output-file", str(out)],
                           capture_output=True, text=True, env=env, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -229,7 +230,7 @@ def test_instantiation_token_checked(fx3, tmp_path):
     messages = []
     fmu = FMU3Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=d,
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
-    with pytest.raises(Exception):
+    with pytest.raises(Exception, match="Failed to instantiate"):  # noqa: B017 (fmpy raises Exception)
         fmu.instantiate(logMessage=lambda env, st, cat, msg: messages.append(msg.decode()))
     assert any("instantiationToken" in m and "does not match" in m for m in messages)
     fmu.freeLibrary()
@@ -277,3 +278,12 @@ def test_cli_builds_fmi3(tmp_path, capsys):
     assert read_model_description(str(tmp_path / "NFTSMC1.fmu")).fmiVersion == "3.0"
 
 
+
+
+@pytest.mark.parametrize("which", ["law", "plant", "reference"])
+def test_fxsmc_fmu_validate_checks_fmi3(fx3, components3, which):
+    from fmus.validate import check_fmu
+
+    report = check_fmu(fx3 if which == "law" else components3[which])
+    assert report.ok, report.text()
+    assert "run (FMI 3.0)" in report.text()
