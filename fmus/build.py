@@ -242,8 +242,8 @@ def package_fmu(spec: FMUSpec, casadi_text: str, body: str, out: Path, *, origin
                 build_description_xml(ident, CFLAGS), encoding="utf-8")
         (root / "modelDescription.xml").write_text(xml, encoding="utf-8")
         (root / "documentation").mkdir()
-        (root / "documentation" / "index.html").write_text(documentation_html(spec, guid),
-                                                           encoding="utf-8")
+        (root / "documentation" / "index.html").write_text(
+            documentation_html(spec, guid, fmi_version), encoding="utf-8")
         compile_binary(root / "sources", ident, root / "binaries" / plat / f"{ident}{ext}", cc)
         with atomic_output(out) as part:  # honours the umask, as every output does
             _zip_dir(root, part)

@@ -338,9 +338,11 @@ CMAKE_TEMPLATE = """\
 #   cmake -S sources -B build -DCMAKE_BUILD_TYPE=Release
 #   cmake --build build --config Release
 # then copy the library into the FMU as binaries/<platform>/{id}.<so|dll|dylib>
-# (FMI 2.0 platforms: linux64, win64, darwin64). `fmpy compile {id}.fmu` works too (it
-# reads <SourceFiles> from modelDescription.xml); this file adds the floating-point flags
-# that keep the FMU bit-identical to CasADi's evaluation, and links libm.
+# (FMI 2.0: linux64, win64, darwin64; FMI 3.0: x86_64-linux, x86_64-windows, ...).
+# `fmpy compile {id}.fmu` works too (it reads <SourceFiles> from an FMI 2.0
+# modelDescription.xml, sources/buildDescription.xml of an FMI 3.0 FMU); this file adds
+# the floating-point flags that keep the FMU bit-identical to CasADi's evaluation, and
+# links libm.
 cmake_minimum_required(VERSION 3.10)
 project({id} C)
 add_library({id} SHARED {id}.c)

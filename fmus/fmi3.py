@@ -65,8 +65,14 @@ class Variable3:
         return len(self.elements) if self.elements else 1
 
 
-def _array_description(first: Variable) -> str:
-    """Element 1's description for the array: 'joint 1' -> 'joint i', 's_1' -> 's_i'."""
+def _array_description(elements: list[Variable]) -> str:
+    """The array's description: element 1's with 'joint 1' -> 'joint i', 's_1' -> 's_i';
+    for the 3-vectors the words that differ between the elements joined ('x, y, z')."""
+    first = elements[0]
+    if first.base in FIXED_3:
+        words = [e.description.split(" ") for e in elements]
+        if len({len(w) for w in words}) == 1:
+            return " ".join(", ".join(dict.fromkeys(col)) for col in zip(*words, strict=True))
     text = re.sub(r"(?<=[ _])1\b", "i", first.description)
     return text + " (one element per joint)" if text != first.description else text
 
@@ -90,7 +96,7 @@ def variables3(spec: FMUSpec) -> list[Variable3]:
         typ = {"Real": "Float64", "Integer": "Int32"}.get(first.type, first.type)
         if "[" in first.name:
             dim = N_NAME if (len(g) == spec.n_dof and first.base not in FIXED_3) else str(len(g))
-            name, text = first.base, _array_description(first)
+            name, text = first.base, _array_description(g)
         else:
             dim, name, text = None, first.name, first.description
         out.append(Variable3(name=name, vr=len(out), type=typ, elements=tuple(g),
@@ -251,3 +257,40 @@ def build_description_xml(ident: str, cflags: tuple[str, ...]) -> str:
     ET.indent(root, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") \
         + "\n"
+
+
+def run_check(md, unzipdir: str) -> tuple[list[str], str]:
+    """`fxsmc fmu validate`'s run of an FMI 3.0 FMU: initialise with the start values, 100
+    steps of the default step, an FMU state round trip (serialized too) that must give the
+    same outputs. Returns (problems, note); never raises for a bad FMU."""
+    from fmus.session import FMUSession
+
+    outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Float64"]
+    vrs = [v.valueReference for v in outs]
+    n_val = sum(element_count(v) for v in outs)
+    h = float(md.defaultExperiment.stepSize) if md.defaultExperiment else DEFAULT_STEP_S
+    problems: list[str] = []
+    try:
+        with FMUSession(unzipdir, model_description=md) as s:
+            s.fmu.enterInitializationMode(startTime=0.0)
+            s.fmu.exitInitializationMode()
+            for k in range(50):
+                s.fmu.doStep(k * h, h)
+            blob = s.fmu.serializeFMUState(s.fmu.getFMUState())
+            y0 = s.fmu.getFloat64(vrs, n_val)
+            for k in range(50, 100):
+                s.fmu.doStep(k * h, h)
+            s.fmu.setFMUState(s.fmu.deserializeFMUState(blob))
+            if s.fmu.getFloat64(vrs, n_val) != y0:
+                problems.append("restoring a serialized FMU state changed the outputs")
+    except Exception as exc:  # a bad FMU: report, never raise
+        problems.append(f"the run failed: {exc}")
+    return problems, f"100 steps of {h:g} s; FMU state round trip exact"
+
+
+def element_count(v) -> int:
+    """Number of elements of an FMI 3.0 variable read by fmpy (its Dimensions multiplied)."""
+    size = 1
+    for d in getattr(v, "dimensions", None) or []:
+        size *= int(d.start) if d.start is not None else int(d.variable.start)
+    return size

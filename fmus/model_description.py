@@ -117,8 +117,9 @@ def model_description_xml(spec: FMUSpec, guid: str, source_files: list[str], *,
         + "\n"
 
 
-def documentation_html(spec: FMUSpec, guid: str) -> str:
-    """documentation/index.html: the variables and the step convention, self-contained."""
+def documentation_html(spec: FMUSpec, guid: str, fmi_version: int = 2) -> str:
+    """documentation/index.html: the variables and the step convention, self-contained.
+    fmi_version 3: the FMI 3.0 variables (arrays) and function names."""
     from html import escape
 
     intro = spec.description or (
@@ -128,16 +129,27 @@ def documentation_html(spec: FMUSpec, guid: str) -> str:
         f"<tr><td><code>{escape(v.name)}</code></td><td>{v.vr}</td><td>{v.causality}</td>"
         f"<td>{escape(v.unit or '')}</td><td>{'' if v.start is None else repr(v.start)}</td>"
         f"<td>{escape(v.description)}</td></tr>" for v in spec.variables)
+    convention = spec.convention or LAW_CONVENTION
+    if fmi_version == 3:
+        from fmus.fmi3 import variables3
+
+        rows = "\n".join(
+            f"<tr><td><code>{escape(v.name)}</code></td><td>{v.vr}</td><td>{v.causality}</td>"
+            f"<td>{escape((v.elements[0].unit or '') if v.elements else '')}</td>"
+            f"<td>{escape(' '.join(repr(e.start) for e in v.elements if e.start is not None))}"
+            f"</td><td>{escape(v.description)}</td></tr>" for v in variables3(spec))
+        convention = convention.replace("fmi2", "fmi3")
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>{spec.model_identifier}</title>
 <style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
 td,th{{border-bottom:1px solid #ccc;padding:2px 8px;text-align:left;vertical-align:top}}
 table{{border-collapse:collapse}}</style></head><body>
-<h1>{escape(spec.law)} &mdash; FMI 2.0 co-simulation FMU</h1>
-<p>{escape(intro)} GUID <code>{escape(guid)}</code>. No Python or other run-time is needed:
+<h1>{escape(spec.law)} &mdash; FMI {fmi_version}.0 co-simulation FMU</h1>
+<p>{escape(intro)} {"instantiationToken" if fmi_version == 3 else "GUID"}
+<code>{escape(guid)}</code>. No Python or other run-time is needed:
 the binary depends only on the C library and libm.</p>
 <h2>Step convention</h2>
-{spec.convention or LAW_CONVENTION}
+{convention}
 <h2>Variables</h2>
 <table><tr><th>name</th><th>vr</th><th>causality</th><th>unit</th><th>start</th>
 <th>description</th></tr>

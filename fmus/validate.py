@@ -30,6 +30,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 
 from fmus.session import FMUSession
 
@@ -101,7 +102,7 @@ def _fxsmc_params(md):
     if str(md.fmiVersion).startswith("3"):  # arrays: the elements as FMI 2.0 names them
         n = int(next(v.start for v in md.modelVariables if v.name == "n"))
         values = [float(x) for v in params for x in str(v.start).split()]
-        params = [type("P", (), {"name": f"{v.name}[{i + 1}]" if v.dimensions else v.name})
+        params = [SimpleNamespace(name=f"{v.name}[{i + 1}]" if v.dimensions else v.name)
                   for v in params for i in range(len(str(v.start).split()))]
     else:
         values = [float(v.start) for v in params]
@@ -223,41 +224,11 @@ def check_fmu(path: str | Path) -> ValidationReport:
 
 
 def _smoke_run3(md, unzipdir: str) -> Check:
-    """FMI 3.0: initialise with the start values, 100 steps of the default step, an FMU
-    state round trip (serialized too) that must reproduce the outputs exactly."""
-    from fmus.session import FMUSession
+    from fmus.fmi3 import run_check
 
     c = Check("run (FMI 3.0)")
-    outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Float64"]
-    vrs = [v.valueReference for v in outs]
-    n_val = sum(int(np_prod(v)) for v in outs)
-    h = float(md.defaultExperiment.stepSize) if md.defaultExperiment else 1e-3
-    try:
-        with FMUSession(unzipdir, model_description=md) as s:
-            s.fmu.enterInitializationMode(startTime=0.0)
-            s.fmu.exitInitializationMode()
-            for k in range(50):
-                s.fmu.doStep(k * h, h)
-            state = s.fmu.getFMUState()
-            blob = s.fmu.serializeFMUState(state)
-            y0 = s.fmu.getFloat64(vrs, n_val)
-            for k in range(50, 100):
-                s.fmu.doStep(k * h, h)
-            s.fmu.setFMUState(s.fmu.deserializeFMUState(blob))
-            if s.fmu.getFloat64(vrs, n_val) != y0:
-                c.problems.append("restoring a serialized FMU state changed the outputs")
-            c.note = f"100 steps of {h:g} s; FMU state round trip exact"
-    except Exception as exc:  # a bad FMU: report, never raise
-        c.problems.append(f"the run failed: {exc}")
+    c.problems, c.note = run_check(md, unzipdir)
     return c
-
-
-def np_prod(v) -> int:
-    """Number of elements of an FMI 3.0 variable (its Dimensions' sizes multiplied)."""
-    size = 1
-    for d in getattr(v, "dimensions", []) or []:
-        size *= int(d.start) if d.start is not None else int(d.variable.start)
-    return size
 
 
 # A Python-hosted FMU (pythonfmu and the like) links no libpython: it leaves the Python C

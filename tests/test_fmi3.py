@@ -73,9 +73,9 @@ def test_fmi3_model_description_has_arrays_units_and_structure(fx3):
     assert "sources/buildDescription.xml" in names
 
 
-@pytest.mark.parametrize("which", ["law", "plant", "reference"])
-def test_fmpy_validate_is_clean(fx3, components3, which):
-    path = fx3 if which == "law" else components3[which]
+@pytest.mark.parametrize("which", ["FxNTSMC", "NFTSMC1", "NFTSMC2", "plant", "reference"])
+def test_fmpy_validate_is_clean(tmp_path_factory, fx3, components3, which):
+    path = {"FxNTSMC": fx3, **components3}.get(which) or _fmi3(tmp_path_factory, which)
     assert validate_fmu(str(path)) == []
     assert "No problems found" in subprocess.run(
         [str(FMPY_CLI), "validate", str(path)], capture_output=True, text=True).stdout
@@ -287,3 +287,77 @@ def test_fxsmc_fmu_validate_checks_fmi3(fx3, components3, which):
     report = check_fmu(fx3 if which == "law" else components3[which])
     assert report.ok, report.text()
     assert "run (FMI 3.0)" in report.text()
+
+
+def test_plant_refuses_non_finite_and_too_large_torque(components3):
+    with _session(components3["plant"]) as s:
+        _init_plain(s)
+        tau = _vr(s, "tau")
+        for bad, fragment in ((float("inf"), "tau[1] = inf"), (1e7, "tau[1]")):
+            assert _status(s, "fmi3SetFloat64", _vrs(tau), 1, _f64([bad, 0.0, 0.0]), 3) == 0
+            out = (ctypes.c_double * 3)()
+            assert _status(s, "fmi3GetFloat64", _vrs(_vr(s, "ddq")), 1, out, 3) == 3
+            assert fragment in s.errors()[-1]
+        assert _status(s, "fmi3SetFloat64", _vrs(tau), 1, _f64([0.0, 0.0, 0.0]), 3) == 0
+        s.fmu.doStep(0.0, 1e-3)  # a refused call changed nothing: the instance goes on
+
+
+def test_reference_enumeration_is_int64_and_checked(components3):
+    with _session(components3["reference"]) as s:
+        branch = _vr(s, "ik_branch")
+        s.fmu.enterInitializationMode(startTime=0.0, stopTime=1.0)
+        assert _status(s, "fmi3SetInt64", _vrs(branch), 1, (ctypes.c_int64 * 1)(7), 1) == 0
+        assert _status(s, "fmi3ExitInitializationMode") == 3
+        assert any("ik_branch must be 0 (nearest)" in m for m in s.errors())
+        assert _status(s, "fmi3SetInt32", _vrs(branch), 1, (ctypes.c_int32 * 1)(1), 1) == 3
+        assert "is of type Enumeration (Int64), not Int32" in s.errors()[-1]
+        assert _status(s, "fmi3SetInt64", _vrs(branch), 1, (ctypes.c_int64 * 1)(1), 1) == 0
+        assert _status(s, "fmi3ExitInitializationMode") == 0
+        s.fmu.doStep(0.0, 1e-3)
+        assert s.fmu.getFloat64([_vr(s, "time")]) == [1e-3]
+
+
+def _init_plain(s: FMUSession) -> None:
+    s.fmu.enterInitializationMode(startTime=0.0)
+    s.fmu.exitInitializationMode()
+
+
+def test_fxsmc_run_with_an_fmi3_fmu(fx3, tmp_path):
+    out = tmp_path / "run.mcap"
+    r = subprocess.run([str(Path(sys.executable).parent / "fxsmc"), "run", "--law", "FxNTSMC",
+                        "--via", "fmu", "--fmu", str(fx3), "--duration", "0.2", "--out",
+                        str(out), "--no-progress"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert out.is_file()
+
+
+def _run3(unzipdir: Path, u: np.ndarray) -> np.ndarray:
+    """tau over the input rows `u` (q, dq, q_d, dq_d, ddq_d per row) of an extracted FMU."""
+    md = read_model_description(str(unzipdir))
+    rows = []
+    with FMUSession(unzipdir, model_description=md) as s:
+        vin = [s.vr[b] for b in ("q", "dq", "q_d", "dq_d", "ddq_d")]
+        s.fmu.enterInitializationMode(startTime=0.0)
+        s.fmu.setFloat64(vin, list(u[0]))
+        s.fmu.exitInitializationMode()
+        for k, row in enumerate(u):
+            s.fmu.setFloat64(vin, list(row))
+            rows.append(s.fmu.getFloat64([s.vr["tau"]], 3))
+            s.fmu.doStep(k * support.H, support.H)
+    return np.array(rows)
+
+
+def test_sources_rebuild_with_fmpy_compile_from_the_build_description(fx3, tmp_path):
+    if not shutil.which("cmake"):
+        pytest.skip("cmake not installed")
+    from fmpy import extract
+    from fmpy.build import build_platform_binary
+
+    u = support.input_sequence(3, 300)
+    original = _run3(Path(extract(str(fx3), unzipdir=str(tmp_path / "orig"))), u)
+    unz = Path(extract(str(fx3), unzipdir=str(tmp_path / "fmpy")))
+    shutil.rmtree(unz / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(unz, build_dir=tmp_path / "build")  # reads buildDescription.xml
+    assert (unz / "binaries" / "x86_64-linux" / "FxNTSMC.so").is_file()
+    np.testing.assert_array_equal(_run3(unz, u), original)

@@ -67,7 +67,7 @@ static int fx3_check(fx_inst* c, const char* fn, const fmi3ValueReference vr[], 
             return 0;
         }
         if (fx3_type[vr[i]] != type) {
-            FX_ERROR(c, "%s: value reference %u is a %s variable, not %s", fn, (unsigned)vr[i],
+            FX_ERROR(c, "%s: value reference %u is of type %s, not %s", fn, (unsigned)vr[i],
                      fx3_type_names[fx3_type[vr[i]]], fx3_type_names[type]);
             return 0;
         }
