@@ -1,4 +1,4 @@
-"""Native FMI 2.0 co-simulation FMUs of the control laws, the plant and the reference
+"""Native FMI 2.0 and FMI 3.0 co-simulation FMUs of the control laws, the plant and the reference
 (see fmus/README.md).
 
     from fmus.build import build_fmu        # build_fmu(law, urdf_text, "out/FxNTSMC.fmu")

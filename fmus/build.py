@@ -1,4 +1,4 @@
-"""Build a native FMI 2.0 co-simulation FMU of a control law.
+"""Build a native FMI 2.0 (or 3.0, `fmi_version=3`) co-simulation FMU of a control law.
 
     build_fmu("FxNTSMC", urdf_text, "out/FxNTSMC.fmu", params="paper") -> Path
 
@@ -171,7 +171,8 @@ FMI_VERSIONS = (2, 3)
 
 def _check_version(fmi_version) -> None:
     if fmi_version not in FMI_VERSIONS:
-        raise FMUBuildError(f"fmi_version {fmi_version!r}: choose 2 (FMI 2.0) or 3 (FMI 3.0)")
+        raise FMUBuildError(f"fmi_version {fmi_version!r}: choose 2 (FMI 2.0) or 3 "
+                            f"(FMI 3.0)")
 
 
 COMPONENTS = ("plant", "reference")

@@ -1,6 +1,7 @@
 """`fxsmc fmu build` and `fxsmc fmu validate`, registered into the fxsmc command line.
 
-    fxsmc fmu build --law FxNTSMC [--params paper] [--urdf arm.urdf] --out DIR
+    fxsmc fmu build --law FxNTSMC [--params paper] [--urdf arm.urdf] [--fmi-version 2|3]
+                    --out DIR
     fxsmc fmu build --component plant|reference [--urdf arm.urdf] --out DIR
     fxsmc fmu validate DIR/FxNTSMC.fmu
 
@@ -25,8 +26,9 @@ EXIT_FAIL = 2
 def register(sub) -> None:
     """Add the `fmu` command (with `build` and `validate`) to the subparsers `sub`."""
     p = sub.add_parser(
-        "fmu", help="build or validate the native FMI 2.0 FMUs of the control laws",
-        description="Native FMI 2.0 co-simulation FMUs of the control laws, generated from "
+        "fmu", help="build or validate the native FMI 2.0 / 3.0 FMUs of the control laws",
+        description="Native FMI 2.0 or 3.0 co-simulation FMUs of the control laws, generated "
+                    "from "
                     "their CasADi step functions and compiled with the system C compiler. "
                     "See fmus/README.md for the variables and the step convention.")
     actions = p.add_subparsers(dest="fmu_command", metavar="ACTION", parser_class=type(p))
@@ -38,8 +40,9 @@ def register(sub) -> None:
                     "true dynamics with the paper's disturbance (--component plant) or of "
                     "the Section 4 reference (--component reference: the circle and its "
                     "closed-form IK on the Table 2 arm, joint sines on other arms), wrap it "
-                    "in the FMI 2.0 glue, compile it ($CC or cc) and write DIR/<LAW>.fmu, "
-                    "DIR/Plant.fmu or DIR/Reference.fmu (binary for this platform plus "
+                    "in the FMI 2.0 or 3.0 glue, compile it ($CC or cc) and write "
+                    "DIR/<LAW>.fmu, DIR/Plant.fmu or DIR/Reference.fmu (binary for this "
+                    "platform plus "
                     "sources/ for `fmpy compile` elsewhere).")
     what = b.add_mutually_exclusive_group(required=True)
     what.add_argument("--law", choices=LAWS)

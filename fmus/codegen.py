@@ -17,6 +17,10 @@ sources/ of a built FMU:
     fxsmc_rules.h      one C function per rule kind of controllers/params.py (fmus/c/)
     fxsmc_fp.h         switches off FMA contraction (fmus/c/)
     fmi2*.h            the FMI 2.0 headers, as shipped with fmpy
+    fxsmc_core.c       what both glues share: state, checks, evaluation, step, FMU state
+
+An FMI 3.0 FMU (fmi_version=3) has fxsmc_fmi3.c and the fmi3*.h headers instead of the
+FMI 2.0 ones, the array-variable table of fmus/fmi3.py in <id>.c, and buildDescription.xml.
     CMakeLists.txt     a stand-alone build with the flags the parity target needs
 """
 
@@ -38,7 +42,7 @@ FMI3_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 
 
 def fmi2_header_dir() -> Path:
-    """The FMI 2.0 headers shipped inside the fmpy package."""
+    """The FMI 2.0 and 3.0 headers shipped inside the fmpy package."""
     import fmpy
 
     path = Path(fmpy.__file__).parent / "c-code"

@@ -260,9 +260,13 @@ def build_description_xml(ident: str, cflags: tuple[str, ...]) -> str:
 
 
 def run_check(md, unzipdir: str) -> tuple[list[str], str]:
-    """`fxsmc fmu validate`'s run of an FMI 3.0 FMU: initialise with the start values, 100
-    steps of the default step, an FMU state round trip (serialized too) that must give the
-    same outputs. Returns (problems, note); never raises for a bad FMU."""
+    """`fxsmc fmu validate`'s run of an FMI 3.0 FMU: a non-finite parameter must be refused
+    on leaving initialization mode with a message naming it; after fmi3Reset, initialise
+    with the start values, 100 steps of the default step, an FMU state round trip
+    (serialized too) that must give the same outputs. Returns (problems, note); never
+    raises for a bad FMU."""
+    from fmpy.fmi1 import FMICallException
+
     from fmus.session import FMUSession
 
     outs = [v for v in md.modelVariables if v.causality == "output" and v.type == "Float64"]
@@ -272,6 +276,21 @@ def run_check(md, unzipdir: str) -> tuple[list[str], str]:
     problems: list[str] = []
     try:
         with FMUSession(unzipdir, model_description=md) as s:
+            params = [v for v in md.modelVariables
+                      if v.causality == "parameter" and v.type == "Float64"]
+            if params:
+                p = params[0]
+                s.fmu.enterInitializationMode(startTime=0.0)
+                s.fmu.setFloat64([p.valueReference], [float("nan")] * element_count(p))
+                try:
+                    s.fmu.exitInitializationMode()
+                    problems.append(f"{p.name} = nan was accepted at "
+                                    f"fmi3ExitInitializationMode")
+                except FMICallException:
+                    if not any(p.name in m for m in s.errors()):
+                        problems.append(f"{p.name} = nan was refused without a message "
+                                        f"naming it")
+                s.fmu.reset()
             s.fmu.enterInitializationMode(startTime=0.0)
             s.fmu.exitInitializationMode()
             for k in range(50):
@@ -285,7 +304,8 @@ def run_check(md, unzipdir: str) -> tuple[list[str], str]:
                 problems.append("restoring a serialized FMU state changed the outputs")
     except Exception as exc:  # a bad FMU: report, never raise
         problems.append(f"the run failed: {exc}")
-    return problems, f"100 steps of {h:g} s; FMU state round trip exact"
+    return problems, (f"a non-finite parameter refused; 100 steps of {h:g} s; FMU state "
+                      f"round trip exact")
 
 
 def element_count(v) -> int:

@@ -5,7 +5,8 @@
 
 Checks (each reported as passed or with its problems):
     fmpy validation     fmpy.validation.validate_fmu: schema, names, structure, units
-    interface           FMI 2.0, co-simulation, needsExecutionTool false, state capabilities
+    interface           FMI 2.0 or 3.0, co-simulation, needsExecutionTool false, state
+                        capabilities
     binary              binaries/<platform>/<id> present
     no Python needed    on Linux `ldd` shows no libpython, and the binary leaves no symbol
                         of the Python C API (Py*, _Py*) for its host to provide (`nm -D`)
@@ -17,6 +18,9 @@ Checks (each reported as passed or with its problems):
     refuses bad input   (fxsmc FMUs) an invalid parameter fails exitInitializationMode
                         with a logged message; a non-finite input fails fmi2DoStep (laws:
                         a value their rules refuse; plant, reference: a non-finite one)
+    run (FMI 3.0)       a non-finite parameter refused at fmi3ExitInitializationMode with a
+                        message naming it; after fmi3Reset, 100 steps with the start values
+                        and a serialized FMU state that reproduces the outputs
 """
 
 from __future__ import annotations

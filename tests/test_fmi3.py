@@ -361,3 +361,37 @@ def test_sources_rebuild_with_fmpy_compile_from_the_build_description(fx3, tmp_p
     build_platform_binary(unz, build_dir=tmp_path / "build")  # reads buildDescription.xml
     assert (unz / "binaries" / "x86_64-linux" / "FxNTSMC.so").is_file()
     np.testing.assert_array_equal(_run3(unz, u), original)
+
+
+def test_fxsmc_fmu_validate_finds_a_broken_fmi3_fmu(fx3, tmp_path):
+    from fmus.validate import check_fmu
+
+    bad = tmp_path / "FxNTSMC.fmu"
+    with zipfile.ZipFile(fx3) as src, zipfile.ZipFile(bad, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "modelDescription.xml":
+                md = read_model_description(str(fx3))
+                data = data.replace(md.guid.encode(), b"{not-this-build}")
+            dst.writestr(info, data)
+    report = check_fmu(bad)
+    assert not report.ok
+    assert "does not match this binary's" in report.text()
+
+
+def test_a_state_of_the_fmi2_fmu_is_refused(fx3, tmp_path_factory):
+    fmu2 = support.fmu_path(tmp_path_factory, "FxNTSMC")
+    with FMUSession(fmu2) as s2:
+        s2.fmu.setupExperiment(startTime=0.0)
+        s2.fmu.enterInitializationMode()
+        s2.fmu.exitInitializationMode()
+        blob2 = s2.fmu.serializeFMUstate(s2.fmu.getFMUstate())
+    with _session(fx3) as s3:
+        _init(s3)
+        blob3 = s3.fmu.serializeFMUState(s3.fmu.getFMUState())
+        assert len(blob2) == len(blob3)  # same layout; only the token tells them apart
+        buf = (ctypes.c_uint8 * len(blob2)).from_buffer_copy(blob2)
+        state = ctypes.c_void_p()
+        assert _status(s3, "fmi3DeserializeFMUState", buf, len(blob2),
+                       ctypes.byref(state)) == 3
+        assert "serialized by another FMU (instantiationToken differs)" in s3.errors()[-1]

@@ -109,7 +109,7 @@ static void fx_log(fx_inst* c, int status, const char* category, const char* fmt
 #define FX_DISCARD(c, ...) fx_log((c), FX_ST_DISCARD, "logStatusDiscard", __VA_ARGS__)
 #define FX_CALL(c, ...)                                                                    \
     do {                                                                                   \
-        if ((c)->log_calls) fx_log((c), FX_ST_OK, "logCalls", __VA_ARGS__);                  \
+        if ((c)->log_calls) fx_log((c), FX_ST_OK, "logCalls", __VA_ARGS__);               \
     } while (0)
 
 static const char* fx_mode_name(int mode) {
@@ -145,9 +145,10 @@ static int fx_allowed(fx_inst* c, const char* fn, int allowed) {
     return 0;
 }
 
+/* the first statement of an FMI call on instance `comp`: NULL and the mode checked */
 #define FX_ENTER(fn, allowed)                                                              \
     fx_inst* c = (fx_inst*)comp;                                                           \
-    if (!c) return FX_ST_ERROR;                                                              \
+    if (!c) return FX_ST_ERROR;                                                            \
     if (!fx_allowed(c, fn, allowed)) return FX_ST_ERROR
 
 static const char* fx_num(double x, char* buf, size_t size) {
@@ -158,7 +159,7 @@ static const char* fx_num(double x, char* buf, size_t size) {
 }
 
 /* ---------------------------------------------------------------------------------------
- * the law */
+ * the component: start values, checks, evaluation */
 
 static void fx_defaults(fx_inst* c) {
     memset(&c->d, 0, sizeof c->d);
@@ -288,28 +289,14 @@ static int fx_evaluate(fx_inst* c, double h, const char* fn) {
     return FX_ST_OK;
 }
 
-
 /* ---------------------------------------------------------------------------------------
  * variables */
 
-static int fx_check_vrs(fx_inst* c, const char* fn, const fx_vr vr[], size_t nvr) {
-    size_t i;
-    if (nvr > 0 && !vr) {
-        FX_ERROR(c, "%s: vr is NULL", fn);
-        return 0;
-    }
-    for (i = 0; i < nvr; i++) {
-        if (vr[i] >= (fx_vr)FX_NV) {
-            FX_ERROR(c, "%s: value reference %u does not exist (this FMU has 0..%d)", fn,
-                     (unsigned)vr[i], FX_NV - 1);
-            return 0;
-        }
-    }
-    return 1;
-}
-
+/* Set variables (indices into vars[]) of one kind (Real, or Integer/Enumeration given as
+ * doubles): outputs and, in step mode, fixed parameters refused; tunable parameters set in
+ * step mode must pass the rules together, else the previous values stay. */
 static int fx_set(fx_inst* c, const char* fn, const fx_vr vr[], size_t nvr,
-                         const double* value, int integer) {
+                  const double* value, int integer) {
     double theta[FX_NP1];
     int params_changed = 0;
     int status = FX_ST_OK;

@@ -9,7 +9,9 @@
  *   fx_eval_init(), fx_eval_outputs(), fx_eval_advance(), fx_check_inputs(),
  *   fx_check_params()
  *
- * and then includes this file, so the FMU is a single translation unit in which only the
+ * and then includes this file, which includes the version-independent core (fxsmc_core.c:
+ * state, checks, evaluation, step, FMU state; shared with the FMI 3.0 glue fxsmc_fmi3.c)
+ * and wraps it in the fmi2* functions. The FMU is a single translation unit in which only the
  * fmi2* functions are exported. One discrete-time convention serves every component:
  *   - x_0 = init(u, theta) at fmi2ExitInitializationMode, from the inputs and parameters
  *     set by then (a law: its observer from q, dq; the plant: q0, dq0; the reference: its
@@ -207,6 +209,22 @@ fmi2Status fmi2Reset(fmi2Component comp) {
 
 /* ---------------------------------------------------------------------------------------
  * variables */
+
+static int fx_check_vrs(fx_inst* c, const char* fn, const fmi2ValueReference vr[], size_t nvr) {
+    size_t i;
+    if (nvr > 0 && !vr) {
+        FX_ERROR(c, "%s: vr is NULL", fn);
+        return 0;
+    }
+    for (i = 0; i < nvr; i++) {
+        if (vr[i] >= (fmi2ValueReference)FX_NV) {
+            FX_ERROR(c, "%s: value reference %u does not exist (this FMU has 0..%d)", fn,
+                     (unsigned)vr[i], FX_NV - 1);
+            return 0;
+        }
+    }
+    return 1;
+}
 
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                        fmi2Real value[]) {
