@@ -122,8 +122,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
     counts = {c: sum(v.causality == c for v in md.modelVariables)
               for c in ("input", "output", "parameter")}
     what = f"{args.law} ({params})" if args.law else f"the {args.component}"
-    print(f"wrote {path}: FMI {md.fmiVersion} {what} for {origin}; {counts['input']} inputs, "
-          f"{counts['output']} outputs, {counts['parameter']} parameters")
+    print(f"wrote {path}: {what} for {origin}; {counts['input']} inputs, "
+          f"{counts['output']} outputs, {counts['parameter']} parameters (FMI "
+          f"{md.fmiVersion})")
     return EXIT_OK
 
 

@@ -274,7 +274,7 @@ def test_cli_builds_fmi3(tmp_path, capsys):
 
     assert main(["fmu", "build", "--law", "NFTSMC1", "--fmi-version", "3", "--out",
                  str(tmp_path)]) == 0
-    assert "FMI 3.0" in capsys.readouterr().out
+    assert "parameters (FMI 3.0)" in capsys.readouterr().out
     assert read_model_description(str(tmp_path / "NFTSMC1.fmu")).fmiVersion == "3.0"
 
 
