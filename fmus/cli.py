@@ -1,6 +1,7 @@
 """`fxsmc fmu build` and `fxsmc fmu validate`, registered into the fxsmc command line.
 
-    fxsmc fmu build --law FxNTSMC [--params paper] [--urdf arm.urdf] --out DIR
+    fxsmc fmu build --law FxNTSMC [--params paper] [--urdf arm.urdf] [--fmi-version 2|3]
+                    --out DIR
     fxsmc fmu build --component plant|reference [--urdf arm.urdf] --out DIR
     fxsmc fmu validate DIR/FxNTSMC.fmu
 
@@ -25,8 +26,9 @@ EXIT_FAIL = 2
 def register(sub) -> None:
     """Add the `fmu` command (with `build` and `validate`) to the subparsers `sub`."""
     p = sub.add_parser(
-        "fmu", help="build or validate the native FMI 2.0 FMUs of the control laws",
-        description="Native FMI 2.0 co-simulation FMUs of the control laws, generated from "
+        "fmu", help="build or validate the native FMI 2.0 / 3.0 FMUs of the control laws",
+        description="Native FMI 2.0 or 3.0 co-simulation FMUs of the control laws, generated "
+                    "from "
                     "their CasADi step functions and compiled with the system C compiler. "
                     "See fmus/README.md for the variables and the step convention.")
     actions = p.add_subparsers(dest="fmu_command", metavar="ACTION", parser_class=type(p))
@@ -38,8 +40,9 @@ def register(sub) -> None:
                     "true dynamics with the paper's disturbance (--component plant) or of "
                     "the Section 4 reference (--component reference: the circle and its "
                     "closed-form IK on the Table 2 arm, joint sines on other arms), wrap it "
-                    "in the FMI 2.0 glue, compile it ($CC or cc) and write DIR/<LAW>.fmu, "
-                    "DIR/Plant.fmu or DIR/Reference.fmu (binary for this platform plus "
+                    "in the FMI 2.0 or 3.0 glue, compile it ($CC or cc) and write "
+                    "DIR/<LAW>.fmu, DIR/Plant.fmu or DIR/Reference.fmu (binary for this "
+                    "platform plus "
                     "sources/ for `fmpy compile` elsewhere).")
     what = b.add_mutually_exclusive_group(required=True)
     what.add_argument("--law", choices=LAWS)
@@ -51,6 +54,9 @@ def register(sub) -> None:
                    help="URDF of a fixed-base serial arm of revolute joints (default: the "
                         "paper's Table 2 arm)")
     b.add_argument("--out", required=True, metavar="DIR", help="directory to write the FMU to")
+    b.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="2: FMI 2.0, scalars q[1] .. (default); 3: FMI 3.0, per-joint arrays "
+                        "q, tau, ... with a Dimension")
     b.set_defaults(func=_cmd_build)
 
     v = actions.add_parser(
@@ -97,9 +103,11 @@ def _cmd_build(args: argparse.Namespace) -> int:
     target = out_dir / f"{stem}.fmu"
     try:
         if args.law:
-            path = build_fmu(args.law, urdf_text, target, params=params)
+            path = build_fmu(args.law, urdf_text, target, params=params,
+                             fmi_version=args.fmi_version)
         else:
-            path = build_component_fmu(args.component, urdf_text, target)
+            path = build_component_fmu(args.component, urdf_text, target,
+                                       fmi_version=args.fmi_version)
     except NominalModelError as exc:
         return _fail("build", f"--urdf {origin}: {exc}")
     except ParameterError as exc:
@@ -115,7 +123,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
               for c in ("input", "output", "parameter")}
     what = f"{args.law} ({params})" if args.law else f"the {args.component}"
     print(f"wrote {path}: {what} for {origin}; {counts['input']} inputs, "
-          f"{counts['output']} outputs, {counts['parameter']} parameters")
+          f"{counts['output']} outputs, {counts['parameter']} parameters (FMI "
+          f"{md.fmiVersion})")
     return EXIT_OK
 
 

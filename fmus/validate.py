@@ -5,7 +5,8 @@
 
 Checks (each reported as passed or with its problems):
     fmpy validation     fmpy.validation.validate_fmu: schema, names, structure, units
-    interface           FMI 2.0, co-simulation, needsExecutionTool false, state capabilities
+    interface           FMI 2.0 or 3.0, co-simulation, needsExecutionTool false, state
+                        capabilities
     binary              binaries/<platform>/<id> present
     no Python needed    on Linux `ldd` shows no libpython, and the binary leaves no symbol
                         of the Python C API (Py*, _Py*) for its host to provide (`nm -D`)
@@ -17,6 +18,9 @@ Checks (each reported as passed or with its problems):
     refuses bad input   (fxsmc FMUs) an invalid parameter fails exitInitializationMode
                         with a logged message; a non-finite input fails fmi2DoStep (laws:
                         a value their rules refuse; plant, reference: a non-finite one)
+    run (FMI 3.0)       a non-finite parameter refused at fmi3ExitInitializationMode with a
+                        message naming it; after fmi3Reset, 100 steps with the start values
+                        and a serialized FMU state that reproduces the outputs
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 
 from fmus.session import FMUSession
 
@@ -74,8 +79,8 @@ class ValidationReport:
 def _platform_binary(md) -> str:
     import fmpy
 
-    return f"binaries/{fmpy.platform}/{md.coSimulation.modelIdentifier}" \
-           f"{fmpy.sharedLibraryExtension}"
+    plat = fmpy.platform_tuple if str(md.fmiVersion).startswith("3") else fmpy.platform
+    return f"binaries/{plat}/{md.coSimulation.modelIdentifier}{fmpy.sharedLibraryExtension}"
 
 
 def _is_fxsmc(md) -> bool:
@@ -98,7 +103,13 @@ def _fxsmc_params(md):
     inverse = {v: k for k, v in PARAMETER_RENAMES.items()}
     params = [v for v in md.modelVariables if v.causality == "parameter"]
     n = sum(1 for v in md.modelVariables if v.name.startswith("tau["))
-    values = [float(v.start) for v in params]
+    if str(md.fmiVersion).startswith("3"):  # arrays: the elements as FMI 2.0 names them
+        n = int(next(v.start for v in md.modelVariables if v.name == "n"))
+        values = [float(x) for v in params for x in str(v.start).split()]
+        params = [SimpleNamespace(name=f"{v.name}[{i + 1}]" if v.dimensions else v.name)
+                  for v in params for i in range(len(str(v.start).split()))]
+    else:
+        values = [float(v.start) for v in params]
     obj = cls.from_vector(values, n)
     expected = [inverse.get(v.name.partition("[")[0], v.name.partition("[")[0])
                 + v.name[len(v.name.partition("[")[0]):] for v in params]
@@ -147,8 +158,8 @@ def check_fmu(path: str | Path) -> ValidationReport:
 
     c = Check("interface")
     cs_ = md.coSimulation
-    if md.fmiVersion != "2.0":
-        c.problems.append(f"fmiVersion is {md.fmiVersion}, expected 2.0")
+    if md.fmiVersion not in ("2.0", "3.0"):
+        c.problems.append(f"fmiVersion is {md.fmiVersion}, expected 2.0 or 3.0")
     if cs_ is None:
         c.problems.append("no <CoSimulation> element")
         report.checks.append(c)
@@ -207,10 +218,21 @@ def check_fmu(path: str | Path) -> ValidationReport:
             zf.extractall(tmp)
         lib = Path(tmp) / binary
         _ldd_check(report, lib)
+        if str(md.fmiVersion).startswith("3"):
+            report.checks.append(_smoke_run3(md, tmp))
+            return report
         report.checks.append(_smoke_run(md, tmp))
         if fxsmc:
             report.checks.append(_bad_input_run(md, tmp))
     return report
+
+
+def _smoke_run3(md, unzipdir: str) -> Check:
+    from fmus.fmi3 import run_check
+
+    c = Check("run (FMI 3.0)")
+    c.problems, c.note = run_check(md, unzipdir)
+    return c
 
 
 # A Python-hosted FMU (pythonfmu and the like) links no libpython: it leaves the Python C
