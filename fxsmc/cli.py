@@ -169,7 +169,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.sweep_studies is not None and args.no_sweep:
         raise UsageError("--sweep-studies: not with --no-sweep")
     if args.sweep_studies is not None:
-        from fxsmc.bench import check_studies
+        from fxsmc.bench_sweep import check_studies
 
         studies = [s for s in args.sweep_studies.split(",") if s]
         try:
@@ -315,8 +315,14 @@ def _check_fmu(fmu: str, scenario) -> None:
         md = read_model_description(str(path))
     except Exception as exc:  # fmpy raises what zipfile/lxml raise: any is "not an FMU"
         raise UsageError(f"--fmu {fmu}: not an FMU ({str(exc).splitlines()[0]})") from None
-    n_fmu = sum(1 for v in md.modelVariables
-                if v.causality == "output" and v.name.startswith("tau["))
+    if str(md.fmiVersion).startswith("3"):  # one array variable `tau` with a Dimension
+        from fmus.fmi3 import element_count
+
+        n_fmu = sum(element_count(v) for v in md.modelVariables
+                    if v.causality == "output" and v.name == "tau")
+    else:                                   # scalars tau[1] ... tau[n]
+        n_fmu = sum(1 for v in md.modelVariables
+                    if v.causality == "output" and v.name.startswith("tau["))
     n = arm_for(scenario).n_dof
     if n_fmu != n:
         raise UsageError(f"--fmu {fmu}: an FMU for {n_fmu} joints; the arm has {n} (build "

@@ -282,7 +282,7 @@ def test_bench_sweep_shows_progress_per_finished_job():
 
     import yaml
 
-    from fxsmc.bench import timed_sweep
+    from fxsmc.bench_sweep import timed_sweep
 
     repo = Path(__file__).resolve().parents[1]
     cfg = yaml.safe_load((repo / "workflows/smoke.yaml").read_text())

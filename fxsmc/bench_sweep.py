@@ -1,0 +1,88 @@
+"""The sweep timings of `fxsmc bench` (`sweep_1core_s`, `sweep_2core_s`, `results_mb`):
+the default workflow (or some of its studies) through Snakemake in a scratch directory,
+with a progress line per finished job. Kept apart from fxsmc/bench.py, which times one run.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+def check_studies(studies: list[str]) -> None:
+    """ValueError unless `studies` is a non-empty list of studies of workflows/config.yaml."""
+    import yaml
+
+    known = yaml.safe_load((REPO / "workflows/config.yaml").read_text())["studies"]
+    unknown = sorted(set(studies) - set(known))
+    if not studies or unknown:
+        raise ValueError(f"unknown or no studies {unknown}; workflows/config.yaml has "
+                         f"{sorted(known)}")
+
+
+def _tree_mb(path: Path) -> float:
+    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
+
+
+def sweep_seconds(cores: int, studies: list[str] | None = None, *,
+                  log=None) -> tuple[float, float]:
+    """(wall time of the default sweep, from an empty directory to the report, on `cores`;
+    the size of its results/ in MB). `studies`: only these studies of the config. `log`
+    gets one line per finished job (jobs and runs done so far, the time)."""
+    import yaml
+
+    cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
+    if studies:
+        check_studies(studies)
+        cfg["studies"] = {s: cfg["studies"][s] for s in studies}
+    return timed_sweep(cfg, cores, log=log, label=f"sweep, {cores} core(s)")
+
+
+# Snakemake's progress, which `--quiet rules` keeps (it hides the per-job announcements).
+_JOBS_DONE = re.compile(r"^(\d+) of (\d+) steps \(\d+%\) done")
+_RUN_DONE = re.compile(r"^Finished job(?:id)?:? \d+\.? ?\(Rule: simulate\)")
+
+
+def timed_sweep(cfg: dict, cores: int, *, log=None, label: str = "sweep") -> tuple[float, float]:
+    """Run the workflow on the config `cfg` in a scratch directory: (wall time in s, size of
+    its results/ in MB). Snakemake's progress goes to `log` as it comes, one line per
+    finished job: "<label>: 12/60 jobs, 9/52 runs done, 45 s"."""
+    import collections
+
+    import yaml
+
+    from cosim.sweep import expand
+
+    n_runs = len(expand(cfg))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "bench.yaml"
+        path.write_text(yaml.safe_dump(cfg))
+        cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+               "--directory", tmp, "--cores", str(cores), "--quiet", "rules",
+               "--configfile", str(path)]
+        env = dict(os.environ, PYTHONPATH=str(REPO))
+        tail: collections.deque[str] = collections.deque(maxlen=60)
+        runs = 0
+        t0 = time.perf_counter()
+        with subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              text=True, env=env) as proc:
+            assert proc.stderr is not None
+            for line in proc.stderr:
+                tail.append(line)
+                if _RUN_DONE.match(line):
+                    runs += 1
+                m = _JOBS_DONE.match(line)
+                if m and log is not None:
+                    log(f"  {label}: {m[1]}/{m[2]} jobs, {runs}/{n_runs} runs done, "
+                        f"{time.perf_counter() - t0:.0f} s")
+        dt = time.perf_counter() - t0
+        if proc.returncode != 0:
+            raise RuntimeError("the benchmark sweep failed:\n" + "".join(tail)[-2000:])
+        size = _tree_mb(Path(tmp) / "results")
+    return dt, size
