@@ -49,20 +49,22 @@ def test_cli_blow_up_is_a_diverged_run_on_both_paths(tmp_path, via):
 
 
 def _fault_at(controller, k_fail: int, status: int):
-    """Make the FMU's fmi2DoStep answer `status` from step k_fail on, as an FMU that
-    discards (2) or errs (3) mid-run does; the FMU's real calls run until then."""
+    """Make the FMU's doStep answer `status` from step k_fail on, as an FMU that discards
+    (2) or errs (3) mid-run does; the FMU's real calls run until then. The controller's one
+    exchange per step (set inputs, get outputs, doStep) is wrapped, so this holds for the
+    FMI 2.0 and 3.0 bindings alike."""
     from fmpy.fmi1 import FMICallException
 
-    real = controller._do_step
+    real = controller._exchange
     calls = {"n": 0}
 
-    def do_step(c, t, h, flag):
+    def exchange(t):
         calls["n"] += 1
         if calls["n"] > k_fail:
             raise FMICallException("fmi2DoStep", status)
-        return real(c, t, h, flag)
+        return real(t)
 
-    controller._do_step = do_step
+    controller._exchange = exchange
 
 
 @pytest.mark.parametrize("status, label", [(2, "discard"), (3, "error")])
