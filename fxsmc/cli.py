@@ -13,14 +13,11 @@ from pathlib import Path
 
 from controllers.params import LAWS, PARAM_SETS
 from cosim.scenario import IK_BRANCHES, VIAS
+from fxsmc.usage import UsageError, _floats  # noqa: F401 (UsageError: also for callers)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
-
-
-class UsageError(Exception):
-    """Bad input the user can fix; printed as one line, exit code 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -177,20 +174,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UsageError(f"--sweep-studies {args.sweep_studies}: {exc}") from None
     return main_bench(args.json, args.repeats, not args.no_sweep, studies)
-
-
-def _floats(option: str, text: str, n: int | None = None) -> list[float]:
-    import math
-
-    try:
-        vals = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise UsageError(f"{option} {text!r}: expected comma-separated numbers") from None
-    if n is not None and len(vals) != n:
-        raise UsageError(f"{option} {text!r}: expected {n} numbers, got {len(vals)}")
-    if not all(math.isfinite(v) for v in vals):
-        raise UsageError(f"{option} {text!r}: every value must be finite")
-    return vals
 
 
 def _arm_from_args(args: argparse.Namespace) -> dict:

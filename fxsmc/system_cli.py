@@ -16,15 +16,16 @@ connection) and nothing written; 3 a run that failed or diverged under fmpy.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
+
+from fxsmc.usage import UsageError, _floats
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
 
 
-class _Usage(Exception):
-    pass
+# The same one-line, exit-2 errors and number parsing as the rest of the command line.
+_Usage = UsageError
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -78,18 +79,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "order with fmpy's FMU classes, the system FMU's schedule")
     r.set_defaults(system_func=_cmd_run)
     return p
-
-
-def _floats(option: str, text: str, n: int | None = None) -> list[float]:
-    try:
-        vals = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise _Usage(f"{option} {text!r}: expected comma-separated numbers") from None
-    if n is not None and len(vals) != n:
-        raise _Usage(f"{option} {text!r}: expected {n} numbers, got {len(vals)}")
-    if not all(math.isfinite(v) for v in vals):
-        raise _Usage(f"{option} {text!r}: every value must be finite")
-    return vals
 
 
 def scenario_from_args(args: argparse.Namespace):
