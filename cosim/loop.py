@@ -35,6 +35,7 @@ from cosim.parts import (
     arm_for,
     disturbance_for,
     law_params,
+    plant_urdf_for,
     reference_for,
 )
 from cosim.scenario import Scenario
@@ -120,6 +121,7 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     robot = arm_for(scenario)
     n = robot.n_dof
     urdf_text = robot.urdf_text
+    plant_urdf = plant_urdf_for(scenario, robot)  # a sampled robot's, else the same text
     params = law_params(scenario, n)
     ref = reference_for(scenario, robot)
     h, K = scenario.step_s, scenario.n_steps
@@ -153,7 +155,7 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     bar = _progress(K, scenario, progress)
     with tempfile.TemporaryDirectory(prefix="fxsmc-") as tmp:
         urdf_path = Path(tmp) / "arm.urdf"
-        urdf_path.write_text(urdf_text, encoding="utf-8")
+        urdf_path.write_text(plant_urdf, encoding="utf-8")
         plant = make_plant(scenario, urdf_path, disturbance_for(scenario, n),
                            robot.gravity_mps2)
         try:

@@ -2,6 +2,7 @@
 in-process controller; the pieces both closed-loop paths share.
 
     arm = arm_for(scenario)                       # Arm: name, urdf_text, n_dof, gravity_mps2
+    plant_urdf = plant_urdf_for(scenario, arm)    # the plant's (a sampled robot's) URDF
     robot = robot_for(scenario)                   # plant.robot.SerialArm (generated arms)
     ref = reference_for(scenario, arm)            # .sample(t) -> q_d, dq_d, ddq_d (K, n)
     params = law_params(scenario, arm.n_dof)      # the law's parameter dataclass
@@ -87,16 +88,42 @@ def reference_for(scenario: Scenario, robot: SerialArm | Arm):
 
 
 def disturbance_for(scenario: Scenario, n: int) -> PaperDisturbance:
-    """The paper's per-joint coefficients; for n != 3 joint i takes joint (i mod 3)'s."""
+    """The paper's per-joint coefficients; for n != 3 joint i takes joint (i mod 3)'s; a
+    sampled robot's factors on friction and external torque and its phase offset on top
+    (`plant.disturbance.with_factors`; without them the coefficients are the paper's)."""
     base = PaperDisturbance()
     pick = [i % 3 for i in range(n)]
-    return PaperDisturbance(
+    dist = PaperDisturbance(
         coulomb_nm=tuple(base.coulomb_nm[i] for i in pick),
         viscous_nms=tuple(base.viscous_nms[i] for i in pick),
         modulated_nms=tuple(base.modulated_nms[i] for i in pick),
         cubic_nm=tuple(base.cubic_nm[i] for i in pick),
         scale=scenario.disturbance_scale,
     )
+    if (scenario.friction_factors is None and scenario.tau_ext_factors is None
+            and scenario.tau_ext_phase_offset_rad is None):
+        return dist
+    from plant.disturbance import with_factors
+
+    return with_factors(dist, friction=scenario.friction_factors,
+                        tau_ext=scenario.tau_ext_factors,
+                        phase_offset_rad=scenario.tau_ext_phase_offset_rad or 0.0)
+
+
+def plant_urdf_for(scenario: Scenario, arm: Arm) -> str:
+    """The URDF the plant simulates: the scenario's own plant arm (a sampled robot), which
+    must have the arm's joints, else the arm's (the one the controller's model is made of)."""
+    text = scenario.plant_urdf_text
+    if text is None:
+        return arm.urdf_text
+    from controllers.nominal import read_chain
+
+    plant_joints = read_chain(text).joint_names
+    arm_joints = read_chain(arm.urdf_text).joint_names
+    if plant_joints != arm_joints:
+        raise ValueError(f"plant_urdf_text has the joints {list(plant_joints)}; the arm "
+                         f"{arm.name} has {list(arm_joints)}")
+    return text
 
 
 def law_params(scenario: Scenario, n: int):

@@ -23,6 +23,9 @@ PLANTS = ("pybullet", "reference")
 VIAS = ("python", "fmu")
 REFERENCES = ("circle", "joint-sine")
 IK_BRANCHES = ("nearest", "front-up", "front-down", "back-up", "back-down")
+# Left out of `to_dict` when None (added after recordings existed that do not have them).
+OPTIONAL_FIELDS = ("urdf_text", "plant_urdf_text", "friction_factors", "tau_ext_factors",
+                   "tau_ext_phase_offset_rad")
 
 
 class ScenarioError(ValueError):
@@ -58,6 +61,14 @@ class Scenario:
     # robot "urdf": the arm's URDF text (a fixed-base serial arm of revolute joints with a
     # link "ee"), kept in the scenario so that a recording says which arm it ran
     urdf_text: str | None = None
+    # A sampled robot (the Monte Carlo study, cosim.monte_carlo): the plant's own arm as URDF
+    # text (same joints as `robot`, other masses, CoMs, inertias, a payload) and its own
+    # friction and external torque (per-joint factors on f_r and tau_d, an offset added to
+    # tau_d's phase); the controller keeps the nominal model of `robot`. None: as `robot`.
+    plant_urdf_text: str | None = None
+    friction_factors: tuple[float, ...] | None = None
+    tau_ext_factors: tuple[float, ...] | None = None
+    tau_ext_phase_offset_rad: float | None = None
 
     def __post_init__(self) -> None:
         problems = _problems(self)
@@ -67,8 +78,12 @@ class Scenario:
                            {k: float(v) for k, v in sorted(self.param_overrides.items())})
         if self.q0_rad is not None:
             object.__setattr__(self, "q0_rad", tuple(float(x) for x in self.q0_rad))
-        if self.dq0_rps is not None:
-            object.__setattr__(self, "dq0_rps", tuple(float(x) for x in self.dq0_rps))
+        for name in ("dq0_rps", "friction_factors", "tau_ext_factors"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
+        if self.tau_ext_phase_offset_rad is not None:
+            object.__setattr__(self, "tau_ext_phase_offset_rad",
+                               float(self.tau_ext_phase_offset_rad))
 
     @property
     def n_steps(self) -> int:
@@ -83,14 +98,15 @@ class Scenario:
         return self.q0_rad
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready; `urdf_text` only when set, so the scenarios of the generated arms
-        (every workflow run) read as before it existed."""
+        """JSON-ready; `urdf_text` and the sampled robot's fields only when set, so the
+        scenarios of the generated arms (every workflow run) read as before they existed."""
         d = asdict(self)
-        for k in ("q0_rad", "dq0_rps"):
+        for k in ("q0_rad", "dq0_rps", "friction_factors", "tau_ext_factors"):
             if d[k] is not None:
                 d[k] = list(d[k])
-        if d["urdf_text"] is None:
-            del d["urdf_text"]
+        for k in OPTIONAL_FIELDS:
+            if d[k] is None:
+                del d[k]
         return d
 
     @classmethod
@@ -170,6 +186,17 @@ def _problems(s: Scenario) -> list[str]:
             continue
         if not isinstance(v, list | tuple) or not v or not all(_is_number(x) for x in v):
             p.append(f"{name}: must be a list of finite numbers (rad or rad/s), got {v!r}")
+    if s.plant_urdf_text is not None and not (isinstance(s.plant_urdf_text, str)
+                                              and s.plant_urdf_text.strip()):
+        p.append("plant_urdf_text: must be the plant's URDF text (or absent: the robot's)")
+    for name in ("friction_factors", "tau_ext_factors"):
+        v = getattr(s, name)
+        if v is not None and (not isinstance(v, list | tuple) or not v
+                              or not all(_is_number(x) and x >= 0 for x in v)):
+            p.append(f"{name}: must be a list of finite numbers >= 0 (one per joint), got {v!r}")
+    v = s.tau_ext_phase_offset_rad
+    if v is not None and not _is_number(v):
+        p.append(f"tau_ext_phase_offset_rad: must be a finite number, got {v!r}")
     if s.ic == "custom" and s.q0_rad is None:
         p.append("q0_rad: required when ic is 'custom'")
     if s.ic != "custom" and s.q0_rad is not None:

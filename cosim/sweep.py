@@ -6,6 +6,8 @@ A config (workflows/config.yaml, schema workflows/config.schema.yaml) has
     initial_conditions:   named ICs besides the built-in `paper` and `on-path`:
                           NAME: {offset_rad: [..]}, q0 = p_d(0) + offset
     studies:              NAME: {laws, params, ics, scales, overrides?, ik_branch?}
+                          (but `monte_carlo`: samples of uncertain robots, not runs:
+                          cosim.monte_carlo, checked here with the rest)
                           overrides: a list of parameter dicts, one variant each
                           ik_branch: the circle's IK branch (default: nearest p(0));
                           a named branch suffixes the IC label, e.g. `paper-front-up`
@@ -23,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim.monte_carlo import MONTE_CARLO_STUDY, study_problems
 from cosim.scenario import Scenario, ScenarioError
 
 BUILTIN_ICS = ("paper", "on-path")
@@ -104,6 +107,8 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
     q_ref = None
     runs: dict[str, RunSpec] = {}
     for study, spec in (config.get("studies") or {}).items():
+        if study == MONTE_CARLO_STUDY:
+            continue
         variants = spec.get("overrides") or [{}]
         for law in spec["laws"]:
             for param_set in spec["params"]:
@@ -162,6 +167,7 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                                 runs[rs.key] = RunSpec(old.law, old.run_label, old.ic,
                                                        old.scale, old.scenario,
                                                        old.studies + (study,))
+    problems += study_problems(config)
     if problems:
         raise SweepError(sorted(set(problems), key=problems.index))
     return runs

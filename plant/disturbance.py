@@ -99,3 +99,37 @@ def no_disturbance(n_dof: int) -> PaperDisturbance:
     """A disturbance that is identically zero (for open-loop checks)."""
     z = (0.0,) * n_dof
     return PaperDisturbance(z, z, z, z, scale=0.0)
+
+
+def with_factors(dist: PaperDisturbance, *, friction=None, tau_ext=None,
+                 phase_offset_rad: float = 0.0) -> PaperDisturbance:
+    """`dist` with per-joint factors: `friction` on f_r (Coulomb and viscous), `tau_ext` on
+    tau_d (the modulated and the cubic term), and `phase_offset_rad` added to tau_d's phase
+    (a Monte Carlo sample's friction and external torque). None (and 0) change nothing: the
+    coefficients stay the same floats. Factors are finite and >= 0, one per joint."""
+    n = dist.n_dof
+
+    def factors(name: str, value) -> tuple[float, ...] | None:
+        if value is None:
+            return None
+        vals = tuple(float(v) for v in value)
+        if len(vals) != n:
+            raise ValueError(f"disturbance {name} factors: {len(vals)} given, one per joint "
+                             f"({n}) is needed")
+        if not all(math.isfinite(v) and v >= 0.0 for v in vals):
+            raise ValueError(f"disturbance {name} factors must be finite and >= 0, got {vals}")
+        return vals
+
+    fr, te = factors("friction", friction), factors("tau_ext", tau_ext)
+    off = float(phase_offset_rad)
+    if not math.isfinite(off):
+        raise ValueError(f"disturbance phase offset must be finite, got {phase_offset_rad!r}")
+
+    def times(coef, f):
+        return coef if f is None else tuple(c * k for c, k in zip(coef, f, strict=True))
+
+    return PaperDisturbance(
+        coulomb_nm=times(dist.coulomb_nm, fr), viscous_nms=times(dist.viscous_nms, fr),
+        modulated_nms=times(dist.modulated_nms, te), cubic_nm=times(dist.cubic_nm, te),
+        omega_rps=dist.omega_rps, phase_rad=dist.phase_rad + off if off else dist.phase_rad,
+        scale=dist.scale)
