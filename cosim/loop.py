@@ -63,6 +63,31 @@ class RunResult:
     def completed(self) -> bool:
         return self.status == STATUS_COMPLETED
 
+    def status_record(self) -> dict[str, Any]:
+        """The metadata's ``status`` record of the run's recording (`write_run`)."""
+        return {"status": self.status, "reason": self.reason, "steps": int(self.t.shape[0]),
+                "t_end_s": float(self.t[-1]) if self.t.size else 0.0}
+
+    def frames(self) -> dict[str, Any]:
+        """The DataFrames `cosim.recording.read_run` gives for this run's recording, built
+        from memory: the same topics, columns, dtypes, values (bit for bit) and attrs."""
+        import pandas as pd
+
+        s = self.signals
+        n = s["q"].shape[1]
+        out = {}
+        for ch in channels_for(n, "v2_hat" in s):
+            cols: dict[str, np.ndarray] = {"t": np.array(self.t, dtype=np.float64)}
+            for name in ch.fields:
+                block = np.asarray(s[name], dtype=np.float64)
+                for i in range(block.shape[1]):
+                    cols[f"{name}[{i + 1}]"] = block[:, i].copy()
+            df = pd.DataFrame(cols)
+            df.attrs = {"topic": ch.topic, "description": ch.description,
+                        "units": dict(sorted(ch.units.items()))}
+            out[ch.topic] = df
+        return out
+
 
 def channels_for(n: int, has_observer: bool):
     from cosim.recording import Channel
@@ -268,9 +293,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
     n = s["q"].shape[1]
     has_observer = "v2_hat" in s
     meta = run_metadata(result.scenario)
-    meta["status"] = {"status": result.status, "reason": result.reason,
-                      "steps": int(result.t.shape[0]),
-                      "t_end_s": float(result.t[-1]) if result.t.size else 0.0}
+    meta["status"] = result.status_record()
     groups = {topic: names for topic, names in RECORDED_GROUPS.items()
               if has_observer or topic != "/observer"}
     # the robot for Foxglove's 3-D panel: its URDF and link frames (cosim.frames)

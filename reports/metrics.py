@@ -1,6 +1,14 @@
-"""Table 4 and the other run metrics, computed from a recording (never from memory).
+"""Table 4 and the other run metrics, of a recording or of the run that was recorded.
 
     metrics_from_mcap(path) -> dict      (JSON-ready; the `fxsmc metrics` output)
+    metrics_from_result(result) -> dict  (the same dict, bit for bit, from the in-memory
+                                          `cosim.loop.RunResult` before or after it is
+                                          written: the simulate job's metrics.json)
+
+Both feed `compute_metrics` the same inputs: the recording's DataFrames (`read_run`, or
+`RunResult.frames()`, which builds the identical frames from memory) and its scenario and
+status records (read from the metadata, or the same dicts passed through the JSON the
+metadata holds); tests/test_metrics_memory.py compares the two with ==.
 
 Keys (units; per-joint values are lists in joint order):
     rmse_ex, rmse_ey, rmse_ez   RMSE of the tool-point error x - x_d over the window (m)
@@ -128,6 +136,20 @@ def sliding_bound(scenario: dict, n: int) -> float | None:
     gammas = (float(over["Gamma"]),) * n if "Gamma" in over else tuple(p.Gamma)
     return bounds.sliding_time_bound(gammas, float(over.get("q", p.q)),
                                      float(over.get("eta", p.eta)))
+
+
+def metrics_from_result(result, window_s: tuple[float, float] = TABLE4_WINDOW_S
+                        ) -> dict[str, Any]:
+    """Metrics of a `cosim.loop.RunResult`, equal to `metrics_from_mcap` of its recording."""
+    import json
+
+    from cosim.recording.provenance import encode_metadata
+
+    # the metadata's records are JSON text: the same round trip as writing and reading them
+    text = encode_metadata("fxsmc.run", {"scenario": result.scenario.to_dict(),
+                                         "status": result.status_record()})
+    scenario, status = json.loads(text["scenario"]), json.loads(text["status"])
+    return compute_metrics(result.frames(), scenario, status, window_s)
 
 
 def metrics_from_mcap(path: str | Path,
