@@ -8,6 +8,7 @@ include: "workflows/rules/common.smk"
 include: "workflows/rules/robot.smk"
 include: "workflows/rules/simulate.smk"
 include: "workflows/rules/system.smk"
+include: "workflows/rules/monte_carlo.smk"
 include: "workflows/rules/report.smk"
 
 
@@ -18,3 +19,5 @@ rule all:
         f"{RES}/tables/table4.md",
         # the clip of the paper case (reports/clip.py), where the paper set was run
         [f"{RES}/figures/paper_arm.gif"] if set_mcaps("paper") else [],
+        # the Monte Carlo study's samples (workflows/rules/monte_carlo.smk), when configured
+        mc_sample_files(),

@@ -12,6 +12,12 @@ $defs:
     type: object
     description: "parameter name -> value (e.g. beta = 3.0); names are checked against the law"
     additionalProperties: {type: number}
+  range:
+    type: array
+    description: "[low, high] of a uniform distribution (low <= high; [0, 0]: not varied)"
+    items: {type: number}
+    minItems: 2
+    maxItems: 2
   study:
     type: object
     additionalProperties: false
@@ -91,4 +97,50 @@ properties:
               ics: {maxItems: 1}
               scales: {maxItems: 1}
               overrides: {maxItems: 1}
+      monte_carlo:
+        description: >-
+          Samples of uncertain robots (workflows/rules/monte_carlo.smk, cosim/monte_carlo.py):
+          per law, set and sample i, the plant is a sampled robot (plant/perturbation.py) and
+          the controller keeps the nominal model Table 2 x (1 - uncertainty_scale); each sample
+          writes results/monte_carlo/<law>/<set>/sample<i:05d>.json. Sample i is a pure
+          function of (seed, i): more samples run only the new ones.
+        type: object
+        additionalProperties: false
+        required: [laws, params, samples, distributions]
+        properties:
+          laws: {type: array, items: {$ref: "#/$defs/law"}, minItems: 1, uniqueItems: true}
+          params:
+            type: array
+            items: {type: string, enum: [paper, equal-gain]}
+            minItems: 1
+            uniqueItems: true
+          samples: {type: integer, minimum: 1, description: "N per law and set"}
+          seed: {type: integer, minimum: 0}
+          uncertainty_scale: {type: number, minimum: 0, exclusiveMaximum: 1}
+          ic:
+            type: string
+            enum: [paper, on-path]
+            description: the initial position the sampled offset ic_offset_rad is added to
+          duration_s:
+            type: number
+            exclusiveMinimum: 0
+            description: each sample's duration (else defaults.duration_s)
+          distributions:
+            type: object
+            additionalProperties: false
+            description: >-
+              uniform ranges of the perturbations (plant/perturbation.py): relative changes
+              of each link's mass, CoM and second moments of mass (keeping the inertia
+              physical), a tool payload (kg), per-joint factors on friction and on the
+              external torque, the external torque's phase offset (rad) and the initial
+              position offset (rad) per joint
+            properties:
+              mass_rel: {$ref: "#/$defs/range"}
+              com_rel: {$ref: "#/$defs/range"}
+              inertia_rel: {$ref: "#/$defs/range"}
+              payload_kg: {$ref: "#/$defs/range"}
+              friction_rel: {$ref: "#/$defs/range"}
+              tau_ext_amp_rel: {$ref: "#/$defs/range"}
+              tau_ext_phase_rad: {$ref: "#/$defs/range"}
+              ic_offset_rad: {$ref: "#/$defs/range"}
     additionalProperties: {$ref: "#/$defs/study"}

@@ -89,3 +89,26 @@ studies:
     params: [paper, equal-gain]
     ics: [paper]
     scales: [0.2]
+  # Robustness over uncertain robots (workflows/rules/monte_carlo.smk): per law and set,
+  # `samples` plants drawn from the distributions below (uniform [low, high]; relative ones
+  # multiply the nominal value by 1 + u), each against the controller's nominal model
+  # (Table 2 x (1 - uncertainty_scale)), results in results/monte_carlo/<law>/<set>/.
+  # Sample i is a pure function of (seed, i): raising `samples` runs only the new ones, e.g.
+  #   snakemake --cores all --config 'studies={"monte_carlo": {"samples": 10000}}'
+  # (a --config mapping merges key by key). N = SAMPLES_N adds about 5 minutes on 2 cores.
+  monte_carlo:
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    params: [paper]
+    samples: 30
+    seed: 0
+    uncertainty_scale: 0.2
+    ic: paper
+    distributions:
+      mass_rel: [-0.2, 0.2]          # each link's mass
+      com_rel: [-0.2, 0.2]           # each link's CoM (its distance from the joint)
+      inertia_rel: [-0.2, 0.2]       # each link's second moments of mass, per axis
+      payload_kg: [0.0, 2.0]         # a payload at the tool point
+      friction_rel: [-0.3, 0.3]      # each joint's Coulomb and viscous friction
+      tau_ext_amp_rel: [-0.3, 0.3]   # each joint's external torque
+      tau_ext_phase_rad: [-3.141592653589793, 3.141592653589793]
+      ic_offset_rad: [-0.1, 0.1]     # each joint's initial position

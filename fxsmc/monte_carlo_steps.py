@@ -1,0 +1,63 @@
+"""The Monte Carlo study's workflow step: one sample simulated, its metrics from memory.
+
+    monte_carlo_sample_step(spec_json, out, log, fmu=...)
+
+`spec_json` is `cosim.monte_carlo.MonteCarloStudy.job_spec` as JSON: the sample's scenario
+follows from it alone (`cosim.monte_carlo.sample_scenario`). Nothing is recorded: the run is
+simulated in memory and `reports.metrics.metrics_from_result` gives the same metrics as
+`fxsmc metrics` would from its recording. The output, written atomically, is one JSON object:
+
+    law, params, sample, seed, uncertainty_scale    the sample's identity
+    drawn               {name: value} of every draw (plant.perturbation.draw_names)
+    perturbation_size   max |u| over the relative draws (plant.perturbation)
+    metrics             the `fxsmc metrics` dict of the run (status and reason included)
+
+A diverged sample is a result (status "diverged", its numeric metrics null), not a failed job.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from plant.files import append_log as _log
+
+
+def sample_document(spec: dict, result, sample) -> dict:
+    from reports.metrics import metrics_from_result
+
+    return {"law": spec["law"], "params": spec["params"], "sample": int(spec["sample"]),
+            "seed": int(spec["seed"]), "uncertainty_scale": float(spec["uncertainty_scale"]),
+            "drawn": dict(sample.drawn), "perturbation_size": float(sample.perturbation_size),
+            "metrics": metrics_from_result(result)}
+
+
+def run_sample(spec: dict, fmu: str | Path | None = None) -> tuple[dict, object]:
+    """Simulate one sample; (its JSON document, the RunResult)."""
+    from cosim.loop import simulate
+    from cosim.monte_carlo import sample_scenario
+
+    scenario, sample = sample_scenario(spec)
+    result = simulate(scenario, progress=False,
+                      fmu_path=fmu if scenario.via == "fmu" else None)
+    return sample_document(spec, result, sample), result
+
+
+def sample_json(doc: dict) -> str:
+    """The document's file text (floats as their shortest round-trip repr)."""
+    return json.dumps(doc, indent=1, sort_keys=True) + "\n"
+
+
+def monte_carlo_sample_step(spec_json: str, out: str | Path, log: str | Path,
+                            fmu: str | Path | None = None) -> None:
+    from plant.files import atomic_write_text
+
+    spec = json.loads(spec_json)
+    _log(log, f"sample: {spec_json}")
+    t0 = time.perf_counter()
+    doc, result = run_sample(spec, fmu)
+    atomic_write_text(out, sample_json(doc))
+    _log(log, f"status: {result.status} {result.reason}".rstrip())
+    _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, total "
+              f"{time.perf_counter() - t0:.2f} s -> {out}")

@@ -1,0 +1,58 @@
+# The Monte Carlo study (studies.monte_carlo, cosim/monte_carlo.py): one job per law, parameter
+# set and sample i, each simulating the sampled robot without a recording and writing its
+# draws and metrics to results/monte_carlo/<law>/<set>/sample<i:05d>.json
+# (fxsmc/monte_carlo_steps.py). A job's params hold everything its sample depends on but not
+# the number of samples: adding samples runs only the new ones. The study was checked with the
+# rest of the config (cosim.sweep.check_config) before any job.
+from cosim.monte_carlo import study_from_config
+from reports.metrics import TABLE4_WINDOW_S
+
+MC_STUDY = study_from_config(config)  # None when the config has no Monte Carlo study
+
+if MC_STUDY is not None:
+    _mc_duration = float(MC_STUDY.defaults.get("duration_s", 20.0))
+    if _mc_duration <= TABLE4_WINDOW_S[0]:
+        print(f"{_config_source()}: studies.monte_carlo.duration_s: {_mc_duration:g} s ends "
+              f"before the metrics window starts ({TABLE4_WINDOW_S[0]:g} s)", file=sys.stderr)
+        raise SystemExit(1)
+
+
+def mc_sample_files():
+    """Every sample file of the configured study (none without the study)."""
+    if MC_STUDY is None:
+        return []
+    return [str(MC_STUDY.path(RES, law, pset, i)) for law, pset, i in MC_STUDY.samples_list()]
+
+
+def mc_inputs(wc):
+    inputs = {"code": code_of("monte_carlo_sample")}
+    if MC_STUDY.defaults.get("via", "fmu") == "fmu":
+        inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
+        inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
+    return inputs
+
+
+if MC_STUDY is not None:
+
+    rule monte_carlo_sample:
+        input:
+            unpack(mc_inputs),
+        output:
+            json=f"{RES}/monte_carlo/{{law}}/{{params}}/sample{{i}}.json",
+        wildcard_constraints:
+            i="[0-9][0-9][0-9][0-9][0-9]+",
+        params:
+            spec=lambda wc: json.dumps(MC_STUDY.job_spec(wc.law, wc.params, int(wc.i)),
+                                       sort_keys=True),
+        conda:
+            "../envs/fxsmc.yaml"
+        log:
+            f"{RES}/logs/monte_carlo/{{law}}/{{params}}/sample{{i}}.log",
+        threads: 1
+        script:
+            "../scripts/monte_carlo_sample.py"
+
+    # only the samples: snakemake --cores all monte_carlo
+    rule monte_carlo:
+        input:
+            mc_sample_files(),
