@@ -139,7 +139,8 @@ def test_every_file_a_job_used_is_a_code_input_of_its_rule(smoke_copy):
         seen.add(script)
     # the fmi_system study's steps are not in the smoke config (they build three more FMUs
     # and run four masters); their derived inputs are checked by test_derived_inputs_*
-    system_only = {"system_build", "system_run", "system_table"}
+    # nor is the Monte Carlo study's (test_derived_inputs_* and tests/test_monte_carlo.py)
+    system_only = {"system_build", "system_run", "system_table", "monte_carlo_sample"}
     assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")} - system_only
 
 
@@ -160,6 +161,8 @@ def test_derived_inputs_are_not_everything():
             "fmus/c/fxsmc_fmi2.c"} <= code["system_build"]
     assert {"cosim/system_run.py", "fmus/system/ssp.py"} <= code["system_run"]
     assert "reports/system_report.py" in code["system_table"]
+    assert {"cosim/monte_carlo.py", "plant/perturbation.py", "fxsmc/monte_carlo_steps.py",
+            "reports/metrics.py", "plant/_native_plant.c"} <= code["monte_carlo_sample"]
 
 
 def _rules_of_every_smk() -> list[tuple[str, str | None, str | None]]:

@@ -24,8 +24,9 @@ def mc_sample_files():
     return [str(MC_STUDY.path(RES, law, pset, i)) for law, pset, i in MC_STUDY.samples_list()]
 
 
-def mc_inputs(wc):
-    inputs = {"code": code_of("monte_carlo_sample")}
+def mc_fmu_inputs(wc):
+    """For `via: fmu`, the law's validated FMU (built from the nominal URDF)."""
+    inputs = {}
     if MC_STUDY.defaults.get("via", "fmu") == "fmu":
         inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
         inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
@@ -36,7 +37,8 @@ if MC_STUDY is not None:
 
     rule monte_carlo_sample:
         input:
-            unpack(mc_inputs),
+            unpack(mc_fmu_inputs),
+            code=code_of("monte_carlo_sample"),
         output:
             json=f"{RES}/monte_carlo/{{law}}/{{params}}/sample{{i}}.json",
         wildcard_constraints:
