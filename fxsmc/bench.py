@@ -28,6 +28,8 @@ Measured in one process and one sitting, each figure the median of `repeats` run
     system_ssp_s       the .ssp in its connection order with fmpy's FMU classes
     system_ssp_jacobi_s  the .ssp under fmpy's simulate_ssp (Jacobi), all three unrecorded,
                        each from the file (extraction and the parameter read-back included)
+    mc_*               the Monte Carlo study: samples per hour on 1 and 2 cores, kB per
+                       sample, a projection for 10,000 samples (fxsmc/bench_mc.py; --no-mc)
 Ratios to the floor are printed; `--json PATH` writes everything for later comparison.
 """
 
@@ -291,7 +293,8 @@ def system_table(res: dict) -> list[str]:
 
 
 def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
-              sweep_studies: list[str] | None = None) -> dict:
+              sweep_studies: list[str] | None = None, mc: bool = True,
+              mc_samples: int | None = None) -> dict:
     """Every figure of the module docstring. `log` gets a line when a stage starts, one
     when it ends (with its wall time), and during the sweeps one per finished job."""
     from contextlib import contextmanager
@@ -340,6 +343,11 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
                 out[f"sweep_{cores}core_s"], out["results_mb"] = sweep_seconds(
                     cores, sweep_studies, log=log)
         out["sweep_subset"] = what + " (workflows/config.yaml), FMU builds to report"
+    if mc:  # the Monte Carlo study's samples per hour and disk per sample (fxsmc/bench_mc.py)
+        from fxsmc.bench_mc import mc_bench
+
+        with stage("the Monte Carlo study's samples on 1 and 2 cores"):
+            out.update(mc_bench(mc_samples, log=log))
     return out
 
 
@@ -376,13 +384,17 @@ def table(res: dict) -> str:
     lines.append(f"peak RSS of one run: {res['peak_rss_mb']:.0f} MB; FMU step "
                  f"{res['fmu_step_us']:.1f} us, python step {res['python_step_us']:.1f} us")
     lines += system_table(res)
+    from fxsmc.bench_mc import mc_table
+
+    lines += mc_table(res)
     return "\n".join(lines)
 
 
 def main_bench(json_path: str | None, repeats: int, sweep: bool,
-               sweep_studies: list[str] | None = None) -> int:
+               sweep_studies: list[str] | None = None, mc: bool = True,
+               mc_samples: int | None = None) -> int:
     res = run_bench(repeats=repeats, sweep=sweep, log=lambda m: print(m, file=sys.stderr),
-                    sweep_studies=sweep_studies)
+                    sweep_studies=sweep_studies, mc=mc, mc_samples=mc_samples)
     print(table(res))
     if json_path:
         from plant.files import atomic_write_text

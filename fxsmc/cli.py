@@ -145,6 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep timings")
     p.add_argument("--sweep-studies", metavar="S,...",
                    help="time only these studies of workflows/config.yaml (default: all)")
+    p.add_argument("--no-mc", action="store_true",
+                   help="skip the Monte Carlo samples-per-hour timings")
+    p.add_argument("--mc-samples", type=int, metavar="N",
+                   help="Monte Carlo samples per law and set to time (default: the study's)")
     p.set_defaults(func=_cmd_bench)
 
     import fmus.cli
@@ -173,7 +177,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             check_studies(studies)
         except ValueError as exc:
             raise UsageError(f"--sweep-studies {args.sweep_studies}: {exc}") from None
-    return main_bench(args.json, args.repeats, not args.no_sweep, studies)
+    if args.mc_samples is not None and (args.no_mc or args.mc_samples < 1):
+        raise UsageError(f"--mc-samples {args.mc_samples}: must be >= 1 (and not with --no-mc)")
+    return main_bench(args.json, args.repeats, not args.no_sweep, studies, not args.no_mc,
+                      args.mc_samples)
 
 
 def _arm_from_args(args: argparse.Namespace) -> dict:

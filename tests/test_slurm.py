@@ -333,14 +333,26 @@ def assert_same_results(local: Path, cluster: Path) -> None:
         assert a == b, f"{rel} differs between the local and the cluster run"
     metrics = files(local, "runs/**/metrics.json")
     assert len(metrics) == len(recordings) and files(cluster, "runs/**/metrics.json") == metrics
-    exact = [*metrics, Path("tables/table4.csv"), Path("tables/table4.md"),
+    samples = files(local, "monte_carlo/**/sample*.json")  # the Monte Carlo study's, if any
+    assert files(cluster, "monte_carlo/**/sample*.json") == samples
+    exact = [*metrics, *samples, Path("tables/table4.csv"), Path("tables/table4.md"),
              Path("robot/arm3.urdf")]
     for rel in exact:
         assert (local / rel).read_bytes() == (cluster / rel).read_bytes(), f"{rel} differs"
     json.loads((cluster / metrics[0]).read_text())  # the files are real metrics, not empty
 
 
-WORKFLOWS = [pytest.param(REPO / "workflows/smoke.yaml", (), id="smoke")]
+# The smoke workflow, and the same with a 20-sample Monte Carlo study of its two laws (short
+# runs) batched 20 samples per cluster job (the profile's group `mc`).
+MC_SAMPLES = 20
+MONTE_CARLO = ('studies={"monte_carlo": {"laws": ["FxNTSMC", "NFTSMC2"], "params": ["paper"], '
+               f'"samples": {MC_SAMPLES}, "seed": 3, "uncertainty_scale": 0.2, '
+               '"duration_s": 2.2, "distributions": {"mass_rel": [-0.2, 0.2], '
+               '"com_rel": [-0.2, 0.2], "inertia_rel": [-0.2, 0.2], "payload_kg": [0, 2], '
+               '"friction_rel": [-0.3, 0.3], "tau_ext_amp_rel": [-0.3, 0.3], '
+               '"tau_ext_phase_rad": [-3, 3], "ic_offset_rad": [-0.1, 0.1]}}}')
+WORKFLOWS = [pytest.param(REPO / "workflows/smoke.yaml", (), id="smoke"),
+             pytest.param(REPO / "workflows/smoke.yaml", (MONTE_CARLO,), id="monte_carlo")]
 
 
 def _results_dir(configfile: Path) -> str:
@@ -378,6 +390,11 @@ def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path, configfile,
     res = _results_dir(configfile)
     assert (remote / res / "report/report.html").is_file()
     assert_same_results(local / res, remote / res)
+    if extra_config:  # the Monte Carlo study: every sample, batched into few cluster jobs
+        assert len(list((remote / res).glob("monte_carlo/*/paper/sample*.json"))) == 2 * MC_SAMPLES
+        mc_jobs = re.findall(r"SLURM jobid (\d+) \(log: \S*/group_mc/", out)
+        assert len(mc_jobs) == 2, out[-3000:]  # 40 samples, 20 per cluster job
+        print(f"Monte Carlo: {2 * MC_SAMPLES} samples in {len(mc_jobs)} cluster job(s)")
 
 
 # ---------------------------------------------------------------------- fast checks of the harness

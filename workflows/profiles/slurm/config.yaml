@@ -35,3 +35,10 @@ groups:
   paper_figures_equal_gain: summary
   study_figures: summary
   report: summary
+  monte_carlo_sample: mc
+# The Monte Carlo study's samples (seconds each) are batched: up to 20 samples per cluster job
+# (20 independent jobs of the group `mc`). For 10,000 samples raise it (e.g. mc=200) and
+# the runtime with it; each batch asks for the resources of its samples laid out in series
+# where they exceed the job's limits (Snakemake sums parallel jobs' resources in a group).
+group-components:
+  mc: 20
