@@ -5,10 +5,10 @@
 # (Snakemake takes the default target only from the main Snakefile).
 
 include: "workflows/rules/common.smk"
+include: "workflows/rules/monte_carlo.smk"
 include: "workflows/rules/robot.smk"
 include: "workflows/rules/simulate.smk"
 include: "workflows/rules/system.smk"
-include: "workflows/rules/monte_carlo.smk"
 include: "workflows/rules/report.smk"
 
 

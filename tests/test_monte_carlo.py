@@ -299,3 +299,22 @@ def test_a_bad_study_stops_the_workflow_before_any_job(tmp_path):
     lines = [ln for ln in r.stderr.splitlines() if "monte_carlo" in ln]
     assert len(lines) == 1 and "distributions.mass_rel" in lines[0] and "inverted" in lines[0]
     assert "Traceback" not in r.stderr
+
+
+# ---------------------------------------------------------------------------- the benchmark
+def test_bench_mc_flags_are_checked_and_the_table_states_the_projection(capsys):
+    from fxsmc.bench_mc import mc_table
+    from fxsmc.cli import main
+
+    for argv in (["bench", "--mc-samples", "0"], ["bench", "--no-mc", "--mc-samples", "3"]):
+        assert main(argv) == 2
+        assert "--mc-samples" in capsys.readouterr().err
+    res = {"mc_samples_timed": 6, "mc_samples_per_hour_1core": 900.0,
+           "mc_samples_per_hour_2core": 1800.0, "mc_kb_per_sample": 2.5,
+           "mc_cpu_s_per_sample": 4.0,
+           "mc_projection_10000": {"samples": 30000, "laws": ["FxNTSMC"], "params": ["paper"],
+                                   "hours_2core": 30000 / 1800.0, "disk_mb": 75.0}}
+    text = "\n".join(mc_table(res))
+    assert "900 samples/h on 1 core" in text and "1800 on 2 cores" in text
+    assert "16.7 h on 2 cores and 75 MB" in text and "900 samples/h per idle core" in text
+    assert mc_table({}) == []

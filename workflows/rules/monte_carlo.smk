@@ -1,9 +1,11 @@
-# The Monte Carlo study (studies.monte_carlo, cosim/monte_carlo.py): one job per law, parameter
-# set and sample i, each simulating the sampled robot without a recording and writing its
-# draws and metrics to results/monte_carlo/<law>/<set>/sample<i:05d>.json
-# (fxsmc/monte_carlo_steps.py). A job's params hold everything its sample depends on but not
-# the number of samples: adding samples runs only the new ones. The study was checked with the
-# rest of the config (cosim.sweep.check_config) before any job.
+# The Monte Carlo study (studies.monte_carlo, cosim/monte_carlo.py): the study, its sample
+# files and the inputs of its jobs; the jobs themselves (rule monte_carlo_sample, one per law,
+# parameter set and sample i) are in simulate.smk. Each simulates the sampled robot without a
+# recording and writes its draws and metrics to
+# results/monte_carlo/<law>/<set>/sample<i:05d>.json (fxsmc/monte_carlo_steps.py). A job's
+# params hold everything its sample depends on but not the number of samples: adding samples
+# runs only the new ones. The study was checked with the rest of the config
+# (cosim.sweep.check_config) before any job. Included before the rules that use it.
 from cosim.monte_carlo import study_from_config
 from reports.metrics import TABLE4_WINDOW_S
 
@@ -31,30 +33,3 @@ def mc_fmu_inputs(wc):
         inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
         inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
     return inputs
-
-
-if MC_STUDY is not None:
-
-    rule monte_carlo_sample:
-        input:
-            unpack(mc_fmu_inputs),
-            code=code_of("monte_carlo_sample"),
-        output:
-            json=f"{RES}/monte_carlo/{{law}}/{{params}}/sample{{i}}.json",
-        wildcard_constraints:
-            i="[0-9][0-9][0-9][0-9][0-9]+",
-        params:
-            spec=lambda wc: json.dumps(MC_STUDY.job_spec(wc.law, wc.params, int(wc.i)),
-                                       sort_keys=True),
-        conda:
-            "../envs/fxsmc.yaml"
-        log:
-            f"{RES}/logs/monte_carlo/{{law}}/{{params}}/sample{{i}}.log",
-        threads: 1
-        script:
-            "../scripts/monte_carlo_sample.py"
-
-    # only the samples: snakemake --cores all monte_carlo
-    rule monte_carlo:
-        input:
-            mc_sample_files(),

@@ -1,4 +1,5 @@
-# One job per run: simulate and record to MCAP, then its metrics (from the file).
+# One job per run: simulate and record to MCAP, then its metrics (from the file); and one job
+# per Monte Carlo sample (workflows/rules/monte_carlo.smk): simulated, its metrics from memory.
 
 
 rule simulate:
@@ -30,3 +31,30 @@ rule metrics:
         f"{RES}/logs/metrics/{{law}}/{{params}}/{{ic}}/s{{scale}}.log",
     script:
         "../scripts/metrics.py"
+
+
+if MC_STUDY is not None:
+
+    rule monte_carlo_sample:
+        input:
+            unpack(mc_fmu_inputs),
+            code=code_of("monte_carlo_sample"),
+        output:
+            json=f"{RES}/monte_carlo/{{law}}/{{params}}/sample{{i}}.json",
+        wildcard_constraints:
+            i="[0-9][0-9][0-9][0-9][0-9]+",
+        params:
+            spec=lambda wc: json.dumps(MC_STUDY.job_spec(wc.law, wc.params, int(wc.i)),
+                                       sort_keys=True),
+        conda:
+            "../envs/fxsmc.yaml"
+        log:
+            f"{RES}/logs/monte_carlo/{{law}}/{{params}}/sample{{i}}.log",
+        threads: 1
+        script:
+            "../scripts/monte_carlo_sample.py"
+
+    # only the samples: snakemake --cores all monte_carlo
+    rule monte_carlo:
+        input:
+            mc_sample_files(),

@@ -22,6 +22,8 @@ set-resources:
   report:
     runtime: 10
     mem_mb: 4000
+  monte_carlo_sample:  # one sample: a 20 s run simulated in memory, seconds
+    runtime: 2
 # Each cluster job starts its own Snakemake (a few seconds), so a run's recording and its
 # metrics are one cluster job, a law's FMU build and its validation another, and the tables,
 # figures and report (small, and each waiting for the one before) a last one.
@@ -37,8 +39,11 @@ groups:
   report: summary
   monte_carlo_sample: mc
 # The Monte Carlo study's samples (seconds each) are batched: up to 20 samples per cluster job
-# (20 independent jobs of the group `mc`). For 10,000 samples raise it (e.g. mc=200) and
-# the runtime with it; each batch asks for the resources of its samples laid out in series
-# where they exceed the job's limits (Snakemake sums parallel jobs' resources in a group).
+# (20 independent jobs of the group `mc`; for 10,000 samples raise it, e.g. mc: 200). A group
+# asks Slurm for the sum of what its jobs run at once, and `cores` caps that: a batch runs
+# `cores` samples at a time (layers of them in series), asking for `cores` CPUs, `cores` x
+# mem_mb and the layers' runtimes added up (2 cores: 10 layers of 2 min, 20 min). `cores`
+# limits one cluster job, not the cluster: jobs (200) limits how many are queued at once.
 group-components:
   mc: 20
+cores: 2
