@@ -48,7 +48,7 @@ LOCK = Path(tempfile.gettempdir()) / "fxsmc-slurm-test.lock"
 # The plugin's first status check waits this long; with squeue as the status command it needs
 # MinJobAge >= 3 x this, or it falls back to sacct, which hangs without an accounting database.
 INIT_STATUS_S = 2
-MIN_JOB_AGE_S = 300
+MIN_JOB_AGE_S = 3600  # completed jobs stay in squeue for the whole test run
 # What only this test cluster needs (a real cluster has accounts, and usually sacct):
 CLUSTER_ARGS = ("--slurm-no-account", "--slurm-status-command", "squeue",
                 "--slurm-init-seconds-before-status-checks", str(INIT_STATUS_S))

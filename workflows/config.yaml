@@ -95,7 +95,10 @@ studies:
   # (Table 2 x (1 - uncertainty_scale)), results in results/monte_carlo/<law>/<set>/.
   # Sample i is a pure function of (seed, i): raising `samples` runs only the new ones, e.g.
   #   snakemake --cores all --config 'studies={"monte_carlo": {"samples": 10000}}'
-  # (a --config mapping merges key by key). N = SAMPLES_N adds about 5 minutes on 2 cores.
+  # (a --config mapping merges key by key; the target comes before --config). A sample costs
+  # about 5 s of CPU (fxsmc bench: mc_cpu_s_per_sample; 2.7 kB on disk), so the 90 samples
+  # below add about 4 minutes on 2 idle cores; 10,000 per law (30,000) about 21 h, or a
+  # cluster (workflows/profiles/slurm batches them).
   monte_carlo:
     laws: [FxNTSMC, NFTSMC1, NFTSMC2]
     params: [paper]
