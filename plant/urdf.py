@@ -141,5 +141,6 @@ def write_urdf_file(robot: SerialArm, path: str | os.PathLike, *,
                     tool_payload_kg: float = 0.0) -> Path:
     """Write the URDF atomically: the file at `path` is either the old one or the new one."""
     # fails before anything touches the disk
-    text = write_urdf(robot, tool_payload_kg=tool_payload_kg)
+    text = (write_urdf(robot, tool_payload_kg=tool_payload_kg) if tool_payload_kg
+            else write_urdf(robot))
     return atomic_write_text(path, text)
