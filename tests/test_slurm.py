@@ -392,7 +392,7 @@ def test_workflow_on_slurm_equals_local_run(slurm_cluster, tmp_path, configfile,
     assert_same_results(local / res, remote / res)
     if extra_config:  # the Monte Carlo study: every sample, batched into few cluster jobs
         assert len(list((remote / res).glob("monte_carlo/*/paper/sample*.json"))) == 2 * MC_SAMPLES
-        mc_jobs = re.findall(r"SLURM jobid (\d+) \(log: \S*/group_mc/", out)
+        mc_jobs = re.findall(r"SLURM jobid (\d+) \(log: \S*/group_mc_", out)  # group_<name>/
         assert len(mc_jobs) == 2, out[-3000:]  # 40 samples, 20 per cluster job
         print(f"Monte Carlo: {2 * MC_SAMPLES} samples in {len(mc_jobs)} cluster job(s)")
 
