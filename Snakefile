@@ -16,5 +16,7 @@ rule all:
         f"{RES}/report/report.html",
         f"{RES}/tables/table4.csv",
         f"{RES}/tables/table4.md",
+        # every law's FMU as FMI 2.0 and FMI 3.0, validated (workflows/rules/robot.smk)
+        list(FMU_VALIDATIONS.values()),
         # the clip of the paper case (reports/clip.py), where the paper set was run
         [f"{RES}/figures/paper_arm.gif"] if set_mcaps("paper") else [],

@@ -50,14 +50,16 @@ def urdf_step(out: str | Path, log: str | Path) -> None:
     _log(log, f"wrote {out} (Table 2 arm, {TABLE2_ARM.n_dof} joints)")
 
 
-def fmu_build_step(law: str, urdf: str | Path, out: str | Path, log: str | Path) -> None:
-    """The law's FMU for the URDF, with the `paper` set as start values (a run sets all of
-    its parameters anyway)."""
+def fmu_build_step(law: str, urdf: str | Path, out: str | Path, log: str | Path,
+                   fmi_version: int = 2) -> None:
+    """The law's FMU (FMI 2.0 or 3.0) for the URDF, with the `paper` set as start values (a
+    run sets all of its parameters anyway)."""
     from fmus.build import build_fmu
 
     t0 = time.perf_counter()
-    build_fmu(law, Path(urdf).read_text(encoding="utf-8"), out, params="paper")
-    _log(log, f"built {out} in {time.perf_counter() - t0:.1f} s")
+    build_fmu(law, Path(urdf).read_text(encoding="utf-8"), out, params="paper",
+              fmi_version=fmi_version)
+    _log(log, f"built {out} (FMI {fmi_version}.0) in {time.perf_counter() - t0:.1f} s")
 
 
 def fmu_validate_step(fmu: str | Path, out: str | Path, log: str | Path) -> None:

@@ -61,8 +61,8 @@ TOUCHED = {
     "cosim/recording/writer.py": {"simulate", "metrics", "paper_figures", "report"},
     "reports/paper_values.py": {"tables", "study_figures", "report"},
     "reports/templates/report.html.j2": {"report"},
-    "controllers/nftsmc2.py": {"fmu", "validate_fmu", "simulate", "paper_figures",
-                               "study_figures", "report", "urdf"},
+    "controllers/nftsmc2.py": {"fmu", "validate_fmu", "fmu_fmi3", "validate_fmu_fmi3",
+                               "simulate", "paper_figures", "study_figures", "report", "urdf"},
 }
 
 

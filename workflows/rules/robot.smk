@@ -1,4 +1,19 @@
-# The robot (Table 2 as a URDF), then each law's FMU built from it and validated.
+# The robot (Table 2 as a URDF), then each law's FMU built from it and validated, as
+# FMI 2.0 (results/fmus/<Law>.fmu, what the runs use) and as FMI 3.0
+# (results/fmus/fmi3/<Law>.fmu, arrays with a Dimension; the same C core).
+
+FMI_VERSIONS = {2: "", 3: "fmi3/"}      # FMI version -> folder under results/fmus/
+
+
+def fmu_file(law, version=2, ext=".fmu"):
+    """results/fmus/<Law>.fmu (FMI 2.0) or results/fmus/fmi3/<Law>.fmu (FMI 3.0)."""
+    return f"{RES}/fmus/{FMI_VERSIONS[version]}{law}{ext}"
+
+
+# every law the config runs, in both versions, each validated: in the default target, and
+# listed (file, version, size, sha256, token, validation) in the report's provenance
+FMU_FILES = {f"{law}/fmi{v}": fmu_file(law, v) for law in LAWS_RUN for v in FMI_VERSIONS}
+FMU_VALIDATIONS = {k: f[:-len(".fmu")] + ".validation.txt" for k, f in FMU_FILES.items()}
 
 
 rule urdf:
@@ -22,8 +37,26 @@ rule fmu:
         f"{RES}/fmus/{{law}}.fmu",
     conda:
         "../envs/fxsmc.yaml"
+    params:
+        fmi_version=2,
     log:
         f"{RES}/logs/fmu/{{law}}.log",
+    script:
+        "../scripts/fmu_build.py"
+
+
+rule fmu_fmi3:
+    input:
+        urdf=f"{RES}/robot/arm3.urdf",
+        code=code_of("fmu_build"),
+    output:
+        f"{RES}/fmus/fmi3/{{law}}.fmu",
+    params:
+        fmi_version=3,
+    conda:
+        "../envs/fxsmc.yaml"
+    log:
+        f"{RES}/logs/fmu/fmi3/{{law}}.log",
     script:
         "../scripts/fmu_build.py"
 
@@ -38,5 +71,19 @@ rule validate_fmu:
         "../envs/fxsmc.yaml"
     log:
         f"{RES}/logs/fmu/{{law}}.validate.log",
+    script:
+        "../scripts/fmu_validate.py"
+
+
+rule validate_fmu_fmi3:
+    input:
+        fmu=f"{RES}/fmus/fmi3/{{law}}.fmu",
+        code=code_of("fmu_validate"),
+    output:
+        f"{RES}/fmus/fmi3/{{law}}.validation.txt",
+    conda:
+        "../envs/fxsmc.yaml"
+    log:
+        f"{RES}/logs/fmu/fmi3/{{law}}.validate.log",
     script:
         "../scripts/fmu_validate.py"

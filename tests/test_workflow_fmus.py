@@ -1,0 +1,80 @@
+"""The workflow ships every law's FMU twice: FMI 2.0 at results/fmus/<Law>.fmu (what the runs
+use, the contract path) and FMI 3.0 at results/fmus/fmi3/<Law>.fmu, each validated, all in
+the default target (issue 11, item 5)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+from lxml import etree
+
+from cosim.sweep import expand, load_config
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _smk(cwd: Path, config: Path, *args: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+           "--directory", str(cwd), *args, "--configfile", str(config)]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd,
+                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+
+
+def _planned_outputs(out: str) -> dict[str, set[str]]:
+    """rule -> its jobs' outputs, from a dry run's 'rule X:' blocks."""
+    jobs: dict[str, set[str]] = {}
+    rule = None
+    for line in out.splitlines():
+        head = line.strip()
+        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
+            rule = head.split()[1][:-1]
+            jobs.setdefault(rule, set())
+        elif rule is not None and head.startswith("output:"):
+            jobs[rule] |= {p.strip() for p in head[len("output:"):].split(",")}
+            rule = None
+    return jobs
+
+
+@pytest.mark.parametrize("config", ["smoke.yaml", "config.yaml"])
+def test_the_default_target_builds_and_validates_both_versions_of_every_law(tmp_path, config):
+    path = REPO / "workflows" / config
+    cfg = load_config(path)
+    res = cfg["results"]
+    laws = sorted({r.law for r in expand(cfg).values()})
+    r = _smk(tmp_path, path, "-n")
+    assert r.returncode == 0, r.stderr
+    jobs = _planned_outputs(r.stdout + r.stderr)
+    assert jobs["fmu"] == {f"{res}/fmus/{law}.fmu" for law in laws}       # unchanged paths
+    assert jobs["validate_fmu"] == {f"{res}/fmus/{law}.validation.txt" for law in laws}
+    assert jobs["fmu_fmi3"] == {f"{res}/fmus/fmi3/{law}.fmu" for law in laws}
+    assert jobs["validate_fmu_fmi3"] == {f"{res}/fmus/fmi3/{law}.validation.txt"
+                                         for law in laws}
+
+
+def test_both_versions_build_and_validate_through_the_workflow(tmp_path):
+    config = REPO / "workflows/smoke.yaml"
+    rel = load_config(config)["results"]
+    res = tmp_path / rel
+    targets = [f"{rel}/fmus/NFTSMC2.validation.txt", f"{rel}/fmus/fmi3/NFTSMC2.validation.txt"]
+    r = _smk(tmp_path, config, "--cores", "2", *targets)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    for version, folder in (("2.0", res / "fmus"), ("3.0", res / "fmus/fmi3")):
+        fmu = folder / "NFTSMC2.fmu"
+        with zipfile.ZipFile(fmu) as zf:
+            md = etree.fromstring(zf.read("modelDescription.xml"))
+        assert md.get("fmiVersion") == version
+        text = (folder / "NFTSMC2.validation.txt").read_text()
+        assert f"FMI {version} 'NFTSMC2'" in text and "clean: no problems found" in text
+    # FMI 3.0: tau one array variable with a Dimension, not scalars tau[1] ..
+    with zipfile.ZipFile(res / "fmus/fmi3/NFTSMC2.fmu") as zf:
+        md = etree.fromstring(zf.read("modelDescription.xml"))
+    tau = md.find("ModelVariables/Float64[@name='tau']")
+    assert tau is not None and tau.find("Dimension") is not None
+    assert (res / "logs/fmu/fmi3/NFTSMC2.log").read_text().count("(FMI 3.0)") == 1
+    again = _smk(tmp_path, config, "-n", *targets)
+    assert "Nothing to be done" in again.stdout + again.stderr
