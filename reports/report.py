@@ -150,12 +150,48 @@ def _animations(animations: dict[str, dict | None] | None) -> list[dict]:
     return out
 
 
+def fmu_provenance(fmu_dir: str | Path) -> list[dict[str, Any]]:
+    """One row per FMU the workflow built: results/fmus/<Law>.fmu (FMI 2.0), then
+    results/fmus/fmi3/<Law>.fmu (FMI 3.0), read from the files themselves: FMI version,
+    size, sha256, the GUID (2.0) or instantiation token (3.0), and the verdict of its
+    <Law>.validation.txt beside it."""
+    import hashlib
+    import zipfile
+
+    from lxml import etree
+
+    fmu_dir = Path(fmu_dir)
+    rows = []
+    for path in sorted(fmu_dir.glob("*.fmu")) + sorted(fmu_dir.glob("fmi3/*.fmu")):
+        data = path.read_bytes()
+        try:
+            with zipfile.ZipFile(path) as zf:
+                md = etree.fromstring(zf.read("modelDescription.xml"))
+            version = md.get("fmiVersion", "?")
+            token = md.get("instantiationToken") or md.get("guid") or "?"
+        except (zipfile.BadZipFile, KeyError, etree.XMLSyntaxError) as exc:
+            version, token = "?", f"unreadable: {exc}"
+        report = path.with_suffix(".validation.txt")
+        lines = report.read_text(encoding="utf-8").splitlines() if report.is_file() else []
+        verdict = lines[-1] if lines else "not validated"
+        rows.append({"file": f"{fmu_dir.name}/{path.relative_to(fmu_dir).as_posix()}",
+                     "fmi_version": version, "size": f"{len(data):,} bytes",
+                     "sha256": hashlib.sha256(data).hexdigest(), "token": token,
+                     "validation": verdict,
+                     "ok": verdict == "clean: no problems found"})
+    return rows
+
+
 def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: dict,
                  delta_rms: dict[str, float], config: dict, out_html: str | Path,
-                 animations: dict[str, dict | None] | None = None) -> Path:
-    """animations: set -> `reports.animation.arm_animation` (None or missing: absent)."""
+                 animations: dict[str, dict | None] | None = None,
+                 fmu_dir: str | Path | None = None) -> Path:
+    """animations: set -> `reports.animation.arm_animation` (None or missing: absent).
+    fmu_dir: the workflow's results/fmus/ (default: beside figures_dir), for the
+    provenance's list of FMUs (`fmu_provenance`)."""
     df = pd.read_csv(table_csv)
     figures_dir = Path(figures_dir)
+    fmus = fmu_provenance(figures_dir.parent / "fmus" if fmu_dir is None else fmu_dir)
     figs = []
     for stem, title, caption in FIGURES:
         src = _img(figures_dir / f"{stem}.png")
@@ -175,7 +211,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],
         n_runs=len(df), metrics=mrows, metrics_groups=mgroups,
-        provenance=provenance, config=config, bounds=_paper_case_bounds(df),
+        provenance=provenance, fmus=fmus, config=config, bounds=_paper_case_bounds(df),
         animations=_animations(animations),
         system=system_section(config, df),
     )

@@ -156,3 +156,19 @@ def test_all_runs_table_has_every_column_under_a_sticky_header(tmp_path):
     css = html[html.index("<style>"):html.index("</style>")]
     assert re.search(r"\.runs thead th \{[^}]*position: sticky", css)
     assert re.search(r"\.runs \{[^}]*overflow: auto", css)
+
+
+def test_provenance_lists_each_fmu_or_says_there_are_none(tmp_path):
+    assert "No FMUs beside the results" in render(tmp_path / "none")
+    fmus = tmp_path / "one/results/fmus"
+    (fmus / "fmi3").mkdir(parents=True)
+    (fmus / "fmi3/Broken.fmu").write_bytes(b"not a zip")
+    html = render(tmp_path / "one")
+    section = html[html.index('id="provenance-fmus"'):]
+    assert "No FMUs" not in section and "fmus/fmi3/Broken.fmu" in section
+    from reports.report import fmu_provenance
+
+    (row,) = fmu_provenance(fmus)
+    assert row["file"] == "fmus/fmi3/Broken.fmu" and row["fmi_version"] == "?"
+    assert row["token"].startswith("unreadable") and row["validation"] == "not validated"
+    assert not row["ok"] and row["size"] == "9 bytes"

@@ -54,6 +54,15 @@ def test_the_default_target_builds_and_validates_both_versions_of_every_law(tmp_
     assert jobs["fmu_fmi3"] == {f"{res}/fmus/fmi3/{law}.fmu" for law in laws}
     assert jobs["validate_fmu_fmi3"] == {f"{res}/fmus/fmi3/{law}.validation.txt"
                                          for law in laws}
+    assert "report" in jobs and "all" in jobs
+
+
+def test_the_report_needs_every_fmu_validation():
+    """The report rule waits for both versions' validations (its provenance lists them)."""
+    smk = (REPO / "workflows/rules/report.smk").read_text()
+    block = smk[smk.index("rule report:"):smk.index("output:", smk.index("rule report:"))]
+    assert "fmus=list(FMU_VALIDATIONS.values())" in block
+    assert "list(FMU_VALIDATIONS.values())" in (REPO / "Snakefile").read_text()
 
 
 def test_both_versions_build_and_validate_through_the_workflow(tmp_path):
@@ -78,3 +87,21 @@ def test_both_versions_build_and_validate_through_the_workflow(tmp_path):
     assert (res / "logs/fmu/fmi3/NFTSMC2.log").read_text().count("(FMI 3.0)") == 1
     again = _smk(tmp_path, config, "-n", *targets)
     assert "Nothing to be done" in again.stdout + again.stderr
+
+    # the report's provenance lists both, as fmpy and hashlib read the files
+    import hashlib
+
+    from fmpy import read_model_description
+
+    from reports.report import fmu_provenance
+
+    rows = {r["file"]: r for r in fmu_provenance(res / "fmus")}
+    assert list(rows) == ["fmus/NFTSMC2.fmu", "fmus/fmi3/NFTSMC2.fmu"]
+    for name, row in rows.items():
+        path = res / name
+        md = read_model_description(str(path))
+        assert row["fmi_version"] == md.fmiVersion
+        assert row["token"] == (md.guid if md.fmiVersion == "2.0" else md.instantiationToken)
+        assert row["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+        assert row["size"] == f"{path.stat().st_size:,} bytes"
+        assert row["validation"] == "clean: no problems found" and row["ok"]
