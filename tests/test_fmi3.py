@@ -209,6 +209,30 @@ def test_non_finite_input_refused_with_its_name(fx3):
         assert t.value == 0.0  # the state was not advanced
 
 
+def test_debug_logging_categories_as_in_fmi2(fx3):
+    """The category loop is the core's (fx_set_debug_logging), named per version."""
+    with _session(fx3, logging_on=False) as s:
+        _init(s)
+        assert not [m for _, cat, m in s.messages if cat == "logCalls"]
+        cats = (ctypes.c_char_p * 1)(b"logCalls")
+        assert _status(s, "fmi3SetDebugLogging", True, 1, cats) == 0
+        s.fmu.doStep(0.0, 1e-3)
+        calls = [m for _, cat, m in s.messages if cat == "logCalls"]
+        assert calls and calls[-1].startswith("fmi3DoStep(")
+        bad = (ctypes.c_char_p * 2)(b"logStatusWarning", b"logEverything")
+        assert _status(s, "fmi3SetDebugLogging", False, 2, bad) == 3
+        assert s.errors()[-1] == ("fmi3SetDebugLogging: unknown log category logEverything "
+                                  "(known: logStatusError, logStatusDiscard, "
+                                  "logStatusWarning, logCalls)")
+        n0 = len(s.messages)       # refused as a whole: logCalls is still on
+        s.fmu.doStep(1e-3, 1e-3)
+        assert [cat for _, cat, _ in s.messages[n0:]] == ["logCalls"]
+        assert _status(s, "fmi3SetDebugLogging", False, 0, None) == 0    # all off
+        n0 = len(s.messages)
+        s.fmu.doStep(2e-3, 1e-3)
+        assert s.messages[n0:] == []
+
+
 def test_wrong_counts_types_and_structural_parameter_are_refused(fx3):
     with _session(fx3) as s:
         q = _vr(s, "q")

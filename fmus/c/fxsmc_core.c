@@ -112,6 +112,37 @@ static void fx_log(fx_inst* c, int status, const char* category, const char* fmt
         if ((c)->log_calls) fx_log((c), FX_ST_OK, "logCalls", __VA_ARGS__);               \
     } while (0)
 
+/* fmi2SetDebugLogging / fmi3SetDebugLogging: nCategories = 0 switches every category
+   (the refusals, logStatusError and logStatusDiscard, are always sent); else each named
+   category, all or none: an unknown one is refused with an error naming it. */
+static int fx_set_debug_logging(fx_inst* c, const char* fn, int loggingOn, size_t nCategories,
+                                const char* const categories[]) {
+    size_t i;
+    int calls, warnings;
+    if (nCategories == 0) {
+        c->log_calls = loggingOn ? 1 : 0;
+        c->log_warnings = loggingOn ? 1 : 0;
+        return FX_ST_OK;
+    }
+    calls = c->log_calls;
+    warnings = c->log_warnings;
+    for (i = 0; i < nCategories; i++) {
+        const char* cat = categories ? categories[i] : NULL;
+        if (cat && strcmp(cat, "logCalls") == 0) calls = loggingOn ? 1 : 0;
+        else if (cat && strcmp(cat, "logStatusWarning") == 0) warnings = loggingOn ? 1 : 0;
+        else if (cat && (strcmp(cat, "logStatusError") == 0 ||
+                         strcmp(cat, "logStatusDiscard") == 0)) continue; /* always on */
+        else {
+            FX_ERROR(c, "%s: unknown log category %s (known: logStatusError, "
+                     "logStatusDiscard, logStatusWarning, logCalls)", fn, cat ? cat : "(null)");
+            return FX_ST_ERROR;
+        }
+    }
+    c->log_calls = calls;
+    c->log_warnings = warnings;
+    return FX_ST_OK;
+}
+
 static const char* fx_mode_name(int mode) {
     switch (mode) {
     case M_INSTANTIATED: return "the instantiated state";

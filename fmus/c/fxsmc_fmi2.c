@@ -138,32 +138,9 @@ void fmi2FreeInstance(fmi2Component comp) {
 
 fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    size_t i;
-    int calls, warnings;
     FX_ENTER("fmi2SetDebugLogging", M_ANY);
-    if (nCategories == 0) { /* FMI 2.0: loggingOn applies to all categories (the refusals,
-                               logStatusError and logStatusDiscard, are always sent) */
-        c->log_calls = loggingOn ? 1 : 0;
-        c->log_warnings = loggingOn ? 1 : 0;
-        return fmi2OK;
-    }
-    calls = c->log_calls;
-    warnings = c->log_warnings;
-    for (i = 0; i < nCategories; i++) {
-        const char* cat = categories ? categories[i] : NULL;
-        if (cat && strcmp(cat, "logCalls") == 0) calls = loggingOn ? 1 : 0;
-        else if (cat && strcmp(cat, "logStatusWarning") == 0) warnings = loggingOn ? 1 : 0;
-        else if (cat && (strcmp(cat, "logStatusError") == 0 ||
-                         strcmp(cat, "logStatusDiscard") == 0)) continue; /* always on */
-        else {
-            FX_ERROR(c, "fmi2SetDebugLogging: unknown log category %s (known: logStatusError, "
-                     "logStatusDiscard, logStatusWarning, logCalls)", cat ? cat : "(null)");
-            return fmi2Error;
-        }
-    }
-    c->log_calls = calls;
-    c->log_warnings = warnings;
-    return fmi2OK;
+    return (fmi2Status)fx_set_debug_logging(c, "fmi2SetDebugLogging", loggingOn != 0,
+                                            nCategories, categories);
 }
 
 /* ---------------------------------------------------------------------------------------

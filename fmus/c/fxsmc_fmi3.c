@@ -275,32 +275,9 @@ void fmi3FreeInstance(fmi3Instance instance) {
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    size_t i;
-    int calls, warnings;
     FX_ENTER("fmi3SetDebugLogging", M_ANY);
-    if (nCategories == 0) { /* loggingOn applies to all categories (the refusals are always
-                               sent) */
-        c->log_calls = loggingOn ? 1 : 0;
-        c->log_warnings = loggingOn ? 1 : 0;
-        return fmi3OK;
-    }
-    calls = c->log_calls;
-    warnings = c->log_warnings;
-    for (i = 0; i < nCategories; i++) {
-        const char* cat = categories ? categories[i] : NULL;
-        if (cat && strcmp(cat, "logCalls") == 0) calls = loggingOn ? 1 : 0;
-        else if (cat && strcmp(cat, "logStatusWarning") == 0) warnings = loggingOn ? 1 : 0;
-        else if (cat && (strcmp(cat, "logStatusError") == 0 ||
-                         strcmp(cat, "logStatusDiscard") == 0)) continue; /* always on */
-        else {
-            FX_ERROR(c, "fmi3SetDebugLogging: unknown log category %s (known: logStatusError, "
-                     "logStatusDiscard, logStatusWarning, logCalls)", cat ? cat : "(null)");
-            return fmi3Error;
-        }
-    }
-    c->log_calls = calls;
-    c->log_warnings = warnings;
-    return fmi3OK;
+    return (fmi3Status)fx_set_debug_logging(c, "fmi3SetDebugLogging", loggingOn != 0,
+                                            nCategories, categories);
 }
 
 /* ---------------------------------------------------------------------------------------
