@@ -179,34 +179,9 @@ def run_ssp(path: str | Path, *, check_parameters: bool = True) -> SystemRun:
     return SystemRun("ssp", path, t, values, dict(spec.parameters), h, t0, t1, meta, wall)
 
 
-def _set_value(fmu, variable, value) -> None:
-    vr = [variable.valueReference]
-    if variable.type == "Real":
-        fmu.setReal(vr, [float(value)])
-    elif variable.type in ("Integer", "Enumeration"):
-        fmu.setInteger(vr, [int(value)])
-    elif variable.type == "Boolean":
-        fmu.setBoolean(vr, [bool(value)])
-    else:
-        fmu.setString(vr, [str(value)])
-
-
-def _get_value(fmu, variable):
-    vr = [variable.valueReference]
-    if variable.type == "Real":
-        return fmu.getReal(vr)[0]
-    if variable.type in ("Integer", "Enumeration"):
-        return fmu.getInteger(vr)[0]
-    if variable.type == "Boolean":
-        return bool(fmu.getBoolean(vr)[0])
-    return fmu.getString(vr)[0].decode()
-
-
 def run_ssp_ordered(path: str | Path, *, check_parameters: bool = True) -> SystemRun:
     """The .ssp with fmpy's FMU2Slave in the SSD's connection order (module docstring)."""
-    from fmpy import extract
-    from fmpy.fmi2 import FMU2Slave
-
+    from fmus.system.instances import get_value, open_component, set_value
     from fmus.system.model import resolve
     from fmus.system.ssp import read_ssp
 
@@ -216,13 +191,8 @@ def run_ssp_ordered(path: str | Path, *, check_parameters: bool = True) -> Syste
         system = resolve(spec)
         h, t0, t1 = spec.step_s, spec.start_time_s, spec.stop_time_s
         n = _n_steps(t0, t1, h, path.name)
-        parts: dict[str, FMU2Slave] = {}
-        for c in system.components:
-            md = c.model_description
-            d = extract(str(c.fmu), str(Path(tmp) / "run" / c.name))
-            parts[c.name] = FMU2Slave(guid=md.guid, unzipDirectory=d,
-                                      modelIdentifier=md.coSimulation.modelIdentifier,
-                                      instanceName=c.name)
+        parts = {c.name: open_component(c, Path(tmp) / "run" / c.name)[0]
+                 for c in system.components}
         # consecutive connections between the same two components share one get and one set
         groups: list[tuple[str, str, list[int], list[int]]] = []
         for a, b in spec.connections:
@@ -252,7 +222,7 @@ def run_ssp_ordered(path: str | Path, *, check_parameters: bool = True) -> Syste
                 live.append(f)
                 f.setupExperiment(startTime=t0)
             for p, value in spec.parameters.items():
-                _set_value(parts[p.split(".", 1)[0]], system.variable(p), value)
+                set_value(parts[p.split(".", 1)[0]], system.variable(p), value)
             for f in parts.values():
                 f.enterInitializationMode()
             propagate()
@@ -260,7 +230,7 @@ def run_ssp_ordered(path: str | Path, *, check_parameters: bool = True) -> Syste
                 f.exitInitializationMode()
             if check_parameters:
                 for p, bound in spec.parameters.items():
-                    got = _get_value(parts[p.split(".", 1)[0]], system.variable(p))
+                    got = get_value(parts[p.split(".", 1)[0]], system.variable(p))
                     if not _close(got, bound):
                         raise SystemRunError(f"{path.name}: parameter {p} = {bound!r} did not "
                                              f"take effect (reads {got!r})")

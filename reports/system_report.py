@@ -62,6 +62,14 @@ def relative_differences(ref: dict, got: dict) -> dict[str, float]:
     return out
 
 
+def worst_difference(ref: dict, got: dict) -> tuple[str, float]:
+    """(metric, its relative difference) of the metric where `got` is farthest from `ref`
+    (`relative_differences`; the first such metric in METRIC_KEYS order on a tie)."""
+    diff = relative_differences(ref, got)
+    worst = max(diff, key=diff.get)
+    return worst, diff[worst]
+
+
 def system_table(metrics: dict[str, dict]) -> pd.DataFrame:
     """Rows of system.csv from {"<law>/<set>/<via>": metrics dict}."""
     rows = []
@@ -76,9 +84,8 @@ def system_table(metrics: dict[str, dict]) -> pd.DataFrame:
         row.update({c: m.get(c) for c in TABLE4_COLUMNS})
         ref = metrics.get(f"{law}/{pset}/master")
         if via != "master" and ref is not None:
-            diff = relative_differences(ref, m)
-            worst = max(diff, key=diff.get)
-            row.update(rel_diff=diff[worst], rel_diff_key=worst)
+            worst, value = worst_difference(ref, m)
+            row.update(rel_diff=value, rel_diff_key=worst)
         else:
             row.update(rel_diff=None, rel_diff_key="")
         rows.append(row)

@@ -18,7 +18,6 @@ and set, 20 s, Table 4's window.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -37,34 +36,9 @@ from cosim.system_run import (
     run_system_fmu,
 )
 from reports.metrics import TABLE4_WINDOW_S, metrics_from_mcap
+from reports.system_report import worst_difference
 
-METRIC_KEYS = ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1", "rmse_e2", "rmse_e3", "settle_s",
-               "peak_tau", "chattering", "observer_rmse")
 TOL = 0.02
-
-
-def _flat(m: dict) -> dict[str, float | None]:
-    out: dict[str, float | None] = {}
-    for k in METRIC_KEYS:
-        v = m.get(k)
-        if isinstance(v, list):
-            out.update({f"{k}[{i + 1}]": x for i, x in enumerate(v)})
-        else:
-            out[k] = v
-    return out
-
-
-def relative_differences(ref: dict, got: dict) -> dict[str, float]:
-    """{metric: |got - ref| / |ref|} over every Table 4 metric (inf if one is missing)."""
-    a, b = _flat(ref), _flat(got)
-    out = {}
-    for k, r in a.items():
-        g = b.get(k)
-        if r is None or g is None:
-            out[k] = 0.0 if r == g else math.inf
-        else:
-            out[k] = abs(g - r) / abs(r) if r else abs(g - r)
-    return out
 
 
 def _metrics(result, path, window):
@@ -117,9 +91,8 @@ def test_system_fmu_is_the_ordered_ssp_run_bit_for_bit(short_case):
 def test_short_paper_case_metrics_within_2_percent_of_our_master(short_case):
     metrics, _ = short_case
     for name in ("fmu", "ordered"):
-        diff = relative_differences(metrics["master"], metrics[name])
-        worst = max(diff, key=diff.get)
-        assert diff[worst] <= TOL, f"{name}: {worst} differs by {diff[worst]:.2%}"
+        worst, diff = worst_difference(metrics["master"], metrics[name])
+        assert diff <= TOL, f"{name}: {worst} differs by {diff:.2%}"
     assert metrics["master"]["status"] == "completed"
 
 
@@ -165,9 +138,8 @@ def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path, p
     metrics, _ = compare_case(law, params, tmp_path, parts, duration=20.0, window=TABLE4_WINDOW_S,
                               jacobi=False)
     for name in ("fmu", "ordered"):
-        diff = relative_differences(metrics["master"], metrics[name])
-        worst = max(diff, key=diff.get)
-        assert diff[worst] <= TOL, f"{law}/{params} {name}: {worst} by {diff[worst]:.2%}"
+        worst, diff = worst_difference(metrics["master"], metrics[name])
+        assert diff <= TOL, f"{law}/{params} {name}: {worst} by {diff:.2%}"
 
 
 def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_libpython(

@@ -217,6 +217,8 @@ def check_system_fmu(path: str | Path, system: ResolvedSystem, *, steps: int = 1
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
+    from fmus.system.instances import open_component, set_value
+
     path = Path(path)
     md = read_model_description(str(path), validate=True)
     if md.modelVariables[0].name != "time" or md.modelVariables[0].causality != "independent":
@@ -247,17 +249,14 @@ def check_system_fmu(path: str | Path, system: ResolvedSystem, *, steps: int = 1
         dirs.append(d)
         parts = {}
         for c in system.components:
-            d = extract(str(c.fmu))
+            parts[c.name], d = open_component(c)
             dirs.append(d)
-            parts[c.name] = FMU2Slave(guid=c.model_description.guid, unzipDirectory=d,
-                                      modelIdentifier=c.model_description.coSimulation
-                                      .modelIdentifier, instanceName=c.name)
         box.instantiate()
         for f in parts.values():
             f.instantiate()
         for p, value in spec.parameters.items():
             comp, _ = p.split(".", 1)
-            _set(parts[comp], system.variable(p), value)
+            set_value(parts[comp], system.variable(p), value)
         for f in [box, *parts.values()]:
             f.setupExperiment(startTime=spec.start_time_s)
             f.enterInitializationMode()
@@ -301,14 +300,3 @@ def check_system_fmu(path: str | Path, system: ResolvedSystem, *, steps: int = 1
         for d in dirs:
             shutil.rmtree(d, ignore_errors=True)
 
-
-def _set(fmu, variable, value) -> None:
-    vr = [variable.valueReference]
-    if variable.type == "Real":
-        fmu.setReal(vr, [float(value)])
-    elif variable.type in ("Integer", "Enumeration"):
-        fmu.setInteger(vr, [int(value)])
-    elif variable.type == "Boolean":
-        fmu.setBoolean(vr, [bool(value)])
-    else:
-        fmu.setString(vr, [str(value)])
