@@ -13,7 +13,12 @@ from pathlib import Path
 
 from controllers.params import LAWS, PARAM_SETS
 from cosim.scenario import IK_BRANCHES, VIAS
-from fxsmc.usage import UsageError, _floats  # noqa: F401 (UsageError: also for callers)
+from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
+    UsageError,
+    _floats,
+    parse_overrides,
+    scenario_usage_error,
+)
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -213,12 +218,7 @@ def _scenario_from_args(args: argparse.Namespace):
     from cosim.parts import arm_for
     from cosim.scenario import Scenario, ScenarioError
 
-    overrides = {}
-    for item in args.set:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise UsageError(f"--set {item!r}: expected NAME=VALUE, e.g. --set beta=3")
-        overrides[name.strip()] = _floats(f"--set {name}", value, 1)[0]
+    overrides = parse_overrides(args.set)
     arm = _arm_from_args(args)
     table2 = not arm
     n = 3 if table2 else arm_for(Scenario(**arm)).n_dof
@@ -240,15 +240,7 @@ def _scenario_from_args(args: argparse.Namespace):
     try:
         scenario = Scenario(**kw)
     except ScenarioError as exc:
-        flag = {"uncertainty_scale": "--scale", "disturbance_scale": "--disturbance-scale",
-                "duration_s": "--duration", "step_s": "--step", "substeps": "--substeps",
-                "q0_rad": "--q0", "dq0_rps": "--dq0", "ik_branch": "--ik-branch",
-                "urdf_text": "--urdf"}
-        msgs = []
-        for prob in exc.problems:
-            key, _, rule = prob.partition(":")
-            msgs.append(f"{flag.get(key, '--' + key)}:{rule}")
-        raise UsageError("; ".join(msgs)) from None
+        raise scenario_usage_error(exc) from None
     try:
         from cosim.parts import law_params
 

@@ -19,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from fxsmc.usage import UsageError, _floats
+from fxsmc.usage import UsageError, _floats, parse_overrides, scenario_usage_error
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
 
@@ -86,12 +86,7 @@ def scenario_from_args(args: argparse.Namespace):
     from cosim.parts import law_params, robot_for
     from cosim.scenario import Scenario, ScenarioError
 
-    overrides = {}
-    for item in args.set:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise _Usage(f"--set {item!r}: expected NAME=VALUE, e.g. --set beta=3")
-        overrides[name.strip()] = _floats(f"--set {name.strip()}", value, 1)[0]
+    overrides = parse_overrides(args.set)
     kw = dict(law=args.law, params=args.params, param_overrides=overrides, ic=args.ic,
               ik_branch=args.ik_branch, uncertainty_scale=args.scale,
               disturbance_scale=args.disturbance_scale, duration_s=args.duration,
@@ -101,11 +96,7 @@ def scenario_from_args(args: argparse.Namespace):
     try:
         scenario = Scenario(**kw)
     except ScenarioError as exc:
-        flags = {"uncertainty_scale": "--scale", "disturbance_scale": "--disturbance-scale",
-                 "duration_s": "--duration", "step_s": "--step", "q0_rad": "--q0",
-                 "ik_branch": "--ik-branch"}
-        key, _, rule = exc.problems[0].partition(":")
-        raise _Usage(f"{flags.get(key, '--' + key)}:{rule}") from None
+        raise scenario_usage_error(exc) from None
     try:
         law_params(scenario, robot_for(scenario).n_dof)
     except ParameterError as exc:

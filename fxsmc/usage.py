@@ -20,3 +20,32 @@ def _floats(option: str, text: str, n: int | None = None) -> list[float]:
     if not all(math.isfinite(v) for v in vals):
         raise UsageError(f"{option} {text!r}: every value must be finite")
     return vals
+
+
+def parse_overrides(items: list[str]) -> dict[str, float]:
+    """`--set NAME=VALUE` (repeatable) as {NAME: VALUE}: a finite number for a named
+    parameter; anything else is a UsageError naming the item."""
+    overrides = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE, e.g. --set beta=3")
+        overrides[name.strip()] = _floats(f"--set {name.strip()}", value, 1)[0]
+    return overrides
+
+
+# a Scenario field -> the flag that sets it (a field not here is its own flag, --<field>)
+SCENARIO_FLAGS = {"uncertainty_scale": "--scale", "disturbance_scale": "--disturbance-scale",
+                  "duration_s": "--duration", "step_s": "--step", "substeps": "--substeps",
+                  "q0_rad": "--q0", "dq0_rps": "--dq0", "ik_branch": "--ik-branch",
+                  "urdf_text": "--urdf"}
+
+
+def scenario_usage_error(exc) -> UsageError:
+    """A cosim.scenario.ScenarioError as one line naming each bad flag: "--scale: <rule>;
+    --duration: <rule>" (its problems are "<field>: <rule>")."""
+    msgs = []
+    for prob in exc.problems:
+        key, _, rule = prob.partition(":")
+        msgs.append(f"{SCENARIO_FLAGS.get(key, '--' + key)}:{rule}")
+    return UsageError("; ".join(msgs))

@@ -78,3 +78,28 @@ def test_the_top_level_cli_can_register_and_dispatch_it(tmp_path):
     with contextlib.redirect_stderr(err):
         assert args.func(args) == 2
     assert err.getvalue().startswith("fxsmc system build: error: --set 'beta'")
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "=3"], "--set '=3': expected NAME=VALUE, e.g. --set beta=3"),
+    (["--set", "beta"], "--set 'beta': expected NAME=VALUE, e.g. --set beta=3"),
+    (["--set", " beta =x"], "--set beta 'x': expected comma-separated numbers"),
+    (["--scale", "-1", "--duration", "-2"],
+     "--scale: -1.0 must satisfy 0 <= uncertainty_scale < 1; "
+     "--duration: must be a finite number > 0, got -2.0"),
+])
+def test_run_and_system_build_refuse_the_same_input_with_the_same_line(tmp_path, args,
+                                                                       message):
+    """One --set parser and one ScenarioError -> flag mapping (fxsmc/usage.py) for both."""
+    import fxsmc.cli
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc_run = fxsmc.cli.main(["run", "--law", "FxNTSMC", *args,
+                                 "--out", str(tmp_path / "r.mcap")])
+    rc_sys, err_sys = _run(["system", "build", "--law", "FxNTSMC", *args,
+                            "--out", str(tmp_path / "out")])
+    assert (rc_run, rc_sys) == (2, 2)
+    assert err.getvalue() == f"fxsmc run: error: {message}\n"
+    assert err_sys == f"fxsmc system build: error: {message}\n"
+    assert list(tmp_path.iterdir()) == []
