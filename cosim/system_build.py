@@ -35,6 +35,25 @@ from fmus.system.model import Component, SystemSpec, SystemSpecError, array_conn
 
 FORMAT = "fxsmc.system/1"
 PLANT_FMU, REFERENCE_FMU = "Plant.fmu", "Reference.fmu"
+SYSTEM_FMI_VERSIONS = (2,)
+
+# Why a system is built of FMI 2.0 components only (checked against fmpy 0.3.32): SSP 1.0
+# connectors are scalars (ssc:Real, ssc:Integer, ...; no Dimension), so an .ssp cannot name
+# an FMI 3.0 array variable such as q or tau; fmpy's simulate_ssp instantiates every
+# component that is not FMI 1.0 as FMI 2.0 (FMU2Slave). (fmpy's container_fmu binary does
+# load FMI 3.0 components; a system FMU of them would need FMI 3.0 array variables of its
+# own, which this module does not write.)
+FMI3_SYSTEM_REASON = ("SSP 1.0 connectors are scalars and cannot name FMI 3.0 array "
+                      "variables (q, tau, ... with a Dimension), and fmpy's simulate_ssp "
+                      "runs components as FMI 1.0/2.0 only; a system is built of FMI 2.0 "
+                      "FMUs (the FMI 3.0 FMUs themselves: `fxsmc fmu build --fmi-version 3`)")
+
+
+def check_fmi_version(fmi_version) -> None:
+    """SystemSpecError unless `fmi_version` is one a system can be built of (2)."""
+    if fmi_version not in SYSTEM_FMI_VERSIONS:
+        raise SystemSpecError(f"--fmi-version {fmi_version}: not for a system: "
+                              f"{FMI3_SYSTEM_REASON}")
 
 
 def initial_state(scenario) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +97,9 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
             raise SystemSpecError(f"component {component!r}: {fmu} is not a valid FMU: "
                                   f"{(str(exc).splitlines() or [type(exc).__name__])[0]}"
                                   ) from None
+        if not str(md.fmiVersion).startswith("2"):
+            raise SystemSpecError(f"component {component!r}: {fmu} is an FMI "
+                                  f"{md.fmiVersion} FMU: {FMI3_SYSTEM_REASON}")
         return {v.name: v for v in md.modelVariables}
 
     n = robot_for(scenario).n_dof
@@ -150,12 +172,16 @@ def component_fmu(kind: str, out_dir: Path) -> Path:
 
 
 def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
-                 reference_fmu=None, check_steps: int = 20) -> tuple[Path, Path]:
+                 reference_fmu=None, check_steps: int = 20,
+                 fmi_version: int = 2) -> tuple[Path, Path]:
     """Write out_dir/<Law>.ssp and out_dir/<Law>-system.fmu for `scenario`, both or none.
 
     The component FMUs default to the law's cached FMU (cosim.master.fmu_for_scenario)
     and `fxsmc fmu build --component plant|reference`. The system FMU is checked against
-    its components for `check_steps` steps before anything is put in place."""
+    its components for `check_steps` steps before anything is put in place. fmi_version:
+    the components' FMI version; only 2 (FMI3_SYSTEM_REASON says why), anything else is a
+    SystemSpecError before anything is written."""
+    check_fmi_version(fmi_version)
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SystemSpecError(f"--out {out_dir}: is a file, not a directory")

@@ -1,7 +1,8 @@
 """`fxsmc system build` and `fxsmc system run`, for the top-level command line to register.
 
     fxsmc system build --law FxNTSMC [--params paper] [--set beta=3] [--scale 0.2]
-                       [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest] --out DIR
+                       [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest]
+                       [--fmi-version 2] --out DIR
     fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
     fxsmc system run DIR/FxNTSMC.ssp --schedule ordered --out RUN.mcap
 
@@ -10,7 +11,8 @@
 
 Exit codes as for the other commands: 0 success; 2 rejected input (one line on stderr naming
 the element: an unknown law or set, a bad --set, an .ssp with a missing FMU or a dangling
-connection) and nothing written; 3 a run that failed or diverged under fmpy.
+connection, --fmi-version 3 or an FMI 3.0 component FMU, with the reason) and nothing
+written; 3 a run that failed or diverged under fmpy.
 """
 
 from __future__ import annotations
@@ -63,6 +65,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="use this plant FMU (default: `fxsmc fmu build --component plant`)")
     b.add_argument("--reference-fmu", metavar="Reference.fmu",
                    help="use this reference FMU (default: built like the plant)")
+    b.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
+                   help="FMI version of the component FMUs (default 2; 3 is refused with "
+                        "the reason: SSP 1.0 has no array connectors for FMI 3.0's arrays)")
     b.add_argument("--out", required=True, metavar="DIR")
     b.set_defaults(system_func=_cmd_build)
     r = actions.add_parser(
@@ -105,9 +110,13 @@ def scenario_from_args(args: argparse.Namespace):
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from cosim.system_build import build_system
+    from cosim.system_build import build_system, check_fmi_version
     from fmus.system.model import SystemSpecError
 
+    try:
+        check_fmi_version(args.fmi_version)
+    except SystemSpecError as exc:
+        raise _Usage(str(exc)) from None
     scenario = scenario_from_args(args)
     for opt in ("plant_fmu", "reference_fmu"):
         v = getattr(args, opt)
@@ -115,7 +124,8 @@ def _cmd_build(args: argparse.Namespace) -> int:
             raise _Usage(f"--{opt.replace('_', '-')} {v}: no such file")
     try:
         ssp, fmu = build_system(scenario, args.out, plant_fmu=args.plant_fmu,
-                                reference_fmu=args.reference_fmu)
+                                reference_fmu=args.reference_fmu,
+                                fmi_version=args.fmi_version)
     except SystemSpecError as exc:
         raise _Usage(str(exc)) from None
     print(f"wrote {ssp} and {fmu}: {scenario.law} ({scenario.params}), "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+from pathlib import Path
 
 import pytest
 
@@ -34,6 +35,9 @@ def _run(argv: list[str]) -> tuple[int, str]:
     (["--law", "FxNTSMC", "--q0", "1,2"], "--q0 '1,2': expected 3 numbers"),
     (["--law", "FxNTSMC", "--plant-fmu", "/nonexistent/Plant.fmu"],
      "--plant-fmu /nonexistent/Plant.fmu: no such file"),
+    (["--law", "FxNTSMC", "--fmi-version", "3"],
+     "--fmi-version 3: not for a system: SSP 1.0 connectors are scalars"),
+    (["--law", "FxNTSMC", "--fmi-version", "4"], "argument --fmi-version: invalid choice: 4"),
 ])
 def test_build_refuses_bad_input_naming_it(tmp_path, args, message):
     out = tmp_path / "out"
@@ -103,3 +107,45 @@ def test_run_and_system_build_refuse_the_same_input_with_the_same_line(tmp_path,
     assert err.getvalue() == f"fxsmc run: error: {message}\n"
     assert err_sys == f"fxsmc system build: error: {message}\n"
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def plant3(tmp_path_factory):
+    from fmus.build import build_component_fmu
+    from plant.robot import TABLE2_ARM
+    from plant.urdf import write_urdf
+
+    out = tmp_path_factory.mktemp("plant3") / "Plant.fmu"
+    return build_component_fmu("plant", write_urdf(TABLE2_ARM), out, fmi_version=3)
+
+
+def test_an_fmi3_component_is_refused_with_the_reason_and_nothing_written(tmp_path, plant3):
+    out = tmp_path / "out"
+    rc, err = _run(["system", "build", "--law", "NFTSMC1", "--plant-fmu", str(plant3),
+                    "--out", str(out)])
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"component 'plant': {plant3} is an FMI 3.0 FMU: SSP 1.0 connectors" in err
+    assert not out.exists()
+
+
+def test_the_reason_for_fmi2_systems_still_holds(plant3):
+    """FMI3_SYSTEM_REASON's facts about the pinned tools: if one stops holding (a newer fmpy
+    runs FMI 3.0 components in simulate_ssp, or the SSP schema gains array connectors),
+    this fails and `fxsmc system build --fmi-version 3` is worth building."""
+    import inspect
+
+    import fmpy.ssp.simulation
+    from fmpy import read_model_description
+    from lxml import etree
+
+    source = inspect.getsource(fmpy.ssp.simulation.instantiate_fmu)
+    assert "FMU2Slave" in source and "FMU3" not in source
+    xsd = Path(fmpy.ssp.simulation.__file__).parent / "schema/SystemStructureCommon.xsd"
+    types = etree.parse(str(xsd)).getroot()
+    ns = {"xs": "http://www.w3.org/2001/XMLSchema"}
+    names = {e.get("name") for e in types.iterfind(".//xs:element", ns)}
+    assert {"Real", "Integer", "Boolean", "String", "Enumeration"} <= names
+    assert "Dimension" not in names and "Float64" not in names
+    md = read_model_description(str(plant3))
+    v = {x.name: x for x in md.modelVariables}
+    assert md.fmiVersion == "3.0" and v["q"].dimensions and "q[1]" not in v
