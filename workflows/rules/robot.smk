@@ -4,16 +4,10 @@
 
 FMI_VERSIONS = {2: "", 3: "fmi3/"}      # FMI version -> folder under results/fmus/
 
-
-def fmu_file(law, version=2, ext=".fmu"):
-    """results/fmus/<Law>.fmu (FMI 2.0) or results/fmus/fmi3/<Law>.fmu (FMI 3.0)."""
-    return f"{RES}/fmus/{FMI_VERSIONS[version]}{law}{ext}"
-
-
 # every law the config runs, in both versions, each validated: in the default target, and
 # listed (file, version, size, sha256, token, validation) in the report's provenance
-FMU_FILES = {f"{law}/fmi{v}": fmu_file(law, v) for law in LAWS_RUN for v in FMI_VERSIONS}
-FMU_VALIDATIONS = {k: f[:-len(".fmu")] + ".validation.txt" for k, f in FMU_FILES.items()}
+FMU_VALIDATIONS = {f"{law}/fmi{v}": f"{RES}/fmus/{folder}{law}.validation.txt"
+                   for law in LAWS_RUN for v, folder in FMI_VERSIONS.items()}
 
 
 rule urdf:
