@@ -244,3 +244,53 @@ def all_verdicts(df: pd.DataFrame, delta_rms: dict[str, float]) -> list[Verdict]
     delta per '<set>/<joint>' (rad/s^2) from the paper-case recordings."""
     return [claim_convergence(df), claim_observer(df, delta_rms), claim_chattering(df),
             claim_fixed_time_bound(df), claim_accuracy(df)]
+
+
+MC_MIN_SAMPLES = 10  # fewer robots say nothing about a rate of 95 %
+ROBUSTNESS_RULE = (
+    "holds if at least 95 % of FxNTSMC's sampled robots (paper gains) succeed and the "
+    "bootstrap 95 % interval of its median worst-joint RMSE lies wholly below that of each "
+    "baseline run in the study with the same set (with no baseline run: at most partly); "
+    "partly if at least 80 % succeed; does not hold below 80 %; not tested with fewer than "
+    f"{MC_MIN_SAMPLES} FxNTSMC samples")
+
+
+def claim_robustness(summary: pd.DataFrame | None) -> Verdict:
+    """Rule (ROBUSTNESS_RULE), from the Monte Carlo study's summary
+    (monte_carlo_summary.csv; success: completed, every joint settled to |e| <= 1e-3 rad
+    for good, reports.monte_carlo.SUCCESS_RULE)."""
+    claim = ("Robust anti-uncertainty ability: the proposed controller keeps tracking when "
+             "the robot differs from its model (over many plausible robots, not one).")
+    rows = (summary[summary["params"] == "paper"] if summary is not None and not summary.empty
+            else None)
+    fx = None if rows is None else rows[rows["law"] == "FxNTSMC"]
+    if fx is None or fx.empty or int(fx.iloc[0]["n"]) < MC_MIN_SAMPLES:
+        n = 0 if fx is None or fx.empty else int(fx.iloc[0]["n"])
+        return Verdict(claim, UNKNOWN, f"the Monte Carlo study has {n} FxNTSMC sample(s) "
+                       f"with the paper's set (at least {MC_MIN_SAMPLES} needed)", "monte-carlo")
+    f = fx.iloc[0]
+    rate = float(f["success_rate"])
+
+    def rmse(r):
+        return (f"{r['law']} {fmt_number(r['rmse_joint_max_median'])} rad "
+                f"[{fmt_number(r['rmse_joint_max_ci_lo'])}, "
+                f"{fmt_number(r['rmse_joint_max_ci_hi'])}]")
+
+    bases = [r for _, r in rows.iterrows() if r["law"] != "FxNTSMC"]
+    below = [float(f["rmse_joint_max_ci_hi"]) < float(b["rmse_joint_max_ci_lo"]) for b in bases]
+    ev = (f"FxNTSMC, paper gains: {int(f['n_success'])} of {int(f['n'])} sampled robots "
+          f"succeed ({fmt_number(100 * rate)} %, Wilson 95 % interval "
+          f"{fmt_number(100 * float(f['success_lo']))}–{fmt_number(100 * float(f['success_hi']))}"
+          f" %); median worst-joint RMSE [bootstrap 95 % interval]: "
+          + "; ".join(rmse(r) for r in [f, *bases]))
+    if not bases:
+        ev += " (no baseline in the study)"
+    elif not all(below):
+        ev += "; not below every baseline's interval"
+    if rate >= 0.95 and bases and all(below):
+        verdict = HOLDS
+    elif rate >= 0.80:
+        verdict = PARTLY
+    else:
+        verdict = FAILS
+    return Verdict(claim, verdict, ev + ".", "monte-carlo")

@@ -17,6 +17,7 @@ import pandas as pd
 from plant.files import atomic_write_text
 from reports.claims import all_verdicts
 from reports.deviations import DEVIATIONS
+from reports.monte_carlo_report import monte_carlo_section
 from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS
 from reports.system_report import system_section
 from reports.tables import fmt_number
@@ -163,6 +164,9 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
             figs.append({"id": stem.replace("_", "-"), "title": title, "caption": caption,
                          "src": src})
     verdicts = all_verdicts(df, delta_rms)
+    monte_carlo = monte_carlo_section(config, table_csv, figures_dir)
+    if monte_carlo["verdict"] is not None:
+        verdicts.append(monte_carlo["verdict"])
     failed = df[df["status"] != "completed"]
     mrows, mgroups = metrics_rows(df)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
@@ -177,6 +181,6 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         n_runs=len(df), metrics=mrows, metrics_groups=mgroups,
         provenance=provenance, config=config, bounds=_paper_case_bounds(df),
         animations=_animations(animations),
-        system=system_section(config, df),
+        system=system_section(config, df), monte_carlo=monte_carlo,
     )
     return atomic_write_text(out_html, text)

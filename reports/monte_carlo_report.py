@@ -1,0 +1,100 @@
+"""The report's "Monte Carlo" section: its summary tables, figures and verdict, read from
+the files the Monte Carlo rules wrote beside Table 4 (`<tables>/monte_carlo_summary.csv`)
+and under the figures (`<figures>/monte_carlo/`).
+
+The section is shown only when the configuration has the study (a stale summary of an
+earlier configuration is never reported); configured but without its summary, it says so.
+"""
+
+from __future__ import annotations
+
+import base64
+from pathlib import Path
+
+import pandas as pd
+
+from reports.claims import ROBUSTNESS_RULE, claim_robustness
+from reports.monte_carlo import BOOT_RESAMPLES, FIGURE_NAMES, METRICS, SUCCESS_RULE
+from reports.tables import LAW_ORDER, fmt_number
+
+SUMMARY_NAME = "monte_carlo_summary.csv"
+FIGURES_SUBDIR = "monte_carlo"
+CAPTIONS = {
+    "distributions": "Worst-joint RMSE over Table 4's window and the slowest joint's settling "
+    "time of every sampled robot, per law (boxes: quartiles and median, whiskers 5–95 %, "
+    "points: the runs; log scale); the strips above count the runs without a value.",
+    "rmse_vs_parameter": "Worst-joint RMSE against the drawn parameter with the largest "
+    "|Spearman ρ| with it (a diverged run ranked above every other), chosen per law and named "
+    "with its ρ in each panel's title; diverged runs in the strip above.",
+    "success_vs_perturbation": "Success rate per bin of the sampled robot's perturbation size "
+    "(bins of equal count over all the samples), with Wilson 95 % intervals.",
+}
+TITLES = {"distributions": "Monte Carlo: distributions",
+          "rmse_vs_parameter": "Monte Carlo: RMSE against the most influential parameter",
+          "success_vs_perturbation": "Monte Carlo: success against the perturbation size"}
+
+
+def monte_carlo_configured(config: dict) -> bool:
+    """Whether the configuration runs the Monte Carlo study (a `monte_carlo` block at the
+    top level or under `studies:`)."""
+    studies = config.get("studies") or {}
+    return bool(config.get("monte_carlo") or (isinstance(studies, dict)
+                                              and studies.get("monte_carlo")))
+
+
+def _img(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
+def _rows(summary: pd.DataFrame) -> tuple[list[dict], list[dict]]:
+    order = summary.assign(_o=summary["law"].map(lambda law: LAW_ORDER.get(law, 99)))
+    order = order.sort_values(["params", "_o", "law"], kind="stable")
+    success = [{"law": r["law"], "params": r["params"], "n": int(r["n"]),
+                "completed": int(r["n_completed"]), "success": int(r["n_success"]),
+                "rate": fmt_number(r["success_rate"]),
+                "interval": f"{fmt_number(r['success_lo'])} – {fmt_number(r['success_hi'])}"}
+               for _, r in order.iterrows()]
+    metrics = []
+    for col, label, unit, inf in METRICS:
+        if f"{col}_median" not in summary:
+            continue
+        for _, r in order.iterrows():
+            if int(r[f"{col}_n"]) == 0:
+                continue  # e.g. the observer RMSE of a law without an observer
+            metrics.append({
+                "metric": f"{label} ({unit})", "law": r["law"], "params": r["params"],
+                "n": int(r[f"{col}_n"]), "median": fmt_number(r[f"{col}_median"]),
+                "ci": f"{fmt_number(r[f'{col}_ci_lo'])} – {fmt_number(r[f'{col}_ci_hi'])}",
+                "range": f"{fmt_number(r[f'{col}_p05'])} – {fmt_number(r[f'{col}_p95'])}",
+                "inf": inf})
+    return success, metrics
+
+
+def monte_carlo_section(config: dict, table_csv: str | Path, figures_dir: str | Path) -> dict:
+    """The template's `monte_carlo` entry: {configured, present, rule, resamples, success,
+    metrics, figures, verdict, verdict_rule}; verdict is None when the study is not
+    configured."""
+    out = {"configured": monte_carlo_configured(config), "present": False,
+           "rule": SUCCESS_RULE, "verdict_rule": ROBUSTNESS_RULE,
+           "resamples": BOOT_RESAMPLES, "success": [], "metrics": [], "figures": [],
+           "verdict": None, "summary_name": SUMMARY_NAME}
+    if not out["configured"]:
+        return out
+    path = Path(table_csv).with_name(SUMMARY_NAME)
+    summary = pd.read_csv(path) if path.is_file() else None
+    out["verdict"] = claim_robustness(summary)
+    if summary is None or summary.empty:
+        return out
+    out["present"] = True
+    out["success"], out["metrics"] = _rows(summary)
+    figdir = Path(figures_dir) / FIGURES_SUBDIR
+    for pset in sorted(summary["params"].unique()):
+        for name in FIGURE_NAMES:
+            src = _img(figdir / f"{name}_{pset}.png")
+            if src is not None:
+                out["figures"].append({"id": f"mc-{name.replace('_', '-')}-{pset}",
+                                       "title": f"{TITLES[name]}, {pset}",
+                                       "caption": CAPTIONS[name], "src": src})
+    return out
