@@ -108,9 +108,10 @@ def read_sample(path: str | Path) -> dict:
         if isinstance(v, list):
             for i, x in enumerate(v):
                 row[f"{key}_{i + 1}"] = _number(x, f"{path}: metrics {key!r}[{i}]")
+        elif v is None and key in _LIST_ORDER:
+            continue  # a per-joint value without data (diverged, no observer)
         elif v is None or isinstance(v, int | float) and not isinstance(v, bool):
             row[key] = _number(v, f"{path}: metrics {key!r}")
-        # a null list (no observer, diverged) leaves its columns to the other samples
     return row
 
 
@@ -131,7 +132,7 @@ def _column_rank(col: str, first: list[str]) -> tuple:
     if col.startswith("drawn_"):
         return (1, _natural(col))
     if col in ("status", "reason"):
-        return (2, col)
+        return (2, ("status", "reason").index(col))
     for j, key in enumerate(_LIST_ORDER):
         if col.startswith(f"{key}_") and col[len(key) + 1:].isdigit():
             return (4, j, int(col[len(key) + 1:]))
@@ -154,6 +155,9 @@ def samples_frame(paths) -> pd.DataFrame:
         r = df[dup].iloc[0]
         raise MonteCarloError(f"sample {r['sample']} of {r['law']}/{r['params']} is given by "
                               f"more than one file")
+    # a key null in every file that has it, given per joint by others: the per-joint columns
+    empty = [c for c in df.columns if f"{c}_1" in df.columns and df[c].isna().all()]
+    df = df.drop(columns=empty)
     df = df[sorted(df.columns, key=lambda c: _column_rank(c, first))]
     df = df.sort_values(["law", "params", "sample"], kind="stable").reset_index(drop=True)
     return add_derived(df)

@@ -149,7 +149,10 @@ def rmse_vs_parameter(df: pd.DataFrame, pset: str, stem) -> list[Path]:
         ax.set_ylabel("worst-joint RMSE (rad)")
     _title(fig, "Monte Carlo: RMSE against the most influential drawn parameter "
            "(largest |Spearman ρ| with the worst-joint RMSE)", pset)
-    legend_below(fig, axes[1, 0], ncol=max(len(laws), 1))
+    handles = [h for ax in axes[1] for h in ax.get_legend_handles_labels()[0]]
+    if handles:
+        fig.legend(handles, [h.get_label() for h in handles], loc="outside lower center",
+                   ncol=len(handles), frameon=False)
     return save(fig, stem)
 
 
