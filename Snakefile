@@ -8,6 +8,8 @@ include: "workflows/rules/common.smk"
 include: "workflows/rules/robot.smk"
 include: "workflows/rules/simulate.smk"
 include: "workflows/rules/system.smk"
+# after the Monte Carlo study's jobs (monte_carlo.smk: mc_sample_files()), before the report
+include: "workflows/rules/monte_carlo_report.smk"
 include: "workflows/rules/report.smk"
 
 

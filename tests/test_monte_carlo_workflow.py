@@ -7,6 +7,7 @@ Without mc_sample_files() the file defines no rule and the report needs nothing.
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -29,9 +30,9 @@ _spec.loader.exec_module(_ci)
 _INDEX = _ci.CodeIndex(ROOT)
 
 
-def code_of(script):
-    return [str(f) for f in _INDEX.script_code(os.path.join(ROOT, "workflows/scripts",
-                                                            script + ".py"))]
+def code_of(script):  # relative, as common.smk gives them (absolute paths are a lint)
+    return [os.path.relpath(f) for f in _INDEX.script_code(
+        os.path.join(ROOT, "workflows/scripts", script + ".py"))]
 '''
 
 STUDY = '''
@@ -75,6 +76,9 @@ def test_the_rules_make_the_table_summary_and_figures(tmp_path):
             assert (res / f"figures/monte_carlo/{name}_{pset}.png").stat().st_size > 2000
     for log in ("mc_table", "mc_summary", "mc_figures"):
         assert (res / f"logs/{log}.log").read_text().strip(), log
+    lint = _smk(tmp_path, "--lint")
+    lints = lint.stdout + lint.stderr  # this test's Snakefile aside: no lint of our rules
+    assert not re.search(r"Lints for (rule mc_|snakefile \S*monte_carlo)", lints), lints
     again = _smk(tmp_path, "-n")
     assert "Nothing to be done" in again.stdout + again.stderr, again.stdout
     # one more sample: the table, the summary and the figures are made again

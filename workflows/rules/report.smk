@@ -94,6 +94,7 @@ rule report:
         studies=rules.study_figures.output,
         mcaps=list(paper_case_mcaps().values()),
         system=SYSTEM_TABLE,
+        monte_carlo=mc_report_inputs(),
         code=code_of("report"),
     output:
         report(f"{RES}/report/report.html", caption="../report/report.rst",
