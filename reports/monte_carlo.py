@@ -37,6 +37,7 @@ SUCCESS_RULE = ("success: the run completed and every joint settled, |e_i| ≤ 1
                 "some time to the end of the run (the metrics' settle_s, not null)")
 BOOT_RESAMPLES = 2000
 BOOT_SEED = 20140  # any fixed number: the intervals are reproducible, not tuned
+_BLOCK_VALUES = 2_000_000  # values drawn at once by the bootstrap (16 MB)
 Z95 = 1.959963984540054  # the standard normal's 97.5 % quantile
 
 # (column of monte_carlo.csv, label, unit, a missing value counts as +inf)
@@ -193,6 +194,11 @@ def add_derived(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def read_samples_table(csv_path: str | Path) -> pd.DataFrame:
+    """monte_carlo.csv read back with every float exactly as written."""
+    return pd.read_csv(csv_path, float_precision="round_trip")
+
+
 def write_samples_table(paths, csv_path: str | Path) -> pd.DataFrame:
     df = samples_frame(paths)
     atomic_write_text(csv_path, df.to_csv(index=False))
@@ -228,8 +234,10 @@ def bootstrap_median_ci(values, rng: np.random.Generator, resamples: int = BOOT_
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return math.nan, math.nan
-    idx = rng.integers(0, v.size, size=(resamples, v.size))
-    meds = np.median(v[idx], axis=1)
+    block = max(1, _BLOCK_VALUES // v.size)  # resamples per block: bounded memory
+    meds = np.concatenate([np.median(v[rng.integers(0, v.size, size=(min(block, resamples - i),
+                                                                     v.size))], axis=1)
+                           for i in range(0, resamples, block)])
     a = (1.0 - level) / 2
     return quantile(meds, a), quantile(meds, 1.0 - a)
 
@@ -302,7 +310,7 @@ def summary_markdown(summary: pd.DataFrame) -> str:
 
 def write_summary(samples_csv: str | Path, csv_path: str | Path, md_path: str | Path
                   ) -> pd.DataFrame:
-    summary = summary_frame(pd.read_csv(samples_csv))
+    summary = summary_frame(read_samples_table(samples_csv))
     atomic_write_text(csv_path, summary.to_csv(index=False))
     atomic_write_text(md_path, summary_markdown(summary))
     return summary

@@ -22,6 +22,7 @@ from reports.monte_carlo import FIGURE_NAMES, SUCCESS_RULE, wilson
 from reports.tables import LAW_ORDER
 
 NAMES = FIGURE_NAMES
+MAX_POINTS = 500  # above this many runs per law a box shows no points; scatters are raster
 
 
 def _laws(df: pd.DataFrame) -> list[str]:
@@ -78,9 +79,9 @@ def _jitter(n: int, k: int) -> np.ndarray:
 
 
 def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
-    """Box plots (5-95 % whiskers, every run as a point) of the worst-joint RMSE and of
-    the slowest joint's settling time per law, log scale; the runs without a value in
-    strips above: diverged (both panels), never settled (the settling panel)."""
+    """Box plots (5-95 % whiskers, every run as a point up to MAX_POINTS runs) of the
+    worst-joint RMSE and of the slowest joint's settling time per law, log scale; the runs
+    without a value in strips above: diverged (both panels), never settled (settling)."""
     d = df[df["params"] == pset]
     laws = _laws(d)
     fig, axes = plt.subplots(2, 2, figsize=(10, 5.2), layout="constrained",
@@ -98,13 +99,15 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
             if ok.any():
                 ax.boxplot(v[ok], positions=[k], widths=0.5, whis=(5, 95), showfliers=False,
                            medianprops={"color": color, "lw": 2})
-                ax.scatter(_jitter(int(ok.sum()), k), v[ok], s=9, color=color, alpha=0.6,
+                pts = v[ok] if ok.sum() <= MAX_POINTS else v[ok][:0]
+                ax.scatter(_jitter(pts.size, k), pts, s=9, color=color, alpha=0.6,
                            marker=MARKERS.get(law, "o"), label=law, zorder=3)
             div = (g["status"] != "completed").to_numpy()
             for r, mask in enumerate([div, ~ok & ~div][:len(rows)]):
                 if mask.any():
                     top.scatter(_jitter(int(mask.sum()), k), np.full(mask.sum(), r), s=9,
-                                color=color, marker=MARKERS.get(law, "o"))
+                                color=color, marker=MARKERS.get(law, "o"),
+                                rasterized=bool(mask.sum() > MAX_POINTS))
                     top.annotate(f"{int(mask.sum())} of {len(g)}", (k + 0.3, r),
                                  fontsize=7, va="center")
         _strip(top, rows, "runs without a value")
@@ -138,7 +141,8 @@ def rmse_vs_parameter(df: pd.DataFrame, pset: str, stem) -> list[Path]:
         x = g[f"drawn_{name}"].to_numpy(dtype=float)
         y = g["rmse_joint_max"].to_numpy(dtype=float)
         ok = ~np.isnan(y)
-        ax.scatter(x[ok], y[ok], s=12, color=color, marker=marker, label=law)
+        ax.scatter(x[ok], y[ok], s=12, color=color, marker=marker, label=law,
+                   rasterized=len(g) > MAX_POINTS)
         if ok.any():
             ax.set_yscale("log")
         top.scatter(x[~ok], np.zeros((~ok).sum()), s=12, color=color, marker=marker)

@@ -36,11 +36,10 @@ def mc_summary_step(samples_csv: str, csv: str, md: str, log: str) -> None:
 
 def mc_figures_step(samples_csv: str, sets: list[str], outdir: str, log: str) -> None:
     """The three Monte Carlo figures of each parameter set in `sets`."""
-    import pandas as pd
-
+    from reports.monte_carlo import read_samples_table
     from reports.monte_carlo_figures import all_figures
 
-    df = pd.read_csv(samples_csv)
+    df = read_samples_table(samples_csv)
     missing = [s for s in sets if not (df["params"] == s).any()]
     if missing:
         _fail(log, ValueError(f"{samples_csv} has no sample of the set {missing[0]!r}"))

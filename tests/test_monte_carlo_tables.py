@@ -143,13 +143,19 @@ def test_quantile_is_numpys_on_finite_values_and_keeps_inf(q):
     assert got == math.inf if expect > 1e299 else got == pytest.approx(expect)
 
 
-def test_bootstrap_is_deterministic_and_of_the_right_width():
+def test_bootstrap_is_deterministic_and_of_the_right_width(monkeypatch):
     v = np.random.default_rng(7).normal(10.0, 2.0, size=400)
     a = MC.bootstrap_median_ci(v, MC.group_rng("FxNTSMC", "paper"))
     b = MC.bootstrap_median_ci(v, MC.group_rng("FxNTSMC", "paper"))
     c = MC.bootstrap_median_ci(v, MC.group_rng("NFTSMC1", "paper"))
     assert a == b and a != c
     assert a[0] < np.median(v) < a[1]
+    # drawn in blocks (bounded memory): the same numbers as drawn at once
+    rng = MC.group_rng("FxNTSMC", "paper")
+    meds = np.median(v[rng.integers(0, v.size, size=(MC.BOOT_RESAMPLES, v.size))], axis=1)
+    assert a == (MC.quantile(meds, 0.025), MC.quantile(meds, 0.975))
+    monkeypatch.setattr(MC, "_BLOCK_VALUES", 3 * v.size + 1)
+    assert MC.bootstrap_median_ci(v, MC.group_rng("FxNTSMC", "paper")) == a
     # large-sample theory: the median's standard error is sqrt(pi/2) sigma / sqrt(n); over
     # 40 data sets the mean width matches it and the true median 10 is mostly covered
     width = 2 * 1.96 * math.sqrt(math.pi / 2) * 2.0 / math.sqrt(400)
