@@ -195,8 +195,9 @@ def add_derived(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def read_samples_table(csv_path: str | Path) -> pd.DataFrame:
-    """monte_carlo.csv read back with every float exactly as written."""
-    return pd.read_csv(csv_path, float_precision="round_trip")
+    """monte_carlo.csv read back (pandas' default parser gives every float back exactly
+    as written: tests/test_monte_carlo_tables.py checks it)."""
+    return pd.read_csv(csv_path)
 
 
 def write_samples_table(paths, csv_path: str | Path) -> pd.DataFrame:

@@ -82,6 +82,15 @@ def test_one_row_per_sample_with_its_drawn_values_and_metrics(study, tmp_path):
     assert not {"settle_s", "observer_rmse", "window_s"} & set(df.columns)
 
 
+def test_the_table_reads_back_every_float_exactly(study, tmp_path):
+    csv = tmp_path / "mc.csv"
+    df = MC.write_samples_table(study, csv)
+    back = MC.read_samples_table(csv)
+    floats = [c for c in df.columns if df[c].dtype == float]
+    assert floats and all(np.array_equal(df[c].to_numpy(), back[c].to_numpy(), equal_nan=True)
+                          for c in floats)
+
+
 def test_the_same_files_give_the_same_bytes(study, tmp_path):
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     MC.write_samples_table(study, a)
