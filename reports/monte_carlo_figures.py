@@ -203,7 +203,7 @@ def success_vs_perturbation(df: pd.DataFrame, pset: str, stem) -> list[Path]:
             continue
         x = np.array([p[0] for p in pts]) + (k - (len(laws) - 1) / 2) * 0.012 * width
         rate = np.array([p[1] for p in pts])
-        err = np.array([[p[1] - p[2] for p in pts], [p[3] - p[1] for p in pts]])
+        err = np.clip([[p[1] - p[2] for p in pts], [p[3] - p[1] for p in pts]], 0.0, None)
         ax.errorbar(x, rate, yerr=err, color=COLORS.get(law, "k"), marker=MARKERS.get(law, "o"),
                     capsize=3, lw=1, label=law)
     for e in edges:

@@ -33,6 +33,16 @@ def test_a_law_that_always_diverged_and_joints_that_never_settle(tmp_path):
     assert "never settled" in svg and "8 of 8" in svg and "diverged" in svg
 
 
+def test_a_law_that_never_succeeds_and_one_that_always_does(tmp_path):
+    """Rates of exactly 0 and 1: their Wilson intervals end at 0 and 1 exactly (a rounding
+    error there once made a negative error bar and stopped the figure)."""
+    for n in range(1, 60):
+        assert MC.wilson(0, n)[0] == 0.0 and MC.wilson(n, n)[1] == 1.0
+    special = {("FxNTSMC", i): {"never": (1,)} for i in range(10)}
+    df = MC.samples_frame(S.write_study(tmp_path, n=10, special=special))
+    _files_ok(all_figures(df, "paper", tmp_path / "figs"))
+
+
 def test_the_bins_hold_equal_counts_and_every_sample():
     sizes = np.random.default_rng(2).uniform(0, 1, size=60)
     edges = perturbation_bins(sizes)
