@@ -95,3 +95,26 @@ print("MC_INPUTS", mc_report_inputs(), sorted(r.name for r in workflow.rules))
     r = _smk(tmp_path, "-n")
     assert r.returncode == 0, r.stderr[-3000:]
     assert "MC_INPUTS [] ['all']" in r.stdout
+
+
+def test_each_rule_depends_on_the_code_it_runs_and_no_more():
+    """The derived code inputs (workflows/code_inputs.py) of the three scripts: the
+    table's rule does not rerun for a figure change, and none depends on the simulation."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("ci", REPO / "workflows/code_inputs.py")
+    ci = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ci)
+    index = ci.CodeIndex(REPO)
+    code = {s: {Path(f).relative_to(REPO).as_posix() for f in
+                index.script_code(REPO / f"workflows/scripts/{s}.py")}
+            for s in ("mc_table", "mc_summary", "mc_figures")}
+    assert "reports/monte_carlo.py" in code["mc_table"] & code["mc_summary"] & code["mc_figures"]
+    assert "reports/monte_carlo_figures.py" in code["mc_figures"]
+    assert "reports/monte_carlo_figures.py" not in code["mc_table"] | code["mc_summary"]
+    assert not {f for c in code.values() for f in c
+                if f.startswith(("fmus/", "cosim/", "controllers/", "plant/_native"))}
+    report = {Path(f).relative_to(REPO).as_posix() for f in
+              index.script_code(REPO / "workflows/scripts/report.py")}
+    assert {"reports/monte_carlo_report.py", "reports/templates/monte_carlo.html.j2",
+            "reports/claims.py"} <= report
