@@ -280,12 +280,12 @@ RECORDED_GROUPS: dict[str, tuple[str, ...]] = {
 
 
 def write_run(result: RunResult, path: str | Path, *, host=None,
-              encoding: str = "json") -> Path:
+              encoding: str = "ros1") -> Path:
     """Record `result` to an MCAP file (atomically); the status goes into the metadata.
 
-    encoding: "json" (JSON-schema channels, the default) or "ros1" (ros1msg channels: the
-    same values, bit for bit, written in a tenth of the time and read in half; Foxglove
-    reads both)."""
+    encoding: "ros1" (ros1msg channels, the default: the same values as "json", bit for
+    bit, written in a sixth of the time and read faster) or "json" (JSON-schema channels);
+    Foxglove reads both."""
     from cosim.frames import record_robot, recorder_extras
     from cosim.recording import RunRecorder
 
@@ -308,7 +308,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
 
 def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
                  progress: bool | None = None, fmu_path: str | Path | None = None,
-                 encoding: str = "json") -> RunResult:
+                 encoding: str = "ros1") -> RunResult:
     """Simulate `scenario` (via python or via the FMU) and record it to `out` if given."""
     result = simulate(scenario, progress=progress, fmu_path=fmu_path)
     if out is not None:

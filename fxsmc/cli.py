@@ -117,9 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --via fmu: use this FMU (from `fxsmc fmu build`) instead of the "
                         "cached one")
     p.add_argument("--out", required=True, metavar="RUN.mcap", help="MCAP file to write")
-    p.add_argument("--encoding", default="json", choices=("json", "ros1"),
-                   help="MCAP message encoding: json (JSON-schema channels, default) or ros1 "
-                        "(ros1msg: the same values, smaller and faster to write)")
+    p.add_argument("--encoding", default="ros1", choices=("json", "ros1"),
+                   help="MCAP message encoding: ros1 (ros1msg, default: the same values as "
+                        "json, bit for bit, smaller and faster to write and read) or json "
+                        "(JSON-schema channels)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 

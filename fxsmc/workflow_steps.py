@@ -27,7 +27,10 @@ def _shown(path: str | Path | None) -> str:
 
 
 def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
-                  fmu: str | Path | None = None, encoding: str = "json") -> None:
+                  fmu: str | Path | None = None, encoding: str = "ros1",
+                  metrics: str | Path | None = None) -> None:
+    """Simulate, record to `out`, and (if given) write the run's metrics to `metrics` from
+    memory: the file `reports.pipeline.metrics_step` makes from the recording, bit for bit."""
     from cosim.loop import run_scenario
 
     scenario = Scenario.from_dict(json.loads(scenario_json))
@@ -40,6 +43,10 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
     _log(log, f"status: {result.status} {result.reason}".rstrip())
     _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, "
               f"total {time.perf_counter() - t0:.2f} s -> {_shown(out)} ({encoding})")
+    if metrics is not None:
+        from reports.metrics import write_result_metrics
+
+        write_result_metrics(result, metrics, log)
 
 
 def urdf_step(out: str | Path, log: str | Path) -> None:

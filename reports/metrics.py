@@ -164,3 +164,35 @@ def metrics_from_mcap(path: str | Path,
         raise MetricsError(f"{path}: metadata 'fxsmc.run' lacks a scenario/status record")
     frames = read_run(path)
     return compute_metrics(frames, scenario, status, window_s)
+
+
+def with_fallback(compute, duration_s, log) -> dict[str, Any]:
+    """compute(window) over Table 4's window; a run too short for it uses its last 80 %
+    (said in the log, and in window_s). duration_s() gives the run's duration (s)."""
+    from plant.files import append_log
+
+    try:
+        return compute(TABLE4_WINDOW_S)
+    except MetricsError as exc:
+        dur = float(duration_s())
+        window = (0.2 * dur, dur)
+        append_log(log, f"{exc}; using the window {window[0]:g}..{window[1]:g} s instead")
+        return compute(window)
+
+
+def write_metrics(m: dict[str, Any], out, log) -> None:
+    """The metrics JSON file of a run (atomically), as the workflow writes it."""
+    import json
+
+    from plant.files import append_log, atomic_write_text
+
+    atomic_write_text(out, json.dumps(m, indent=1, allow_nan=False) + "\n")
+    append_log(log, f"{m['status']}: wrote {out}")
+
+
+def write_result_metrics(result, out, log) -> None:
+    """`reports.pipeline.metrics_step` of a run's recording, computed from the run in memory
+    (the simulate job, after writing the recording): the same file, bit for bit."""
+    m = with_fallback(lambda w: metrics_from_result(result, w),
+                      lambda: result.scenario.duration_s, log)
+    write_metrics(m, out, log)

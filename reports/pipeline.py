@@ -12,29 +12,24 @@ from pathlib import Path
 import numpy as np
 
 from plant.files import append_log as _log
-from plant.files import atomic_write_text
 
 
 def metrics_step(mcap: str, out: str, log: str) -> None:
     """Metrics of one recording. A run too short for Table 4's window uses its last 80 %
-    (said in the log and in window_s); a broken recording fails the job with the reason."""
-    from cosim.recording import RecordingError
-    from reports.metrics import MetricsError, metrics_from_mcap
+    (said in the log and in window_s); a broken recording fails the job with the reason.
+    (The workflow's runs get theirs from their simulate job: `reports.metrics.write_metrics`
+    of the run in memory, the same file.)"""
+    from cosim.recording import RecordingError, read_metadata
+    from reports.metrics import metrics_from_mcap, with_fallback, write_metrics
 
     try:
-        m = metrics_from_mcap(mcap)
+        m = with_fallback(
+            lambda w: metrics_from_mcap(mcap, w),
+            lambda: read_metadata(mcap)["fxsmc.run"]["scenario"]["duration_s"], log)
     except RecordingError as exc:
         _log(log, f"FAILED: {exc}")  # never metrics from a partial or damaged recording
         raise
-    except MetricsError as exc:
-        from cosim.recording import read_metadata
-
-        dur = float(read_metadata(mcap)["fxsmc.run"]["scenario"]["duration_s"])
-        window = (0.2 * dur, dur)
-        _log(log, f"{exc}; using the window {window[0]:g}..{window[1]:g} s instead")
-        m = metrics_from_mcap(mcap, window)
-    atomic_write_text(out, json.dumps(m, indent=1, allow_nan=False) + "\n")
-    _log(log, f"{m['status']}: wrote {out}")
+    write_metrics(m, out, log)
 
 
 def tables_step(metrics_files: list[str], runs_json: str, csv: str, md: str, log: str) -> None:

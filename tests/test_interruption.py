@@ -147,6 +147,12 @@ class Jobs:
         return {o for j, (r, outs) in self.rules.items() if r == rule
                 and (finished is None or (j in self.finished) == finished) for o in outs}
 
+    def runs(self, *, finished: bool | None = None) -> set[str]:
+        """The recordings among the simulate jobs' outputs (each job also writes the run's
+        metrics.json beside its run.mcap)."""
+        return {o for o in self.outputs("simulate", finished=finished)
+                if o.endswith("/run.mcap")}
+
     def running_outputs(self) -> set[str]:
         return {o for j, (_, outs) in self.rules.items() if j not in self.finished for o in outs}
 
@@ -228,7 +234,7 @@ class Workflow:
         """Running simulate jobs, without their recording yet, that have begun (log written)
         or, with `recording`, are writing their recording (temporary file present)."""
         out = set()
-        for o in jobs.outputs("simulate", finished=False):
+        for o in jobs.runs(finished=False):
             run = self.cwd / o
             if run.exists() or not run.parent.is_dir():
                 continue
@@ -254,7 +260,7 @@ class Workflow:
                 raise AssertionError("the workflow ended before the kill point:\n"
                                      + self.log.read_text()[-3000:])
             jobs = self.jobs()
-            return jobs.outputs("simulate", finished=True) and self.in_flight(jobs, recording)
+            return jobs.runs(finished=True) and self.in_flight(jobs, recording)
 
         deadline = time.monotonic() + TIMEOUT_S
         while True:
@@ -265,8 +271,7 @@ class Workflow:
             in_flight = self.in_flight(jobs, recording)
             on_disk = {o for o in jobs.running_outputs() if (self.cwd / o).exists()}
             simulating = [p for p in _alive(self.sid) if ".simulate.py" in p[2]]
-            if in_flight and simulating and not on_disk and jobs.outputs("simulate",
-                                                                         finished=True):
+            if in_flight and simulating and not on_disk and jobs.runs(finished=True):
                 return jobs, in_flight
             os.killpg(self.sid, signal.SIGCONT)  # a job between rename and exit: go on
             time.sleep(0.05)
@@ -389,7 +394,7 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
     try:
         jobs, recording = wf.freeze_midway(recording=True)
         (killed,) = recording
-        done = jobs.outputs("simulate", finished=True)
+        done = jobs.runs(finished=True)
         if when == "after-rename":
             for pid, _, _ in _alive(wf.sid):  # resume the job; Snakemake stays stopped
                 if pid != wf.sid:
@@ -416,7 +421,9 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
     assert r.returncode != 0
     if when == "after-rename":
         # Snakemake cannot tell a complete file from half a one: it asks.
-        assert _incomplete_files(r.stdout) == {killed}
+        # both outputs of the job: the recording and the metrics written after it
+        assert _incomplete_files(r.stdout) == {killed,
+                                               str(Path(killed).with_name("metrics.json"))}
         assert "--rerun-incomplete" in r.stdout
         extra = ["--rerun-incomplete"]
         redo = missing | {killed}
@@ -432,12 +439,14 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
     assert "IncompleteFilesException" not in dry.stdout
     planned = _jobs(dry.stdout)
     stats = _job_stats(dry.stdout)
-    assert planned.outputs("simulate") == redo
+    assert planned.runs() == redo
     assert stats["simulate"] == len(redo)
     no_metrics = {str(Path(x).with_name("metrics.json")) for x in RUNS
                   if not (tmp_path / x).with_name("metrics.json").exists()}
-    assert planned.outputs("metrics") == no_metrics | {
-        str(Path(x).with_name("metrics.json")) for x in redo}
+    # the metrics are the simulate job's second output: those of the redone runs only
+    planned_metrics = planned.outputs("simulate") - planned.runs()
+    assert planned_metrics == {str(Path(x).with_name("metrics.json")) for x in redo}
+    assert no_metrics <= planned_metrics
     # every planned job is one whose outputs are missing (or the forced one): nothing that
     # had finished before the kill runs again
     before = {o for j, (_, outs) in jobs.rules.items() if j in jobs.finished for o in outs}
@@ -448,7 +457,7 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
     r = _smk("--cores", "2", *extra, cwd=tmp_path, config=config)
     assert r.returncode == 0, r.stdout[-3000:]
     ran = _jobs(r.stdout)
-    assert ran.outputs("simulate") == ran.outputs("simulate", finished=True) == redo
+    assert ran.runs() == ran.runs(finished=True) == redo
     for run, fp in kept.items():
         if run not in redo:  # the runs that had finished are not redone
             assert _fingerprint(tmp_path / run) == fp, run
@@ -496,7 +505,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, uninterrupted, 
     shut_down = exited and sig != signal.SIGKILL
     assert asked == ([] if shut_down else ["unlock"]), (asked, r.stdout[-3000:])
     ran = _jobs(r.stdout)
-    assert ran.outputs("simulate") == missing  # the finished runs are not redone
+    assert ran.runs() == missing  # the finished runs are not redone
     again = _smk("-n", cwd=tmp_path, config=config)
     assert again.returncode == 0 and "Nothing to be done" in again.stdout, again.stdout[-2000:]
     _assert_same_outputs(uninterrupted, tmp_path)

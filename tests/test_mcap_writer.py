@@ -11,7 +11,7 @@ import random
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from cosim.recording.chunks import ChunkedWriter
 
@@ -37,13 +37,15 @@ def _calls(seed: int, n_messages: int):
 
 
 def _write(cls, calls, msgs, chunk_size: int, batch: int | None,
-           arrays: str = "lists") -> bytes:
+           arrays: str = "lists", message_indexes: bool = True) -> bytes:
     buf = io.BytesIO()
     if cls is Writer:
         w = Writer(buf, chunk_size=chunk_size, compression=CompressionType.ZSTD,
-                   enable_data_crcs=True)
+                   enable_data_crcs=True,
+                   index_types=IndexType.ALL if message_indexes
+                   else IndexType.ALL & ~IndexType.MESSAGE)
     else:
-        w = ChunkedWriter(buf, chunk_size=chunk_size)
+        w = ChunkedWriter(buf, chunk_size=chunk_size, message_indexes=message_indexes)
     w.start(profile="", library="lib/1")
     for c in calls:
         if c[0] == "metadata":
@@ -86,6 +88,23 @@ def test_same_bytes_as_the_mcap_library(chunk_size, batch, arrays, seed):
            reader.iter_messages(log_time_order=False)]
     assert got == [(ch, lt, d, seq) for ch, lt, d, _, seq in msgs]
     assert reader.get_summary().statistics.message_count == len(msgs)
+
+
+@pytest.mark.parametrize("chunk_size", [1 << 20, 4096, 1])
+@pytest.mark.parametrize("batch, arrays", [(None, "lists"), (7, "lists"), (333, "mixed"),
+                                           (10**6, "arrays")])
+def test_without_message_indexes_same_bytes_as_the_mcap_library(chunk_size, batch, arrays):
+    """What `RunRecorder` writes: no message indexes (mcap's IndexType.ALL & ~MESSAGE)."""
+    calls, msgs = _calls(5, 2000)
+    ours = _write(ChunkedWriter, calls, msgs, chunk_size, batch, arrays, message_indexes=False)
+    ref = _write(Writer, calls, msgs, chunk_size, None, message_indexes=False)
+    assert ours == ref
+    assert len(ours) < len(_write(Writer, calls, msgs, chunk_size, None))
+    reader = make_reader(io.BytesIO(ours), validate_crcs=True)
+    assert all(not ci.message_index_offsets for ci in reader.get_summary().chunk_indexes)
+    got = [(c.id, m.log_time, m.data, m.sequence) for _, c, m in
+           reader.iter_messages(log_time_order=False)]
+    assert got == [(ch, lt, d, seq) for ch, lt, d, _, seq in msgs]
 
 
 def test_no_messages_same_bytes():

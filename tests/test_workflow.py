@@ -55,7 +55,8 @@ def test_dry_runs(tmp_path, config, n_simulate):
     jobs = _planned_jobs(r.stdout + r.stderr)
     expected = len(expand(load_config(REPO / "workflows" / config)))
     assert jobs["simulate"] == expected == (n_simulate or expected)
-    assert jobs["metrics"] == expected and jobs["report"] == 1
+    # each run's metrics.json is an output of its simulate job: no job re-reads the recording
+    assert "metrics" not in jobs and jobs["report"] == 1
 
 
 def test_default_sweep_covers_the_issue(tmp_path):
@@ -138,7 +139,7 @@ def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
     r = _smk("-n", cwd=tmp_path, config=cfg)
     out = r.stdout + r.stderr
     jobs = _planned_jobs(out)
-    assert jobs.get("simulate") == 1 and jobs.get("metrics") == 1
+    assert jobs.get("simulate") == 1 and "metrics" not in jobs
     assert "urdf" not in jobs
     assert "runs/NFTSMC2/paper-K26/paper/s0.2/run.mcap" in out  # the one simulate job
 

@@ -58,7 +58,7 @@ if "/.snakemake/scripts/" in os.path.abspath(sys.argv[0] if sys.argv else ""):
 # One file per kind, and the rules that run it (the spec; everything downstream follows).
 TOUCHED = {
     "plant/_native_plant.c": {"simulate"},
-    "cosim/recording/writer.py": {"simulate", "metrics", "paper_figures", "report"},
+    "cosim/recording/writer.py": {"simulate", "paper_figures", "report"},
     "reports/paper_values.py": {"tables", "study_figures", "report"},
     "reports/templates/report.html.j2": {"report"},
     "controllers/nftsmc2.py": {"fmu", "validate_fmu", "simulate", "paper_figures",
@@ -138,8 +138,9 @@ def test_every_file_a_job_used_is_a_code_input_of_its_rule(smoke_copy):
         assert used <= derived, (script, sorted(used - derived))
         seen.add(script)
     # the fmi_system study's steps are not in the smoke config (they build three more FMUs
-    # and run four masters); their derived inputs are checked by test_derived_inputs_*
-    system_only = {"system_build", "system_run", "system_table"}
+    # and run four masters); their derived inputs are checked by test_derived_inputs_*. A
+    # run's metrics are written by its simulate job: scripts/metrics.py serves the system's
+    system_only = {"system_build", "system_run", "system_table", "metrics"}
     assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")} - system_only
 
 

@@ -64,10 +64,10 @@ def test_values_are_typed_as_the_schema_says():
 
 
 def test_config_alone_merges_over_the_default():
-    over = {"recording": {"encoding": "ros1"}, "defaults": {"substeps": "5"}}
+    over = {"recording": {"encoding": "json"}, "defaults": {"substeps": "5"}}
     got = workflow_config(DEFAULT, [], over, SCHEMA_PATH)
     want = load_config(DEFAULT)
-    want["recording"]["encoding"] = "ros1"
+    want["recording"]["encoding"] = "json"
     want["defaults"]["substeps"] = 5
     assert got == want
 

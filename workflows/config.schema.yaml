@@ -44,9 +44,9 @@ properties:
         type: string
         enum: [json, ros1]
         description: >-
-          MCAP message encoding of every run: json (JSON-schema channels, the default) or
-          ros1 (ros1msg, the same values bit for bit, written about 10x faster, read 2x
-          faster); Foxglove and cosim.recording.read_run read both
+          MCAP message encoding of every run: ros1 (ros1msg, the default: the same values
+          as json bit for bit, written about 6x faster and read faster) or json
+          (JSON-schema channels); Foxglove and cosim.recording.read_run read both
   defaults:
     type: object
     additionalProperties: false

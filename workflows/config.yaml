@@ -8,16 +8,17 @@
 #     it inherited (workflows/smoke.yaml runs its two runs, not the studies below);
 #   - then --config KEY=VALUE merged over that, mappings key by key, anything else replaced,
 #     the values typed as the schema says, e.g.
-#       snakemake --cores all --config 'recording={"encoding": "ros1"}' 'defaults={"seed": 5}'
-#     is this file with ros1 recordings and seed 5.
+#       snakemake --cores all --config 'recording={"encoding": "json"}' 'defaults={"seed": 5}'
+#     is this file with JSON recordings and seed 5.
 # A bad config stops the workflow before any job, one line per problem naming the key.
 
 results: results
 
-# How runs are recorded: json (JSON-schema channels) or ros1 (ros1msg: the same values, bit
-# for bit, written about 10x faster; see the README's Performance section).
+# How runs are recorded: ros1 (ros1msg, the default: the same values as json, bit for bit,
+# written about 6x faster and read faster) or json (JSON-schema channels); Foxglove reads
+# both (see the README's Performance section).
 recording:
-  encoding: json
+  encoding: ros1
 
 # Scenario fields shared by every run (the paper's Section 4 values).
 defaults:

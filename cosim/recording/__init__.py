@@ -3,9 +3,9 @@
     from cosim.recording import Channel, RunRecorder, read_run, read_metadata
 
 The package: `channel` (topics, field kinds, schemas), `writer` (`RunRecorder`), `reader`
-(`read_run`, `read_metadata`), `json_encoding` and `ros1_encoding` (the two message
-encodings), `provenance` (package versions, git commit, host), `chunks` (the MCAP chunk
-writer underneath).
+(`read_run`, `read_metadata`), `chunk_reader` (the chunks' messages, with numpy),
+`json_encoding` and `ros1_encoding` (the two message encodings), `provenance` (package
+versions, git commit, host), `chunks` (the MCAP chunk writer underneath).
 
 A closed-loop run produces, at every communication step k (t_k = k·h), a few named vector
 signals. Each group of signals that is sampled together is a `Channel`; one run is one MCAP
@@ -28,7 +28,9 @@ File layout (``results/runs/.../run.mcap``)
   simulation time in seconds; log_time = publish_time = round(t·1e9) ns (so t = 0 is the
   Unix epoch on Foxglove's timeline); sequence is the channel's message counter from 0.
   Times increase strictly per channel.
-- Chunks: zstd, 1 MiB uncompressed by default, with message indexes. The data section CRC,
+- Chunks: zstd, 1 MiB uncompressed by default, without MCAP's optional message indexes
+  (``RunRecorder(message_indexes=True)`` writes them); readers decode whole chunks
+  (`cosim.recording.chunk_reader`: numpy over each chunk's records). The data section CRC,
   the chunk CRCs and the summary CRC are all written; with the magic and record framing
   checked too, the reader detects damage to any byte of the file.
 - Summary: schemas, channels, statistics (message counts per channel), chunk and metadata

@@ -67,12 +67,17 @@ class ChunkedWriter:
 
     stream: a binary stream opened for writing at its start (`tell()` must work).
     chunk_size: uncompressed bytes after which a chunk is closed.
+    message_indexes: write a MessageIndex record per channel after each chunk (as `Writer`
+        with `IndexType.ALL`); without them (`IndexType.ALL & ~IndexType.MESSAGE`) a file is
+        smaller by 16 bytes per message, uncompressed, and readers decode whole chunks.
     Call `start`, then `add_metadata` / `register_schema` / `register_channel` (before the
     first message, as `cosim.recording` does), `add_message` or `add_messages`, `finish`.
     """
 
-    def __init__(self, stream: IO[bytes], *, chunk_size: int = 1 << 20) -> None:
+    def __init__(self, stream: IO[bytes], *, chunk_size: int = 1 << 20,
+                 message_indexes: bool = True) -> None:
         self._stream = stream
+        self._message_indexes = bool(message_indexes)
         self._chunk_size = int(chunk_size)
         self._data_crc = 0
         self._schemas: list[Schema] = []
@@ -252,7 +257,7 @@ class ChunkedWriter:
                 self._chunk_end = max(self._chunk_end, b)
             self._chunk_messages += end - lo
             seg_ch = ch[seg]
-            for c in _in_first_order(seg_ch):
+            for c in (_in_first_order(seg_ch) if self._message_indexes else ()):
                 mask = seg_ch == c
                 pairs = np.empty((int(mask.sum()), 2), dtype=np.uint64)
                 pairs[:, 0] = seg_lt[mask]
@@ -287,7 +292,7 @@ class ChunkedWriter:
         start = self._stream.tell()
         pieces = []
         pos = 0
-        for ch, flats in self._index.items():
+        for ch, flats in (self._index.items() if self._message_indexes else ()):
             index.message_index_offsets[ch] = start + pos
             body = b"".join(struct.pack(f"<{len(f)}Q", *f) if type(f) is list
                             else f.astype("<u8").tobytes() for f in flats)

@@ -229,6 +229,28 @@ def _json_scalar(base: str, value: Any) -> Any:
     return _json_value(base, value or {})
 
 
+def _flat(key: str) -> struct.Struct | None:
+    """The packing of a struct whose fields are all float64 (Vector3, Quaternion, Color ...)."""
+    fields = TYPES[key][2]
+    if all(kind == "float64" for _, kind, _ in fields):
+        return struct.Struct("<" + "d" * len(fields))
+    return None
+
+
+# key -> (field names, their packing) for the all-float64 structs: one pack call per value
+_FLAT: Final = {key: (tuple(name for name, _, _ in TYPES[key][2]), packer)
+                for key in TYPES if (packer := _flat(key)) is not None}
+
+
+def _flat_values(key: str, names: tuple[str, ...], value: Mapping[str, Any] | None
+                 ) -> list[float]:
+    value = value or {}
+    if not value.keys() <= set(names):
+        unknown = set(value) - set(names)
+        raise ValueError(f"{TYPES[key][1]}: unknown field(s) {sorted(unknown)}")
+    return [float(value.get(name) or 0.0) for name in names]
+
+
 def _ros1_struct(key: str, message: Mapping[str, Any], out: list[bytes]) -> None:
     fields = TYPES[key][2]
     unknown = set(message) - {name for name, _, _ in fields}
@@ -242,6 +264,12 @@ def _ros1_struct(key: str, message: Mapping[str, Any], out: list[bytes]) -> None
             out.append(struct.pack("<I", len(items)))
             if base == "uint32":
                 out.append(struct.pack(f"<{len(items)}I", *items))
+            elif base in _FLAT:  # e.g. a line's points: all of them in one pack call
+                names, packer = _FLAT[base]
+                flat: list[float] = []
+                for item in items:
+                    flat.extend(_flat_values(base, names, item))
+                out.append(struct.pack(f"<{len(flat)}d", *flat))
             else:
                 for item in items:
                     _ros1_scalar(base, item, out)
@@ -269,6 +297,9 @@ def _ros1_scalar(base: str, value: Any, out: list[bytes]) -> None:
         value = value or {}
         fmt = "<II" if base == "time" else "<iI"
         out.append(struct.pack(fmt, int(value.get("sec", 0)), int(value.get("nsec", 0))))
+    elif base in _FLAT:
+        names, packer = _FLAT[base]
+        out.append(packer.pack(*_flat_values(base, names, value)))
     else:
         _ros1_struct(base, value or {}, out)
 

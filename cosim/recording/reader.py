@@ -24,9 +24,10 @@ from mcap.opcode import Opcode
 from mcap.reader import McapReader, make_reader
 from mcap.summary import Summary
 
+import cosim.recording.chunk_reader as chunk_reader
 import cosim.recording.json_encoding as json_encoding
 import cosim.recording.ros1_encoding as ros1_encoding
-from cosim.recording.channel import Encoding, FieldKind, RecordingError
+from cosim.recording.channel import Encoding, FieldKind, RecordingError, ros1_dtype
 from cosim.recording.foxglove import SCHEMA_NAMES as ROBOT_SCHEMA_NAMES
 
 _MAGIC: Final = b"\x89MCAP0\r\n"
@@ -94,6 +95,12 @@ def _check_envelope(path: Path, data: bytes) -> None:
 
 
 def _open(path: str | os.PathLike[str]) -> tuple[Path, McapReader, Summary]:
+    path, reader, summary, _data = _open_data(path)
+    return path, reader, summary
+
+
+def _open_data(path: str | os.PathLike[str]) -> tuple[Path, McapReader, Summary, bytes]:
+    """`_open`, and the file's bytes (checked)."""
     path = Path(path)
     data = path.read_bytes()  # a missing file stays a FileNotFoundError
     _check_envelope(path, data)
@@ -110,7 +117,7 @@ def _open(path: str | os.PathLike[str]) -> tuple[Path, McapReader, Summary]:
             f"{path}: {stats.chunk_count} chunks in the statistics, "
             f"{len(summary.chunk_indexes)} indexed"
         )
-    return path, reader, summary
+    return path, reader, summary, data
 
 
 def _layout(path: Path, summary: Summary,
@@ -132,14 +139,30 @@ def _layout(path: Path, summary: Summary,
     return "json", json_encoding.layout(where, schema.data)
 
 
+def _columns(where: str, encoding: Encoding, layout: tuple[tuple[str, FieldKind], ...],
+             got: chunk_reader.Messages) -> dict[str, np.ndarray]:
+    """The columns of one channel's messages read by `chunk_reader` (ros1: no per-message
+    Python object; JSON: one parse of all payloads)."""
+    if encoding == "json":
+        return json_encoding.columns(where, layout, got.payloads())
+    dtype = ros1_dtype(layout)
+    bad = np.flatnonzero(got.sizes != dtype.itemsize)
+    if bad.size:
+        raise RecordingError(f"{where}: message {int(bad[0])} has {int(got.sizes[bad[0]])} "
+                             f"bytes, the schema says {dtype.itemsize}")
+    return ros1_encoding.columns_of_rows(layout, got.rows(dtype))
+
+
 def _frame(
     where: str,
     encoding: Encoding,
     layout: tuple[tuple[str, FieldKind], ...],
-    payloads: list[bytes],
-    log_times: list[int],
+    payloads: list[bytes] | dict[str, np.ndarray],
+    log_times: list[int] | np.ndarray,
 ) -> pd.DataFrame:
-    if encoding == "ros1":
+    if isinstance(payloads, dict):  # columns already (the chunk reader's)
+        columns = payloads
+    elif encoding == "ros1":
         columns = ros1_encoding.columns(where, layout, payloads)
     else:
         columns = json_encoding.columns(where, layout, payloads)
@@ -157,40 +180,35 @@ def _is_robot_channel(summary: Summary, channel_id: int) -> bool:
     return schema is not None and schema.name in ROBOT_SCHEMA_NAMES
 
 
-def read_run(
-    path: str | os.PathLike[str], topics: Iterable[str] | None = None
-) -> dict[str, pd.DataFrame]:
-    """One DataFrame per numeric topic (all, or those in ``topics``), in channel order.
-
-    The robot channels in Foxglove's types (`cosim.recording.robot`) are skipped here.
-
-    Columns: ``t`` [s], then each vector field expanded 1-based (``q[1]``, ``q[2]``, ...),
-    scalar fields as named. Vectors and `SCALAR` fields are float64, `INTEGER` int64.
-    ``df.attrs`` holds ``topic``, ``description`` and ``units``. The whole file is read
-    into memory (about 85 B per message) to check its CRCs before any value is returned.
-
-    Raises:
-        RecordingError: truncated, corrupted or inconsistent file (message names the file).
-        FileNotFoundError: no file at ``path``.
-    """
-    path, reader, summary = _open(path)
+def _read_chunks(path: Path, data: bytes, summary: Summary, wanted: list[int],
+                 layouts: dict) -> tuple[dict[int, Any], dict[int, Any]]:
+    """The wanted channels' columns and log times via `chunk_reader`; every channel's
+    message count checked against the statistics."""
     stats = summary.statistics
-    assert stats is not None  # checked by _open
-    # Foxglove's robot channels (frames, scene, URDF) are not DataFrames: `cosim.recording.robot`
-    by_topic = {summary.channels[cid].topic: cid for cid in sorted(summary.channels)
-                if not _is_robot_channel(summary, cid)}
-    if topics is None:
-        wanted = list(by_topic.values())
-    else:
-        topics = list(topics)
-        unknown = sorted(set(topics) - by_topic.keys())
-        if unknown:
-            raise RecordingError(f"{path}: no topic(s) {unknown}; has {sorted(by_topic)}")
-        wanted = sorted({by_topic[topic] for topic in topics})
-    layouts = {cid: _layout(path, summary, cid) for cid in wanted}
+    assert stats is not None
+    try:
+        got, counts = chunk_reader.messages(path, data, summary, wanted)
+    except _DECODE_ERRORS as exc:
+        raise RecordingError(f"{path}: corrupted MCAP data ({_describe(exc)})") from exc
+    for cid in sorted(set(counts) | set(stats.channel_message_counts)):
+        expected = stats.channel_message_counts.get(cid, 0)
+        if counts.get(cid, 0) != expected:
+            topic = summary.channels[cid].topic if cid in summary.channels else cid
+            raise RecordingError(f"{path}: topic {topic!r} has {counts.get(cid, 0)} "
+                                 f"messages, the summary says {expected}")
+    if sum(counts.values()) != stats.message_count:
+        raise RecordingError(f"{path}: message count differs from the summary statistics")
+    columns = {cid: _columns(f"{path}: topic {summary.channels[cid].topic!r}",
+                             *layouts[cid], got[cid]) for cid in wanted}
+    return columns, {cid: got[cid].log_times for cid in wanted}
+
+
+def _read_messages(path: Path, reader: McapReader, summary: Summary, topics, wanted):
+    """The wanted channels' payloads and log times through the mcap library's reader."""
+    stats = summary.statistics
+    assert stats is not None
     payloads: dict[int, list[bytes]] = {cid: [] for cid in wanted}
     log_times: dict[int, list[int]] = {cid: [] for cid in wanted}
-
     try:
         # File order, not log-time order: it is the write order, and skips the library's heap.
         for _schema, channel, message in reader.iter_messages(
@@ -216,6 +234,44 @@ def read_run(
                 if _is_robot_channel(summary, cid))
     if topics is None and sum(map(len, payloads.values())) + robot != stats.message_count:
         raise RecordingError(f"{path}: message count differs from the summary statistics")
+    return payloads, log_times
+
+
+def read_run(
+    path: str | os.PathLike[str], topics: Iterable[str] | None = None
+) -> dict[str, pd.DataFrame]:
+    """One DataFrame per numeric topic (all, or those in ``topics``), in channel order.
+
+    The robot channels in Foxglove's types (`cosim.recording.robot`) are skipped here.
+
+    Columns: ``t`` [s], then each vector field expanded 1-based (``q[1]``, ``q[2]``, ...),
+    scalar fields as named. Vectors and `SCALAR` fields are float64, `INTEGER` int64.
+    ``df.attrs`` holds ``topic``, ``description`` and ``units``. The whole file is read
+    into memory (about 85 B per message) to check its CRCs before any value is returned.
+
+    Raises:
+        RecordingError: truncated, corrupted or inconsistent file (message names the file).
+        FileNotFoundError: no file at ``path``.
+    """
+    path, reader, summary, data = _open_data(path)
+    stats = summary.statistics
+    assert stats is not None  # checked by _open
+    # Foxglove's robot channels (frames, scene, URDF) are not DataFrames: `cosim.recording.robot`
+    by_topic = {summary.channels[cid].topic: cid for cid in sorted(summary.channels)
+                if not _is_robot_channel(summary, cid)}
+    if topics is None:
+        wanted = list(by_topic.values())
+    else:
+        topics = list(topics)
+        unknown = sorted(set(topics) - by_topic.keys())
+        if unknown:
+            raise RecordingError(f"{path}: no topic(s) {unknown}; has {sorted(by_topic)}")
+        wanted = sorted({by_topic[topic] for topic in topics})
+    layouts = {cid: _layout(path, summary, cid) for cid in wanted}
+    if chunk_reader.usable(summary):
+        payloads, log_times = _read_chunks(path, data, summary, wanted, layouts)
+    else:  # a file this project did not write (e.g. lz4 chunks): the mcap library
+        payloads, log_times = _read_messages(path, reader, summary, topics, wanted)
 
     frames: dict[str, pd.DataFrame] = {}
     for cid in wanted:

@@ -200,18 +200,25 @@ def read_frames(path: str | os.PathLike[str]) -> Frames | None:
 
     Raises RecordingError if the file is damaged or the frames are inconsistent (a link
     missing at one time, a changed parent)."""
-    from cosim.recording.reader import _DECODE_ERRORS, _describe, _open
+    from cosim.recording import chunk_reader
+    from cosim.recording.reader import _DECODE_ERRORS, _describe, _open_data
 
-    path, reader, summary = _open(path)
+    path, reader, summary, data = _open_data(path)
     channel = next((c for c in summary.channels.values() if c.topic == TF_TOPIC), None)
     if channel is None:
         return None
     decode = _decode_tf_ros1 if channel.message_encoding == "ros1" else _decode_tf_json
     times, rows = [], []
     try:
-        for _s, _c, message in reader.iter_messages(topics=[TF_TOPIC], log_time_order=False):
-            times.append(message.log_time)
-            rows.append(decode(message.data))
+        if chunk_reader.usable(summary):  # the chunks decoded once, no record objects
+            got = chunk_reader.messages(path, data, summary, [channel.id])[0][channel.id]
+            times = got.log_times.tolist()
+            rows = [decode(p) for p in got.payloads()]
+        else:
+            for _s, _c, message in reader.iter_messages(topics=[TF_TOPIC],
+                                                        log_time_order=False):
+                times.append(message.log_time)
+                rows.append(decode(message.data))
     except (*_DECODE_ERRORS, UnicodeDecodeError) as exc:
         raise RecordingError(f"{path}: unreadable {TF_TOPIC} ({_describe(exc)})") from exc
     if not rows:

@@ -119,7 +119,12 @@ def columns(where: str, layout: tuple[tuple[str, FieldKind], ...],
     if bad:
         raise RecordingError(f"{where}: message {bad[0]} has {len(payloads[bad[0]])} bytes, "
                              f"the schema says {dtype.itemsize}")
-    rows = np.frombuffer(b"".join(payloads), dtype=dtype)
+    return columns_of_rows(layout, np.frombuffer(b"".join(payloads), dtype=dtype))
+
+
+def columns_of_rows(layout: tuple[tuple[str, FieldKind], ...],
+                    rows: np.ndarray) -> dict[str, np.ndarray]:
+    """`columns` of the messages as one structured array of `ros1_dtype(layout)`."""
     columns: dict[str, np.ndarray] = {"t": rows["t"].astype(np.float64)}
     for name, kind in layout:
         if type(kind) is int:

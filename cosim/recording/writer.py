@@ -93,6 +93,9 @@ class RunRecorder:
             mapping to make two runs' files byte-identical.
         nonfinite: ``"raise"`` (default) refuses NaN/Inf; ``"null"`` writes them as null.
         chunk_size: uncompressed bytes per zstd chunk.
+        message_indexes: write MCAP's optional per-chunk message indexes (default: no; they
+            are 16 uncompressed bytes per message, a fifth of a ros1 recording, and neither
+            `read_run`, the mcap library nor Foxglove needs them).
         encoded: channels whose messages the caller encodes (`write_encoded`), registered
             after ``channels`` (whose ids stay 1, 2, ...), in the recording's encoding:
             Foxglove's types, `cosim.recording.robot`.
@@ -113,6 +116,7 @@ class RunRecorder:
         encoding: Encoding = "json",
         encoded: Sequence[EncodedChannel] = (),
         attachments: Sequence[tuple[str, str, bytes]] = (),
+        message_indexes: bool = False,
     ) -> None:
         if nonfinite not in ("raise", "null"):
             raise ValueError(f"nonfinite must be 'raise' or 'null', got {nonfinite!r}")
@@ -139,9 +143,11 @@ class RunRecorder:
             self, _discard, self._stream, self._tmp_path, os.getpid()
         )
         try:
-            # The same bytes as mcap.writer.Writer(..., ZSTD, enable_data_crcs=True), written
-            # at a fraction of its per-message cost (tests/test_mcap_writer.py).
-            self._writer = ChunkedWriter(self._stream, chunk_size=chunk_size)
+            # The same bytes as mcap.writer.Writer(..., ZSTD, enable_data_crcs=True,
+            # index_types=ALL or ALL & ~MESSAGE), written at a fraction of its per-message
+            # cost (tests/test_mcap_writer.py).
+            self._writer = ChunkedWriter(self._stream, chunk_size=chunk_size,
+                                         message_indexes=message_indexes)
             self._writer.start(profile="", library=f"{_FORMAT} {LIBRARY_IDENTIFIER}")
             self._writer.add_metadata(RUN_RECORD, run_md)
             self._writer.add_metadata(HOST_RECORD, host_md)

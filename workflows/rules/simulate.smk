@@ -1,4 +1,5 @@
-# One job per run: simulate and record to MCAP, then its metrics (from the file).
+# One job per run: simulate, record to MCAP, and write the run's metrics beside it (computed
+# from memory, equal bit for bit to `fxsmc metrics` of the recording).
 
 
 rule simulate:
@@ -6,9 +7,10 @@ rule simulate:
         unpack(simulate_inputs),
     output:
         mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
+        json=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/metrics.json",
     params:
         scenario=scenario_json,
-        encoding=config.get("recording", {}).get("encoding", "json"),
+        encoding=config.get("recording", {}).get("encoding", "ros1"),
     conda:
         "../envs/fxsmc.yaml"
     log:
@@ -16,17 +18,3 @@ rule simulate:
     threads: 1
     script:
         "../scripts/simulate.py"
-
-
-rule metrics:
-    input:
-        mcap=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/run.mcap",
-        code=code_of("metrics"),
-    output:
-        json=f"{RES}/runs/{{law}}/{{params}}/{{ic}}/s{{scale}}/metrics.json",
-    conda:
-        "../envs/fxsmc.yaml"
-    log:
-        f"{RES}/logs/metrics/{{law}}/{{params}}/{{ic}}/s{{scale}}.log",
-    script:
-        "../scripts/metrics.py"
