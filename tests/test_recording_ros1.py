@@ -62,7 +62,8 @@ def test_the_default_recording_is_ros1(runs, tmp_path):
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     assert {c.message_encoding for c in summary.channels.values()} == {"ros1"}
-    assert all(not ci.message_index_offsets for ci in summary.chunk_indexes)
+    # with MCAP's message indexes: Foxglove's indexed reader refuses chunks without them
+    assert all(ci.message_index_offsets for ci in summary.chunk_indexes)
 
 
 @pytest.mark.parametrize("name", ["completed", "diverged"])
@@ -131,8 +132,9 @@ def test_mcaps_own_reader_decodes_the_recorded_values(runs, tmp_path):
             col += width
 
 
-def test_message_indexes_on_request_read_the_same(runs, tmp_path):
-    """A file with MCAP's message indexes (the writer's option) reads as one without."""
+def test_a_file_without_message_indexes_reads_the_same(runs, tmp_path):
+    """`read_run` does not use MCAP's message indexes: a file without them (the writer's
+    option) reads as one with them."""
     from cosim.frames import record_robot, recorder_extras
     from cosim.loop import arm_for, channels_for, run_metadata
     from cosim.recording import RunRecorder
@@ -143,13 +145,14 @@ def test_message_indexes_on_request_read_the_same(runs, tmp_path):
     s = result.signals
     meta = run_metadata(result.scenario)
     meta["status"] = result.status_record()
-    with RunRecorder(tmp_path / "indexed.mcap", channels_for(3, True), meta, host=HOST,
-                     encoding="ros1", message_indexes=True,
+    with RunRecorder(tmp_path / "unindexed.mcap", channels_for(3, True), meta, host=HOST,
+                     encoding="ros1", message_indexes=False,
                      **recorder_extras(urdf, "ros1")) as rec:
         rec.write_rows(result.t, {t: {n: s[n] for n in names}
                                   for t, names in RECORDED_GROUPS.items()})
         record_robot(rec, urdf, result.t, s)
-    with open(tmp_path / "indexed.mcap", "rb") as f:
-        assert all(ci.message_index_offsets for ci in make_reader(f).get_summary().chunk_indexes)
-    assert (tmp_path / "indexed.mcap").stat().st_size > plain.stat().st_size
-    _same(read_run(tmp_path / "indexed.mcap"), read_run(plain))
+    with open(tmp_path / "unindexed.mcap", "rb") as f:
+        assert not any(ci.message_index_offsets
+                       for ci in make_reader(f).get_summary().chunk_indexes)
+    assert (tmp_path / "unindexed.mcap").stat().st_size < plain.stat().st_size
+    _same(read_run(tmp_path / "unindexed.mcap"), read_run(plain))

@@ -28,9 +28,9 @@ File layout (``results/runs/.../run.mcap``)
   simulation time in seconds; log_time = publish_time = round(t·1e9) ns (so t = 0 is the
   Unix epoch on Foxglove's timeline); sequence is the channel's message counter from 0.
   Times increase strictly per channel.
-- Chunks: zstd, 1 MiB uncompressed by default, without MCAP's optional message indexes
-  (``RunRecorder(message_indexes=True)`` writes them); readers decode whole chunks
-  (`cosim.recording.chunk_reader`: numpy over each chunk's records). The data section CRC,
+- Chunks: zstd, 1 MiB uncompressed by default, with message indexes (Foxglove's indexed
+  reader needs them; `read_run` does not: `cosim.recording.chunk_reader` decodes whole
+  chunks with numpy). The data section CRC,
   the chunk CRCs and the summary CRC are all written; with the magic and record framing
   checked too, the reader detects damage to any byte of the file.
 - Summary: schemas, channels, statistics (message counts per channel), chunk and metadata

@@ -304,6 +304,48 @@ def _ros1_scalar(base: str, value: Any, out: list[bytes]) -> None:
         _ros1_struct(base, value or {}, out)
 
 
+def frame_transforms_ros1(ns, parents, children, translation, rotation) -> list[bytes]:
+    """The ros1 payloads of K FrameTransforms messages with the same F links, at once:
+    `encode(FRAME_TRANSFORMS, ..., "ros1")` of each, byte for byte, as one numpy array.
+
+    ns (K,) int log times (each transform's timestamp); parents, children: F link names;
+    translation (K, F, 3) [m], rotation (K, F, 4) (x, y, z, w)."""
+    import numpy as np
+
+    ns = np.asarray(ns, dtype=np.int64)
+    # + 0.0: -0.0 becomes 0.0, as `encode`'s ``float(value or 0.0)`` writes it
+    tr = np.asarray(translation, dtype=np.float64) + 0.0
+    rot = np.asarray(rotation, dtype=np.float64) + 0.0
+    K, F = ns.shape[0], len(children)
+    if tr.shape != (K, F, 3) or rot.shape != (K, F, 4) or len(parents) != F:
+        raise ValueError(f"frame_transforms_ros1: {K} times and {F} links, but translation "
+                         f"{tr.shape}, rotation {rot.shape}, {len(parents)} parents")
+    if K and int(ns.min()) < 0:
+        raise ValueError("frame_transforms_ros1: negative time")
+    parts: list[tuple] = [("count", "<u4")]
+    names = []
+    for i, (parent, child) in enumerate(zip(parents, children, strict=True)):
+        p, c = str(parent).encode("utf-8"), str(child).encode("utf-8")
+        names.append((p, c))
+        parts += [(f"sec{i}", "<u4"), (f"nsec{i}", "<u4"), (f"np{i}", "<u4"),
+                  (f"p{i}", f"S{len(p)}" if p else "V0"), (f"nc{i}", "<u4"),
+                  (f"c{i}", f"S{len(c)}" if c else "V0"), (f"v{i}", "<f8", (7,))]
+    rows = np.zeros(K, dtype=np.dtype(parts))
+    rows["count"] = F
+    sec, nsec = ns // 1_000_000_000, ns % 1_000_000_000
+    for i, (p, c) in enumerate(names):
+        rows[f"sec{i}"], rows[f"nsec{i}"] = sec, nsec
+        rows[f"np{i}"], rows[f"nc{i}"] = len(p), len(c)
+        if p:
+            rows[f"p{i}"] = p
+        if c:
+            rows[f"c{i}"] = c
+        rows[f"v{i}"][:, :3] = tr[:, i]
+        rows[f"v{i}"][:, 3:] = rot[:, i]
+    buf, w = rows.tobytes(), rows.dtype.itemsize
+    return [buf[k:k + w] for k in range(0, K * w, w)]
+
+
 def stamp(ns: int) -> dict[str, int]:
     """A Foxglove time from integer nanoseconds."""
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}

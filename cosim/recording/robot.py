@@ -36,6 +36,7 @@ from cosim.recording.foxglove import (
     SCENE_UPDATE,
     STRING,
     encode,
+    frame_transforms_ros1,
     schema_of,
     stamp,
 )
@@ -141,8 +142,13 @@ def write_robot(rec, urdf_text: str, frames: Frames, t: np.ndarray, x: np.ndarra
     t0 = _ns(t[:1])[0]
     rec.write_encoded(DESCRIPTION_TOPIC, [t0], [encode(STRING, {"data": urdf_text}, enc)])
     ns = _ns(frames.t)
-    payloads = []
-    for k, n in enumerate(ns):
+    if enc == "ros1":  # all messages at once, the same bytes as `encode` of each
+        payloads = frame_transforms_ros1(ns, frames.parents, frames.names,
+                                         frames.translation, frames.rotation)
+        ns_loop: list[int] = []
+    else:
+        payloads, ns_loop = [], ns
+    for k, n in enumerate(ns_loop):
         ts = stamp(n)
         payloads.append(encode(FRAME_TRANSFORMS, {"transforms": [
             {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": name,

@@ -93,9 +93,11 @@ class RunRecorder:
             mapping to make two runs' files byte-identical.
         nonfinite: ``"raise"`` (default) refuses NaN/Inf; ``"null"`` writes them as null.
         chunk_size: uncompressed bytes per zstd chunk.
-        message_indexes: write MCAP's optional per-chunk message indexes (default: no; they
-            are 16 uncompressed bytes per message, a fifth of a ros1 recording, and neither
-            `read_run`, the mcap library nor Foxglove needs them).
+        message_indexes: write MCAP's per-chunk message indexes (default). They are 16
+            uncompressed bytes per message, a fifth of a ros1 recording, and `read_run`
+            does not use them, but Foxglove's indexed reader (``@mcap/core``) refuses a
+            chunk index without them ("a chunk index without message indexes and non-zero
+            start and end times"), so only files not meant for Foxglove may leave them out.
         encoded: channels whose messages the caller encodes (`write_encoded`), registered
             after ``channels`` (whose ids stay 1, 2, ...), in the recording's encoding:
             Foxglove's types, `cosim.recording.robot`.
@@ -116,7 +118,7 @@ class RunRecorder:
         encoding: Encoding = "json",
         encoded: Sequence[EncodedChannel] = (),
         attachments: Sequence[tuple[str, str, bytes]] = (),
-        message_indexes: bool = False,
+        message_indexes: bool = True,
     ) -> None:
         if nonfinite not in ("raise", "null"):
             raise ValueError(f"nonfinite must be 'raise' or 'null', got {nonfinite!r}")
