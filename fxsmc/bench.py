@@ -9,18 +9,26 @@ Measured in one process and one sitting, each figure the median of `repeats` run
                        least around it (ctypes on preallocated buffers), and its total for 20 s
     plant_s            the plant as the loop drives it: PyBulletPlant.step with the paper's
                        disturbance at every substep, constant torque (no controller)
-    record_s           write_run of one simulated paper-case run (MCAP, zstd)
+    record_s           write_run of one simulated paper-case run (MCAP, zstd), in the
+                       default encoding, ros1 (record_ros1_s: the same figure, kept)
+    record_json_write_s  write_run of the same run as JSON (`--encoding json`)
     record_json_s      of which: formatting the messages' JSON text alone
-    record_ros1_s      write_run of the same run with the ros1 encoding
-    run_fmu_ros1_s     the full run via the FMU, recorded as ros1
-    run_fmu_s          the full run via the FMU, recorded to MCAP
+    run_fmu_s          the full run via the FMU, recorded (ros1, the default;
+                       run_fmu_ros1_s: the same figure, kept)
+    run_fmu_json_s     the same recorded as JSON
     run_fmu_norec_s    the same without recording
+    metrics_s          `fxsmc metrics` of that run's ros1 recording, in process
+                       (metrics_from_mcap: reading the file back and the metrics)
+    metrics_json_s     the same of its JSON recording
     run_python_s       the full run via the in-process CasADi step, recorded
     run_python_norec_s the same without recording
-    sweep_1core_s      the default sweep (52 runs; or --sweep-studies S,...) through Snakemake,
-    sweep_2core_s      from FMU builds to the report, with --cores 1 and --cores 2, in a
-                       scratch directory; results_mb: the size of its results/
-    peak_rss_mb        peak resident memory of one recorded FMU run (a fresh process)
+    sweep_1core_s      the paper's studies of the default sweep (52 runs; or --sweep-studies
+    sweep_2core_s      S,...) through Snakemake, from FMU builds to the report, with --cores
+                       1 and --cores 2, in a scratch directory; results_mb: the size of its
+                       results/ (other studies of the config, e.g. the FMI system or Monte
+                       Carlo, are timed by keys of their own)
+    peak_rss_mb        peak resident memory of one run as its simulate job does it (FMU,
+                       recorded in the default encoding, metrics from memory; a fresh process)
     run_reference_s    the paper case (FxNTSMC) via the FMU on the RK4 reference plant in our
                        master, not recorded: what the system runs are compared with
     system_fmu_s       the same closed loop as one system FMU under fmpy.simulate_fmu
@@ -84,7 +92,7 @@ def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
     return dt
 
 
-def run_seconds(via: str, record: bool, repeats: int, encoding: str = "json") -> float:
+def run_seconds(via: str, record: bool, repeats: int, encoding: str = "ros1") -> float:
     from cosim.loop import simulate, write_run
     from cosim.scenario import Scenario
 
@@ -120,7 +128,7 @@ def plant_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
 
 def record_seconds(repeats: int) -> tuple[float, float, float]:
     """(writing one recorded paper-case run as JSON, of which: formatting its JSON payloads;
-    writing it as ros1)."""
+    writing it as ros1, the default)."""
     from cosim.loop import simulate, write_run
     from cosim.recording import RunRecorder
     from cosim.scenario import Scenario
@@ -128,7 +136,7 @@ def record_seconds(repeats: int) -> tuple[float, float, float]:
     result = simulate(Scenario(), progress=False)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "run.mcap"
-        write = _median(lambda: write_run(result, path), repeats)
+        write = _median(lambda: write_run(result, path, encoding="json"), repeats)
         write_ros1 = _median(lambda: write_run(result, path, encoding="ros1"), repeats)
 
         def encode() -> None:
@@ -157,12 +165,31 @@ def _groups(result) -> dict:
             if all(nm in s for nm in names)}
 
 
+def metrics_seconds(repeats: int) -> tuple[float, float]:
+    """(`metrics_from_mcap` of one paper-case run recorded as ros1, the same as JSON)."""
+    from cosim.loop import simulate, write_run
+    from cosim.scenario import Scenario
+    from reports.metrics import metrics_from_mcap
+
+    result = simulate(Scenario(), progress=False)
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for encoding in ("ros1", "json"):
+            path = write_run(result, Path(tmp) / f"{encoding}.mcap", encoding=encoding)
+            metrics_from_mcap(path)  # warm: imports
+            out.append(_median(lambda p=path: metrics_from_mcap(p), repeats))
+    return out[0], out[1]
+
+
 def peak_rss_mb() -> float:
     code = ("import resource, tempfile, pathlib\n"
             "from cosim.loop import simulate, write_run\n"
             "from cosim.scenario import Scenario\n"
+            "from reports.metrics import metrics_from_result\n"
             "d = tempfile.mkdtemp()\n"
-            "write_run(simulate(Scenario(via='fmu'), progress=False), pathlib.Path(d)/'r.mcap')\n"
+            "r = simulate(Scenario(via='fmu'), progress=False)\n"
+            "write_run(r, pathlib.Path(d)/'r.mcap')\n"
+            "metrics_from_result(r)\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                        env=dict(os.environ, PYTHONPATH=str(REPO)))
@@ -319,21 +346,26 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
     out["python_step_us"] = costs["python_step"]
     with stage("the plant alone (disturbance at every substep)"):
         out["plant_s"] = _median(plant_seconds, repeats)
-    with stage("recording alone, and its JSON formatting"):
-        out["record_s"], out["record_json_s"], out["record_ros1_s"] = record_seconds(repeats)
+    with stage("recording alone (ros1, JSON), and the JSON formatting"):
+        out["record_json_write_s"], out["record_json_s"], out["record_s"] = record_seconds(
+            repeats)
+        out["record_ros1_s"] = out["record_s"]
+    with stage("metrics of one run from its recording (ros1, JSON)"):
+        out["metrics_s"], out["metrics_json_s"] = metrics_seconds(repeats)
     for via in ("fmu", "python"):
         for record in (True, False):
             key = f"run_{via}_s" if record else f"run_{via}_norec_s"
             with stage(f"full run via {via}{'' if record else ', no recording'}"):
                 out[key] = run_seconds(via, record, repeats)
-    with stage("full run via fmu, recorded as ros1"):
-        out["run_fmu_ros1_s"] = run_seconds("fmu", True, repeats, encoding="ros1")
+    out["run_fmu_ros1_s"] = out["run_fmu_s"]
+    with stage("full run via fmu, recorded as JSON"):
+        out["run_fmu_json_s"] = run_seconds("fmu", True, repeats, encoding="json")
     with stage("peak memory of one run"):
         out["peak_rss_mb"] = peak_rss_mb()
     with stage("the FMI system (system FMU, .ssp) beside our master"):
         out.update(system_seconds(repeats, log=log))
     if sweep:
-        what = ("the default sweep" if not sweep_studies
+        what = ("the paper's studies of the default sweep" if not sweep_studies
                 else f"the studies {', '.join(sweep_studies)} of the default sweep")
         for cores in (1, 2):
             with stage(f"{what} on {cores} core(s), from an empty directory to the report"):
@@ -348,12 +380,14 @@ def table(res: dict) -> str:
     rows = [("floor: PyBullet alone, 20 s at 0.1 ms", "floor_s"),
             ("the plant (disturbance every substep)", "plant_s"),
             ("FMU set/get/doStep x 20 000", "fmu_20s_s"),
-            ("recording one run (write_run), JSON", "record_s"),
+            ("recording one run (write_run), ros1", "record_s"),
+            ("recording one run as JSON", "record_json_write_s"),
             ("  of which JSON formatting", "record_json_s"),
-            ("recording one run as ros1", "record_ros1_s"),
-            ("run via FMU, recorded", "run_fmu_s"),
+            ("metrics of one run from its ros1 file", "metrics_s"),
+            ("metrics of one run from its JSON file", "metrics_json_s"),
+            ("run via FMU, recorded (ros1)", "run_fmu_s"),
             ("run via FMU, no recording", "run_fmu_norec_s"),
-            ("run via FMU, recorded as ros1", "run_fmu_ros1_s"),
+            ("run via FMU, recorded as JSON", "run_fmu_json_s"),
             ("run via python, recorded", "run_python_s"),
             ("run via python, no recording", "run_python_norec_s"),
             ("sweep, 1 core", "sweep_1core_s"),
@@ -367,8 +401,8 @@ def table(res: dict) -> str:
         ratio = res["run_fmu_s"] / res["run_python_s"]
         lines.append(f"via FMU / via python (recorded): {ratio:.2f}")
         lines.append(f"recording adds: {res['run_fmu_s'] / res['run_fmu_norec_s'] - 1:.0%} "
-                     f"(FMU, JSON), {res['run_fmu_ros1_s'] / res['run_fmu_norec_s'] - 1:.0%} "
-                     "(FMU, ros1)")
+                     f"(FMU, ros1), {res['run_fmu_json_s'] / res['run_fmu_norec_s'] - 1:.0%} "
+                     "(FMU, JSON)")
         lines.append(f"real-time factor via FMU, recorded: {20.0 / res['run_fmu_s']:.1f}")
     if "sweep_2core_s" in res:
         lines.append(f"sweep 2 cores / 1 core: {res['sweep_2core_s'] / res['sweep_1core_s']:.2f}"

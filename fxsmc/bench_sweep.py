@@ -14,6 +14,11 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+# What sweep_1core_s / sweep_2core_s time: the paper's studies, whatever else the default
+# config holds (the FMI system, Monte Carlo: keys of their own)
+PAPER_STUDIES = ("paper_case", "uncertainty", "initial_condition",
+                 "initial_condition_equal_gain", "ik_branch", "beta")
+
 
 def check_studies(studies: list[str]) -> None:
     """ValueError unless `studies` is a non-empty list of studies of workflows/config.yaml."""
@@ -32,15 +37,18 @@ def _tree_mb(path: Path) -> float:
 
 def sweep_seconds(cores: int, studies: list[str] | None = None, *,
                   log=None) -> tuple[float, float]:
-    """(wall time of the default sweep, from an empty directory to the report, on `cores`;
-    the size of its results/ in MB). `studies`: only these studies of the config. `log`
+    """(wall time of the paper's studies of the default sweep (`PAPER_STUDIES`), from an
+    empty directory to the report, on `cores`; the size of its results/ in MB). `studies`:
+    these studies of the config instead. `log`
     gets one line per finished job (jobs and runs done so far, the time)."""
     import yaml
 
     cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
     if studies:
         check_studies(studies)
-        cfg["studies"] = {s: cfg["studies"][s] for s in studies}
+    else:
+        studies = [s for s in PAPER_STUDIES if s in cfg["studies"]]
+    cfg["studies"] = {s: cfg["studies"][s] for s in studies}
     return timed_sweep(cfg, cores, log=log, label=f"sweep, {cores} core(s)")
 
 
