@@ -111,3 +111,29 @@ def test_no_messages_same_bytes():
     calls, _ = _calls(3, 0)
     assert _write(ChunkedWriter, calls, [], 1 << 20, None) == _write(Writer, calls, [],
                                                                       1 << 20, None)
+
+
+@pytest.mark.parametrize("level", [1, 3, 9])
+def test_any_zstd_level_reads_back(level):
+    """RunRecorder's zstd level (1) changes the chunks' compressed bytes only: the file reads
+    back, CRCs checked, with every message; level 3 is the library's file."""
+    calls, msgs = _calls(7, 3000)
+    buf = io.BytesIO()
+    w = ChunkedWriter(buf, chunk_size=4096, compression_level=level)
+    w.start(profile="", library="lib/1")
+    for c in calls:
+        if c[0] == "metadata":
+            w.add_metadata(c[1], c[2])
+        elif c[0] == "schema":
+            w.register_schema(name=c[1], encoding=c[2], data=c[3])
+        else:
+            w.register_channel(topic=c[1], message_encoding=c[2], schema_id=c[3],
+                               metadata=c[4])
+    w.add_messages(*[list(col) for col in zip(*msgs, strict=True)])
+    w.finish()
+    ours = buf.getvalue()
+    assert (ours == _write(Writer, calls, msgs, 4096, None)) == (level == 3)
+    reader = make_reader(io.BytesIO(ours), validate_crcs=True)
+    got = [(c.id, m.log_time, m.data, m.sequence) for _, c, m in
+           reader.iter_messages(log_time_order=False)]
+    assert got == [(ch, lt, d, seq) for ch, lt, d, _, seq in msgs]

@@ -28,7 +28,7 @@ File layout (``results/runs/.../run.mcap``)
   simulation time in seconds; log_time = publish_time = round(t·1e9) ns (so t = 0 is the
   Unix epoch on Foxglove's timeline); sequence is the channel's message counter from 0.
   Times increase strictly per channel.
-- Chunks: zstd, 1 MiB uncompressed by default, with message indexes (Foxglove's indexed
+- Chunks: zstd (level 1), 1 MiB uncompressed by default, with message indexes (Foxglove's indexed
   reader needs them; `read_run` does not: `cosim.recording.chunk_reader` decodes whole
   chunks with numpy). The data section CRC,
   the chunk CRCs and the summary CRC are all written; with the magic and record framing

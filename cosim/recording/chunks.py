@@ -70,13 +70,15 @@ class ChunkedWriter:
     message_indexes: write a MessageIndex record per channel after each chunk (as `Writer`
         with `IndexType.ALL`); without them (`IndexType.ALL & ~IndexType.MESSAGE`) a file is
         smaller by 16 bytes per message, uncompressed, and readers decode whole chunks.
+    compression_level: zstd's level; 3 (zstd's default, and `Writer`'s) or any other.
     Call `start`, then `add_metadata` / `register_schema` / `register_channel` (before the
     first message, as `cosim.recording` does), `add_message` or `add_messages`, `finish`.
     """
 
     def __init__(self, stream: IO[bytes], *, chunk_size: int = 1 << 20,
-                 message_indexes: bool = True) -> None:
+                 message_indexes: bool = True, compression_level: int = 3) -> None:
         self._stream = stream
+        self._compressor = zstandard.ZstdCompressor(level=compression_level)
         self._message_indexes = bool(message_indexes)
         self._chunk_size = int(chunk_size)
         self._data_crc = 0
@@ -277,7 +279,7 @@ class ChunkedWriter:
             return
         self._chunk_count += 1
         raw = b"".join(self._parts)
-        compressed = zstandard.compress(raw)
+        compressed = self._compressor.compress(raw)
         chunk = Chunk(compression="zstd", data=compressed,
                       message_start_time=self._chunk_start, message_end_time=self._chunk_end,
                       uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))

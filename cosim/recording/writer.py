@@ -98,6 +98,9 @@ class RunRecorder:
             does not use them, but Foxglove's indexed reader (``@mcap/core``) refuses a
             chunk index without them ("a chunk index without message indexes and non-zero
             start and end times"), so only files not meant for Foxglove may leave them out.
+        compression_level: zstd's level for the chunks. 1 (default) compresses a paper run
+            in about a third of level 3's time (zstd's default) to a file 0.6 % larger:
+            float64 samples barely compress at any level (level 15: 1 % smaller).
         encoded: channels whose messages the caller encodes (`write_encoded`), registered
             after ``channels`` (whose ids stay 1, 2, ...), in the recording's encoding:
             Foxglove's types, `cosim.recording.robot`.
@@ -119,6 +122,7 @@ class RunRecorder:
         encoded: Sequence[EncodedChannel] = (),
         attachments: Sequence[tuple[str, str, bytes]] = (),
         message_indexes: bool = True,
+        compression_level: int = 1,
     ) -> None:
         if nonfinite not in ("raise", "null"):
             raise ValueError(f"nonfinite must be 'raise' or 'null', got {nonfinite!r}")
@@ -146,10 +150,11 @@ class RunRecorder:
         )
         try:
             # The same bytes as mcap.writer.Writer(..., ZSTD, enable_data_crcs=True,
-            # index_types=ALL or ALL & ~MESSAGE), written at a fraction of its per-message
-            # cost (tests/test_mcap_writer.py).
+            # index_types=ALL or ALL & ~MESSAGE) at its zstd level, written at a fraction of
+            # its per-message cost (tests/test_mcap_writer.py).
             self._writer = ChunkedWriter(self._stream, chunk_size=chunk_size,
-                                         message_indexes=message_indexes)
+                                         message_indexes=message_indexes,
+                                         compression_level=compression_level)
             self._writer.start(profile="", library=f"{_FORMAT} {LIBRARY_IDENTIFIER}")
             self._writer.add_metadata(RUN_RECORD, run_md)
             self._writer.add_metadata(HOST_RECORD, host_md)
