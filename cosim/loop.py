@@ -19,6 +19,7 @@ The controller is anything with `reset(q0, dq0)` and `step(t, q, dq, q_d, dq_d, 
 
 from __future__ import annotations
 
+import math
 import sys
 import tempfile
 import time
@@ -114,12 +115,15 @@ def channels_for(n: int, has_observer: bool):
 
 
 def _ee_positions(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """The tool frame's position at each row of q: the joints' placements, then that one
+    frame's (what framesForwardKinematics computes for it, without the other frames)."""
     data = model.createData()
     fid = model.getFrameId("ee")
     out = np.empty((q.shape[0], 3))
+    fk, frame = pin.forwardKinematics, pin.updateFramePlacement
     for k, qk in enumerate(q):
-        pin.framesForwardKinematics(model, data, qk)
-        out[k] = data.oMf[fid].translation
+        fk(model, data, qk)
+        out[k] = frame(model, data, fid).translation
     return out
 
 
@@ -186,6 +190,8 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
             controller.reset(q0, dq0)
             k_done = 0
             isfinite = np.isfinite  # the ufunc's own .all(): np.all's wrapper costs more here
+            finite = math.isfinite
+            vmax_allowed = scenario.max_velocity_rps
             for k in range(K):
                 q, dq = plant.q, plant.dq
                 try:
@@ -193,7 +199,10 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                 except StepRefused as exc:  # an FMU's fmi2Discard / fmi2Error mid-run
                     status, reason = STATUS_DIVERGED, f"controller refused the step {exc}"
                     break
-                if not isfinite(tau).all():
+                # A finite sum means every entry is finite (NaN and inf propagate); only
+                # otherwise the exact test (a sum of huge finite values may overflow). On
+                # Python floats: numpy's reductions cost ten times more on 3-vectors.
+                if not finite(sum(tau.tolist())) and not isfinite(tau).all():
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")
                     break
@@ -206,12 +215,14 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                 ddqs[k] = plant.last_ddq[0]
                 k_done = k + 1
                 q_next, dq_next = plant.q, plant.dq
-                if not (isfinite(q_next).all() and isfinite(dq_next).all()):
+                dq_list = dq_next.tolist()
+                if not finite(sum(q_next.tolist()) + sum(dq_list)) and not (
+                        isfinite(q_next).all() and isfinite(dq_next).all()):
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite state at t = {t[k] + h:.6g} s")
                     break
-                vmax = float(abs(dq_next).max())
-                if vmax > scenario.max_velocity_rps:
+                vmax = max(map(abs, dq_list))
+                if vmax > vmax_allowed:
                     status, reason = STATUS_DIVERGED, (
                         f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = "
                         f"{scenario.max_velocity_rps:g} at t = {t[k] + h:.6g} s")

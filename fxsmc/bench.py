@@ -9,24 +9,17 @@ Measured in one process and one sitting, each figure the median of `repeats` run
                        least around it (ctypes on preallocated buffers), and its total for 20 s
     plant_s            the plant as the loop drives it: PyBulletPlant.step with the paper's
                        disturbance at every substep, constant torque (no controller)
-    record_s           write_run of one simulated paper-case run (MCAP, zstd), in the
-                       default encoding, ros1 (record_ros1_s: the same figure, kept)
-    record_json_write_s  write_run of the same run as JSON (`--encoding json`)
-    record_json_s      of which: formatting the messages' JSON text alone
-    run_fmu_s          the full run via the FMU, recorded (ros1, the default;
-                       run_fmu_ros1_s: the same figure, kept)
-    run_fmu_json_s     the same recorded as JSON
-    run_fmu_norec_s    the same without recording
-    metrics_s          `fxsmc metrics` of that run's ros1 recording, in process
-                       (metrics_from_mcap: reading the file back and the metrics)
-    metrics_json_s     the same of its JSON recording
+    record_s           write_run of one paper-case run, ros1 (the default; = record_ros1_s)
+    record_json_write_s  the same as JSON, record_json_s: its JSON text alone
+    run_fmu_s          the full run via the FMU, recorded (ros1; = run_fmu_ros1_s)
+    run_fmu_json_s     the same recorded as JSON; run_fmu_norec_s: not recorded
+    metrics_s          metrics_from_mcap of its ros1 recording in process (metrics_json_s:
+                       of its JSON one): reading the file back and the metrics
     run_python_s       the full run via the in-process CasADi step, recorded
     run_python_norec_s the same without recording
     sweep_1core_s      the paper's studies of the default sweep (52 runs; or --sweep-studies
-    sweep_2core_s      S,...) through Snakemake, from FMU builds to the report, with --cores
-                       1 and --cores 2, in a scratch directory; results_mb: the size of its
-                       results/ (other studies of the config, e.g. the FMI system or Monte
-                       Carlo, are timed by keys of their own)
+    sweep_2core_s      S,...) via Snakemake, FMU builds to report, --cores 1 and 2, in a
+                       scratch directory; results_mb: its results/ (other studies: own keys)
     peak_rss_mb        peak resident memory of one run as its simulate job does it (FMU,
                        recorded in the default encoding, metrics from memory; a fresh process)
     run_reference_s    the paper case (FxNTSMC) via the FMU on the RK4 reference plant in our

@@ -5,10 +5,11 @@
                                           `cosim.loop.RunResult` before or after it is
                                           written: the simulate job's metrics.json)
 
-Both feed `compute_metrics` the same inputs: the recording's DataFrames (`read_run`, or
-`RunResult.frames()`, which builds the identical frames from memory) and its scenario and
-status records (read from the metadata, or the same dicts passed through the JSON the
-metadata holds); tests/test_metrics_memory.py compares the two with ==.
+Both compute from the same inputs: each signal as a C-contiguous float64 array (from the
+recording's DataFrames, `read_run`, or from the run's own arrays: the same values, the
+same layout, so the same bits) and the scenario and status records (read from the
+metadata, or the same dicts passed through the JSON the metadata holds); the job needs no
+pandas. tests/test_metrics_memory.py compares the two with ==.
 
 Keys (units; per-joint values are lists in joint order):
     rmse_ex, rmse_ey, rmse_ez   RMSE of the tool-point error x - x_d over the window (m)
@@ -67,8 +68,29 @@ def settle_times(t: np.ndarray, err: np.ndarray, tol: float = SETTLE_TOL_RAD) ->
 
 def compute_metrics(frames: dict, scenario: dict, status: dict,
                     window_s: tuple[float, float] = TABLE4_WINDOW_S) -> dict[str, Any]:
+    """The metrics of a recording's DataFrames (`read_run`) and its scenario and status."""
     js = frames["/joint_state"]
     n = sum(1 for c in js.columns if c.startswith("q["))
+    topic = {name: top for top, names in _TOPICS.items() for name in names}
+
+    def signal(name: str) -> np.ndarray:
+        width = 3 if name in ("x", "x_d") else n
+        df = frames[topic[name]]
+        return np.ascontiguousarray(df[[f"{name}[{i + 1}]" for i in range(width)]].to_numpy())
+
+    return _metrics(signal, n, js["t"].to_numpy(), "/observer" in frames, scenario, status,
+                    window_s)
+
+
+# the signals the metrics use, by the topic that records them (cosim.loop.RECORDED_GROUPS)
+_TOPICS = {"/joint_state": ("q",), "/reference": ("q_d",), "/ee": ("x", "x_d"),
+           "/control": ("tau",), "/observer": ("delta_hat",), "/uncertainty": ("delta",)}
+
+
+def _metrics(signal, n: int, t: np.ndarray, has_observer: bool, scenario: dict, status: dict,
+             window_s: tuple[float, float]) -> dict[str, Any]:
+    """The metrics from `signal(name)`: a recorded signal as a C-contiguous (K, width) array
+    (the same layout from a file or from memory, so that both give the same bits)."""
     base: dict[str, Any] = {
         "law": scenario.get("law"), "params": scenario.get("params"),
         "ic": scenario.get("ic"), "scale": scenario.get("uncertainty_scale"),
@@ -76,20 +98,17 @@ def compute_metrics(frames: dict, scenario: dict, status: dict,
     }
     keys = ["rmse_ex", "rmse_ey", "rmse_ez", *[f"rmse_e{i + 1}" for i in range(n)],
             "settle_s", "peak_tau", "chattering", "observer_rmse"]
-    q = js[[f"q[{i + 1}]" for i in range(n)]].to_numpy()
-    ref = frames["/reference"]
-    q_d = ref[[f"q_d[{i + 1}]" for i in range(n)]].to_numpy()
+    q = signal("q")
+    q_d = signal("q_d")
     inputs = {"initial_error": ([float(v) for v in q[0] - q_d[0]]
                                 if len(q) and len(q_d) else None),
               "sliding_bound_s": sliding_bound(scenario, n)}
     if base["status"] != "completed":
         return {**base, **{k: None for k in keys}, "window_s": None, **inputs}
 
-    t = js["t"].to_numpy()
-    ee = frames["/ee"]
-    x = ee[[f"x[{i + 1}]" for i in range(3)]].to_numpy()
-    x_d = ee[[f"x_d[{i + 1}]" for i in range(3)]].to_numpy()
-    tau = frames["/control"][[f"tau[{i + 1}]" for i in range(n)]].to_numpy()
+    x = signal("x")
+    x_d = signal("x_d")
+    tau = signal("tau")
 
     t0 = float(window_s[0])
     t1 = min(float(window_s[1]), float(t[-1]))
@@ -111,10 +130,8 @@ def compute_metrics(frames: dict, scenario: dict, status: dict,
     span = float(t[win][-1] - t[win][0])
     tv = np.sum(np.abs(np.diff(tau[win], axis=0)), axis=0)
     out["chattering"] = [float(v / span) for v in tv]
-    if "/observer" in frames:
-        dh = frames["/observer"][[f"delta_hat[{i + 1}]" for i in range(n)]].to_numpy()
-        d = frames["/uncertainty"][[f"delta[{i + 1}]" for i in range(n)]].to_numpy()
-        out["observer_rmse"] = _rmse((dh - d)[win])
+    if has_observer:
+        out["observer_rmse"] = _rmse((signal("delta_hat") - signal("delta"))[win])
     else:
         out["observer_rmse"] = None
     out["window_s"] = [float(t[win][0]), float(t[win][-1])]
@@ -149,7 +166,10 @@ def metrics_from_result(result, window_s: tuple[float, float] = TABLE4_WINDOW_S
     text = encode_metadata("fxsmc.run", {"scenario": result.scenario.to_dict(),
                                          "status": result.status_record()})
     scenario, status = json.loads(text["scenario"]), json.loads(text["status"])
-    return compute_metrics(result.frames(), scenario, status, window_s)
+    s = result.signals
+    return _metrics(lambda name: np.ascontiguousarray(s[name], dtype=np.float64),
+                    s["q"].shape[1], np.asarray(result.t, dtype=np.float64),
+                    "delta_hat" in s, scenario, status, window_s)
 
 
 def metrics_from_mcap(path: str | Path,

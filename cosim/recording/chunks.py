@@ -22,6 +22,7 @@ Layout, as `Writer` makes it (MCAP spec, https://mcap.dev/spec):
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
 from collections import defaultdict
@@ -348,4 +349,18 @@ class ChunkedWriter:
         self._stream.write(MAGIC)
 
 
-__all__ = ["ChunkedWriter", "MAGIC"]
+def fsync_dir(directory) -> None:
+    # Makes the rename durable; not every platform or file system allows it.
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+__all__ = ["ChunkedWriter", "MAGIC", "fsync_dir"]

@@ -14,10 +14,9 @@ import struct
 import zlib
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
-import pandas as pd
 import zstandard
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
@@ -29,6 +28,9 @@ import cosim.recording.json_encoding as json_encoding
 import cosim.recording.ros1_encoding as ros1_encoding
 from cosim.recording.channel import Encoding, FieldKind, RecordingError, ros1_dtype
 from cosim.recording.foxglove import SCHEMA_NAMES as ROBOT_SCHEMA_NAMES
+
+if TYPE_CHECKING:  # pandas is imported when a file is read: writing a run does not need it
+    import pandas as pd
 
 _MAGIC: Final = b"\x89MCAP0\r\n"
 _FOOTER_SIZE: Final = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, offset_start, crc
@@ -173,6 +175,8 @@ def _frame(
         raise RecordingError(f"{where}: message times do not increase strictly")
     if not np.array_equal(np.rint(t * 1e9), ns.astype(np.float64)):
         raise RecordingError(f"{where}: field t disagrees with the messages' log times")
+    import pandas as pd
+
     return pd.DataFrame(columns)
 
 def _is_robot_channel(summary: Summary, channel_id: int) -> bool:

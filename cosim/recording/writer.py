@@ -40,7 +40,7 @@ from cosim.recording.channel import (
     NonFinite,
     ros1_dtype,
 )
-from cosim.recording.chunks import ChunkedWriter
+from cosim.recording.chunks import ChunkedWriter, fsync_dir
 from cosim.recording.provenance import encode_metadata, host_info
 from plant.files import create_temp
 
@@ -93,14 +93,11 @@ class RunRecorder:
             mapping to make two runs' files byte-identical.
         nonfinite: ``"raise"`` (default) refuses NaN/Inf; ``"null"`` writes them as null.
         chunk_size: uncompressed bytes per zstd chunk.
-        message_indexes: write MCAP's per-chunk message indexes (default). They are 16
-            uncompressed bytes per message, a fifth of a ros1 recording, and `read_run`
-            does not use them, but Foxglove's indexed reader (``@mcap/core``) refuses a
-            chunk index without them ("a chunk index without message indexes and non-zero
-            start and end times"), so only files not meant for Foxglove may leave them out.
-        compression_level: zstd's level for the chunks. 1 (default) compresses a paper run
-            in about a third of level 3's time (zstd's default) to a file 0.6 % larger:
-            float64 samples barely compress at any level (level 15: 1 % smaller).
+        message_indexes: MCAP's per-chunk message indexes (default: on). 16 uncompressed
+            bytes per message, a fifth of a ros1 run; `read_run` does not use them, but
+            Foxglove's indexed reader (``@mcap/core``) refuses chunks without them.
+        compression_level: zstd's; 1 (default) takes a third of level 3's time for a file
+            0.6 % larger (float64 samples barely compress: level 15 is 1 % smaller).
         encoded: channels whose messages the caller encodes (`write_encoded`), registered
             after ``channels`` (whose ids stay 1, 2, ...), in the recording's encoding:
             Foxglove's types, `cosim.recording.robot`.
@@ -149,9 +146,8 @@ class RunRecorder:
             self, _discard, self._stream, self._tmp_path, os.getpid()
         )
         try:
-            # The same bytes as mcap.writer.Writer(..., ZSTD, enable_data_crcs=True,
-            # index_types=ALL or ALL & ~MESSAGE) at its zstd level, written at a fraction of
-            # its per-message cost (tests/test_mcap_writer.py).
+            # mcap.writer.Writer's bytes (ZSTD, data CRCs, its index types and zstd level) at
+            # a fraction of its per-message cost (tests/test_mcap_writer.py).
             self._writer = ChunkedWriter(self._stream, chunk_size=chunk_size,
                                          message_indexes=message_indexes,
                                          compression_level=compression_level)
@@ -385,7 +381,6 @@ class RunRecorder:
             s.last_ns = last_ns
             s.sequence += K
 
-
     def _encode_rows(self, topic: str, slot: _Slot, times: np.ndarray,
                      fields: Mapping[str, Any]) -> list[bytes]:
         """The payloads of len(times) messages of one topic in the recorder's encoding."""
@@ -410,23 +405,9 @@ class RunRecorder:
             raise
         self._closed = True
         self._finalizer.detach()
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
 
     def abort(self) -> None:
         """Discard the recording: delete the temporary file; ``path`` is left as it was."""
         self._closed = True
         self._finalizer()  # runs _discard at most once
-
-
-def _fsync_dir(directory: Path) -> None:
-    # Makes the rename durable; not every platform or file system allows it.
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
