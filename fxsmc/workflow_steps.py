@@ -46,7 +46,7 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
     if metrics is not None:
         from reports.metrics import write_result_metrics
 
-        write_result_metrics(result, metrics, log)
+        write_result_metrics(result, metrics, log, shown=_shown(metrics))
 
 
 def urdf_step(out: str | Path, log: str | Path) -> None:

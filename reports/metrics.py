@@ -200,19 +200,20 @@ def with_fallback(compute, duration_s, log) -> dict[str, Any]:
         return compute(window)
 
 
-def write_metrics(m: dict[str, Any], out, log) -> None:
-    """The metrics JSON file of a run (atomically), as the workflow writes it."""
+def write_metrics(m: dict[str, Any], out, log, shown: str | None = None) -> None:
+    """The metrics JSON file of a run (atomically), as the workflow writes it; the log names
+    it as `shown` (default: `out` as given)."""
     import json
 
     from plant.files import append_log, atomic_write_text
 
     atomic_write_text(out, json.dumps(m, indent=1, allow_nan=False) + "\n")
-    append_log(log, f"{m['status']}: wrote {out}")
+    append_log(log, f"{m['status']}: wrote {out if shown is None else shown}")
 
 
-def write_result_metrics(result, out, log) -> None:
+def write_result_metrics(result, out, log, shown: str | None = None) -> None:
     """`reports.pipeline.metrics_step` of a run's recording, computed from the run in memory
     (the simulate job, after writing the recording): the same file, bit for bit."""
     m = with_fallback(lambda w: metrics_from_result(result, w),
                       lambda: result.scenario.duration_s, log)
-    write_metrics(m, out, log)
+    write_metrics(m, out, log, shown)

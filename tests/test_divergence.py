@@ -141,8 +141,11 @@ def test_workflow_step_records_a_blow_up_and_logs_relative_paths(tmp_path, monke
     scenario = Scenario(ic="custom", q0_rad=(1e130, 0.0, 0.0), duration_s=0.01,
                         plant="reference", via="python")
     out, log = tmp_path / "results/runs/x/run.mcap", tmp_path / "results/logs/x.log"
-    simulate_step(json.dumps(scenario.to_dict()), out, log)
+    metrics = out.with_name("metrics.json")
+    simulate_step(json.dumps(scenario.to_dict()), out, log, metrics=metrics)
     assert _status(out)["status"] == "diverged"
+    assert json.loads(metrics.read_text())["status"] == "diverged"
     text = log.read_text()
     assert "status: diverged non-finite torque" in text
-    assert "-> results/runs/x/run.mcap (json)" in text and str(tmp_path) not in text
+    assert "-> results/runs/x/run.mcap (ros1)" in text and str(tmp_path) not in text
+    assert "diverged: wrote results/runs/x/metrics.json" in text
