@@ -450,9 +450,10 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
     # every planned job is one whose outputs are missing (or the forced one): nothing that
     # had finished before the kill runs again
     before = {o for j, (_, outs) in jobs.rules.items() if j in jobs.finished for o in outs}
+    forced = {killed, str(Path(killed).with_name("metrics.json"))}  # the job's two outputs
     for rule, outs in planned.rules.values():
         assert not before & set(outs), (rule, outs)
-        assert all(not (tmp_path / o).exists() or o == killed for o in outs), (rule, outs)
+        assert all(not (tmp_path / o).exists() or o in forced for o in outs), (rule, outs)
 
     r = _smk("--cores", "2", *extra, cwd=tmp_path, config=config)
     assert r.returncode == 0, r.stdout[-3000:]

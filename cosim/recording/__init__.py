@@ -21,8 +21,10 @@ File layout (``results/runs/.../run.mcap``)
 - Metadata record ``"fxsmc.host"`` (`HOST_RECORD`): what may differ between identical runs
   (wall-clock time, host name, Python version, platform), see `host_info`.
 - One schema and one channel per `Channel`: schema encoding ``"jsonschema"``, message
-  encoding ``"json"``. Channel metadata: ``description``, ``units`` (JSON text, may be
-  absent) and ``nonfinite`` (the writer's policy, below).
+  encoding ``"json"`` (with ``encoding="ros1"``, `cosim.loop.write_run`'s default:
+  ``"ros1msg"`` and ``"ros1"``, `cosim.recording.ros1_encoding`). Channel metadata:
+  ``description``, ``units`` (JSON text, may be absent) and ``nonfinite`` (the writer's
+  policy, below).
 - Messages: one per channel per `RunRecorder.write`, a compact JSON object
   ``{"t":0.001,"q":[...],"status":0}`` with keys in the channel's field order. ``t`` is the
   simulation time in seconds; log_time = publish_time = round(t·1e9) ns (so t = 0 is the
