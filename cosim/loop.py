@@ -19,6 +19,7 @@ The controller is anything with `reset(q0, dq0)` and `step(t, q, dq, q_d, dq_d, 
 
 from __future__ import annotations
 
+import math
 import sys
 import tempfile
 import time
@@ -63,6 +64,31 @@ class RunResult:
     def completed(self) -> bool:
         return self.status == STATUS_COMPLETED
 
+    def status_record(self) -> dict[str, Any]:
+        """The metadata's ``status`` record of the run's recording (`write_run`)."""
+        return {"status": self.status, "reason": self.reason, "steps": int(self.t.shape[0]),
+                "t_end_s": float(self.t[-1]) if self.t.size else 0.0}
+
+    def frames(self) -> dict[str, Any]:
+        """The DataFrames `cosim.recording.read_run` gives for this run's recording, built
+        from memory: the same topics, columns, dtypes, values (bit for bit) and attrs."""
+        import pandas as pd
+
+        s = self.signals
+        n = s["q"].shape[1]
+        out = {}
+        for ch in channels_for(n, "v2_hat" in s):
+            cols: dict[str, np.ndarray] = {"t": np.array(self.t, dtype=np.float64)}
+            for name in ch.fields:
+                block = np.asarray(s[name], dtype=np.float64)
+                for i in range(block.shape[1]):
+                    cols[f"{name}[{i + 1}]"] = block[:, i].copy()
+            df = pd.DataFrame(cols)
+            df.attrs = {"topic": ch.topic, "description": ch.description,
+                        "units": dict(sorted(ch.units.items()))}
+            out[ch.topic] = df
+        return out
+
 
 def channels_for(n: int, has_observer: bool):
     from cosim.recording import Channel
@@ -89,12 +115,15 @@ def channels_for(n: int, has_observer: bool):
 
 
 def _ee_positions(model: pin.Model, q: np.ndarray) -> np.ndarray:
+    """The tool frame's position at each row of q: the joints' placements, then that one
+    frame's (what framesForwardKinematics computes for it, without the other frames)."""
     data = model.createData()
     fid = model.getFrameId("ee")
     out = np.empty((q.shape[0], 3))
+    fk, frame = pin.forwardKinematics, pin.updateFramePlacement
     for k, qk in enumerate(q):
-        pin.framesForwardKinematics(model, data, qk)
-        out[k] = data.oMf[fid].translation
+        fk(model, data, qk)
+        out[k] = frame(model, data, fid).translation
     return out
 
 
@@ -161,6 +190,8 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
             controller.reset(q0, dq0)
             k_done = 0
             isfinite = np.isfinite  # the ufunc's own .all(): np.all's wrapper costs more here
+            finite = math.isfinite
+            vmax_allowed = scenario.max_velocity_rps
             for k in range(K):
                 q, dq = plant.q, plant.dq
                 try:
@@ -168,7 +199,10 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                 except StepRefused as exc:  # an FMU's fmi2Discard / fmi2Error mid-run
                     status, reason = STATUS_DIVERGED, f"controller refused the step {exc}"
                     break
-                if not isfinite(tau).all():
+                # A finite sum means every entry is finite (NaN and inf propagate); only
+                # otherwise the exact test (a sum of huge finite values may overflow). On
+                # Python floats: numpy's reductions cost ten times more on 3-vectors.
+                if not finite(sum(tau.tolist())) and not isfinite(tau).all():
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")
                     break
@@ -181,12 +215,14 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                 ddqs[k] = plant.last_ddq[0]
                 k_done = k + 1
                 q_next, dq_next = plant.q, plant.dq
-                if not (isfinite(q_next).all() and isfinite(dq_next).all()):
+                dq_list = dq_next.tolist()
+                if not finite(sum(q_next.tolist()) + sum(dq_list)) and not (
+                        isfinite(q_next).all() and isfinite(dq_next).all()):
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite state at t = {t[k] + h:.6g} s")
                     break
-                vmax = float(abs(dq_next).max())
-                if vmax > scenario.max_velocity_rps:
+                vmax = max(map(abs, dq_list))
+                if vmax > vmax_allowed:
                     status, reason = STATUS_DIVERGED, (
                         f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = "
                         f"{scenario.max_velocity_rps:g} at t = {t[k] + h:.6g} s")
@@ -255,12 +291,12 @@ RECORDED_GROUPS: dict[str, tuple[str, ...]] = {
 
 
 def write_run(result: RunResult, path: str | Path, *, host=None,
-              encoding: str = "json") -> Path:
+              encoding: str = "ros1") -> Path:
     """Record `result` to an MCAP file (atomically); the status goes into the metadata.
 
-    encoding: "json" (JSON-schema channels, the default) or "ros1" (ros1msg channels: the
-    same values, bit for bit, written in a tenth of the time and read in half; Foxglove
-    reads both)."""
+    encoding: "ros1" (ros1msg channels, the default: the same values as "json", bit for
+    bit, written in a sixth of the time and read faster) or "json" (JSON-schema channels);
+    Foxglove reads both."""
     from cosim.frames import record_robot, recorder_extras
     from cosim.recording import RunRecorder
 
@@ -268,9 +304,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
     n = s["q"].shape[1]
     has_observer = "v2_hat" in s
     meta = run_metadata(result.scenario)
-    meta["status"] = {"status": result.status, "reason": result.reason,
-                      "steps": int(result.t.shape[0]),
-                      "t_end_s": float(result.t[-1]) if result.t.size else 0.0}
+    meta["status"] = result.status_record()
     groups = {topic: names for topic, names in RECORDED_GROUPS.items()
               if has_observer or topic != "/observer"}
     # the robot for Foxglove's 3-D panel: its URDF and link frames (cosim.frames)
@@ -285,7 +319,7 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
 
 def run_scenario(scenario: Scenario, out: str | Path | None = None, *,
                  progress: bool | None = None, fmu_path: str | Path | None = None,
-                 encoding: str = "json") -> RunResult:
+                 encoding: str = "ros1") -> RunResult:
     """Simulate `scenario` (via python or via the FMU) and record it to `out` if given."""
     result = simulate(scenario, progress=progress, fmu_path=fmu_path)
     if out is not None:

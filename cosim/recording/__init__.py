@@ -3,9 +3,9 @@
     from cosim.recording import Channel, RunRecorder, read_run, read_metadata
 
 The package: `channel` (topics, field kinds, schemas), `writer` (`RunRecorder`), `reader`
-(`read_run`, `read_metadata`), `json_encoding` and `ros1_encoding` (the two message
-encodings), `provenance` (package versions, git commit, host), `chunks` (the MCAP chunk
-writer underneath).
+(`read_run`, `read_metadata`), `chunk_reader` (the chunks' messages, with numpy),
+`json_encoding` and `ros1_encoding` (the two message encodings), `provenance` (package
+versions, git commit, host), `chunks` (the MCAP chunk writer underneath).
 
 A closed-loop run produces, at every communication step k (t_k = k·h), a few named vector
 signals. Each group of signals that is sampled together is a `Channel`; one run is one MCAP
@@ -21,14 +21,18 @@ File layout (``results/runs/.../run.mcap``)
 - Metadata record ``"fxsmc.host"`` (`HOST_RECORD`): what may differ between identical runs
   (wall-clock time, host name, Python version, platform), see `host_info`.
 - One schema and one channel per `Channel`: schema encoding ``"jsonschema"``, message
-  encoding ``"json"``. Channel metadata: ``description``, ``units`` (JSON text, may be
-  absent) and ``nonfinite`` (the writer's policy, below).
+  encoding ``"json"`` (with ``encoding="ros1"``, `cosim.loop.write_run`'s default:
+  ``"ros1msg"`` and ``"ros1"``, `cosim.recording.ros1_encoding`). Channel metadata:
+  ``description``, ``units`` (JSON text, may be absent) and ``nonfinite`` (the writer's
+  policy, below).
 - Messages: one per channel per `RunRecorder.write`, a compact JSON object
   ``{"t":0.001,"q":[...],"status":0}`` with keys in the channel's field order. ``t`` is the
   simulation time in seconds; log_time = publish_time = round(t·1e9) ns (so t = 0 is the
   Unix epoch on Foxglove's timeline); sequence is the channel's message counter from 0.
   Times increase strictly per channel.
-- Chunks: zstd, 1 MiB uncompressed by default, with message indexes. The data section CRC,
+- Chunks: zstd (level 1), 1 MiB uncompressed by default, with message indexes (Foxglove's indexed
+  reader needs them; `read_run` does not: `cosim.recording.chunk_reader` decodes whole
+  chunks with numpy). The data section CRC,
   the chunk CRCs and the summary CRC are all written; with the magic and record framing
   checked too, the reader detects damage to any byte of the file.
 - Summary: schemas, channels, statistics (message counts per channel), chunk and metadata

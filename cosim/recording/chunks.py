@@ -22,6 +22,7 @@ Layout, as `Writer` makes it (MCAP spec, https://mcap.dev/spec):
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
 from collections import defaultdict
@@ -67,12 +68,19 @@ class ChunkedWriter:
 
     stream: a binary stream opened for writing at its start (`tell()` must work).
     chunk_size: uncompressed bytes after which a chunk is closed.
+    message_indexes: write a MessageIndex record per channel after each chunk (as `Writer`
+        with `IndexType.ALL`); without them (`IndexType.ALL & ~IndexType.MESSAGE`) a file is
+        smaller by 16 bytes per message, uncompressed, and readers decode whole chunks.
+    compression_level: zstd's level; 3 (zstd's default, and `Writer`'s) or any other.
     Call `start`, then `add_metadata` / `register_schema` / `register_channel` (before the
     first message, as `cosim.recording` does), `add_message` or `add_messages`, `finish`.
     """
 
-    def __init__(self, stream: IO[bytes], *, chunk_size: int = 1 << 20) -> None:
+    def __init__(self, stream: IO[bytes], *, chunk_size: int = 1 << 20,
+                 message_indexes: bool = True, compression_level: int = 3) -> None:
         self._stream = stream
+        self._compressor = zstandard.ZstdCompressor(level=compression_level)
+        self._message_indexes = bool(message_indexes)
         self._chunk_size = int(chunk_size)
         self._data_crc = 0
         self._schemas: list[Schema] = []
@@ -252,7 +260,7 @@ class ChunkedWriter:
                 self._chunk_end = max(self._chunk_end, b)
             self._chunk_messages += end - lo
             seg_ch = ch[seg]
-            for c in _in_first_order(seg_ch):
+            for c in (_in_first_order(seg_ch) if self._message_indexes else ()):
                 mask = seg_ch == c
                 pairs = np.empty((int(mask.sum()), 2), dtype=np.uint64)
                 pairs[:, 0] = seg_lt[mask]
@@ -272,7 +280,7 @@ class ChunkedWriter:
             return
         self._chunk_count += 1
         raw = b"".join(self._parts)
-        compressed = zstandard.compress(raw)
+        compressed = self._compressor.compress(raw)
         chunk = Chunk(compression="zstd", data=compressed,
                       message_start_time=self._chunk_start, message_end_time=self._chunk_end,
                       uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))
@@ -287,7 +295,7 @@ class ChunkedWriter:
         start = self._stream.tell()
         pieces = []
         pos = 0
-        for ch, flats in self._index.items():
+        for ch, flats in (self._index.items() if self._message_indexes else ()):
             index.message_index_offsets[ch] = start + pos
             body = b"".join(struct.pack(f"<{len(f)}Q", *f) if type(f) is list
                             else f.astype("<u8").tobytes() for f in flats)
@@ -341,4 +349,18 @@ class ChunkedWriter:
         self._stream.write(MAGIC)
 
 
-__all__ = ["ChunkedWriter", "MAGIC"]
+def fsync_dir(directory) -> None:
+    # Makes the rename durable; not every platform or file system allows it.
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+__all__ = ["ChunkedWriter", "MAGIC", "fsync_dir"]

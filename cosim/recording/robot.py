@@ -36,6 +36,7 @@ from cosim.recording.foxglove import (
     SCENE_UPDATE,
     STRING,
     encode,
+    frame_transforms_ros1,
     schema_of,
     stamp,
 )
@@ -141,8 +142,13 @@ def write_robot(rec, urdf_text: str, frames: Frames, t: np.ndarray, x: np.ndarra
     t0 = _ns(t[:1])[0]
     rec.write_encoded(DESCRIPTION_TOPIC, [t0], [encode(STRING, {"data": urdf_text}, enc)])
     ns = _ns(frames.t)
-    payloads = []
-    for k, n in enumerate(ns):
+    if enc == "ros1":  # all messages at once, the same bytes as `encode` of each
+        payloads = frame_transforms_ros1(ns, frames.parents, frames.names,
+                                         frames.translation, frames.rotation)
+        ns_loop: list[int] = []
+    else:
+        payloads, ns_loop = [], ns
+    for k, n in enumerate(ns_loop):
         ts = stamp(n)
         payloads.append(encode(FRAME_TRANSFORMS, {"transforms": [
             {"timestamp": ts, "parent_frame_id": parent, "child_frame_id": name,
@@ -200,18 +206,25 @@ def read_frames(path: str | os.PathLike[str]) -> Frames | None:
 
     Raises RecordingError if the file is damaged or the frames are inconsistent (a link
     missing at one time, a changed parent)."""
-    from cosim.recording.reader import _DECODE_ERRORS, _describe, _open
+    from cosim.recording import chunk_reader
+    from cosim.recording.reader import _DECODE_ERRORS, _describe, _open_data
 
-    path, reader, summary = _open(path)
+    path, reader, summary, data = _open_data(path)
     channel = next((c for c in summary.channels.values() if c.topic == TF_TOPIC), None)
     if channel is None:
         return None
     decode = _decode_tf_ros1 if channel.message_encoding == "ros1" else _decode_tf_json
     times, rows = [], []
     try:
-        for _s, _c, message in reader.iter_messages(topics=[TF_TOPIC], log_time_order=False):
-            times.append(message.log_time)
-            rows.append(decode(message.data))
+        if chunk_reader.usable(summary):  # the chunks decoded once, no record objects
+            got = chunk_reader.messages(path, data, summary, [channel.id])[0][channel.id]
+            times = got.log_times.tolist()
+            rows = [decode(p) for p in got.payloads()]
+        else:
+            for _s, _c, message in reader.iter_messages(topics=[TF_TOPIC],
+                                                        log_time_order=False):
+                times.append(message.log_time)
+                rows.append(decode(message.data))
     except (*_DECODE_ERRORS, UnicodeDecodeError) as exc:
         raise RecordingError(f"{path}: unreadable {TF_TOPIC} ({_describe(exc)})") from exc
     if not rows:
