@@ -27,7 +27,10 @@ def _shown(path: str | Path | None) -> str:
 
 
 def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
-                  fmu: str | Path | None = None, encoding: str = "json") -> None:
+                  fmu: str | Path | None = None, encoding: str = "ros1",
+                  metrics: str | Path | None = None) -> None:
+    """Simulate, record to `out`, and (if given) write the run's metrics to `metrics` from
+    memory: the file `reports.pipeline.metrics_step` makes from the recording, bit for bit."""
     from cosim.loop import run_scenario
 
     scenario = Scenario.from_dict(json.loads(scenario_json))
@@ -40,6 +43,10 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
     _log(log, f"status: {result.status} {result.reason}".rstrip())
     _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, "
               f"total {time.perf_counter() - t0:.2f} s -> {_shown(out)} ({encoding})")
+    if metrics is not None:
+        from reports.metrics import write_result_metrics
+
+        write_result_metrics(result, metrics, log, shown=_shown(metrics))
 
 
 def urdf_step(out: str | Path, log: str | Path) -> None:
@@ -50,14 +57,16 @@ def urdf_step(out: str | Path, log: str | Path) -> None:
     _log(log, f"wrote {out} (Table 2 arm, {TABLE2_ARM.n_dof} joints)")
 
 
-def fmu_build_step(law: str, urdf: str | Path, out: str | Path, log: str | Path) -> None:
-    """The law's FMU for the URDF, with the `paper` set as start values (a run sets all of
-    its parameters anyway)."""
+def fmu_build_step(law: str, urdf: str | Path, out: str | Path, log: str | Path,
+                   fmi_version: int = 2) -> None:
+    """The law's FMU (FMI 2.0 or 3.0) for the URDF, with the `paper` set as start values (a
+    run sets all of its parameters anyway)."""
     from fmus.build import build_fmu
 
     t0 = time.perf_counter()
-    build_fmu(law, Path(urdf).read_text(encoding="utf-8"), out, params="paper")
-    _log(log, f"built {out} in {time.perf_counter() - t0:.1f} s")
+    build_fmu(law, Path(urdf).read_text(encoding="utf-8"), out, params="paper",
+              fmi_version=fmi_version)
+    _log(log, f"built {out} (FMI {fmi_version}.0) in {time.perf_counter() - t0:.1f} s")
 
 
 def fmu_validate_step(fmu: str | Path, out: str | Path, log: str | Path) -> None:

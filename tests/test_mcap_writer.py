@@ -11,7 +11,7 @@ import random
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from cosim.recording.chunks import ChunkedWriter
 
@@ -37,13 +37,15 @@ def _calls(seed: int, n_messages: int):
 
 
 def _write(cls, calls, msgs, chunk_size: int, batch: int | None,
-           arrays: str = "lists") -> bytes:
+           arrays: str = "lists", message_indexes: bool = True) -> bytes:
     buf = io.BytesIO()
     if cls is Writer:
         w = Writer(buf, chunk_size=chunk_size, compression=CompressionType.ZSTD,
-                   enable_data_crcs=True)
+                   enable_data_crcs=True,
+                   index_types=IndexType.ALL if message_indexes
+                   else IndexType.ALL & ~IndexType.MESSAGE)
     else:
-        w = ChunkedWriter(buf, chunk_size=chunk_size)
+        w = ChunkedWriter(buf, chunk_size=chunk_size, message_indexes=message_indexes)
     w.start(profile="", library="lib/1")
     for c in calls:
         if c[0] == "metadata":
@@ -88,7 +90,50 @@ def test_same_bytes_as_the_mcap_library(chunk_size, batch, arrays, seed):
     assert reader.get_summary().statistics.message_count == len(msgs)
 
 
+@pytest.mark.parametrize("chunk_size", [1 << 20, 4096, 1])
+@pytest.mark.parametrize("batch, arrays", [(None, "lists"), (7, "lists"), (333, "mixed"),
+                                           (10**6, "arrays")])
+def test_without_message_indexes_same_bytes_as_the_mcap_library(chunk_size, batch, arrays):
+    """What `RunRecorder` writes: no message indexes (mcap's IndexType.ALL & ~MESSAGE)."""
+    calls, msgs = _calls(5, 2000)
+    ours = _write(ChunkedWriter, calls, msgs, chunk_size, batch, arrays, message_indexes=False)
+    ref = _write(Writer, calls, msgs, chunk_size, None, message_indexes=False)
+    assert ours == ref
+    assert len(ours) < len(_write(Writer, calls, msgs, chunk_size, None))
+    reader = make_reader(io.BytesIO(ours), validate_crcs=True)
+    assert all(not ci.message_index_offsets for ci in reader.get_summary().chunk_indexes)
+    got = [(c.id, m.log_time, m.data, m.sequence) for _, c, m in
+           reader.iter_messages(log_time_order=False)]
+    assert got == [(ch, lt, d, seq) for ch, lt, d, _, seq in msgs]
+
+
 def test_no_messages_same_bytes():
     calls, _ = _calls(3, 0)
     assert _write(ChunkedWriter, calls, [], 1 << 20, None) == _write(Writer, calls, [],
                                                                       1 << 20, None)
+
+
+@pytest.mark.parametrize("level", [1, 3, 9])
+def test_any_zstd_level_reads_back(level):
+    """RunRecorder's zstd level (1) changes the chunks' compressed bytes only: the file reads
+    back, CRCs checked, with every message; level 3 is the library's file."""
+    calls, msgs = _calls(7, 3000)
+    buf = io.BytesIO()
+    w = ChunkedWriter(buf, chunk_size=4096, compression_level=level)
+    w.start(profile="", library="lib/1")
+    for c in calls:
+        if c[0] == "metadata":
+            w.add_metadata(c[1], c[2])
+        elif c[0] == "schema":
+            w.register_schema(name=c[1], encoding=c[2], data=c[3])
+        else:
+            w.register_channel(topic=c[1], message_encoding=c[2], schema_id=c[3],
+                               metadata=c[4])
+    w.add_messages(*[list(col) for col in zip(*msgs, strict=True)])
+    w.finish()
+    ours = buf.getvalue()
+    assert (ours == _write(Writer, calls, msgs, 4096, None)) == (level == 3)
+    reader = make_reader(io.BytesIO(ours), validate_crcs=True)
+    got = [(c.id, m.log_time, m.data, m.sequence) for _, c, m in
+           reader.iter_messages(log_time_order=False)]
+    assert got == [(ch, lt, d, seq) for ch, lt, d, _, seq in msgs]
