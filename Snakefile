@@ -9,6 +9,8 @@ include: "workflows/rules/monte_carlo.smk"
 include: "workflows/rules/robot.smk"
 include: "workflows/rules/simulate.smk"
 include: "workflows/rules/system.smk"
+# after the Monte Carlo study's jobs (monte_carlo.smk: mc_sample_files()), before the report
+include: "workflows/rules/monte_carlo_report.smk"
 include: "workflows/rules/report.smk"
 
 
@@ -17,6 +19,8 @@ rule all:
         f"{RES}/report/report.html",
         f"{RES}/tables/table4.csv",
         f"{RES}/tables/table4.md",
+        # every law's FMU as FMI 2.0 and FMI 3.0, validated (workflows/rules/robot.smk)
+        list(FMU_VALIDATIONS.values()),
         # the clip of the paper case (reports/clip.py), where the paper set was run
         [f"{RES}/figures/paper_arm.gif"] if set_mcaps("paper") else [],
         # the Monte Carlo study's samples (workflows/rules/monte_carlo.smk), when configured

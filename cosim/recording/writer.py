@@ -40,7 +40,7 @@ from cosim.recording.channel import (
     NonFinite,
     ros1_dtype,
 )
-from cosim.recording.chunks import ChunkedWriter
+from cosim.recording.chunks import ChunkedWriter, fsync_dir
 from cosim.recording.provenance import encode_metadata, host_info
 from plant.files import create_temp
 
@@ -93,6 +93,11 @@ class RunRecorder:
             mapping to make two runs' files byte-identical.
         nonfinite: ``"raise"`` (default) refuses NaN/Inf; ``"null"`` writes them as null.
         chunk_size: uncompressed bytes per zstd chunk.
+        message_indexes: MCAP's per-chunk message indexes (default: on). 16 uncompressed
+            bytes per message, a fifth of a ros1 run; `read_run` does not use them, but
+            Foxglove's indexed reader (``@mcap/core``) refuses chunks without them.
+        compression_level: zstd's; 1 (default) takes a third of level 3's time for a file
+            0.6 % larger (float64 samples barely compress: level 15 is 1 % smaller).
         encoded: channels whose messages the caller encodes (`write_encoded`), registered
             after ``channels`` (whose ids stay 1, 2, ...), in the recording's encoding:
             Foxglove's types, `cosim.recording.robot`.
@@ -113,6 +118,8 @@ class RunRecorder:
         encoding: Encoding = "json",
         encoded: Sequence[EncodedChannel] = (),
         attachments: Sequence[tuple[str, str, bytes]] = (),
+        message_indexes: bool = True,
+        compression_level: int = 1,
     ) -> None:
         if nonfinite not in ("raise", "null"):
             raise ValueError(f"nonfinite must be 'raise' or 'null', got {nonfinite!r}")
@@ -139,9 +146,11 @@ class RunRecorder:
             self, _discard, self._stream, self._tmp_path, os.getpid()
         )
         try:
-            # The same bytes as mcap.writer.Writer(..., ZSTD, enable_data_crcs=True), written
-            # at a fraction of its per-message cost (tests/test_mcap_writer.py).
-            self._writer = ChunkedWriter(self._stream, chunk_size=chunk_size)
+            # mcap.writer.Writer's bytes (ZSTD, data CRCs, its index types and zstd level) at
+            # a fraction of its per-message cost (tests/test_mcap_writer.py).
+            self._writer = ChunkedWriter(self._stream, chunk_size=chunk_size,
+                                         message_indexes=message_indexes,
+                                         compression_level=compression_level)
             self._writer.start(profile="", library=f"{_FORMAT} {LIBRARY_IDENTIFIER}")
             self._writer.add_metadata(RUN_RECORD, run_md)
             self._writer.add_metadata(HOST_RECORD, host_md)
@@ -372,7 +381,6 @@ class RunRecorder:
             s.last_ns = last_ns
             s.sequence += K
 
-
     def _encode_rows(self, topic: str, slot: _Slot, times: np.ndarray,
                      fields: Mapping[str, Any]) -> list[bytes]:
         """The payloads of len(times) messages of one topic in the recorder's encoding."""
@@ -397,23 +405,9 @@ class RunRecorder:
             raise
         self._closed = True
         self._finalizer.detach()
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
 
     def abort(self) -> None:
         """Discard the recording: delete the temporary file; ``path`` is left as it was."""
         self._closed = True
         self._finalizer()  # runs _discard at most once
-
-
-def _fsync_dir(directory: Path) -> None:
-    # Makes the rename durable; not every platform or file system allows it.
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
