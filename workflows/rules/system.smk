@@ -51,7 +51,7 @@ if SYSTEM_CASES:
             via="fmu|ssp|ssp-jacobi",
         params:
             schedule=lambda wc: "jacobi" if wc.via == "ssp-jacobi" else "ordered",
-            encoding=config.get("recording", {}).get("encoding", "json"),
+            encoding=config.get("recording", {}).get("encoding", "ros1"),
         conda:
             "../envs/fxsmc.yaml"
         log:
@@ -72,7 +72,7 @@ if SYSTEM_CASES:
             scenario=lambda wc: json.dumps(
                 {**SYSTEM_CASES[f"{wc.law}/{wc.params}"].scenario.to_dict(),
                  "plant": "reference"}, sort_keys=True),
-            encoding=config.get("recording", {}).get("encoding", "json"),
+            encoding=config.get("recording", {}).get("encoding", "ros1"),
         conda:
             "../envs/fxsmc.yaml"
         log:
