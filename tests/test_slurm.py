@@ -337,6 +337,8 @@ def assert_same_results(local: Path, cluster: Path) -> None:
     assert files(cluster, "monte_carlo/**/sample*.json") == samples
     exact = [*metrics, *samples, Path("tables/table4.csv"), Path("tables/table4.md"),
              Path("robot/arm3.urdf")]
+    if samples:  # the study's table and summary, aggregated from the samples
+        exact += [Path("tables/monte_carlo.csv"), Path("tables/monte_carlo_summary.csv")]
     for rel in exact:
         assert (local / rel).read_bytes() == (cluster / rel).read_bytes(), f"{rel} differs"
     json.loads((cluster / metrics[0]).read_text())  # the files are real metrics, not empty

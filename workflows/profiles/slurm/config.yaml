@@ -24,14 +24,18 @@ set-resources:
     mem_mb: 4000
   monte_carlo_sample:  # one sample: a 20 s run simulated in memory, seconds
     runtime: 2
-# Each cluster job starts its own Snakemake (a few seconds), so a run's recording and its
-# metrics are one cluster job, a law's FMU build and its validation another, and the tables,
-# figures and report (small, and each waiting for the one before) a last one.
+# Each cluster job starts its own Snakemake (a few seconds), so a law's FMU build and its
+# validation are one cluster job (per FMI version), and the tables, figures and report
+# (small, and each waiting for the one before) a last one. A run's metrics are written by its
+# simulate job.
 groups:
-  simulate: run
-  metrics: run
   fmu: fmu
   validate_fmu: fmu
+  fmu_fmi3: fmu
+  validate_fmu_fmi3: fmu
+  mc_table: summary
+  mc_summary: summary
+  mc_figures: summary
   tables: summary
   paper_figures: summary
   paper_figures_equal_gain: summary
