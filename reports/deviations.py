@@ -85,4 +85,13 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
      "The proposed law's B = 13.1, the baselines' q̄ + B.",
      "The paper compares laws at switching gains 0.1 vs 13.1; this separates the effect "
      "of the gain from that of the law."),
+    ("Robustness over many robots (Monte Carlo)",
+     "Robustness to model uncertainty, shown on one case (nominal model = 0.8 × true).",
+     "A study over sampled true robots: each link's mass, CoM and second moments of mass, a "
+     "tool payload, friction and external-torque factors, the external torque's phase and the "
+     "initial error, drawn uniformly from configured ranges (seeded, sample i a pure function "
+     "of (seed, i)); the controllers keep Table 2 × (1 − s). A verdict with its stated rule.",
+     "Not in the paper; the ranges are our choice and are listed in the config. Second moments "
+     "are perturbed rather than principal moments so that every draw is a physical inertia; "
+     "the external torque keeps one phase for all joints, as in the paper's sin(10t − 20)."),
 )
