@@ -31,6 +31,14 @@ def test_every_key_is_written(monkeypatch, tmp_path, capsys):
     monkeypatch.setattr(bench, "system_seconds", constant({"run_reference_s": 1.0}))
     monkeypatch.setattr(bench, "sweep_seconds", lambda cores, studies, log: (100.0 / cores,
                                                                              350.0))
+    import fxsmc.bench_mc as bench_mc
+    monkeypatch.setattr(bench_mc, "mc_bench", constant(
+        {"mc_samples_timed": 6, "mc_samples_per_hour_1core": 600.0,
+         "mc_samples_per_hour_2core": 1100.0, "mc_cpu_s_per_sample": 5.0,
+         "mc_kb_per_sample": 2.0,
+         "mc_projection_10000": {"samples": 30000, "laws": ["FxNTSMC"], "params": ["paper"],
+                                 "hours_2core": 27.3,
+                                 "disk_mb": 60.0}}))
     out = tmp_path / "bench.json"
     assert bench.main_bench(str(out), 3, True) == 0
     res = json.loads(out.read_text())
@@ -39,6 +47,7 @@ def test_every_key_is_written(monkeypatch, tmp_path, capsys):
     assert res["run_fmu_json_s"] == 2.1 and res["run_fmu_ros1_s"] == res["run_fmu_s"]
     assert res["metrics_s"] == 0.1 and res["results_mb"] == 350.0
     assert "paper's studies" in res["sweep_subset"]
+    assert res["mc_samples_per_hour_2core"] == 1100.0 and res["mc_kb_per_sample"] == 2.0
     text = capsys.readouterr().out
     assert "metrics of one run from its ros1 file" in text and "recording adds: 15% (FMU, ros1)" \
         in text
