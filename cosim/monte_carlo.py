@@ -115,8 +115,8 @@ def _study(config: dict[str, Any]) -> tuple[MonteCarloStudy | None, list[str]]:
             try:
                 scenario, _ = sample_scenario(study.job_spec(law, pset, 0))
                 law_params(scenario, robot_for(scenario).n_dof)
-            except ScenarioError as exc:
-                problems += [f"studies.{MONTE_CARLO_STUDY}.{p}" for p in exc.problems]
+            except ScenarioError as exc:  # from_dict already names studies.monte_carlo
+                problems += list(exc.problems)
             except ValueError as exc:
                 problems.append(f"studies.{MONTE_CARLO_STUDY} ({law}, {pset}): {exc}")
     return (None if problems else study), problems
@@ -136,9 +136,9 @@ def study_from_config(config: dict[str, Any]) -> MonteCarloStudy | None:
 
 def sample_scenario(spec: dict[str, Any]) -> tuple[Scenario, RobotSample]:
     """Sample `spec["sample"]`'s scenario and draws: a pure function of the spec."""
-    from cosim.parts import robot_for
+    from cosim.parts import arm_for, reference_for, robot_for
     from plant.perturbation import sample_robot
-    from plant.trajectory import PAPER_INITIAL_STATE_RAD, paper_reference
+    from plant.trajectory import PAPER_INITIAL_STATE_RAD
     from plant.urdf import write_urdf
 
     kw = dict(spec.get("defaults") or {}, law=spec["law"], params=spec["params"],
@@ -150,7 +150,11 @@ def sample_scenario(spec: dict[str, Any]) -> tuple[Scenario, RobotSample]:
                                 _where("distributions"))
     sample = sample_robot(robot, dists, int(spec["seed"]), int(spec["sample"]))
     base = (PAPER_INITIAL_STATE_RAD if spec.get("ic", "paper") == "paper"
-            else paper_reference().on_path_initial_state())
+            else reference_for(nominal, arm_for(nominal)).on_path_initial_state())
+    if len(base) != len(sample.ic_offset_rad):
+        raise ScenarioError([f"{_where('ic')}: {spec.get('ic', 'paper')!r} gives "
+                             f"{len(base)} joint angles for a {len(sample.ic_offset_rad)}-joint "
+                             f"robot (ic_offset_rad draws one per joint); use ic: on-path"])
     if any(sample.ic_offset_rad):
         kw["ic"] = "custom"
         kw["q0_rad"] = tuple(float(a) + b for a, b in zip(base, sample.ic_offset_rad,

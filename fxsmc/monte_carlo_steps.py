@@ -46,7 +46,7 @@ def run_sample(spec: dict, fmu: str | Path | None = None) -> tuple[dict, object]
 
 def sample_json(doc: dict) -> str:
     """The document's file text (floats as their shortest round-trip repr)."""
-    return json.dumps(doc, indent=1, sort_keys=True) + "\n"
+    return json.dumps(doc, indent=1, sort_keys=True, allow_nan=False) + "\n"
 
 
 def monte_carlo_sample_step(spec_json: str, out: str | Path, log: str | Path,

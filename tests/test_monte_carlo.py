@@ -18,7 +18,12 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from cosim.monte_carlo import MONTE_CARLO_STUDY, sample_scenario, study_from_config
+from cosim.monte_carlo import (
+    MONTE_CARLO_STUDY,
+    sample_scenario,
+    study_from_config,
+    study_problems,
+)
 from cosim.parts import arm_for, disturbance_for, plant_urdf_for
 from cosim.scenario import Scenario
 from cosim.sweep import SweepError, check_config
@@ -318,3 +323,35 @@ def test_bench_mc_flags_are_checked_and_the_table_states_the_projection(capsys):
     assert "900 samples/h on 1 core" in text and "1800 on 2 cores" in text
     assert "16.7 h on 2 cores and 75 MB" in text and "900 samples/h per idle core" in text
     assert mc_table({}) == []
+
+
+def test_on_path_samples_start_on_the_scenarios_own_branch():
+    """ic on-path: the drawn offsets are added to the on-path state of the branch the run
+    tracks, not to the default branch's (that would be a 3 rad error, not the drawn one)."""
+    from cosim.parts import reference_for
+
+    cfg = _config(ic="on-path", distributions={"ic_offset_rad": [0.05, 0.1]})
+    cfg["defaults"]["ik_branch"] = "front-down"
+    scenario, sample = sample_scenario(study_from_config(cfg).job_spec("FxNTSMC", "paper", 0))
+    on_path = np.asarray(reference_for(scenario, arm_for(scenario)).on_path_initial_state())
+    offset = np.asarray(scenario.q0_rad) - on_path
+    assert np.allclose(offset, sample.ic_offset_rad, rtol=0, atol=1e-12)
+    assert np.all((offset >= 0.05 - 1e-12) & (offset <= 0.1 + 1e-12))
+
+
+def test_a_scenario_problem_names_the_study_once():
+    cfg = _config()
+    cfg["defaults"]["robot"] = "arm6"  # the circle needs the Table 2 arm (a Scenario's rule)
+    text = "; ".join(study_problems(cfg))
+    assert "studies.monte_carlo" in text and "studies.monte_carlo.studies" not in text
+
+
+def test_a_run_too_short_for_the_window_stops_the_workflow(tmp_path):
+    """2.001 s passes `duration > 2 s` but records its last step at 2.000 s: one sample in
+    the window, so every job would fail in its metrics; the workflow says so up front."""
+    cfg = _config()
+    cfg["defaults"]["duration_s"] = 2.001
+    (tmp_path / "short.yaml").write_text(yaml.safe_dump(cfg))
+    r = _smk(tmp_path, tmp_path / "short.yaml", "-n", "--cores", "1")
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert "studies.monte_carlo.duration_s: 2.001 s is too short" in r.stderr

@@ -12,10 +12,14 @@ from reports.metrics import TABLE4_WINDOW_S
 MC_STUDY = study_from_config(config)  # None when the config has no Monte Carlo study
 
 if MC_STUDY is not None:
+    # the metrics need two recorded steps in the window; the last is at duration - step
     _mc_duration = float(MC_STUDY.defaults.get("duration_s", 20.0))
-    if _mc_duration <= TABLE4_WINDOW_S[0]:
-        print(f"{_config_source()}: studies.monte_carlo.duration_s: {_mc_duration:g} s ends "
-              f"before the metrics window starts ({TABLE4_WINDOW_S[0]:g} s)", file=sys.stderr)
+    _mc_step = float(MC_STUDY.defaults.get("step_s", 1e-3))
+    if _mc_duration < TABLE4_WINDOW_S[0] + 2 * _mc_step - 1e-9:
+        print(f"{_config_source()}: studies.monte_carlo.duration_s: {_mc_duration:g} s is "
+              f"too short: the metrics window starts at {TABLE4_WINDOW_S[0]:g} s and needs two "
+              f"steps of {_mc_step:g} s after it (at least {TABLE4_WINDOW_S[0] + 2 * _mc_step:g} "
+              "s)", file=sys.stderr)
         raise SystemExit(1)
 
 
