@@ -1,9 +1,10 @@
 """The `fmi_system` study end to end (workflows/rules/system.smk) on one short case.
 
-Default suite: the table's arithmetic. `-m slow` (about 1 min, 20 s of CPU): Snakemake
-builds the law FMU, the .ssp and the system FMU (artifacts in
-results/system/<law>/<set>/), runs them under fmpy and our master on the same plant model,
-writes results/system/system.csv; the report's block shows those rows beside Table 4.
+The table's arithmetic, and (about 30 s; in the default suite because the study is in the
+default config and shares the simulate script with the runs) Snakemake builds the law FMU,
+the .ssp and the system FMU (artifacts in results/system/<law>/<set>/), runs them under
+fmpy and our master on the same plant model, writes results/system/system.csv; the report's
+block shows those rows beside Table 4.
 """
 
 from __future__ import annotations
@@ -57,6 +58,7 @@ def test_system_table_gives_each_run_its_worst_difference_to_our_master(tmp_path
 def workflow_run(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("fmi_system")
     cfg = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+    cfg["results"] = "results"  # the smoke config's own folder is results/smoke
     cfg["studies"] = {"fmi_system": {"laws": ["NFTSMC2"], "params": ["paper"],
                                      "ics": ["paper"], "scales": [0.2]}}
     cfg_path = tmp / "cfg.yaml"
@@ -70,7 +72,6 @@ def workflow_run(tmp_path_factory):
     return tmp, cfg
 
 
-@pytest.mark.slow
 def test_the_study_ships_the_ssp_and_the_system_fmu_and_a_row_per_run(workflow_run):
     tmp, _ = workflow_run
     case = tmp / "results/system/NFTSMC2/paper"
@@ -86,7 +87,6 @@ def test_the_study_ships_the_ssp_and_the_system_fmu_and_a_row_per_run(workflow_r
     assert df.loc[df["via"] == "ssp-jacobi", "rel_diff"].item() > 0.0
 
 
-@pytest.mark.slow
 def test_report_block_shows_the_rows_beside_table4(workflow_run):
     tmp, cfg = workflow_run
     table4 = pd.read_csv(tmp / "results/tables/table4.csv")
