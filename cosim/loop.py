@@ -174,9 +174,11 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
         raise ValueError(f"the controller is for {controller.n} joints; the arm has {n}")
     has_observer = scenario.law == "FxNTSMC"
 
-    qs, dqs, taus = np.empty((K, n)), np.empty((K, n)), np.empty((K, n))
+    # q_k, dq_k are the plant's copies (fresh each step): kept as they are and stacked at
+    # the end; what the controller returns may be its own buffer: copied row by row
+    qs, dqs = [], []
+    taus, ddqs = np.empty((K, n)), np.empty((K, n))
     diags = np.empty((K, len(controller.diag_names)))
-    ddqs = np.empty((K, n))
     status, reason = STATUS_COMPLETED, ""
     wall0 = time.perf_counter()
     bar = _progress(K, scenario, progress)
@@ -192,10 +194,13 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
             isfinite = np.isfinite  # the ufunc's own .all(): np.all's wrapper costs more here
             finite = math.isfinite
             vmax_allowed = scenario.max_velocity_rps
-            for k in range(K):
-                q, dq = plant.q, plant.dq
+            substeps, t_list = scenario.substeps, t.tolist()  # t_k as Python floats
+            q_next, dq_next = plant.q, plant.dq  # copies: the state each step starts from
+            for k, t_k, qd_k, dqd_k, ddqd_k in zip(range(K), t_list, q_d, dq_d, ddq_d,
+                                                   strict=True):
+                q, dq = q_next, dq_next
                 try:
-                    tau, diag = controller.step(t[k], q, dq, q_d[k], dq_d[k], ddq_d[k])
+                    tau, diag = controller.step(t_k, q, dq, qd_k, dqd_k, ddqd_k)
                 except StepRefused as exc:  # an FMU's fmi2Discard / fmi2Error mid-run
                     status, reason = STATUS_DIVERGED, f"controller refused the step {exc}"
                     break
@@ -204,28 +209,29 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                 # Python floats: numpy's reductions cost ten times more on 3-vectors.
                 if not finite(sum(tau.tolist())) and not isfinite(tau).all():
                     status, reason = STATUS_DIVERGED, (
-                        f"non-finite torque {tau.tolist()} at t = {t[k]:.6g} s")
+                        f"non-finite torque {tau.tolist()} at t = {t_k:.6g} s")
                     break
                 try:
-                    plant.step(tau, h, scenario.substeps, accelerations="first")
+                    plant.step(tau, h, substeps, accelerations="first")
                 except (PlantInputError, FloatingPointError) as exc:
-                    status, reason = STATUS_DIVERGED, f"plant failed at t = {t[k]:.6g} s: {exc}"
+                    status, reason = STATUS_DIVERGED, f"plant failed at t = {t_k:.6g} s: {exc}"
                     break
-                qs[k], dqs[k], taus[k], diags[k] = q, dq, tau, diag
-                ddqs[k] = plant.last_ddq[0]
+                qs.append(q)
+                dqs.append(dq)
+                taus[k], diags[k], ddqs[k] = tau, diag, plant.last_ddq[0]
                 k_done = k + 1
                 q_next, dq_next = plant.q, plant.dq
                 dq_list = dq_next.tolist()
                 if not finite(sum(q_next.tolist()) + sum(dq_list)) and not (
                         isfinite(q_next).all() and isfinite(dq_next).all()):
                     status, reason = STATUS_DIVERGED, (
-                        f"non-finite state at t = {t[k] + h:.6g} s")
+                        f"non-finite state at t = {t_k + h:.6g} s")
                     break
                 vmax = max(map(abs, dq_list))
                 if vmax > vmax_allowed:
                     status, reason = STATUS_DIVERGED, (
                         f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = "
-                        f"{scenario.max_velocity_rps:g} at t = {t[k] + h:.6g} s")
+                        f"{scenario.max_velocity_rps:g} at t = {t_k + h:.6g} s")
                     break
                 if bar is not None and k % 200 == 0:
                     bar.update(min(200, K - bar.n))
@@ -239,6 +245,7 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     wall = time.perf_counter() - wall0
 
     sl = slice(0, k_done)
+    qs, dqs = _rows(qs, n), _rows(dqs, n)
     names = list(controller.diag_names)
     idx = {nm: i for i, nm in enumerate(names)}
 
@@ -257,6 +264,11 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
         signals["v2_hat"] = diag_block("v2_hat")
         signals["delta_hat"] = diag_block("delta_hat")
     return RunResult(scenario, status, reason, t[sl], signals, wall)
+
+
+def _rows(rows: list, width: int) -> np.ndarray:
+    """The (len(rows), width) float64 array of the rows."""
+    return np.array(rows, dtype=np.float64).reshape(len(rows), width)
 
 
 def _progress(total: int, scenario: Scenario, progress: bool | None):

@@ -172,31 +172,58 @@ def _bind_variables(md, param_names: list[str], where: str) -> dict:
 def _bind_calls(fmu, version: int, input_vrs, output_vrs, u: np.ndarray, y: np.ndarray,
                 h: float):
     """exchange(t): set the inputs from `u`, read the outputs into `y`, step h from t; one
-    set, one get and one step call on ctypes buffers allocated here, once."""
-    vr_t, real_t = ctypes.c_uint, ctypes.c_double
+    set, one get and one step call on ctypes buffers allocated here, once.
+
+    The three functions are called straight from the FMU's library, not through fmpy's
+    per-call wrapper (`_FMU._call`: a Python frame, the argtypes conversion, the logger
+    test): fresh function objects without argtypes, every argument but t prebuilt as a
+    ctypes object. The status check is fmpy's own: a status above fmi2Warning (1) raises
+    fmpy's FMICallException naming the function and the status, as fmpy's wrapper does."""
+    from fmpy.fmi1 import FMICallException
+
+    vr_t, real_t, size_t = ctypes.c_uint, ctypes.c_double, ctypes.c_size_t
     vr_in = (vr_t * len(input_vrs))(*input_vrs)
     vr_out = (vr_t * len(output_vrs))(*output_vrs)
-    u_ptr = u.ctypes.data_as(ctypes.POINTER(real_t))
-    y_ptr = y.ctypes.data_as(ctypes.POINTER(real_t))
-    c, n_in, n_out, n_u, n_y = fmu.component, len(input_vrs), len(output_vrs), u.size, y.size
+    u_ptr = ctypes.c_void_p(u.ctypes.data)
+    y_ptr = ctypes.c_void_p(y.ctypes.data)
+    c = ctypes.c_void_p(fmu.component)
+    n_in, n_out, n_u, n_y = (size_t(v) for v in (len(input_vrs), len(output_vrs),
+                                                  u.size, y.size))
+    step_h, warning = real_t(h), 1
+    names = (("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep") if version == 3
+             else ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep"))
+    set_, get, step = (fmu.dll[name] for name in names)  # new objects: restype c_int
+    set_name, get_name, step_name = names
     if version == 3:
-        set_, get, step = fmu.fmi3SetFloat64, fmu.fmi3GetFloat64, fmu.fmi3DoStep
         flags = [ctypes.c_bool() for _ in range(3)]
         last = ctypes.c_double()
         refs = [ctypes.byref(f) for f in flags] + [ctypes.byref(last)]
+        no_prior = ctypes.c_bool(True)
 
         def exchange(t: float) -> None:
-            set_(c, vr_in, n_in, u_ptr, n_u)
-            get(c, vr_out, n_out, y_ptr, n_y)
-            step(c, t, h, True, *refs)
+            st = set_(c, vr_in, n_in, u_ptr, n_u)
+            if st > warning:
+                raise FMICallException(set_name, st)
+            st = get(c, vr_out, n_out, y_ptr, n_y)
+            if st > warning:
+                raise FMICallException(get_name, st)
+            st = step(c, real_t(t), step_h, no_prior, *refs)
+            if st > warning:
+                raise FMICallException(step_name, st)
     else:
-        set_, get, step = fmu.fmi2SetReal, fmu.fmi2GetReal, fmu.fmi2DoStep
+        no_prior = ctypes.c_int(1)  # fmi2Boolean fmi2True
 
         def exchange(t: float) -> None:
-            set_(c, vr_in, n_in, u_ptr)
-            get(c, vr_out, n_out, y_ptr)
-            step(c, t, h, 1)
-    exchange.buffers = (vr_in, vr_out)  # kept alive with the closure
+            st = set_(c, vr_in, n_in, u_ptr)
+            if st > warning:
+                raise FMICallException(set_name, st)
+            st = get(c, vr_out, n_out, y_ptr)
+            if st > warning:
+                raise FMICallException(get_name, st)
+            st = step(c, real_t(t), step_h, no_prior)
+            if st > warning:
+                raise FMICallException(step_name, st)
+    exchange.buffers = (vr_in, vr_out, u, y)  # kept alive with the closure
     return exchange
 
 

@@ -267,6 +267,28 @@ class NativeClient:
         self._dist_args = (None, None, None, None, 0.0, 0.0, 0.0)
         self._read()
 
+    @classmethod
+    def like(cls, cid: int, body: int, joints, urdf_path, *, gravity_z: float,
+             max_joint_velocity: float) -> NativeClient:
+        """A native client holding the arm that body `body` of pybullet client `cid` holds
+        (its revolute `joints`), set up as PyBulletPlant sets it up with every workaround."""
+        pb = import_pybullet()
+        info = [pb.getJointInfo(body, j, physicsClientId=cid) for j in joints]
+        client = cls(urdf_path, urdf_flags=pb.URDF_USE_INERTIA_FROM_FILE, gravity_z=gravity_z,
+                     joints=joints, q_index=[i[3] for i in info], u_index=[i[4] for i in info],
+                     n_links=pb.getNumJoints(body, physicsClientId=cid),
+                     velocity_mode=pb.VELOCITY_CONTROL, torque_mode=pb.TORQUE_CONTROL,
+                     max_joint_velocity=max_joint_velocity)
+        # The native client reads q and dq at the qIndex/uIndex of the Python client's body:
+        # distinct values read back in place show that both bodies index alike.
+        probe = np.arange(1.0, client.n + 1.0)
+        client.reset(0.1 * probe, -0.2 * probe)
+        if not (np.array_equal(client.q, 0.1 * probe) and np.array_equal(client.dq, -0.2 * probe)):
+            client.close()
+            raise RuntimeError("the native client's joint layout differs from the Python "
+                               "client's")
+        return client
+
     # one allocation per substeps size, not per step
     def _ensure(self, substeps: int) -> None:
         if substeps <= self._capacity:

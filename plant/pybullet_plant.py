@@ -76,6 +76,8 @@ WORKAROUNDS = STEP_WORKAROUNDS | {"list_arguments", "ee_from_com"}
 
 _MAX_JOINT_VELOCITY_RPS = 1e6
 _warned_native = False
+_F64 = np.dtype(np.float64)
+_UNSET = object()
 
 
 def _floats(x) -> list[float]:
@@ -164,6 +166,10 @@ class PyBulletPlant(JointState):
         self.last_tau_applied = np.zeros((0, self.n_dof))
         # Which client lags behind self._q, self._dq after the other one stepped.
         self._native = None
+        # step's checks, cached: the (h, substeps) objects last validated, their values;
+        self._step_ok: tuple = (_UNSET, _UNSET, 0.0, 0)
+        self._judged, self._native_fits = _UNSET, False  # the disturbance last judged
+        self._nan_rows: dict[int, np.ndarray] = {}  # last_ddq's NaN template per substeps
         self._native_stale = False
         self._python_stale = False
         if native is not False:
@@ -179,16 +185,10 @@ class PyBulletPlant(JointState):
                 raise ValueError(f"native=True needs every stepping workaround; off: "
                                  f"{sorted(STEP_WORKAROUNDS - self._w)}")
             return None
-        c = self._cid
-        info = [pb.getJointInfo(self._body, j, physicsClientId=c) for j in self._joints]
         try:
-            client = NativeClient(
-                self.urdf_path, urdf_flags=pb.URDF_USE_INERTIA_FROM_FILE,
-                gravity_z=-self._gravity, joints=self._joints,
-                q_index=[i[3] for i in info], u_index=[i[4] for i in info],
-                n_links=pb.getNumJoints(self._body, physicsClientId=c),
-                velocity_mode=pb.VELOCITY_CONTROL, torque_mode=pb.TORQUE_CONTROL,
-                max_joint_velocity=_MAX_JOINT_VELOCITY_RPS)
+            return NativeClient.like(self._cid, self._body, self._joints, self.urdf_path,
+                                     gravity_z=-self._gravity,
+                                     max_joint_velocity=_MAX_JOINT_VELOCITY_RPS)
         except (NativeBuildError, NativeError) as exc:
             if required:
                 raise
@@ -198,20 +198,13 @@ class PyBulletPlant(JointState):
                               stacklevel=3)
                 _warned_native = True
             return None
-        # The native client reads q and dq at the qIndex/uIndex of the Python client's body:
-        # distinct values read back in place show that both bodies index alike.
-        probe = np.arange(1.0, self.n_dof + 1.0)
-        client.reset(0.1 * probe, -0.2 * probe)
-        if not (np.array_equal(client.q, 0.1 * probe) and np.array_equal(client.dq, -0.2 * probe)):
-            client.close()
-            raise RuntimeError("the native client's joint layout differs from the Python "
-                               "client's")
-        return client
 
     def _native_applies(self) -> bool:
         d = self.disturbance
-        return self._native is not None and (
-            d is None or (type(d) is PaperDisturbance and d.n_dof == self.n_dof))
+        if d is not self._judged:  # a PaperDisturbance is frozen: judged once per object
+            self._judged, self._native_fits = d, d is None or (
+                type(d) is PaperDisturbance and d.n_dof == self.n_dof)
+        return self._native is not None and self._native_fits
 
     def _sync_python_client(self) -> None:
         """Bring the Python client to self._q, self._dq after native steps."""
@@ -250,8 +243,14 @@ class PyBulletPlant(JointState):
         first row (the others are NaN), which is what the closed loop records and saves
         substeps - 1 ABA evaluations per step.
         """
-        tau = check_vector("tau", tau, self.n_dof)
-        h, substeps = check_step(h, substeps)
+        # The common case checked cheaply (a finite sum: finite entries), else in full.
+        if not (type(tau) is np.ndarray and tau.dtype is _F64 and tau.shape == (self.n_dof,)
+                and math.isfinite(sum(tau.tolist()))):
+            tau = check_vector("tau", tau, self.n_dof)
+        ok = self._step_ok
+        if not (h is ok[0] and substeps is ok[1]):  # not the very objects validated last
+            ok = self._step_ok = (h, substeps, *check_step(h, substeps))
+        h, substeps = ok[2], ok[3]
         if accelerations not in ("all", "first"):
             raise ValueError(f"accelerations must be 'all' or 'first', got {accelerations!r}")
         if self._native_applies():
@@ -321,7 +320,10 @@ class PyBulletPlant(JointState):
             raise PlantInputError(f"the disturbance at t = {t_k} s gave a non-finite torque "
                                   f"{nat.tau_applied[bad].tolist()}")
         applied = nat.tau_applied[:substeps].copy()
-        ddq = np.full((substeps, self.n_dof), np.nan)
+        rows = self._nan_rows.get(substeps)
+        if rows is None:
+            rows = self._nan_rows[substeps] = np.full((substeps, self.n_dof), np.nan)
+        ddq = rows.copy()
         ddq[0] = pin.aba(self._model, self._data, self._q, self._dq, applied[0])
         if all_rows:
             for k in range(1, substeps):
