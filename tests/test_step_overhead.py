@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from cosim.master import fmu_controller
+from cosim.master import FMUController, fmu_controller
+from cosim.parts import law_params
 from cosim.scenario import Scenario
 from plant._common import PlantInputError, check_vector
 from plant.disturbance import paper_disturbance
@@ -55,10 +56,25 @@ def _run(controller, steps, q_nan_at=None):
     return out, None
 
 
-@pytest.mark.parametrize("law", ["FxNTSMC", "NFTSMC2"])
-def test_direct_fmu_calls_equal_fmpys_wrappers_bit_for_bit(law):
+def _controllers(law, fmi_version, tmp_path):
     scenario = Scenario(law=law)
-    with fmu_controller(scenario) as direct, fmu_controller(scenario) as wrapped:
+    if fmi_version == 2:
+        return fmu_controller(scenario), fmu_controller(scenario)
+    from fmus.build import build_fmu
+    from tests.fmu_host import support
+
+    path = build_fmu(law, support.urdf_text(3), tmp_path / f"{law}.fmu", params="paper",
+                     fmi_version=3)
+    params = law_params(scenario, 3)
+    return (FMUController(path, params, scenario.step_s),
+            FMUController(path, params, scenario.step_s, instance_name="wrapped"))
+
+
+@pytest.mark.parametrize("law, fmi_version", [("FxNTSMC", 2), ("NFTSMC2", 2), ("FxNTSMC", 3)])
+def test_direct_fmu_calls_equal_fmpys_wrappers_bit_for_bit(law, fmi_version, tmp_path):
+    direct, wrapped = _controllers(law, fmi_version, tmp_path)
+    with direct, wrapped:
+        assert direct.fmi_version == wrapped.fmi_version == fmi_version
         wrapped._exchange = _fmpy_exchange(wrapped)
         a, end_a = _run(direct, 300)
         b, end_b = _run(wrapped, 300)
