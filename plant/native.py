@@ -260,7 +260,11 @@ class NativeClient:
         self._bad = _I(-1)
         self._bad_ref = ctypes.byref(self._bad)
         self._q_ptr, self._dq_ptr, self._tau_ptr = _ptr(self.q), _ptr(self.dq), _ptr(self._tau)
-        self._fx_step = self._lib.fx_step
+        # fx_step without argtypes (a new function object): every argument but t0, h and
+        # substeps prebuilt as a ctypes object, rebuilt when a buffer or the disturbance
+        # changes; argtypes' per-call conversion of 18 arguments is gone
+        self._fx_step = self._lib["fx_step"]
+        self._fx_step.restype = _I
         self._capacity = 0
         self._ensure(16)
         self._dist, self._dist_arrays = None, []
@@ -299,6 +303,18 @@ class NativeClient:
         self.dq_hist = np.zeros((substeps, self.n))
         self._applied_ptr = _ptr(self.tau_applied)
         self._qh_ptr, self._dqh_ptr = _ptr(self.q_hist), _ptr(self.dq_hist)
+        self._bind_args()
+
+    def _bind_args(self) -> None:
+        """The ctypes arguments of fx_step but t0, h and substeps (see __init__)."""
+        V = ctypes.c_void_p
+        dist = getattr(self, "_dist_args", (None, None, None, None, 0.0, 0.0, 0.0))
+        self._args_head = (V(self._h), V(self._tau_ptr))
+        self._args_tail = (*(None if p is None else V(p) for p in dist[:4]),
+                           *(_D(v) for v in dist[4:]), V(self._q_ptr), V(self._dq_ptr),
+                           V(self._applied_ptr))
+        self._args_hist = (V(self._qh_ptr), V(self._dqh_ptr), self._bad_ref)
+        self._args_nohist = (None, None, self._bad_ref)
 
     def _check(self, rc: int) -> None:
         if rc != OK:
@@ -329,6 +345,7 @@ class NativeClient:
             args = (*(_ptr(a) for a in arrays), float(dist.omega_rps), float(dist.phase_rad),
                     float(dist.scale))
         self._dist, self._dist_arrays, self._dist_args = dist, arrays, args
+        self._bind_args()
 
     def step(self, tau, t0: float, h: float, substeps: int, dist=None, *,
              history: bool = False) -> int | None:
@@ -346,10 +363,8 @@ class NativeClient:
         if len(tau) != self.n:
             raise ValueError(f"tau must have {self.n} entries, got {len(tau)}")
         self._tau[:] = tau  # a preallocated buffer: no per-call ctypes pointer object
-        rc = self._fx_step(self._h, self._tau_ptr, t0, h, substeps, *self._dist_args,
-                           self._q_ptr, self._dq_ptr, self._applied_ptr,
-                           self._qh_ptr if history else None,
-                           self._dqh_ptr if history else None, self._bad_ref)
+        rc = self._fx_step(*self._args_head, _D(t0), _D(h), _I(substeps), *self._args_tail,
+                           *(self._args_hist if history else self._args_nohist))
         if rc == NONFINITE_TORQUE:
             self._read()
             return self._bad.value
