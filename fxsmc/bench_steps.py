@@ -28,9 +28,12 @@ def bench_step_cost(law: str = "FxNTSMC", steps: int = 20_000, *,
     """Per-step cost in microseconds of the FMU path and of the in-process CasADi call.
 
     fmu_step       FMUController.step: pack inputs, fmi2SetReal, fmi2GetReal, fmi2DoStep
-    fmu_calls      the three FMI calls alone (ctypes, preallocated buffers)
-    fmu_set_get    fmi2SetReal + fmi2GetReal (the law is evaluated here, lazily)
-    fmu_do_step    fmi2DoStep alone, no getReal in between: it evaluates the law itself
+    fmu_calls      the three FMI calls alone, as the loop makes them (cosim.master's
+                   exchange: the library's functions on preallocated ctypes arguments)
+    fmu_set_get    fmi2SetReal + fmi2GetReal through fmpy's wrappers (the law is evaluated
+                   here, lazily)
+    fmu_do_step    fmi2DoStep alone through fmpy's wrapper, no getReal in between: it
+                   evaluates the law itself
     python_step    PythonController.step: the CasADi step function plus numpy conversions
     casadi_call    the CasADi Function call alone, numpy arguments
     Inputs: the paper scenario's reference with a decaying error, no plant.
@@ -68,11 +71,11 @@ def bench_step_cost(law: str = "FxNTSMC", steps: int = 20_000, *,
         set_, get_, do_, c, vi, vo, ni, no, up, yp = _fmi2_calls(fmu)
         ts = t.tolist()
 
+        exchange = fmu._exchange  # what the loop calls: straight from the FMU's library
+
         def calls():  # (every fmi2SetReal invalidates the FMU's cached evaluation)
             for k in range(steps):
-                set_(c, vi, ni, up)
-                get_(c, vo, no, yp)
-                do_(c, ts[k], h, 1)
+                exchange(ts[k])
         out["fmu_calls"] = per_step(calls)
         fmu.reset(q[0], dq[0])
 
