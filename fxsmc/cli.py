@@ -150,7 +150,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=3, metavar="N", help="runs per figure (3)")
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep timings")
     p.add_argument("--sweep-studies", metavar="S,...",
-                   help="time only these studies of workflows/config.yaml (default: all)")
+                   help="time only these studies of workflows/config.yaml "
+                        "(default: the paper's studies)")
     p.add_argument("--no-mc", action="store_true",
                    help="skip the Monte Carlo samples-per-hour timings")
     p.add_argument("--mc-samples", type=int, metavar="N",
