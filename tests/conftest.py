@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from collections.abc import Iterator
 
 import pytest
@@ -9,6 +10,12 @@ import pytest
 from plant.robot import TABLE2_ARM, generic_arm
 from plant.trajectory import PAPER_INITIAL_STATE_RAD as PAPER_Q0  # noqa: F401  (for the tests)
 from plant.urdf import write_urdf, write_urdf_file
+
+# A shell without job control starts background commands with SIGINT ignored, and children
+# inherit an ignored signal: the tests that interrupt a run with SIGINT would then see it
+# shrugged off. Give the tests and what they start the default disposition back.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")

@@ -28,16 +28,26 @@ def _leaves(node):
     return _leaves(node["first"]) + _leaves(node["second"])
 
 
-@pytest.fixture(scope="module")
-def recording(tmp_path_factory):
+def _ros1_arrays(text: str) -> dict:
+    """The fixed-size arrays of a ros1msg schema's top-level message, in the JSON schema's
+    shape ({"properties": {field: {"maxItems": n}}}), e.g. `float64[3] tau`."""
+    top = re.split(r"^=+$", text, maxsplit=1, flags=re.M)[0]
+    return {"properties": {m.group(2): {"maxItems": int(m.group(1))}
+                           for m in re.finditer(r"^\s*\w+\[(\d+)\]\s+(\w+)", top, re.M)}}
+
+
+@pytest.fixture(scope="module", params=["ros1", "json"])
+def recording(tmp_path_factory, request):
     result = simulate(Scenario(duration_s=0.1, via="python"), progress=False)
-    path = write_run(result, tmp_path_factory.mktemp("layout") / "run.mcap")
+    path = write_run(result, tmp_path_factory.mktemp("layout") / "run.mcap",
+                     encoding=request.param)
     summary = make_reader(io.BytesIO(path.read_bytes())).get_summary()
     topics = {}
     for ch in summary.channels.values():
         schema = summary.schemas[ch.schema_id]
         topics[ch.topic] = (schema.name, json.loads(schema.data)
-                            if schema.encoding == "jsonschema" else None)
+                            if schema.encoding == "jsonschema"
+                            else _ros1_arrays(schema.data.decode()))
     return topics
 
 

@@ -1,7 +1,7 @@
 """The `fmi_system` study end to end (workflows/rules/system.smk) on one short case.
 
-The table's arithmetic, and (about 30 s; in the default suite because the study is in the
-default config and shares the simulate script with the runs) Snakemake builds the law FMU,
+Default suite: the table's arithmetic. `-m slow` (about 30 s; CI runs it, as the study is in
+the default config and shares the simulate script with the runs): Snakemake builds the law FMU,
 the .ssp and the system FMU (artifacts in results/system/<law>/<set>/), runs them under
 fmpy and our master on the same plant model, writes results/system/system.csv; the report's
 block shows those rows beside Table 4.
@@ -72,6 +72,7 @@ def workflow_run(tmp_path_factory):
     return tmp, cfg
 
 
+@pytest.mark.slow
 def test_the_study_ships_the_ssp_and_the_system_fmu_and_a_row_per_run(workflow_run):
     tmp, _ = workflow_run
     case = tmp / "results/system/NFTSMC2/paper"
@@ -87,6 +88,7 @@ def test_the_study_ships_the_ssp_and_the_system_fmu_and_a_row_per_run(workflow_r
     assert df.loc[df["via"] == "ssp-jacobi", "rel_diff"].item() > 0.0
 
 
+@pytest.mark.slow
 def test_report_block_shows_the_rows_beside_table4(workflow_run):
     tmp, cfg = workflow_run
     table4 = pd.read_csv(tmp / "results/tables/table4.csv")

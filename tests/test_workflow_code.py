@@ -142,7 +142,7 @@ def test_every_file_a_job_used_is_a_code_input_of_its_rule(smoke_copy):
     # run's metrics are written by its simulate job: scripts/metrics.py serves the system's
     # nor is the Monte Carlo study (test_derived_inputs_* and tests/test_monte_carlo.py)
     system_only = {"system_build", "system_run", "system_table", "metrics",
-                   "monte_carlo_sample"}
+                   "monte_carlo_sample", "mc_table", "mc_summary", "mc_figures"}
     assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")} - system_only
 
 
