@@ -36,6 +36,18 @@ def _calls(seed: int, n_messages: int):
     return calls, msgs
 
 
+def _register(w, calls) -> None:
+    """Replay the metadata, schema and channel calls of `_calls` on a writer."""
+    for c in calls:
+        if c[0] == "metadata":
+            w.add_metadata(c[1], c[2])
+        elif c[0] == "schema":
+            w.register_schema(name=c[1], encoding=c[2], data=c[3])
+        else:
+            w.register_channel(topic=c[1], message_encoding=c[2], schema_id=c[3],
+                               metadata=c[4])
+
+
 def _write(cls, calls, msgs, chunk_size: int, batch: int | None,
            arrays: str = "lists", message_indexes: bool = True) -> bytes:
     buf = io.BytesIO()
@@ -47,14 +59,7 @@ def _write(cls, calls, msgs, chunk_size: int, batch: int | None,
     else:
         w = ChunkedWriter(buf, chunk_size=chunk_size, message_indexes=message_indexes)
     w.start(profile="", library="lib/1")
-    for c in calls:
-        if c[0] == "metadata":
-            w.add_metadata(c[1], c[2])
-        elif c[0] == "schema":
-            w.register_schema(name=c[1], encoding=c[2], data=c[3])
-        else:
-            w.register_channel(topic=c[1], message_encoding=c[2], schema_id=c[3],
-                               metadata=c[4])
+    _register(w, calls)
     if batch is None:
         for ch, lt, d, pt, seq in msgs:
             w.add_message(channel_id=ch, log_time=lt, data=d, publish_time=pt, sequence=seq)
@@ -121,14 +126,7 @@ def test_any_zstd_level_reads_back(level):
     buf = io.BytesIO()
     w = ChunkedWriter(buf, chunk_size=4096, compression_level=level)
     w.start(profile="", library="lib/1")
-    for c in calls:
-        if c[0] == "metadata":
-            w.add_metadata(c[1], c[2])
-        elif c[0] == "schema":
-            w.register_schema(name=c[1], encoding=c[2], data=c[3])
-        else:
-            w.register_channel(topic=c[1], message_encoding=c[2], schema_id=c[3],
-                               metadata=c[4])
+    _register(w, calls)
     w.add_messages(*[list(col) for col in zip(*msgs, strict=True)])
     w.finish()
     ours = buf.getvalue()
