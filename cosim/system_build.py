@@ -17,7 +17,7 @@ law.s[i], law.a_cmd[i], and law.v2_hat[i], law.delta_hat[i] where the law has th
 Parameter set: the law's parameters as cosim.loop.law_params makes them (named set,
 overrides, the scenario's uncertainty scale s; FMU names, q -> q_exp); the plant's q0[i],
 dq0[i] (the scenario's initial state), disturbance_scale and substeps; the reference's
-ik_branch (an Enumeration/Integer indexing cosim.scenario.IK_BRANCHES, or a String) and its
+ik_branch (an Enumeration/Integer indexing cosim.scenario.IK_BRANCHES) and its
 q0[i], the p(0) that "nearest" is nearest to (the master's reference's initial_state_rad).
 """
 
@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import os
 import tempfile
 from pathlib import Path
 
@@ -134,9 +133,9 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
         for i, v in enumerate(np.asarray(ref_q0, dtype=float)):
             params[f"reference.q0[{i + 1}]"] = float(v)
     if "ik_branch" in ref_vars:
-        t = ref_vars["ik_branch"].type
-        params["reference.ik_branch"] = (scenario.ik_branch if t == "String"
-                                         else IK_BRANCHES.index(scenario.ik_branch))
+        # its number (an Enumeration or Integer variable): bound as ssv:Integer, the one
+        # form every SSP host applies (fmus.system.ssp.BINDING_TYPES)
+        params["reference.ik_branch"] = IK_BRANCHES.index(scenario.ik_branch)
     return SystemSpec(
         name=scenario.law,
         components=[Component("reference", reference_fmu), Component("law", law_fmu),
@@ -198,6 +197,7 @@ def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
 def _build(scenario, out_dir: Path, law_fmu, plant_fmu, reference_fmu,
            check_steps: int) -> tuple[Path, Path]:
     from cosim.master import fmu_for_scenario
+    from fmus.system.archive import replace_together
     from fmus.system.container import check_system_fmu, write_system_fmu
     from fmus.system.model import resolve
     from fmus.system.ssp import write_ssp
@@ -217,6 +217,6 @@ def _build(scenario, out_dir: Path, law_fmu, plant_fmu, reference_fmu,
         if check_steps:
             check_system_fmu(fmu, system, steps=check_steps)
         final = out_dir / ssp.name, out_dir / fmu.name
-        os.replace(ssp, final[0])
-        os.replace(fmu, final[1])
+        # both or none: a failed rename puts the previous pair (or no file) back
+        replace_together([(ssp, final[0]), (fmu, final[1])])
     return final

@@ -1,6 +1,7 @@
 """Run a system (.ssp archive or system .fmu) under fmpy's own master, not ours.
 
-    run = run_system("out/FxNTSMC.ssp")         # or "out/FxNTSMC-system.fmu"
+    run = run_system("out/FxNTSMC.ssp")         # schedule "ordered"; or the system .fmu
+    run = run_system("out/FxNTSMC.ssp", schedule="jacobi")     # fmpy's simulate_ssp
     run.t                   (K,) s, ends at the stop time
     run.values["law.tau[1]"]  (K,) one series per exposed variable "<component>.<variable>"
     sig = standard_signals(run, n=3)            # {"q": (K, 3), ..., "delta": (K, 3)}
@@ -76,10 +77,15 @@ class SystemRun:
     wall_s: float = 0.0
 
 
-SCHEDULES = ("jacobi", "ordered")     # .ssp: fmpy's simulate_ssp | the connection order
+SCHEDULES = ("ordered", "jacobi")     # .ssp: the connection order | fmpy's simulate_ssp
+DEFAULT_SCHEDULE = "ordered"          # the experiment's: the system FMU's and our master's
+SCHEDULE_OF_KIND = {"ssp-ordered": "ordered (the SSD's connection order)",
+                    "ssp": "jacobi (fmpy's simulate_ssp, the torque one step late)",
+                    "fmu": "ordered (the system FMU's container)"}
 
 
-def run_system(path: str | Path, *, schedule: str = "jacobi", **kw) -> SystemRun:
+def run_system(path: str | Path, *, schedule: str = DEFAULT_SCHEDULE, **kw) -> SystemRun:
+    """The .ssp under `schedule` (SCHEDULES), or the system .fmu (its own schedule)."""
     path = Path(path)
     if schedule not in SCHEDULES:
         raise SystemRunError(f"schedule {schedule!r}: expected one of {', '.join(SCHEDULES)}")

@@ -4,7 +4,7 @@
                        [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest]
                        [--fmi-version 2] --out DIR
     fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
-    fxsmc system run DIR/FxNTSMC.ssp --schedule ordered --out RUN.mcap
+    fxsmc system run DIR/FxNTSMC.ssp --schedule jacobi --out RUN.mcap   # fmpy's loop
 
     add_parser(subparsers)      # adds the `system` command (args.func = main)
     main(args)                  # runs the parsed command; returns the exit code
@@ -32,7 +32,7 @@ _Usage = UsageError
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     from cosim.scenario import IK_BRANCHES, LAWS, PARAM_SETS
-    from cosim.system_run import SCHEDULES
+    from cosim.system_run import DEFAULT_SCHEDULE, SCHEDULES
 
     p = subparsers.add_parser(
         "system", help="the experiment as a standard FMI system (SSP, one system FMU)",
@@ -72,16 +72,18 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     b.set_defaults(system_func=_cmd_build)
     r = actions.add_parser(
         "run", help="simulate a system with fmpy's own master and record it to MCAP",
-        description="Run SYSTEM.ssp (fmpy's SSP simulation, with the archive's own parameter "
-                    "set) or SYSTEM.fmu (fmpy's FMU simulation) and record the standard "
+        description="Run SYSTEM.ssp (its FMUs with fmpy, the archive's own parameter set, "
+                    "in the SSD's connection order; --schedule jacobi: fmpy's simulate_ssp) "
+                    "or SYSTEM.fmu (fmpy's FMU simulation) and record the standard "
                     "channels, read by `fxsmc metrics` like any run.")
     r.add_argument("system", metavar="SYSTEM.ssp|SYSTEM.fmu")
     r.add_argument("--out", required=True, metavar="RUN.mcap")
     r.add_argument("--encoding", default="json", choices=("json", "ros1"))
-    r.add_argument("--schedule", default="jacobi", choices=SCHEDULES,
-                   help="for an .ssp: jacobi = fmpy's simulate_ssp (every component steps "
-                        "with the previous step's values); ordered = the SSD's connection "
-                        "order with fmpy's FMU classes, the system FMU's schedule")
+    r.add_argument("--schedule", default=DEFAULT_SCHEDULE, choices=SCHEDULES,
+                   help="for an .ssp: ordered (default) = the SSD's connection order with "
+                        "fmpy's FMU classes, the system FMU's and fxsmc run's schedule; "
+                        "jacobi = fmpy's simulate_ssp (every component steps with the "
+                        "previous step's values: the torque one step late)")
     r.set_defaults(system_func=_cmd_run)
     return p
 
@@ -136,7 +138,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from cosim.loop import write_run
     from cosim.scenario import Scenario, ScenarioError
-    from cosim.system_run import SystemRunError, run_result, run_system
+    from cosim.system_run import SCHEDULE_OF_KIND, SystemRunError, run_result, run_system
     from fmus.system.model import SystemSpecError
 
     path, out = Path(args.system), Path(args.out)
@@ -173,8 +175,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if not result.completed:
         print(f"fxsmc system run: {result.reason}; written to {out}", file=sys.stderr)
         return EXIT_DIVERGED
-    print(f"wrote {out}: {path.name} under fmpy ({run.kind}), {run.t.shape[0]} rows to "
-          f"t = {run.t[-1]:g} s in {run.wall_s:.2f} s")
+    print(f"wrote {out}: {path.name} under fmpy, schedule {SCHEDULE_OF_KIND[run.kind]}, "
+          f"{run.t.shape[0]} rows to t = {run.t[-1]:g} s in {run.wall_s:.2f} s")
     return EXIT_OK
 
 

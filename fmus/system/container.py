@@ -31,6 +31,7 @@ bound value) and every bound input (causality input, start = the bound value).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import tempfile
@@ -40,8 +41,9 @@ from pathlib import Path
 
 from lxml import etree
 
+from fmus.system.archive import write_zip
 from fmus.system.model import ResolvedSystem, SystemSpecError, literal
-from fmus.system.ssp import METADATA, write_atomic_zip
+from fmus.system.ssp import METADATA
 
 CONTAINER_ID = "container_fmu"
 _JSON_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
@@ -178,11 +180,37 @@ def container_binary() -> Path:
         "container_fmu.so"
 
 
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def system_guid(system: ResolvedSystem, metadata: dict | None) -> str:
+    """The system FMU's GUID, derived from everything it is made of: the spec (names,
+    connections, parameter literals, outputs, experiment), the component FMUs' and the
+    container binary's bytes and the metadata. The same system gives the same GUID; any
+    change gives another, as FMI 2.0 asks of a GUID."""
+    spec = system.spec
+    content = {
+        "format": "fxsmc.system-fmu/1", "name": spec.name, "description": spec.description,
+        "components": [[c.name, _sha256(c.fmu)] for c in system.components],
+        "connections": [list(ab) for ab in spec.connections],
+        "parameters": [[p, literal(_fmi_type(system.variable(p)), v)]
+                       for p, v in spec.parameters.items()],
+        "outputs": list(spec.outputs),
+        "experiment": [repr(float(x)) for x in (spec.start_time_s, spec.stop_time_s,
+                                                spec.step_s)],
+        "container": _sha256(container_binary()), "metadata": metadata,
+    }
+    digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).digest()
+    return "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}"
+
+
 def write_system_fmu(system: ResolvedSystem, out: str | Path, *,
                      metadata: dict | None = None) -> Path:
-    """Write `system` as one FMI 2.0 co-simulation FMU (linux64; atomically)."""
+    """Write `system` as one FMI 2.0 co-simulation FMU (linux64; atomically and
+    reproducibly: fmus.system.archive.write_zip, the GUID from system_guid)."""
     out = Path(out)
-    guid = "{" + str(uuid.uuid4()) + "}"
+    guid = system_guid(system, metadata)
     with tempfile.TemporaryDirectory(prefix="fxsmc-container-") as tmp:
         root = Path(tmp)
         (root / "resources").mkdir()
@@ -200,9 +228,9 @@ def write_system_fmu(system: ResolvedSystem, out: str | Path, *,
         shutil.copyfile(container_binary(), binary / f"{CONTAINER_ID}.so")
         if metadata is not None:
             (root / METADATA).write_text(json.dumps(metadata, indent=1, sort_keys=True))
-        members = [(str(p.relative_to(root)), p) for p in sorted(root.rglob("*"))
+        members = [(p.relative_to(root).as_posix(), p) for p in root.rglob("*")
                    if p.is_file()]
-        return write_atomic_zip(out, members)
+        return write_zip(out, members, first=("modelDescription.xml",))
 
 
 def check_system_fmu(path: str | Path, system: ResolvedSystem, *, steps: int = 100) -> int:

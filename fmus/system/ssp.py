@@ -10,6 +10,8 @@ The archive (SSP 1.0, the schemas fmpy ships are checked on write and on read):
                                  DefaultExperiment, and OMSimulator's annotation
     resources/<FMU file>         every component's FMU (one copy per distinct file)
     resources/<name>.ssv         the parameter set: "<component>.<variable>" = value
+                                 (ssv:Real, ssv:Integer, ssv:Boolean only: an Enumeration
+                                 is bound as ssv:Integer, its FMI 2.0 value)
     resources/fxsmc-system.json  what `fxsmc system run` needs: the scenario, the channels
 
 SSP 1.0 has no step size. OMSimulator's command line loads an SSP only when the root
@@ -22,13 +24,13 @@ tools ignore the annotation; we also read the step from it.
 from __future__ import annotations
 
 import json
-import os
 import tempfile
 import zipfile
 from pathlib import Path
 
 from lxml import etree
 
+from fmus.system.archive import archive_member, extract_member, leaves_archive, write_zip
 from fmus.system.model import (
     Component,
     ResolvedSystem,
@@ -37,14 +39,9 @@ from fmus.system.model import (
     literal,
     resolve,
 )
+from fmus.system.schema import NS, OMS_ANNOTATION, validate_xml
+from fmus.system.schema import q as _q
 
-NS = {
-    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-    "oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd",
-}
-OMS_ANNOTATION = "org.openmodelica"
 METADATA = "resources/fxsmc-system.json"
 SSD = "SystemStructure.ssd"
 ROOT_SYSTEM = "root"
@@ -58,43 +55,32 @@ def _enum_items(variable) -> list[tuple[str, int]]:
     return [(i.name, int(i.value)) for i in (t.items if t is not None else [])]
 
 
-def _param_value(variable, value) -> str:
-    """The SSV literal: an Enumeration's item name (SSP 1.0), else fmus.system.literal."""
-    if variable.type == "Enumeration":
-        names = [n for n, v in _enum_items(variable) if v == int(value)]
-        if not names:
-            raise SystemSpecError(f"parameter {variable.name} = {value!r}: not an item of "
-                                  f"its enumeration")
-        return names[0]
-    return literal(variable.type, value)
+# The binding types every SSP host reads. OMSimulator's SSV import takes ssv:Real,
+# ssv:Integer and ssv:Boolean and logs an error for any other (its Values.cpp,
+# importStartValuesHelper), so an ssv:Enumeration (an item name, SSP 1.0) or ssv:String
+# never reaches its FMU there. An FMI 2.0 Enumeration is set with fmi2SetInteger: it is
+# bound as ssv:Integer with its number, which OMSimulator, fmpy and libcosim all apply.
+BINDING_TYPES = ("Real", "Integer", "Boolean")
+_BINDING_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean",
+                 "Enumeration": "Integer"}
+
+
+def _binding(parent: etree._Element, path: str, name: str, variable, value) -> None:
+    """<ssv:Parameter name=...><ssv:Real|Integer|Boolean value=.../></ssv:Parameter>."""
+    kind = _BINDING_TYPE.get(variable.type)
+    if kind is None:
+        raise SystemSpecError(f"parameter {path}: a {variable.type} cannot be bound for "
+                              f"every SSP host (OMSimulator reads "
+                              f"{', '.join(BINDING_TYPES)} bindings only)")
+    if variable.type == "Enumeration" and value not in {v for _, v in _enum_items(variable)}:
+        raise SystemSpecError(f"parameter {path} = {value!r}: not an item of its "
+                              f"enumeration")
+    p = etree.SubElement(parent, _q("ssv", "Parameter"), name=name)
+    etree.SubElement(p, _q("ssv", kind), value=literal(kind, value))
 
 
 class _EnumItem(str):
     """An SSV Enumeration value (an item name), mapped to its number by the FMU's type."""
-
-
-def _q(prefix: str, tag: str) -> str:
-    return f"{{{NS[prefix]}}}{tag}"
-
-
-def schema_dir() -> Path:
-    import fmpy
-
-    return Path(fmpy.__file__).parent / "ssp" / "schema"
-
-
-_SCHEMAS: dict[str, etree.XMLSchema] = {}
-
-
-def validate_xml(root: etree._Element, xsd: str, where: str) -> None:
-    """Raise SystemSpecError with the first schema error of `root` against fmpy's `xsd`."""
-    if xsd not in _SCHEMAS:
-        _SCHEMAS[xsd] = etree.XMLSchema(etree.parse(str(schema_dir() / xsd)))
-    schema = _SCHEMAS[xsd]
-    if not schema.validate(root):
-        e = schema.error_log[0]
-        raise SystemSpecError(f"{where}: not valid against the SSP 1.0 schema {xsd}: line "
-                              f"{e.line}: {e.message}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -147,10 +133,7 @@ def ssd_tree(system: ResolvedSystem, ssv_source: str) -> etree._Element:
                                   _q("ssv", "ParameterSet"), version="1.0", name=c.name)
             params = etree.SubElement(ps, _q("ssv", "Parameters"))
             for var, value in own.items():
-                v = c.variables[var]
-                p = etree.SubElement(params, _q("ssv", "Parameter"), name=var)
-                etree.SubElement(p, _q("ssv", _TYPE_ELEMENT.get(v.type, v.type)),
-                                 value=_param_value(v, value))
+                _binding(params, f"{c.name}.{var}", var, c.variables[var], value)
     if spec.connections:
         conns_el = etree.SubElement(sys_el, _q("ssd", "Connections"))
         for a, b in spec.connections:
@@ -199,10 +182,7 @@ def ssv_tree(system: ResolvedSystem) -> etree._Element:
                          version="1.0", name=system.spec.name)
     params = etree.SubElement(root, _q("ssv", "Parameters"))
     for path, value in system.spec.parameters.items():
-        v = system.variable(path)
-        p = etree.SubElement(params, _q("ssv", "Parameter"), name=path)
-        etree.SubElement(p, _q("ssv", _TYPE_ELEMENT.get(v.type, v.type)),
-                         value=_param_value(v, value))
+        _binding(params, path, path, system.variable(path), value)
     return root
 
 
@@ -210,28 +190,10 @@ def _xml(root: etree._Element) -> bytes:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
-def write_atomic_zip(out: Path, members: list[tuple[str, bytes | Path]]) -> Path:
-    """Write a zip of (arcname, bytes or file) to `out` via a temporary file and a rename."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-            for arcname, data in members:
-                if isinstance(data, Path):
-                    zf.write(data, arcname)
-                else:
-                    zf.writestr(arcname, data)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
-
-
 def write_ssp(system: ResolvedSystem, out: str | Path, *,
               metadata: dict | None = None) -> Path:
-    """Write `system` as an SSP 1.0 archive (validated; atomically)."""
+    """Write `system` as an SSP 1.0 archive (validated; atomically, reproducibly:
+    fmus.system.archive.write_zip)."""
     out = Path(out)
     ssv_source = f"resources/{system.spec.name}.ssv"
     ssd = ssd_tree(system, ssv_source)
@@ -246,7 +208,7 @@ def write_ssp(system: ResolvedSystem, out: str | Path, *,
             members.append((c.source, c.fmu))
     if metadata is not None:
         members.append((METADATA, json.dumps(metadata, indent=1, sort_keys=True).encode()))
-    return write_atomic_zip(out, members)
+    return write_zip(out, members, first=(SSD,))
 
 
 # ---------------------------------------------------------------------------------------
@@ -277,6 +239,7 @@ def _parameter_sets(zf, binding: etree._Element, where: str) -> list[etree._Elem
     sets = []
     source = binding.get("source")
     if source is not None:
+        archive_member(zf, source, f"{where}: ParameterBinding")
         ps = _parse(zf, source, f"{where}: ParameterBinding")
         validate_xml(ps, "SystemStructureParameterValues.xsd", f"{where}/{source}")
         sets.append(ps)
@@ -324,15 +287,17 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
             raise SystemSpecError(f"{where}: nested systems are not supported")
         names = zf.namelist()
         components, declared, parameters = [], {}, {}
-        for c in system.findall("ssd:Elements/ssd:Component", NS):
+        elements = system.findall("ssd:Elements/ssd:Component", NS)
+        members = {}
+        for c in elements:      # every source checked before anything is written
             name, source = c.get("name"), c.get("source")
-            if source not in names:
+            if leaves_archive(source) is None and source not in names:
                 raise SystemSpecError(f"component {name!r}: its FMU {source} is missing "
                                       f"from {where}")
-            target = workdir / source
-            target.parent.mkdir(parents=True, exist_ok=True)
-            target.write_bytes(zf.read(source))
-            components.append(Component(name, target))
+            members[name] = archive_member(zf, source, f"{where}: component {name!r}")
+        for c in elements:
+            name = c.get("name")
+            components.append(Component(name, extract_member(zf, members[name], workdir)))
             declared[name] = {k.get("name"): k.get("kind")
                               for k in c.findall("ssd:Connectors/ssd:Connector", NS)}
             for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
