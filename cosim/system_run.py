@@ -107,12 +107,12 @@ def _n_steps(start: float, stop: float, h: float, where: str) -> int:
 def _fmpy_parameter_set(name: str, parameters: dict, system) -> object:
     from fmpy.ssp.ssd import Parameter, ParameterSet
 
-    from fmus.system.model import literal
-
+    # the Python values, not their XML literals: fmpy 0.3.32's set_value converts by the
+    # FMU variable's type with float(), int() and, for a Boolean, `value != 0.0`, which
+    # is True for the literal "false"
     ps = ParameterSet(name=name)
     for p, value in parameters.items():
-        v = system.variable(p)
-        ps.parameters.append(Parameter(name=p, type=v.type, value=literal(v.type, value)))
+        ps.parameters.append(Parameter(name=p, type=system.variable(p).type, value=value))
     return ps
 
 
