@@ -286,18 +286,13 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
         if system.find("ssd:Elements/ssd:System", NS) is not None:
             raise SystemSpecError(f"{where}: nested systems are not supported")
         names = zf.namelist()
-        components, declared, parameters = [], {}, {}
-        elements = system.findall("ssd:Elements/ssd:Component", NS)
-        members = {}
-        for c in elements:      # every source checked before anything is written
+        members, declared, parameters = {}, {}, {}
+        for c in system.findall("ssd:Elements/ssd:Component", NS):
             name, source = c.get("name"), c.get("source")
             if leaves_archive(source) is None and source not in names:
                 raise SystemSpecError(f"component {name!r}: its FMU {source} is missing "
                                       f"from {where}")
             members[name] = archive_member(zf, source, f"{where}: component {name!r}")
-        for c in elements:
-            name = c.get("name")
-            components.append(Component(name, extract_member(zf, members[name], workdir)))
             declared[name] = {k.get("name"): k.get("kind")
                               for k in c.findall("ssd:Connectors/ssd:Connector", NS)}
             for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
@@ -324,6 +319,9 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
                                           f"declares no connector {conn!r}")
             connections.append((a, b))
         meta = json.loads(zf.read(METADATA)) if METADATA in names else None
+        # written only now, every source (FMUs and parameter files) checked
+        components = [Component(name, extract_member(zf, info, workdir))
+                      for name, info in members.items()]
     _enumerations_to_numbers(parameters, components)
     connected = {x for ab in connections for x in ab}
     outputs = [f"{c}.{n}" for c, conns in declared.items() for n, kind in conns.items()

@@ -1,0 +1,207 @@
+"""The system's files: a crafted .ssp cannot write outside the folder it is read into, and
+`fxsmc system build` writes the .ssp and the system FMU like every other output
+(reproducible bytes, the umask's mode, both files or neither).
+
+Modes are compared with what a plain open() gives under the same umask (0o027, as in
+tests/test_files.py: neither mkstemp's 0600 nor a hard-coded 0644).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.scenario import Scenario
+from cosim.system_build import build_system
+from fmus.system.archive import ZIP_DATE
+from fmus.system.model import SystemSpecError
+from fmus.system.ssp import SSD, check_ssp, read_ssp
+from tests.test_system import built, law_fmus  # noqa: F401 - the fixtures
+from tests.test_system_cli import _run
+from tests.test_system_loop import parts  # noqa: F401 - the fixture
+
+UMASK = 0o027
+SHORT = dict(law="FxNTSMC", params="paper", plant="reference", via="fmu", duration_s=0.05)
+
+
+# -- a crafted .ssp -------------------------------------------------------------------------
+
+def _craft(ssp: Path, out: Path, source: str, *, binding: bool = False,
+           link: bool = False) -> Path:
+    """A copy of the law-only test system whose component "b" (or, with `binding`, the
+    root's parameter set) names `source`, with a member of that name; `link`: the member is
+    a symbolic link to ../../../evil.fmu."""
+    old = "resources/Test.ssv" if binding else "resources/NFTSMC1.fmu"
+    with zipfile.ZipFile(ssp) as zin:
+        # read first: writestr(ZipInfo) rewrites the offsets of the ZipInfo it is given
+        members = {i.filename: zin.read(i.filename) for i in zin.infolist()}
+    members[SSD] = members[SSD].replace(f'source="{old}"'.encode(),
+                                        f'source="{source}"'.encode())
+    with zipfile.ZipFile(out, "w") as zout:
+        for name, data in members.items():
+            zout.writestr(name, data)
+        info = zipfile.ZipInfo(source)
+        if link:
+            info.external_attr = (stat.S_IFLNK | 0o777) << 16
+            zout.writestr(info, "../../../evil.fmu")
+        else:
+            zout.writestr(info, members[old])
+    return out
+
+
+def _evil(root: Path) -> list[Path]:
+    return [p for p in root.rglob("evil*") if p.is_file()]
+
+
+@pytest.fixture
+def outside(tmp_path) -> Path:
+    """An absolute member name in a folder of its own (so that a write there shows)."""
+    return tmp_path / "abs" / "evil.fmu"
+
+
+CASES = {
+    "parent": ("../evil.fmu", "climbs out with '..'"),
+    "deeper": ("resources/../../evil.fmu", "climbs out with '..'"),
+    "backslash": ("resources\\..\\..\\evil.fmu", "backslash"),
+    "drive": ("C:/evil.fmu", "drive letter"),
+}
+
+
+@pytest.mark.parametrize("case", [*CASES, "absolute", "symlink", "binding"])
+def test_a_source_that_leaves_the_archive_is_refused_and_nothing_written(built, tmp_path,  # noqa: F811
+                                                                         outside, case):
+    _, ssp, _ = built
+    if case in CASES:
+        source, reason = CASES[case]
+    elif case == "absolute":
+        source, reason = str(outside), "absolute path"
+    elif case == "symlink":
+        source, reason = "resources/evil.fmu", "is a symbolic link"
+    else:
+        source, reason = "../evil.ssv", "climbs out with '..'"
+    crafted = _craft(ssp, tmp_path / "crafted.ssp", source, binding=case == "binding",
+                     link=case == "symlink")
+    work = tmp_path / "a" / "b" / "work"
+    work.mkdir(parents=True)
+    with pytest.raises(SystemSpecError) as err:
+        read_ssp(crafted, work)
+    msg = str(err.value)
+    assert repr(source) in msg and reason in msg and "refused" in msg, msg
+    assert len(msg.splitlines()) == 1
+    assert list(work.iterdir()) == []           # checked before anything is extracted
+    assert _evil(tmp_path) == []
+    with pytest.raises(SystemSpecError, match="refused"):
+        check_ssp(crafted)
+    assert _evil(tmp_path) == []
+
+
+@pytest.mark.parametrize("case", ["parent", "absolute"])
+def test_the_cli_refuses_a_crafted_ssp_with_exit_2_and_one_line(built, tmp_path, outside,  # noqa: F811
+                                                                monkeypatch, case):
+    _, ssp, _ = built
+    source = CASES["parent"][0] if case == "parent" else str(outside)
+    crafted = _craft(ssp, tmp_path / "crafted.ssp", source)
+    # the CLI reads into a temporary folder: put those under tmp_path, where a write shows
+    (tmp_path / "tmp" / "t").mkdir(parents=True)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp" / "t"))
+    out = tmp_path / "r.mcap"
+    rc, err = _run(["system", "run", str(crafted), "--out", str(out)])
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert repr(source) in err and "refused" in err
+    assert not out.exists() and _evil(tmp_path) == []
+
+
+# -- the files of a build --------------------------------------------------------------------
+
+@pytest.fixture
+def umask():
+    old = os.umask(UMASK)
+    try:
+        yield UMASK
+    finally:
+        os.umask(old)
+
+
+def _guid(fmu: Path) -> str:
+    from fmpy import read_model_description
+
+    return read_model_description(str(fmu)).guid
+
+
+def test_two_builds_give_the_same_bytes_and_the_guid_follows_the_content(tmp_path,
+                                                                         parts):  # noqa: F811
+    a = build_system(Scenario(**SHORT), tmp_path / "a", **parts)
+    b = build_system(Scenario(**SHORT), tmp_path / "b", **parts)
+    for x, y in zip(a, b, strict=True):
+        assert x.read_bytes() == y.read_bytes(), x.name
+    for path, first in zip(a, (SSD, "modelDescription.xml"), strict=True):
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+        names = [i.filename for i in infos]
+        assert names[0] == first and names[1:] == sorted(names[1:])
+        assert {i.date_time for i in infos} == {ZIP_DATE}
+        for i in infos:
+            mode = stat.S_IMODE(i.external_attr >> 16)
+            assert mode == (0o755 if "binaries" in i.filename.split("/") else 0o644), i
+    fmu = a[1]
+    with zipfile.ZipFile(fmu) as zf:
+        token = json.loads(zf.read("resources/container.json"))["instantiationToken"]
+    assert token == _guid(fmu)
+    other = build_system(Scenario(**SHORT, uncertainty_scale=0.3), tmp_path / "c", **parts)
+    assert _guid(other[1]) != _guid(fmu)
+    proc = subprocess.run([str(Path(sys.executable).parent / "fmpy"), "validate", str(fmu)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and "No problems found" in proc.stdout, proc.stdout
+
+
+def test_the_system_files_follow_the_umask(tmp_path, umask, parts):  # noqa: F811
+    probe = tmp_path / "probe.txt"
+    probe.write_text("x")
+    plain = stat.S_IMODE(probe.stat().st_mode)
+    assert plain == 0o640
+    for path in build_system(Scenario(**SHORT), tmp_path / "out", **parts):
+        assert stat.S_IMODE(path.stat().st_mode) == plain, path.name
+
+
+def _fail_on(monkeypatch, target: Path) -> list[int]:
+    """os.replace raises OSError the first time it would put a file at `target`."""
+    real, calls = os.replace, []
+
+    def replace(src, dst, *a, **kw):
+        if Path(dst) == target and not calls:
+            calls.append(1)
+            raise OSError(28, "No space left on device (injected)", str(dst))
+        return real(src, dst, *a, **kw)
+
+    monkeypatch.setattr(os, "replace", replace)
+    return calls
+
+
+def test_a_failure_on_the_second_file_keeps_the_previous_pair(tmp_path, monkeypatch,
+                                                              parts):  # noqa: F811
+    out = tmp_path / "out"
+    before = {p.name: p.read_bytes() for p in build_system(Scenario(**SHORT), out, **parts)}
+    calls = _fail_on(monkeypatch, out / "FxNTSMC-system.fmu")
+    with pytest.raises(OSError, match="injected"):
+        build_system(Scenario(**SHORT, uncertainty_scale=0.3), out, **parts)
+    assert calls == [1]
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_failure_on_the_second_file_leaves_neither(tmp_path, monkeypatch,
+                                                     parts):  # noqa: F811
+    out = tmp_path / "out"
+    out.mkdir()
+    calls = _fail_on(monkeypatch, out / "FxNTSMC-system.fmu")
+    with pytest.raises(OSError, match="injected"):
+        build_system(Scenario(**SHORT), out, **parts)
+    assert calls == [1]
+    assert list(out.iterdir()) == []
