@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from fxsmc.system_cli import add_parser, main
+from tests.test_system_loop import parts  # noqa: F401 - the fixture
 
 
 def _run(argv: list[str]) -> tuple[int, str]:
@@ -149,3 +150,41 @@ def test_the_reason_for_fmi2_systems_still_holds(plant3):
     md = read_model_description(str(plant3))
     v = {x.name: x for x in md.modelVariables}
     assert md.fmiVersion == "3.0" and v["q"].dimensions and "q[1]" not in v
+
+
+# -- the default schedule ---------------------------------------------------------------------
+
+def _run_out(argv: list[str]) -> tuple[int, str, str]:
+    parser = argparse.ArgumentParser(prog="fxsmc")
+    add_parser(parser.add_subparsers(dest="command", required=True))
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        rc = main(parser.parse_args(argv))
+    return rc, out.getvalue(), err.getvalue()
+
+
+def test_system_run_of_an_ssp_defaults_to_the_experiments_schedule(tmp_path,
+                                                                    parts):  # noqa: F811
+    """`fxsmc system run X.ssp` records what `fxsmc system run X-system.fmu` records (the
+    same schedule: bit for bit), and its summary line names the schedule; fmpy's Jacobi
+    loop is `--schedule jacobi`, named too, and differs."""
+    from cosim.recording.reader import read_run
+    from cosim.scenario import Scenario
+    from cosim.system_build import build_system
+
+    sc = Scenario(law="NFTSMC1", params="paper", plant="reference", via="fmu", duration_s=0.1)
+    ssp, fmu = build_system(sc, tmp_path / "sys", **parts)
+    lines = {}
+    for name, argv in (("ssp", [str(ssp)]), ("fmu", [str(fmu)]),
+                       ("jacobi", [str(ssp), "--schedule", "jacobi"])):
+        rc, out, err = _run_out(["system", "run", *argv, "--out", str(tmp_path / f"{name}.mcap")])
+        assert rc == 0, err
+        lines[name] = out.strip()
+    assert "schedule ordered (the SSD's connection order)" in lines["ssp"]
+    assert "schedule ordered (the system FMU's container)" in lines["fmu"]
+    assert "schedule jacobi (fmpy's simulate_ssp" in lines["jacobi"]
+    runs = {name: read_run(tmp_path / f"{name}.mcap") for name in lines}
+    assert set(runs["ssp"]) == set(runs["fmu"])
+    for topic, frame in runs["fmu"].items():
+        assert frame.equals(runs["ssp"][topic]), topic
+    assert not runs["jacobi"]["/control"].equals(runs["fmu"]["/control"])
