@@ -7,8 +7,9 @@
     sig = standard_signals(run, n=3)            # {"q": (K, 3), ..., "delta": (K, 3)}
     result = run_result(run, scenario)          # a cosim.loop.RunResult for write_run
 
-.ssp: fmpy.ssp.simulation.simulate_ssp. fmpy 0.3.32 applies no binding of the file itself
-(only a parameter set passed to it), so the archive's own parameter set is read (every
+.ssp with schedule="jacobi": fmpy.ssp.simulation.simulate_ssp. fmpy 0.3.32 applies no
+binding of the file itself (only a parameter set passed to it), so the archive's own
+parameter set is read (every
 ParameterBinding, the root's taking precedence as SSP says) and passed; before the run,
 each component is instantiated the way fmpy does it and every bound value is read back.
 Its loop records, at the row it labels t, the outputs after fmi2DoStep(t, h), i.e. the
@@ -18,8 +19,8 @@ relabelled t + h, and the stop time is given as T - h/2 so that the row count is
 component steps with the connector values of the previous step (all 0.0 before the first
 one, fmpy's initial value for every connector), then all connections are applied.
 
-.ssp with schedule="ordered": the same archive (FMUs, parameter set, connections,
-experiment) driven step by step with fmpy's FMU2Slave in the order the SSD lists its
+.ssp with schedule="ordered" (the default): the same archive (FMUs, parameter set,
+connections, experiment) driven step by step with fmpy's FMU2Slave in the order the SSD lists its
 connections, which is the system FMU's schedule (fmus/system/container.py) and our master's:
 the bound values and then the connections are set in initialization mode (so the law's
 initial state is formed from q(0)), and after every fmi2DoStep(t_k, h) of all components

@@ -209,3 +209,17 @@ def test_libcosim_still_refuses_the_enumeration_connector(front_down, tmp_path):
                           text=True, timeout=120)
     assert proc.returncode != 0
     assert "Don't know how to handle Enumeration type" in proc.stderr + proc.stdout
+
+
+def test_a_string_parameter_is_refused_naming_it():
+    """A String binding (OMSimulator does not read it) is refused when the file is written."""
+    from types import SimpleNamespace
+
+    from fmus.system.model import SystemSpecError
+    from fmus.system.ssp import _binding
+
+    parent = etree.Element("parameters")
+    with pytest.raises(SystemSpecError, match=r"parameter reference\.label: a String cannot "
+                                              r"be bound for every SSP host"):
+        _binding(parent, "reference.label", "label", SimpleNamespace(type="String"), "x")
+    assert len(parent) == 0
