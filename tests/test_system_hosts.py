@@ -223,3 +223,37 @@ def test_a_string_parameter_is_refused_naming_it():
                                               r"be bound for every SSP host"):
         _binding(parent, "reference.label", "label", SimpleNamespace(type="String"), "x")
     assert len(parent) == 0
+
+
+def test_omsimulator_runs_the_front_down_case_as_our_master(request, tmp_path):
+    """The real host, where it is installed (its command line, as fmus/README.md gives it).
+    Never run here: OMSimulator's PyPI package (3.0.0.post198) is a source package whose
+    build downloads the binaries from OpenModelica's build server, and Debian has no
+    package."""
+    import subprocess
+
+    exe = shutil.which("OMSimulator")
+    if exe is None:
+        pytest.skip("OMSimulator is not installed (its PyPI package fetches its binaries "
+                    "from OpenModelica's build server at install time; no Debian package)")
+    sc, ssp = request.getfixturevalue("front_down")
+    csv = tmp_path / "run.csv"
+    proc = subprocess.run([exe, str(ssp), f"--stopTime={sc.duration_s}",
+                           f"--resultFile={csv}"], capture_output=True, text=True,
+                          timeout=600, cwd=tmp_path)
+    log = proc.stdout + proc.stderr
+    assert proc.returncode == 0 and "error" not in log.lower(), log
+    import pandas as pd
+
+    rows = pd.read_csv(csv)
+    master = simulate(sc, progress=False)
+
+    def column(name):
+        hits = [c for c in rows.columns if c == name or c.endswith("." + name)]
+        assert len(hits) == 1, (name, list(rows.columns))
+        return rows[hits[0]].to_numpy()
+
+    t = rows["time"].to_numpy()
+    for i in (1, 2, 3):
+        want = np.interp(t, master.t, master.signals["q_d"][:, i - 1])
+        assert np.max(np.abs(column(f"reference.q_d[{i}]") - want)) <= 1e-6, i
