@@ -59,7 +59,8 @@ def _enum_items(variable) -> list[tuple[str, int]]:
 # ssv:Integer and ssv:Boolean and logs an error for any other (its Values.cpp,
 # importStartValuesHelper), so an ssv:Enumeration (an item name, SSP 1.0) or ssv:String
 # never reaches its FMU there. An FMI 2.0 Enumeration is set with fmi2SetInteger: it is
-# bound as ssv:Integer with its number, which OMSimulator, fmpy and libcosim all apply.
+# bound as ssv:Integer with its number, which OMSimulator and fmpy apply to it (libcosim
+# skips FMI 2.0 Enumeration variables altogether; fmus/README.md lists what each reads).
 BINDING_TYPES = ("Real", "Integer", "Boolean")
 _BINDING_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean",
                  "Enumeration": "Integer"}
