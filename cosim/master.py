@@ -22,9 +22,11 @@ One FMU instance per controller (extracted once, instantiated once; `reset` re-i
 it with fmi2Reset). Value references are resolved once, and each step makes exactly one
 fmi2SetReal, one fmi2GetReal and one fmi2DoStep call on preallocated ctypes buffers.
 
-The FMU for a scenario is built on demand into a cache, keyed on everything it is made of
-(URDF text, gravity, law, the named parameter set's values, the code-generator version,
-the glue sources and flags, CasADi's version): `$FXSMC_FMU_CACHE`, else
+The FMU for a scenario is built on demand into a cache, keyed on everything it is made of:
+its files are generated (the law's CasADi C for this URDF, gravity and parameter set, our
+tables and glue, the FMI headers, modelDescription.xml; no compiler run) and hashed with the
+flags and the compiler's version (`fmus.build.StagedFMU.fingerprint`), so an edited law is
+a new key and a new build. Where: `$FXSMC_FMU_CACHE`, else
 `<repo>/results/fmus/cache` in a source checkout, else `~/.cache/fxsmc/fmus` (the one rule
 of `plant.files.cache_dir`, shared with the native plant loop), one directory `<key>/` per
 FMU holding `<Law>.fmu`.
@@ -33,8 +35,6 @@ FMU holding `<Law>.fmu`.
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import json
 from pathlib import Path
 
 import numpy as np
@@ -65,38 +65,53 @@ def default_cache_dir() -> Path:
 
 
 def fmu_cache_key(law: str, urdf_text: str, params, gravity_mps2: float) -> str:
-    """The cache key of an FMU: a hash of everything that goes into it."""
-    import casadi
+    """The cache key of an FMU: a hash of everything that goes into it (`StagedFMU`: the
+    generated C, the glue and headers, modelDescription.xml, the flags, the compiler)."""
+    from fmus.build import stage_law_fmu
 
-    from fmus.build import CFLAGS, glue_fingerprint
-    from fmus.spec import CODEGEN_VERSION
+    with stage_law_fmu(law, urdf_text, params=params, gravity_mps2=gravity_mps2) as staged:
+        return staged.fingerprint()[:_KEY_LEN]
 
-    blob = json.dumps({
-        "law": law, "urdf": urdf_text, "gravity_mps2": float(gravity_mps2),
-        "params": type(params).__name__, "theta": [float(v) for v in params.to_vector()],
-        "codegen": CODEGEN_VERSION, "glue": glue_fingerprint(), "cflags": list(CFLAGS),
-        "casadi": casadi.__version__,
-    }, sort_keys=True)
-    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+_KEY_LEN = 20
+# (law, URDF, parameters, g, glue, compiler) -> key, for this process: its Python code (the
+# law, the generators) cannot change while it runs, the files read here can
+_KEYS: dict[tuple, str] = {}
+
+
+def _memo_key(law: str, urdf_text: str, params, gravity_mps2: float) -> tuple:
+    from fmus.build import compiler_identity, find_compiler, glue_fingerprint
+
+    return (law, urdf_text, type(params).__name__, tuple(float(v) for v in params.to_vector()),
+            float(gravity_mps2), glue_fingerprint(), compiler_identity(find_compiler()))
 
 
 def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float | None = None,
                cache_dir: str | Path | None = None) -> Path:
     """The FMU of `law` on this arm with `params` as start values, built if not cached.
 
+    The key is `fmu_cache_key`'s: the FMU's files are generated (not compiled) and hashed,
+    so an edited law, glue or template is a new key and a new build, never a stale FMU.
     gravity_mps2: the robot's g (m/s^2); None: the controllers' default, equal to the
     plants' (`controllers.nominal.DEFAULT_GRAVITY_MPS2`)."""
     from controllers.nominal import DEFAULT_GRAVITY_MPS2
-    from fmus.build import build_fmu
+    from fmus.build import stage_law_fmu
 
     if gravity_mps2 is None:
         gravity_mps2 = DEFAULT_GRAVITY_MPS2
 
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    path = root / fmu_cache_key(law, urdf_text, params, gravity_mps2) / f"{law}.fmu"
-    if not path.is_file():
-        # build_fmu writes a temporary file and renames it: concurrent builders are safe
-        build_fmu(law, urdf_text, path, params=params, gravity_mps2=gravity_mps2)
+    memo = _memo_key(law, urdf_text, params, gravity_mps2)
+    key = _KEYS.get(memo)
+    if key is not None and (root / key / f"{law}.fmu").is_file():
+        return root / key / f"{law}.fmu"
+    with stage_law_fmu(law, urdf_text, params=params, gravity_mps2=gravity_mps2) as staged:
+        key = staged.fingerprint()[:_KEY_LEN]
+        path = root / key / f"{law}.fmu"
+        if not path.is_file():
+            # write() renames a temporary file into place: concurrent builders are safe
+            staged.write(path)
+    _KEYS[memo] = key
     return path
 
 

@@ -7,7 +7,9 @@ variables from them and the parameter dataclass (`fmus.spec`), C from CasADi's c
 generator plus our tables and checks (`fmus.codegen`), modelDescription.xml
 (`fmus.model_description`), the system C compiler, a deterministic zip written to a
 temporary file next to the target and renamed into place: a failed build never leaves a
-half-written FMU.
+half-written FMU. Everything up to the compiler is a `StagedFMU` (`stage_fmu`,
+`stage_law_fmu`): its `fingerprint` hashes every file that goes into the FMU, the flags and
+the compiler, which is the FMU cache's key (`cosim.master.cached_fmu`).
 
 Compiler: $CC, else cc, gcc or clang on PATH, with `CFLAGS` below. -O2 without fast-math
 and without FMA contraction keeps the binary bit-identical to CasADi's own evaluation.
@@ -15,6 +17,7 @@ and without FMA contraction keeps the binary bit-identical to CasADi's own evalu
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -158,12 +161,9 @@ def build_fmu(law: str, urdf_text: str, out: str | Path, *, params: str | LawPar
     out = Path(out)
     if out.suffix != ".fmu":
         raise FMUBuildError(f"{out}: an FMU file name must end in .fmu")
-    functions, spec = build_spec(law, urdf_text, params, gravity_mps2=gravity_mps2)
-    casadi_text = casadi_source(functions, f"{spec.model_identifier}_casadi.c")
-    origin = (f"the law's CasADi functions and its parameter dataclass "
-              f"(controllers/{law.lower()}.py, controllers/params.py)")
-    return package_fmu(spec, casadi_text, law_body(spec, functions), out, origin=origin, cc=cc,
-                       fmi_version=fmi_version)
+    with stage_law_fmu(law, urdf_text, params=params, gravity_mps2=gravity_mps2, cc=cc,
+                       fmi_version=fmi_version) as staged:
+        return staged.write(out)
 
 
 FMI_VERSIONS = (2, 3)
@@ -219,20 +219,70 @@ def package_fmu(spec: FMUSpec, casadi_text: str, body: str, out: Path, *, origin
     zipped into `out` through a temporary file (a failed build leaves `out` untouched).
     FMI 3.0 (fmi_version 3): the binary under binaries/<platform tuple>/ (x86_64-linux)
     and sources/buildDescription.xml."""
+    with stage_fmu(spec, casadi_text, body, origin=origin, cc=cc,
+                   fmi_version=fmi_version) as staged:
+        return staged.write(out)
+
+
+class StagedFMU:
+    """Every file of one FMU but its binary, in a temporary folder: what a cache key hashes
+    (`fingerprint`) and, on a miss, what is compiled and zipped (`write`). A context
+    manager; the folder is removed on leaving it."""
+
+    def __init__(self, ident: str, root: Path, lib: Path, compiler: str, tmp) -> None:
+        self.ident, self.root, self.lib, self.compiler = ident, root, lib, compiler
+        self._tmp = tmp
+
+    def fingerprint(self) -> str:
+        """sha256 (hex) of everything the FMU is made of: every staged file (path and
+        bytes: the generated C, the glue, the headers, modelDescription.xml, ...), where the
+        binary goes, the compile and link flags and the compiler (its path and version)."""
+        h = hashlib.sha256()
+        for path in sorted(p for p in self.root.rglob("*") if p.is_file()):
+            data = path.read_bytes()
+            h.update(f"{path.relative_to(self.root).as_posix()}\0{len(data)}\0".encode())
+            h.update(data)
+        rel = self.lib.relative_to(self.root).as_posix()
+        h.update("\0".join((rel, *CFLAGS, *LDFLAGS, *LIBS,
+                             compiler_identity(self.compiler))).encode())
+        return h.hexdigest()
+
+    def write(self, out: str | Path) -> Path:
+        """Compile the binary and zip the FMU into `out` (atomically, honouring the umask)."""
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        compile_binary(self.root / "sources", self.ident, self.lib, self.compiler)
+        with atomic_output(out) as part:
+            _zip_dir(self.root, part)
+        return out
+
+    def close(self) -> None:
+        self._tmp.cleanup()
+
+    def __enter__(self) -> StagedFMU:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def stage_fmu(spec: FMUSpec, casadi_text: str, body: str, *, origin: str,
+              cc: str | None = None, fmi_version: int = 2) -> StagedFMU:
+    """The files of `spec`'s FMU but its binary, written into a temporary folder."""
     import fmpy
 
     plat, ext = binary_platform()
     if fmi_version == 3:
         plat = fmpy.platform_tuple
-    find_compiler(cc)  # fail before any work
+    compiler = find_compiler(cc)  # fail before any work
     ident = spec.model_identifier
     tool = generation_tool()
     version = _package_version()
     probe = _describe(spec, "{GUID}", [f"{ident}.c"], fmi_version, tool, version)
     guid = _guid(probe, casadi_text, body, glue_fingerprint())
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"fxsmc-fmu-{ident}-") as tmp:
-        root = Path(tmp) / "fmu"
+    tmp = tempfile.TemporaryDirectory(prefix=f"fxsmc-fmu-{ident}-")
+    try:
+        root = Path(tmp.name) / "fmu"
         sources = write_sources(spec, guid, casadi_text, body, root / "sources", origin=origin,
                                 fmi_version=fmi_version)
         xml = _describe(spec, guid, sources, fmi_version, tool, version)
@@ -245,10 +295,37 @@ def package_fmu(spec: FMUSpec, casadi_text: str, body: str, out: Path, *, origin
         (root / "documentation").mkdir()
         (root / "documentation" / "index.html").write_text(
             documentation_html(spec, guid, fmi_version), encoding="utf-8")
-        compile_binary(root / "sources", ident, root / "binaries" / plat / f"{ident}{ext}", cc)
-        with atomic_output(out) as part:  # honours the umask, as every output does
-            _zip_dir(root, part)
-    return out
+    except BaseException:
+        tmp.cleanup()
+        raise
+    return StagedFMU(ident, root, root / "binaries" / plat / f"{ident}{ext}", compiler, tmp)
+
+
+def stage_law_fmu(law: str, urdf_text: str, *, params: str | LawParams = "paper",
+                  gravity_mps2: float = GRAVITY_MPS2, cc: str | None = None,
+                  fmi_version: int = 2) -> StagedFMU:
+    """`build_fmu` up to the compiler: the law's FMU staged (see `StagedFMU`)."""
+    _check_version(fmi_version)
+    functions, spec = build_spec(law, urdf_text, params, gravity_mps2=gravity_mps2)
+    casadi_text = casadi_source(functions, f"{spec.model_identifier}_casadi.c")
+    origin = (f"the law's CasADi functions and its parameter dataclass "
+              f"(controllers/{law.lower()}.py, controllers/params.py)")
+    return stage_fmu(spec, casadi_text, law_body(spec, functions), origin=origin, cc=cc,
+                     fmi_version=fmi_version)
+
+
+@functools.lru_cache(maxsize=8)
+def _compiler_version(path: str, mtime_ns: int, size: int) -> str:
+    proc = subprocess.run([path, "--version"], capture_output=True, text=True)
+    return proc.stdout.strip() or proc.stderr.strip()
+
+
+def compiler_identity(compiler: str) -> str:
+    """The compiler's resolved path and `--version` text (asked again when the file
+    changes): a new compiler is a new cache key."""
+    path = os.path.realpath(compiler)
+    st = os.stat(path)
+    return f"{path}\0{_compiler_version(path, st.st_mtime_ns, st.st_size)}"
 
 
 def generation_tool() -> str:
@@ -266,5 +343,6 @@ def _package_version() -> str:
         return "0"
 
 
-__all__ = ["CFLAGS", "FMUBuildError", "FMUSpec", "build_fmu", "build_spec", "compile_binary",
-           "find_compiler", "glue_fingerprint", "package_fmu", "build_component_fmu"]
+__all__ = ["CFLAGS", "FMUBuildError", "FMUSpec", "StagedFMU", "build_component_fmu", "build_fmu",
+           "build_spec", "compile_binary", "compiler_identity", "find_compiler",
+           "glue_fingerprint", "package_fmu", "stage_fmu", "stage_law_fmu"]
