@@ -2,8 +2,9 @@
 
 Random call sequences -- good and bad inputs (finite, huge, tiny, +-0, NaN, +-Inf), parameter
 values inside and outside their rules (controllers/params.py), communication points and
-step sizes of every kind, FMU states (own, freed, of another instance, of another FMU,
-serialized and corrupted) and calls that FMI 2.0 forbids -- run against the real binaries,
+step sizes of every kind, FMU states (own, of another instance of this FMU, of another FMU,
+serialized and corrupted; never a freed one, which no host may pass) and calls that FMI 2.0
+forbids -- run against the real binaries,
 and every call is checked against an independent model of the documented behaviour
 (fmus/README.md, "Behaviour at the boundary"):
 
@@ -15,18 +16,22 @@ and every call is checked against an independent model of the documented behavio
   finite. The model evaluates the law with CasADi (`controllers.build_law`), so the outputs
   are checked too, not only their finiteness;
 - the host's allocateMemory/freeMemory count the FMU's memory: nothing may be left allocated
-  after fmi2FreeInstance (states aside, counted separately), and nothing freed twice.
+  after fmi2FreeInstance (the states the host did not free included), and nothing freed
+  twice.
 
 The sequences run in a worker subprocess (`python -m tests.test_fmu_fuzz --worker`): a crash
 of the FMU is a test failure naming the signal, the seed and the call sequence, and
-Hypothesis then shrinks the sequence (restarting the worker). Seed: FXSMC_FUZZ_SEED (random
-when unset, printed with every failure). The default run does a few hundred sequences; the
-`slow` tests ten times as many.
+Hypothesis then shrinks the sequence (restarting the worker). Seed: FXSMC_FUZZ_SEED, a
+number, or `random` for a new one; 20 by default, so that a run is the same run every
+time. The seed is printed with the statistics of every run and with every failure. The
+default run does a few hundred sequences; the `slow` tests ten times as many.
 
 The model follows the glue where FMI 2.0 leaves room: inputs may be set in the instantiated
 state (the FMI 2.0 table allows only `initial = exact/approx` variables there; FMI 3.0 and
 fmpy's `settable_in_instantiated` allow inputs, the glue accepts them), the instance stays
-usable after a refused call, and fmi2GetStatus & co. answer fmi2Discard.
+usable after a refused call, and fmi2GetStatus & co. answer fmi2Discard. A state belongs
+to the instance that made it (fmus/README.md): another instance's state is refused, also by
+an instance of the same FMU.
 """
 
 from __future__ import annotations
@@ -62,7 +67,19 @@ MODE_NAMES = {INSTANTIATED: "instantiated", INIT: "initialization mode", STEP: "
 LAST_SUCCESSFUL_TIME, TERMINATED_KIND = 2, 3  # fmi2StatusKind
 
 ROOT = Path(__file__).resolve().parents[1]
-FUZZ_SEED = int(os.environ.get("FXSMC_FUZZ_SEED") or random.SystemRandom().randrange(2**32))
+DEFAULT_FUZZ_SEED = 20
+
+
+def fuzz_seed(value: str | None) -> int:
+    """FXSMC_FUZZ_SEED: unset or empty, the default seed; `random`, a new one; else a number."""
+    if not value:
+        return DEFAULT_FUZZ_SEED
+    if value.strip().lower() == "random":
+        return random.SystemRandom().randrange(2**32)
+    return int(value)
+
+
+FUZZ_SEED = fuzz_seed(os.environ.get("FXSMC_FUZZ_SEED"))
 EXAMPLES = {"FxNTSMC": 150, "NFTSMC1": 75, "NFTSMC2": 75}  # call sequences per law
 SCALE = float(os.environ.get("FXSMC_FUZZ_SCALE", "1"))  # e.g. 0.1 for a quick look
 SLOW_FACTOR = 10
@@ -117,9 +134,9 @@ def _recv_blocking(stream):
 class _Tracker:
     """The host's allocateMemory/freeMemory: libc calloc/free with bookkeeping.
 
-    Freed blocks are quarantined (returned to libc only when the sequence is over), so a
-    stale state pointer handed back to the FMU still points at memory the FMU itself marked
-    as freed, and never at a new allocation: the FMU's check is tested, not the heap.
+    Freed blocks are quarantined (returned to libc only when the sequence is over), so no
+    two blocks of one sequence share an address: a state is never confused with a later
+    allocation, and a free the FMU makes with the wrong pointer shows as a bad free.
     """
 
     def __init__(self) -> None:
@@ -408,17 +425,13 @@ def _run_sequence(req: dict) -> dict:
         if "exception" in res or not alive:
             break
 
-    # states still allocated after fmi2FreeInstance: FMI 2.0 says fmi2FreeInstance frees
-    # "all the allocated memory", the glue (like the Reference FMUs) leaves them to the host
-    orphans = sum(1 for p, owner, freed in slots if owner == "main" and not freed and not alive)
+    # the states left: each freed by the instance that made it; fmi2FreeInstance freed
+    # main's ("all the allocated memory", FMI 2.0), so they are not passed again
     for slot in slots:
         p, owner, freed = slot
-        if freed:
+        if freed or (owner == "main" and not alive):
             continue
-        if owner == "main":
-            sess = main if alive else donor("twin")  # same FMU: it accepts the state
-        else:
-            sess = donor(owner)
+        sess = main if owner == "main" else donor(owner)
         ptr = fmi2FMUstate(p)
         sess.status("fmi2FreeFMUstate", ctypes.byref(ptr))
         slot[2] = True
@@ -430,8 +443,8 @@ def _run_sequence(req: dict) -> dict:
     bad_frees = list(tracker.bad_frees)
     n_alloc = tracker.n_alloc
     tracker.release()
-    return {"initial": initial, "results": results, "orphan_states": orphans,
-            "leaked": leaked, "bad_frees": bad_frees, "n_alloc": n_alloc}
+    return {"initial": initial, "results": results, "leaked": leaked, "bad_frees": bad_frees,
+            "n_alloc": n_alloc}
 
 
 def _rss_bytes() -> int:
@@ -726,15 +739,15 @@ class Expect(dict):
 
 
 class Model:
-    def __init__(self, lay: Layout, logging_on: bool, same_fmu: frozenset[str]) -> None:
+    def __init__(self, lay: Layout, logging_on: bool) -> None:
         self.lay = lay
-        self.same_fmu = same_fmu  # the donors that are this very FMU (same GUID)
         self.f = _functions(lay.law)
         self.d = self.defaults()
         self.log_calls = logging_on
         self.log_warnings = True
         self.alive = True
         self.slots: list[dict] = []  # {"kind": main|twin|other_law|other_guid, "freed", "data"}
+        # freed: by fmi2FreeFMUstate or with the instance; a freed slot is never drawn again
         self.times = [0.0]
         self.last: tuple = ()
 
@@ -898,15 +911,17 @@ class Model:
         return self._err()
 
     def _own(self, k) -> bool:
+        """A state this instance made (a twin's, of the same FMU, is another instance's)."""
         s = self.slots[k]
-        return s["kind"] in ("main", "twin") and not s["freed"]
+        assert not s["freed"], "the strategies never draw a freed state"
+        return s["kind"] == "main"
 
     def op_get_state(self, k):
         if k is None:
             self.slots.append({"kind": "main", "freed": False, "data": self.d.copy()})
             return Expect(status={OK})
         if not self._own(k):
-            return self._err()  # a freed state, or one of another FMU
+            return self._err()  # another instance's state
         self.slots[k]["data"] = self.d.copy()
         return Expect(status={OK}, same_pointer=True)
 
@@ -923,14 +938,13 @@ class Model:
         return Expect(status={OK}, nulled=True)
 
     def op_donor_state(self, key):
-        same = key in self.same_fmu  # another instance of this FMU: its state is legal here
-        self.slots.append({"kind": "twin" if same else key, "freed": False,
-                           "data": self.defaults() if same else None})
+        # another instance's state (of this FMU or another): refused here, whatever its FMU
+        self.slots.append({"kind": key, "freed": False, "data": None})
         return Expect(status={OK}, logged=False)
 
     def op_serialize(self, k, how, target):
         if not self._own(k):
-            return self._err(statuses=(OK, ERROR))
+            return self._err(statuses=(ERROR, ERROR))  # its size is refused too
         if how is not None or (target is not None and not self._own(target)):
             return self._err(statuses=(OK, OK, ERROR))
         data = self.slots[k]["data"].copy()
@@ -991,6 +1005,9 @@ class Model:
 
     def op_free_instance(self):
         self.alive = False
+        for s in self.slots:  # fmi2FreeInstance frees the instance's states
+            if s["kind"] == "main":
+                s["freed"] = True
         return Expect(status={None}, logged=False)
 
 
@@ -1175,25 +1192,31 @@ def st_setup(m: Model):
                      start, st.sampled_from((0, 1)), st.sampled_from((20.0, -1.0, NAN)))
 
 
+def _live(m: Model) -> list[int]:
+    """The slots that may be passed: never a freed state (undefined behaviour for any FMU)."""
+    return [k for k, s in enumerate(m.slots) if not s["freed"]]
+
+
 def _slot(m: Model):
-    return st.integers(0, len(m.slots) - 1) if m.slots else st.none()
+    live = _live(m)
+    return st.sampled_from(live) if live else st.none()
 
 
 def st_get_state(m: Model):
-    k = weighted((2, st.none()), (2, _slot(m))) if m.slots else st.none()
+    k = weighted((2, st.none()), (2, _slot(m))) if _live(m) else st.none()
     return k.map(lambda k: ("get_state", k))
 
 
 def st_slot_op(kind: str):
     def build(m: Model):
-        if not m.slots:
+        if not _live(m):
             return st.just(("get_state", None))
         return _slot(m).map(lambda k: (kind, k))
     return build
 
 
 def st_serialize(m: Model):
-    if not m.slots:
+    if not _live(m):
         return st.just(("get_state", None))
     how = st.sampled_from((None, None, None, "magic", "guid", "truncate", "extend", "empty",
                            "sizes", "mode"))
@@ -1311,10 +1334,9 @@ def _fuzz_once(env, law: str, data, stats: Counter) -> None:
     lay = env["layouts"][law, "paper"]
     logging_on = data.draw(st.booleans(), label="loggingOn")
     n_ops = data.draw(st.integers(1, MAX_OPS), label="number of calls")
-    # NFTSMC1/2's equal-gain set is the paper set: the same FMU, the same GUID
-    same = frozenset({"twin"} | ({"other_guid"} if env["layouts"][law, "equal-gain"].guid
-                                 == lay.guid else set()))
-    m = Model(lay, logging_on, same)
+    # NFTSMC1/2's equal-gain set is the paper set (the same FMU, the same GUID): its
+    # instance's states are refused all the same, as another instance's
+    m = Model(lay, logging_on)
     ops, expects = [], []
     for i in range(n_ops):
         drawn = data.draw(st_op(m), label=f"draw {i}")
@@ -1364,7 +1386,17 @@ def _run_fuzz(env, law: str, n: int) -> None:
 
     stats: Counter = Counter()
     fuzz()
-    print(f"\n{law}: " + ", ".join(f"{k} {v}" for k, v in sorted(stats.items())))
+    print(f"\n{law} (FXSMC_FUZZ_SEED={FUZZ_SEED}): "
+          + ", ".join(f"{k} {v}" for k, v in sorted(stats.items())))
+
+
+def test_the_seed_is_fixed_unless_a_random_one_is_asked_for():
+    assert fuzz_seed(None) == fuzz_seed("") == DEFAULT_FUZZ_SEED
+    assert fuzz_seed("12345") == 12345
+    drawn = {fuzz_seed("random") for _ in range(4)}
+    assert len(drawn) > 1 and all(0 <= x < 2**32 for x in drawn)
+    if not os.environ.get("FXSMC_FUZZ_SEED"):
+        assert FUZZ_SEED == DEFAULT_FUZZ_SEED
 
 
 @pytest.mark.parametrize("law", support.LAWS)

@@ -32,7 +32,6 @@
 #define M_TERMINATED 8
 #define M_ANY (M_INSTANTIATED | M_INIT | M_STEP | M_TERMINATED)
 
-#define FX_STATE_MAGIC 0x46585354u /* "FXST" */
 /* fx_var_flags: an Integer (or Enumeration) variable, held as an exact double in vars[];
    a parameter that cannot change after initialization (variability fixed) */
 #define FX_FLAG_INTEGER 1
@@ -54,17 +53,15 @@ typedef struct {
     double x[FX_NX1];
 } fx_data;
 
-typedef struct {
-    unsigned magic;
-    char guid[sizeof FX_GUID]; /* the FMU the state belongs to: every fxsmc FMU has the same
-                                  magic, and another FMU's fx_data has another size */
+/* A state of fmi2GetFMUstate / fmi2DeSerializeFMUstate (FMI 3.0: FMUState): a copy of
+ * fx_data, on its instance's list of live states. A state belongs to the instance that
+ * made it (its memory comes from that instance's allocator, and FMI 2.0 hosts may give
+ * every instance its own): an instance takes only a pointer that is on its own list, found
+ * by comparing pointers, so a foreign or stale pointer is never read, written or freed. */
+typedef struct fx_snapshot {
+    struct fx_snapshot* next; /* the instance's next live state */
     fx_data d;
 } fx_snapshot;
-
-/* a live state of this FMU (any instance of it); states of other FMUs are refused */
-static int fx_own_state(const fx_snapshot* s) {
-    return s && s->magic == FX_STATE_MAGIC && memcmp(s->guid, FX_GUID, sizeof s->guid) == 0;
-}
 
 typedef struct {
     fx_data d;
@@ -81,6 +78,7 @@ typedef struct {
     /* the host's allocator pair (FMI 2.0, if it gives both), else calloc/free */
     void* (*alloc)(size_t n, size_t size);
     void (*dealloc)(void* p);
+    fx_snapshot* states; /* the live states this instance made (see fx_snapshot) */
     int log_calls;
     int log_warnings;
     double t_stop; /* the experiment's end as set up (or start + FX_DEFAULT_STOP): what
@@ -515,23 +513,44 @@ static int fx_do_step(fx_inst* c, const char* fn, double t, double h) {
     return FX_ST_OK;
 }
 
-/* A new snapshot (from the instance's allocator), or `*state` reused if it is one of ours. */
+/* Whether `s` is a live state of this instance: a pointer comparison, `s` is not read. */
+static int fx_own_state(const fx_inst* c, const void* s) {
+    const fx_snapshot* k;
+    for (k = c->states; k; k = k->next)
+        if ((const void*)k == s) return 1;
+    return 0;
+}
+
+#define FX_NOT_OURS "not a state of this instance (a state belongs to the instance that " \
+    "made it, until it is freed)"
+
+/* The snapshot to fill: `*state` if it is one of this instance's, else (NULL) a new one
+ * from the instance's allocator; a non-NULL `*state` that is not ours is refused, never
+ * overwritten. */
 static fx_snapshot* fx_snapshot_for(fx_inst* c, const char* fn, void** state) {
-    fx_snapshot* s = (fx_snapshot*)*state;
-    if (s && !fx_own_state(s)) {
-        FX_ERROR(c, "%s: *FMUState is not NULL and not a state of this FMU", fn);
+    fx_snapshot* s;
+    if (*state) {
+        if (fx_own_state(c, *state)) return (fx_snapshot*)*state;
+        FX_ERROR(c, "%s: *FMUState is not NULL and %s; it is left as it is", fn, FX_NOT_OURS);
         return NULL;
     }
+    s = (fx_snapshot*)c->alloc(1, sizeof(fx_snapshot));
     if (!s) {
-        s = (fx_snapshot*)c->alloc(1, sizeof(fx_snapshot));
-        if (!s) {
-            FX_ERROR(c, "%s: out of memory", fn);
-            return NULL;
-        }
-        s->magic = FX_STATE_MAGIC;
-        memcpy(s->guid, FX_GUID, sizeof s->guid);
+        FX_ERROR(c, "%s: out of memory", fn);
+        return NULL;
     }
+    s->next = c->states;
+    c->states = s;
     return s;
+}
+
+/* fmi2FreeInstance / fmi3FreeInstance: the states the host did not free go with it */
+static void fx_free_all_states(fx_inst* c) {
+    while (c->states) {
+        fx_snapshot* s = c->states;
+        c->states = s->next;
+        c->dealloc(s);
+    }
 }
 
 static int fx_get_state(fx_inst* c, const char* fn, void** state) {
@@ -549,8 +568,8 @@ static int fx_get_state(fx_inst* c, const char* fn, void** state) {
 
 static int fx_set_state(fx_inst* c, const char* fn, void* state) {
     fx_snapshot* s = (fx_snapshot*)state;
-    if (!fx_own_state(s)) {
-        FX_ERROR(c, "%s: not a state of this FMU", fn);
+    if (!fx_own_state(c, state)) {
+        FX_ERROR(c, "%s: %s", fn, FX_NOT_OURS);
         return FX_ST_ERROR;
     }
     if (!fx_state_ok(c, fn, &s->d)) return FX_ST_ERROR;
@@ -560,16 +579,32 @@ static int fx_set_state(fx_inst* c, const char* fn, void* state) {
 }
 
 static int fx_free_state(fx_inst* c, const char* fn, void** state) {
-    fx_snapshot* s;
+    fx_snapshot** link;
     if (!state || !*state) return FX_ST_OK;
-    s = (fx_snapshot*)*state;
-    if (!fx_own_state(s)) {
-        FX_ERROR(c, "%s: not a state of this FMU", fn);
+    for (link = &c->states; *link; link = &(*link)->next) {
+        if ((void*)*link == *state) {
+            fx_snapshot* s = *link;
+            *link = s->next;
+            c->dealloc(s);
+            *state = NULL;
+            return FX_ST_OK;
+        }
+    }
+    FX_ERROR(c, "%s: %s; it is not freed", fn, FX_NOT_OURS);
+    return FX_ST_ERROR;
+}
+
+/* fmi2SerializedFMUstateSize / fmi3SerializedFMUStateSize */
+static int fx_serial_size_of(fx_inst* c, const char* fn, void* state, size_t* size) {
+    if (!size) {
+        FX_ERROR(c, "%s: size is NULL", fn);
         return FX_ST_ERROR;
     }
-    s->magic = 0;
-    c->dealloc(s);
-    *state = NULL;
+    if (!fx_own_state(c, state)) {
+        FX_ERROR(c, "%s: %s", fn, FX_NOT_OURS);
+        return FX_ST_ERROR;
+    }
+    *size = fx_serial_size();
     return FX_ST_OK;
 }
 
@@ -579,8 +614,8 @@ static int fx_serialize(fx_inst* c, const char* fn, void* state, unsigned char* 
     unsigned char* p = buf;
     unsigned int len = (unsigned int)strlen(FX_GUID), nv = FX_NV, nx = FX_NX;
     int mode, x_valid;
-    if (!fx_own_state(s)) {
-        FX_ERROR(c, "%s: not a state of this FMU", fn);
+    if (!fx_own_state(c, state)) {
+        FX_ERROR(c, "%s: %s", fn, FX_NOT_OURS);
         return FX_ST_ERROR;
     }
     if (!buf || size < fx_serial_size()) {

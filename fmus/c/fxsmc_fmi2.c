@@ -131,6 +131,7 @@ void fmi2FreeInstance(fmi2Component comp) {
     fmi2CallbackFreeMemory dealloc;
     if (!c) return;
     FX_CALL(c, "fmi2FreeInstance()");
+    fx_free_all_states(c);
     dealloc = c->dealloc;
     dealloc(c->name);
     dealloc(c);
@@ -354,13 +355,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate* FMUstate) {
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t* size) {
     FX_ENTER("fmi2SerializedFMUstateSize", M_ANY);
-    (void)FMUstate;
-    if (!size) {
-        FX_ERROR(c, "fmi2SerializedFMUstateSize: size is NULL");
-        return fmi2Error;
-    }
-    *size = fx_serial_size();
-    return fmi2OK;
+    return (fmi2Status)fx_serial_size_of(c, "fmi2SerializedFMUstateSize", FMUstate, size);
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,

@@ -267,6 +267,7 @@ void fmi3FreeInstance(fmi3Instance instance) {
     fx_inst* c = (fx_inst*)instance;
     if (!c) return;
     FX_CALL(c, "fmi3FreeInstance()");
+    fx_free_all_states(c);
     c->dealloc(c->name);
     c->dealloc(c);
 }
@@ -457,12 +458,7 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState* FMUState) {
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
                                       size_t* size) {
     FX_ENTER("fmi3SerializedFMUStateSize", M_ANY);
-    if (!size) {
-        FX_ERROR(c, "fmi3SerializedFMUStateSize: size is NULL");
-        return fmi3Error;
-    }
-    *size = fx_serial_size();
-    return fmi3OK;
+    return (fmi3Status)fx_serial_size_of(c, "fmi3SerializedFMUStateSize", FMUState, size);
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
