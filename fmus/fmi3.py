@@ -1,14 +1,19 @@
 """The FMI 3.0 form of an `FMUSpec`: array variables, modelDescription, C tables, build file.
 
 The FMI 2.0 FMU's scalars `q[1]` .. `q[n]` become one Float64 array `q` with a
-`<Dimension>` (the structural parameter `n`, the number of joints, fixed by the build;
-the tool point `x`, `x_d` have the fixed dimension 3). Both FMUs of a component share the
-C core, so an FMI 3.0 array is just a run of the FMI 2.0 value array:
+`<Dimension valueReference=...>` of `n`, the number of joints (the tool point `x`, `x_d`
+have the fixed dimension 3). The build fixes n, so it is a UInt64 constant (causality
+local), not a structural parameter: FMI 3.0 lets a Dimension refer to either, and a
+structural parameter is one the importer may change in Configuration Mode. `n` is declared
+first, before every array it sizes: importers such as the Reference FMUs' fmusim resolve a
+Dimension's value reference while they read the variable list. Both FMUs of a component
+share the C core, so an FMI 3.0 array is just a run of the FMI 2.0 value array:
 
     FMI 3.0 vr k  ->  elements vars[off_k .. off_k + len_k - 1]   (row-major = joint order)
 
 Value references: the arrays and scalars in the FMI 2.0 order (inputs, outputs,
-parameters), then `n`. Integer parameters are Int32, Enumerations use Int64 (FMI 3.0).
+parameters), then `time` and `n` (declared first in modelDescription.xml, its value
+reference last). Integer parameters are Int32, Enumerations use Int64 (FMI 3.0).
 """
 
 from __future__ import annotations
@@ -106,10 +111,16 @@ def variables3(spec: FMUSpec) -> list[Variable3]:
                          causality="independent", variability="continuous",
                          description="simulation time (the current communication point)"))
     out.append(Variable3(name=N_NAME, vr=len(out), type="UInt64", elements=(),
-                         causality="structuralParameter", variability="fixed",
+                         causality="local", variability="constant",
                          description="number of joints: the size of the per-joint arrays "
-                                     "(fixed by the build)"))
+                                     "(a constant of the build)"))
     return out
+
+
+def declaration_order(vs: list[Variable3]) -> list[Variable3]:
+    """The variables in modelDescription.xml's order: `n` first (every Dimension that
+    refers to it comes after it), then the others in value-reference order."""
+    return [v for v in vs if v.name == N_NAME] + [v for v in vs if v.name != N_NAME]
 
 
 def _num(x: float) -> str:
@@ -190,7 +201,7 @@ def model_description3_xml(spec: FMUSpec, token: str, *, generation_tool: str,
     vs = variables3(spec)
     n_vr = vs[-1].vr
     mv = ET.SubElement(root, "ModelVariables")
-    for v in vs:
+    for v in declaration_order(vs):
         attrs = {"name": v.name, "valueReference": str(v.vr), "description": v.description,
                  "causality": v.causality, "variability": v.variability}
         first = v.elements[0] if v.elements else None

@@ -57,7 +57,7 @@ def test_fmi3_model_description_has_arrays_units_and_structure(fx3):
     assert cs["canGetAndSetFMUState"] == cs["canSerializeFMUState"] == "true"
     assert cs["providesIntermediateUpdate"] == cs["hasEventMode"] == "false"
     v = {x.name: x for x in md.modelVariables}
-    assert v["n"].causality == "structuralParameter" and int(v["n"].start) == 3
+    assert v["n"].variability == "constant" and int(v["n"].start) == 3  # not structural
     for name in ("q", "dq", "q_d", "dq_d", "ddq_d", "tau", "s", "v2_hat", "Gamma"):
         assert [d.variable.name for d in v[name].dimensions] == ["n"], name
     assert v["q"].unit == "rad" and v["q"].displayUnit == "deg"
@@ -233,14 +233,15 @@ def test_debug_logging_categories_as_in_fmi2(fx3):
         assert s.messages[n0:] == []
 
 
-def test_wrong_counts_types_and_structural_parameter_are_refused(fx3):
+def test_wrong_counts_types_and_setting_n_are_refused(fx3):
     with _session(fx3) as s:
         q = _vr(s, "q")
         assert _status(s, "fmi3SetFloat64", _vrs(q), 1, _f64([0.1, 0.2]), 2) == 3
         assert "nValues = 2, but the 1 value references have 3 elements" in s.errors()[-1]
-        n = (ctypes.c_uint64 * 1)(4)
-        assert _status(s, "fmi3SetUInt64", _vrs(_vr(s, "n")), 1, n, 1) == 3
-        assert "structural parameter n is fixed at 3" in s.errors()[-1]
+        for value in (4, 3):  # n is a constant: not even its own value is set
+            n = (ctypes.c_uint64 * 1)(value)
+            assert _status(s, "fmi3SetUInt64", _vrs(_vr(s, "n")), 1, n, 1) == 3
+            assert "n is a constant (the number of joints, 3" in s.errors()[-1]
         assert _status(s, "fmi3SetFloat64", _vrs(_vr(s, "tau")), 1, _f64([0.0] * 3), 3) == 3
         assert "is an output and cannot be set" in s.errors()[-1]
 

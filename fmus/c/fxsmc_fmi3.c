@@ -5,7 +5,7 @@
  * glue, see fxsmc_fmi2.c) plus the FMI 3.0 variable table
  *
  *   FX3_NV          number of FMI 3.0 variables (value references 0 .. FX3_NV - 1)
- *   FX3_N           the structural parameter n (the number of joints)
+ *   FX3_N           n, the number of joints (a UInt64 constant of the FMU)
  *   fx3_off[]       first index of the variable's elements in fx_data.vars (-1: n itself,
  *                   -2: time, the independent variable)
  *   fx3_len[]       its number of elements (1 for a scalar)
@@ -125,14 +125,10 @@ static fmi3Status fx3_set(fx_inst* c, const char* fn, const fmi3ValueReference v
             FX_ERROR(c, "%s: time is the independent variable and cannot be set", fn);
             return fmi3Error;
         }
-        if (fx3_off[vr[i]] == -1) { /* n: fixed at build time; its own value is accepted */
-            if (value[m] != (double)FX3_N) {
-                FX_ERROR(c, "%s: the structural parameter n is fixed at %d by the build (the "
-                         "arm's joints); %.17g is refused", fn, FX3_N, value[m]);
-                return fmi3Error;
-            }
-            m++;
-            continue;
+        if (fx3_off[vr[i]] == -1) { /* n: a constant, which FMI 3.0 never lets be set */
+            FX_ERROR(c, "%s: n is a constant (the number of joints, %d, fixed by the build) "
+                     "and cannot be set (%.17g given)", fn, FX3_N, value[m]);
+            return fmi3Error;
         }
         for (j = 0; j < fx3_len[vr[i]]; j++) {
             if (k == (size_t)FX_NV) {
@@ -323,13 +319,13 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
 /* ---------------------------------------------------------------------------------------
  * variables: Float64 (arrays), Int32 and Enumeration (parameters), UInt64 (n) */
 
-#define FX3_GET_AS(TYPE, KIND, CTYPE)                                                      \
+#define FX3_GET_AS(TYPE, KIND, CTYPE, ALLOWED)                                             \
     fmi3Status fmi3Get##TYPE(fmi3Instance instance, const fmi3ValueReference vr[],          \
                              size_t nvr, CTYPE values[], size_t nValues) {                  \
         double buf[FX_NV + 1];                                                              \
         fmi3Status st;                                                                      \
         size_t i;                                                                           \
-        FX_ENTER("fmi3Get" #TYPE, M_INIT | M_STEP | M_TERMINATED);                          \
+        FX_ENTER("fmi3Get" #TYPE, ALLOWED);                                                 \
         if (nValues > (size_t)FX_NV + 1) {                                                  \
             FX_ERROR(c, "fmi3Get" #TYPE ": %u values for %d elements", (unsigned)nValues,   \
                      FX_NV + 1);                                                            \
@@ -379,11 +375,13 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     return fx3_set(c, fn, vr, nvr, values, nValues, FX3_FLOAT64);
 }
 
-FX3_GET_AS(Int32, FX3_INT32, fmi3Int32)
+FX3_GET_AS(Int32, FX3_INT32, fmi3Int32, M_INIT | M_STEP | M_TERMINATED)
 FX3_SET_AS(Int32, FX3_INT32, fmi3Int32, M_INSTANTIATED | M_INIT | M_STEP)
-FX3_GET_AS(Int64, FX3_ENUM, fmi3Int64)
+FX3_GET_AS(Int64, FX3_ENUM, fmi3Int64, M_INIT | M_STEP | M_TERMINATED)
 FX3_SET_AS(Int64, FX3_ENUM, fmi3Int64, M_INSTANTIATED | M_INIT | M_STEP)
-FX3_GET_AS(UInt64, FX3_UINT64, fmi3UInt64)
+/* UInt64: n only, a constant: readable in every state (FMI 3.0 allows fmi3Get in the
+   instantiated state; the other types are read from initialization mode on, as in FMI 2.0) */
+FX3_GET_AS(UInt64, FX3_UINT64, fmi3UInt64, M_ANY)
 FX3_SET_AS(UInt64, FX3_UINT64, fmi3UInt64, M_INSTANTIATED | M_INIT | M_STEP)
 
 /* the types this FMU has no variables of: nothing to get or set */
@@ -519,8 +517,12 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
                "fmi3ExitInitializationMode");
 }
 
+/* FMI 3.0: "fmi3EnterConfigurationMode must not be called if the FMU contains no structural
+   parameter"; this one has none (n is a constant), so the call is refused and changes
+   nothing. */
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
-    FX3_REFUSE("nothing to configure: the structural parameter n is fixed by the build");
+    FX3_REFUSE("not allowed: the FMU has no structural parameters (n, the number of joints, "
+               "is a constant of the build), and FMI 3.0 has no Configuration Mode then");
 }
 
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
