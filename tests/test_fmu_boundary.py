@@ -571,12 +571,11 @@ def test_set_fmu_state_revalidates_and_leaves_the_instance_as_it_was(session_of)
                     ("time", ctypes.c_double), ("h_last", ctypes.c_double),
                     ("vars", ctypes.c_double * n_vars), ("x", ctypes.c_double * n_x)]
 
-    class Snapshot(ctypes.Structure):  # fx_snapshot of fxsmc_fmi2.c
-        _fields_ = [("magic", ctypes.c_uint), ("guid", ctypes.c_char * (len(s.md.guid) + 1)),
-                    ("d", Data)]
+    class Snapshot(ctypes.Structure):  # fx_snapshot of fxsmc_core.c
+        _fields_ = [("next", ctypes.c_void_p), ("d", Data)]
 
     snap = Snapshot.from_address(state.value)
-    assert snap.magic == 0x46585354 and snap.guid == s.md.guid.encode()  # the layout
+    assert snap.d.mode == 4 and snap.d.x_valid == 1  # the layout: step mode, x formed
     assert snap.d.time == pytest.approx(20 * support.H, abs=1e-15)
     for field_, index, value, fragment in [
         ("vars", s.vr["uncertainty_scale"], 1.0, "FxNTSMC.uncertainty_scale = 1 violates"),
