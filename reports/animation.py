@@ -20,13 +20,24 @@ from typing import Any, Final
 
 import numpy as np
 
-from reports.figures import COLORS, DRAW_ORDER
+from reports.figures import ALPHA, COLORS, DRAW_ORDER, WIDTH
 
 RATE_HZ: Final = 25.0
 STILL_TIMES_S: Final = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 _AZIMUTH_DEG: Final = -55.0
 _ELEVATION_DEG: Final = 22.0
 _REF_POINTS: Final = 400
+# Dash patterns per law, in units of the arm's line width (SVG stroke-dasharray): NFTSMC1
+# and NFTSMC2 follow nearly the same path, so NFTSMC1 is drawn wide and translucent and
+# NFTSMC2 dashed on top of it; both stay visible where they coincide.
+DASHES: Final = {"NFTSMC2": (2.5, 1.5)}
+
+
+def arm_style(law: str) -> dict[str, Any]:
+    """How `law`'s arm is drawn: {"color", "width" (x the base width), "opacity",
+    "dash" (dash pattern in widths; empty: solid)}, shared by the page and the clip."""
+    return {"color": COLORS.get(law, "#000"), "width": WIDTH.get(law, 1.0),
+            "opacity": ALPHA.get(law, 0.85), "dash": list(DASHES.get(law, ()))}
 
 
 def _view(points: np.ndarray) -> np.ndarray:
@@ -84,8 +95,9 @@ def arm_animation(mcaps: Mapping[str, str | Path], pset: str) -> dict[str, Any] 
 
     data = {"t": np.round(t, 3).tolist(), "box": [round(b, 4) for b in box], "ref": q(ref),
             "arms": {law: q(a[:K]) for law, a in arms.items()},
-            "colors": {law: COLORS.get(law, "#000") for law in arms}}
-    laws = [{"law": law, "color": COLORS.get(law, "#000")} for law in arms]
+            "colors": {law: COLORS.get(law, "#000") for law in arms},
+            "styles": {law: arm_style(law) for law in arms}}
+    laws = [{"law": law, **arm_style(law)} for law in arms]
     return {"id": f"anim-{pset}", "pset": pset, "json": json.dumps(data, separators=(",", ":")),
             "laws": laws, "absent": absent, "svg_strip": _still_strip(data),
             "duration_s": float(t[-1]) if len(t) else 0.0}
@@ -109,8 +121,12 @@ def _still_strip(data: dict) -> str:
         k = int(np.argmin(np.abs(t - ts)))
         parts = [_polyline(data["ref"][::2], "#999", w * 0.6)]
         for law, arm in data["arms"].items():
-            parts.append(_polyline(arm[k], data["colors"][law], w * 1.6,
-                                   'stroke-opacity="0.85"'))
+            st = data["styles"][law]
+            width = w * 1.6 * st["width"]
+            dash = (f' stroke-dasharray="{" ".join(f"{d * width:.4f}" for d in st["dash"])}"'
+                    if st["dash"] else "")
+            parts.append(_polyline(arm[k], st["color"], width,
+                                   f'stroke-opacity="{st["opacity"]}"{dash}'))
         cells.append(
             f'<figure class="still"><svg viewBox="{" ".join(f"{b:.4f}" for b in box)}" '
             f'width="150" height="{150 * box[3] / box[2]:.0f}" role="img" '

@@ -23,6 +23,32 @@ class Verdict:
     verdict: str
     evidence: str
     figure: str  # anchor of the figure in the report
+    rule: str = ""  # how the verdict follows from the numbers, shown beside it
+
+
+CONVERGENCE_RULE = (
+    "holds if every FxNTSMC run of the initial-condition study and the paper case, with the "
+    "paper's set, settles (|e| ≤ 1e-3 rad for good) within its own Eq. 23 bound + 2 s for "
+    "the reaching phase; partly if that is true only with the equal-gain set; otherwise "
+    "does not hold")
+OBSERVER_RULE = (
+    "observer RMSE over [2, 20] s / RMS of the true δ, worst joint, in the paper case: holds "
+    "if below 5 % with the paper's gains and with equal gain (each set that was run); "
+    "partly if below 5 % only with the paper's gains (the accuracy then depends on the "
+    "controller's switching gain), or below 25 % with them; does not hold otherwise")
+CHATTERING_RULE = (
+    "holds if FxNTSMC's chattering (sum over joints) is below 10 % of the better baseline's "
+    "with the paper's gains and at equal switching gain; partly if only with the paper's "
+    "gains; otherwise does not hold")
+FIXED_TIME_RULE = (
+    "holds if every FxNTSMC run of the initial-condition study (paper's set) settles and the "
+    "settling time grows by less than 15 % from the second-largest to the largest initial "
+    "error; partly if that is true only with the equal-gain set; otherwise does not hold; "
+    "not tested with fewer than three initial conditions")
+ACCURACY_RULE = (
+    "holds if FxNTSMC's joint RMSE (norm over joints) in the paper case is below both "
+    "baselines' with the paper's gains; partly if only at equal switching gain; otherwise "
+    "does not hold")
 
 
 def _study(df, *studies):
@@ -112,32 +138,45 @@ def claim_convergence(df: pd.DataFrame) -> Verdict:
     verdict = HOLDS if ok["paper"] else (PARTLY if ok["equal-gain"] else FAILS)
     if out["paper"][0] == 0:
         verdict = UNKNOWN
-    return Verdict(claim, verdict, ev, "settle-vs-ic")
+    return Verdict(claim, verdict, ev, "settle-vs-ic", CONVERGENCE_RULE)
 
 
 def claim_observer(df: pd.DataFrame, delta_rms: dict[str, float]) -> Verdict:
-    """Rule: holds if the FxDO's RMSE over [2, 20] s is below 5 % of the RMS of the true
-    lumped uncertainty on every joint in the paper case (paper gains); partly if below 25 %."""
+    """Rule: OBSERVER_RULE. The paper's claim (Section 3.2, Figure 4) is that the FxDO
+    estimates the lumped uncertainty accurately; Theorem 2 assumes |dδ/dt| < q̄. The
+    equal-gain run is the same robot and reference with a larger switching gain: if the
+    estimate is accurate only with the small one, the claim holds only in part."""
     claim = "The FxDO accurately approximates the lumped uncertainty within a fixed time."
     r = _row(df, "FxNTSMC")
     if r is None or r["status"] != "completed" or not delta_rms:
-        return Verdict(claim, UNKNOWN, "the paper case of FxNTSMC was not run", "fig4")
+        return Verdict(claim, UNKNOWN, "the paper case of FxNTSMC was not run", "fig4",
+                       OBSERVER_RULE)
     joints = joint_indices(r.index, "observer_rmse_")
-    ratios = [float(r[f"observer_rmse_{i}"]) / delta_rms[f"paper/{i}"] for i in joints]
+    worst = max(float(r[f"observer_rmse_{i}"]) / delta_rms[f"paper/{i}"] for i in joints)
     r2 = _row(df, "FxNTSMC", "equal-gain")
-    extra = ""
+    worst2 = None
     if r2 is not None and r2["status"] == "completed" and "equal-gain/1" in delta_rms:
-        ratios2 = [float(r2[f"observer_rmse_{i}"]) / delta_rms[f"equal-gain/{i}"]
-                   for i in joint_indices(r2.index, "observer_rmse_")]
-        extra = (f"; with equal-gain {fmt_number(100 * max(ratios2))} % (the 13.1 rad/s² "
-                 f"switching makes the true δ chatter through its 0.2·M·p̈ part, which no "
-                 f"smooth estimate follows)")
-    worst = max(ratios)
-    verdict = HOLDS if worst < 0.05 else (PARTLY if worst < 0.25 else FAILS)
+        worst2 = max(float(r2[f"observer_rmse_{i}"]) / delta_rms[f"equal-gain/{i}"]
+                     for i in joint_indices(r2.index, "observer_rmse_"))
     ev = (f"observer RMSE / RMS(δ) over [2, 20] s, worst joint: {fmt_number(100 * worst)} % "
-          f"with the paper's gains{extra}. Alone on a synthetic plant its settling time stays "
-          f"below 0.5 s for initial errors from 1e-2 to 1e3 (tests/test_controllers.py).")
-    return Verdict(claim, verdict, ev, "fig4")
+          f"with the paper's gains (B = 0.1)")
+    if worst2 is None:
+        ev += "; equal gain not run"
+    else:
+        ev += f"; {fmt_number(100 * worst2)} % with equal gain (B = 13.1)"
+        if worst2 >= 0.05:
+            ev += (": the 13.1 rad/s² switching makes the true δ chatter through its "
+                   "0.2·M·p̈ part, faster than Theorem 2's |dδ/dt| < q̄ allows and than any "
+                   "smooth estimate follows")
+    if worst < 0.05 and (worst2 is None or worst2 < 0.05):
+        verdict = HOLDS
+    elif worst < 0.25:
+        verdict = PARTLY
+    else:
+        verdict = FAILS
+    ev += (". Alone on a synthetic plant its settling time stays below 0.5 s for initial "
+           "errors from 1e-2 to 1e3 (tests/test_controllers.py).")
+    return Verdict(claim, verdict, ev, "fig4", OBSERVER_RULE)
 
 
 def claim_chattering(df: pd.DataFrame) -> Verdict:
@@ -152,7 +191,8 @@ def claim_chattering(df: pd.DataFrame) -> Verdict:
             continue
         vals[pset] = {law: _sum(v, "chattering_") for law, v in rows.items()}
     if "paper" not in vals:
-        return Verdict(claim, UNKNOWN, "the paper case was not run for all laws", "fig8")
+        return Verdict(claim, UNKNOWN, "the paper case was not run for all laws", "fig8",
+                       CHATTERING_RULE)
 
     def ratio(p):
         v = vals[p]
@@ -167,7 +207,7 @@ def claim_chattering(df: pd.DataFrame) -> Verdict:
     verdict = HOLDS if ok_paper and ok_equal else (PARTLY if ok_paper else FAILS)
     if verdict == PARTLY:
         ev += ": the reduction comes with the smaller switching gain, not from the law itself"
-    return Verdict(claim, verdict, ev + ".", "fig8")
+    return Verdict(claim, verdict, ev + ".", "fig8", CHATTERING_RULE)
 
 
 def claim_fixed_time_bound(df: pd.DataFrame) -> Verdict:
@@ -189,7 +229,8 @@ def claim_fixed_time_bound(df: pd.DataFrame) -> Verdict:
         res[pset] = sorted(((float(r["initial_error_norm"]), _settle(r))
                             for _, r in rows.iterrows()), key=lambda p: p[0])
     if len(res["paper"]) < 3:
-        return Verdict(claim, UNKNOWN, "the initial-condition study was not run", "settle-vs-ic")
+        return Verdict(claim, UNKNOWN, "the initial-condition study was not run", "settle-vs-ic",
+                       FIXED_TIME_RULE)
 
     def ok(pts):
         if len(pts) < 3 or any(t is None for _, t in pts):
@@ -207,7 +248,7 @@ def claim_fixed_time_bound(df: pd.DataFrame) -> Verdict:
           f"constant of the design; only the sliding phase has one (Eq. 23: "
           f"{_bounds_text(used)}).")
     verdict = HOLDS if ok(res["paper"]) else (PARTLY if ok(res["equal-gain"]) else FAILS)
-    return Verdict(claim, verdict, ev, "settle-vs-ic")
+    return Verdict(claim, verdict, ev, "settle-vs-ic", FIXED_TIME_RULE)
 
 
 def claim_accuracy(df: pd.DataFrame) -> Verdict:
@@ -221,7 +262,8 @@ def claim_accuracy(df: pd.DataFrame) -> Verdict:
         if all(v is not None and v["status"] == "completed" for v in rows.values()):
             out[pset] = {law: _joint_norm(v) for law, v in rows.items()}
     if "paper" not in out:
-        return Verdict(claim, UNKNOWN, "the paper case was not run for all laws", "fig7")
+        return Verdict(claim, UNKNOWN, "the paper case was not run for all laws", "fig7",
+                       ACCURACY_RULE)
 
     def best(p):
         v = out[p]
@@ -236,7 +278,7 @@ def claim_accuracy(df: pd.DataFrame) -> Verdict:
     ev += ". The paper reports about 1.6e-8 rad per joint for FxNTSMC."
     verdict = HOLDS if best("paper") else (
         PARTLY if "equal-gain" in out and best("equal-gain") else FAILS)
-    return Verdict(claim, verdict, ev, "fig7")
+    return Verdict(claim, verdict, ev, "fig7", ACCURACY_RULE)
 
 
 def all_verdicts(df: pd.DataFrame, delta_rms: dict[str, float]) -> list[Verdict]:
@@ -267,7 +309,8 @@ def claim_robustness(summary: pd.DataFrame | None) -> Verdict:
     if fx is None or fx.empty or int(fx.iloc[0]["n"]) < MC_MIN_SAMPLES:
         n = 0 if fx is None or fx.empty else int(fx.iloc[0]["n"])
         return Verdict(claim, UNKNOWN, f"the Monte Carlo study has {n} FxNTSMC sample(s) "
-                       f"with the paper's set (at least {MC_MIN_SAMPLES} needed)", "monte-carlo")
+                       f"with the paper's set (at least {MC_MIN_SAMPLES} needed)", "monte-carlo",
+                       ROBUSTNESS_RULE)
     f = fx.iloc[0]
     rate = float(f["success_rate"])
 
@@ -293,4 +336,4 @@ def claim_robustness(summary: pd.DataFrame | None) -> Verdict:
         verdict = PARTLY
     else:
         verdict = FAILS
-    return Verdict(claim, verdict, ev + ".", "monte-carlo")
+    return Verdict(claim, verdict, ev + ".", "monte-carlo", ROBUSTNESS_RULE)

@@ -3,8 +3,10 @@ along the reference, as an animated GIF (matplotlib's animation writer through P
 matplotlib already depends on).
 
 The frames are those of the report's animation (`reports.animation.arm_animation`: the
-recordings' /tf link frames, the same oblique view); the clip shows the first `CLIP_S` seconds
-(the transient, where the laws differ visibly) at `FPS` frames per second, in real time.
+recordings' /tf link frames, the same oblique view, the same line styles: NFTSMC1 wide and
+translucent under NFTSMC2's dashes, since the two nearly coincide); the clip shows the whole
+run by default (`clip_s`: its first seconds only, e.g. the transient) at `FPS` frames per
+second, in real time.
 """
 
 from __future__ import annotations
@@ -25,13 +27,13 @@ from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from plant.files import atomic_write_bytes  # noqa: E402
 from reports.animation import arm_animation  # noqa: E402
 
-CLIP_S: Final = 8.0
-FPS: Final = 12.5
+CLIP_S: Final = None  # the whole run; a number: its first CLIP_S seconds
+FPS: Final = 10.0
 TRAIL_S: Final = 2.0
 
 
 def paper_clip(mcaps: Mapping[str, str | Path], out_gif: str | Path, pset: str = "paper",
-               clip_s: float = CLIP_S, fps: float = FPS) -> Path:
+               clip_s: float | None = CLIP_S, fps: float = FPS) -> Path:
     """Write the clip of ``mcaps`` (law -> recording) to ``out_gif``, atomically.
 
     Raises ValueError when no recording has link frames (nothing to show)."""
@@ -42,7 +44,8 @@ def paper_clip(mcaps: Mapping[str, str | Path], out_gif: str | Path, pset: str =
     t = np.asarray(data["t"])
     step = float(np.diff(t).mean()) if t.size > 1 else 1.0
     every = max(1, int(round(1.0 / (fps * step))))
-    ks = np.flatnonzero(t <= clip_s + 1e-9)[::every]
+    end = float(t[-1]) if clip_s is None else float(clip_s)
+    ks = np.flatnonzero(t <= end + 1e-9)[::every]
     trail_n = int(round(TRAIL_S / step))
     x0, y0, w, h = data["box"]
     fig, ax = plt.subplots(figsize=(4.8, 4.8 * h / w + 0.5), dpi=80)
@@ -54,9 +57,12 @@ def paper_clip(mcaps: Mapping[str, str | Path], out_gif: str | Path, pset: str =
     ax.plot(ref[:, 0], ref[:, 1], color="#999", lw=1)
     lines = {}
     for law, arm in data["arms"].items():
-        color = data["colors"][law]
+        st = data["styles"][law]
+        color = st["color"]
         trail, = ax.plot([], [], color=color, lw=0.8, alpha=0.6)
-        body, = ax.plot([], [], color=color, lw=3, alpha=0.85, marker="o", ms=3, label=law)
+        body, = ax.plot([], [], color=color, lw=2.6 * st["width"], alpha=st["opacity"],
+                        ls=(0, tuple(st["dash"])) if st["dash"] else "-", marker="o",
+                        ms=2 + 1.5 * st["width"], label=law)
         lines[law] = (np.asarray(arm), trail, body)
     ax.legend(loc="lower center", ncol=len(lines), frameon=False, fontsize=8,
               bbox_to_anchor=(0.5, -0.08))
@@ -78,10 +84,13 @@ def paper_clip(mcaps: Mapping[str, str | Path], out_gif: str | Path, pset: str =
         return atomic_write_bytes(out_gif, gif.read_bytes())
 
 
-def clip_step(mcaps: dict[str, str], out: str, log: str) -> None:
-    """The workflow's step: mcaps '<law>/paper' -> recording."""
+def clip_step(mcaps: dict[str, str], out: str, log: str, clip_s: float | None = CLIP_S
+              ) -> None:
+    """The workflow's step: mcaps '<law>/paper' -> recording; clip_s: the config's
+    `figures: {clip_s: S}` (None: the whole run)."""
     from plant.files import append_log
 
     runs = {k.split("/")[0]: p for k, p in mcaps.items()}
-    path = paper_clip(runs, out)
-    append_log(log, f"clip of {sorted(runs)}: {path} ({path.stat().st_size} bytes)")
+    path = paper_clip(runs, out, clip_s=clip_s)
+    span = "the whole run" if clip_s is None else f"0-{clip_s:g} s"
+    append_log(log, f"clip of {sorted(runs)} ({span}): {path} ({path.stat().st_size} bytes)")

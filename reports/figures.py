@@ -2,11 +2,17 @@
 
 Every function takes already-read data (DataFrames from `cosim.recording.read_run`) and
 writes `<stem>.png` and `<stem>.svg` atomically; it returns the paths. The sweep figures
-(from the Table 4 frame) are in reports/sweep_figures.py.
+(from the Table 4 frame) are in reports/sweep_figures.py, Figures 3 and 4 (the observer's
+estimates with their errors) in reports/observer_figures.py.
 
 Style rules: each law has a colour and a line style (NFTSMC2 dashed, so that it stays
-visible where it lies on NFTSMC1); legends sit below the panels, never on the data; small
-errors are shown as |e| on a log axis whose range comes from the data.
+visible where it lies on NFTSMC1; where whole paths overlap, NFTSMC1 is also drawn wider
+underneath); legends sit below the panels, never on the data; small errors are shown as
+|e| on a log axis whose range comes from the data; a signal that switches every step is
+drawn as its envelope per window, never sample by sample over a whole run.
+
+Resolution: PNGs at `DPI` (110) unless `set_dpi` (the workflow's `figures: {dpi: N}`) asks
+for another, e.g. 300 for print; the SVGs are vector graphics either way.
 """
 
 from __future__ import annotations
@@ -27,11 +33,36 @@ COLORS = {"FxNTSMC": "#c0392b", "NFTSMC1": "#2471a3", "NFTSMC2": "#229954", "ref
 LINESTYLES = {"FxNTSMC": "-", "NFTSMC1": "-", "NFTSMC2": (0, (5, 2.5))}
 MARKERS = {"FxNTSMC": "o", "NFTSMC1": "s", "NFTSMC2": "^"}
 DRAW_ORDER = ("NFTSMC1", "NFTSMC2", "FxNTSMC")  # the proposed law on top
+# Line width multipliers: NFTSMC1, drawn first, is wide and translucent so that NFTSMC2's
+# dashes on top of it leave it visible where the two coincide (paths, the animation).
+WIDTH = {"NFTSMC1": 2.4, "NFTSMC2": 1.2, "FxNTSMC": 1.0}
+ALPHA = {"NFTSMC1": 0.55, "NFTSMC2": 0.95, "FxNTSMC": 0.95}
+DPI = 110
+DPI_RANGE = (50, 1200)
 SET_TITLES = {"paper": "paper gains (Table 3)",
               "equal-gain": "equal-gain set (FxNTSMC's B = 13.1, the baselines' q̄ + B)"}
-plt.rcParams.update({"figure.dpi": 110, "savefig.dpi": 110, "font.size": 9,
+plt.rcParams.update({"figure.dpi": DPI, "savefig.dpi": DPI, "font.size": 9,
                      "axes.grid": True, "grid.alpha": 0.3, "svg.hashsalt": "fxsmc",
                      "svg.fonttype": "none"})
+
+
+def set_dpi(dpi: int | None) -> int:
+    """The PNGs' resolution from now on (None: `DPI`); returns it. Raises ValueError for
+    anything but a whole number in `DPI_RANGE`."""
+    if dpi is None:
+        dpi = DPI
+    if isinstance(dpi, bool) or not isinstance(dpi, int) or not (
+            DPI_RANGE[0] <= dpi <= DPI_RANGE[1]):
+        raise ValueError(f"figures.dpi: {dpi!r} is not a whole number of dots per inch in "
+                         f"{DPI_RANGE[0]}..{DPI_RANGE[1]}")
+    plt.rcParams["savefig.dpi"] = dpi
+    return dpi
+
+
+def configure(config: dict | None) -> int:
+    """`set_dpi` from a workflow config's `figures: {dpi: N}` (absent: `DPI`)."""
+    figures = (config or {}).get("figures") or {}
+    return set_dpi(figures.get("dpi") if isinstance(figures, dict) else figures)
 
 
 def style(law: str, **kw) -> dict:
@@ -89,73 +120,65 @@ def log_floor(series) -> float:
     return float(10 ** (np.floor(np.log10(min(medians))) - 1))
 
 
-def fig3_velocity(frames: Mapping, stem) -> list[Path]:
-    """Measured joint velocity and the FxDO's estimate v2_hat (Figure 3)."""
-    js, ob = frames["/joint_state"], frames["/observer"]
-    t = js["t"].to_numpy()
-    dq, vh = _cols(js, "dq"), _cols(ob, "v2_hat")
-    n = dq.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n), sharex=True, layout="constrained")
-    axes = np.atleast_1d(axes)
-    for i, ax in enumerate(axes):
-        ax.plot(t, dq[:, i], color=COLORS["ref"], lw=1.2, label="measured $\\dot p$")
-        ax.plot(t, vh[:, i], color=COLORS["FxNTSMC"], lw=0.9, ls="--",
-                label="observed $\\hat v_2$")
-        ax.set_ylabel(f"joint {i + 1} (rad/s)")
-    axes[-1].set_xlabel("t (s)")
-    title(fig, "Figure 3: measured velocity and the observer's estimate (FxNTSMC)", "paper")
-    legend_below(fig, axes[0])
-    return save(fig, stem)
-
-
-def fig4_uncertainty(frames: Mapping, stem) -> list[Path]:
-    """True lumped uncertainty delta and the FxDO's estimate delta_hat (Figure 4)."""
-    un, ob = frames["/uncertainty"], frames["/observer"]
-    t = un["t"].to_numpy()
-    d, dh = _cols(un, "delta"), _cols(ob, "delta_hat")
-    n = d.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(7, 1.9 * n), sharex=True, layout="constrained")
-    axes = np.atleast_1d(axes)
-    for i, ax in enumerate(axes):
-        ax.plot(t, d[:, i], color=COLORS["ref"], lw=0.8, label="true $\\delta$")
-        ax.plot(t, dh[:, i], color=COLORS["FxNTSMC"], lw=0.9, ls="--",
-                label="estimate $\\hat\\delta$")
-        lo, hi = np.percentile(np.concatenate([d[:, i], dh[:, i]]), [0.5, 99.5])
-        pad = 0.15 * (hi - lo + 1e-9)
-        ax.set_ylim(lo - pad, hi + pad)
-        ax.set_ylabel(f"joint {i + 1} (rad/s²)")
-    axes[-1].set_xlabel("t (s)")
-    title(fig, "Figure 4: lumped uncertainty and its estimate (FxNTSMC; y range: 0.5-99.5 %)",
-          "paper")
-    legend_below(fig, axes[0])
-    return save(fig, stem)
-
-
 def fig5_path3d(runs: Mapping[str, Mapping], stem, pset: str = "paper") -> list[Path]:
-    """The reference circle and the tool paths of the three laws (Figure 5)."""
-    fig = plt.figure(figsize=(6.5, 5.8), layout="constrained")
+    """The reference circle and the tool paths of the three laws (Figure 5).
+
+    The laws' paths coincide for most of the run, so each is told apart by colour, line
+    style, width (NFTSMC1 wide and translucent underneath) and its marker every
+    `len / 12` samples; the start: one star when every law starts at the same point (the
+    paper case), else one marker per law, all in the legend."""
+    fig = plt.figure(figsize=(6.5, 6.2), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     ref = None
+    starts = {}
     for law, frames in _ordered(runs):
         ee = frames["/ee"]
         x = _cols(ee, "x")
         ref = _cols(ee, "x_d")
-        ax.plot(x[:, 0], x[:, 1], x[:, 2], lw=1.0, label=law, **style(law))
-        ax.scatter(*x[0], color=COLORS[law], marker=MARKERS[law], s=14)
+        every = max(1, len(x) // 12)
+        ax.plot(x[:, 0], x[:, 1], x[:, 2], lw=1.0 * WIDTH.get(law, 1.0),
+                alpha=ALPHA.get(law, 1.0), marker=MARKERS.get(law, "o"), ms=4,
+                markevery=(every // 3 * DRAW_ORDER.index(law) if law in DRAW_ORDER else 0,
+                           every), label=law, **style(law))
+        starts[law] = x[0]
     if ref is not None:
         ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color=COLORS["ref"], lw=1.4, ls=":",
                 label="reference")
+    points = np.array(list(starts.values()))
+    if len(points) and np.ptp(points, axis=0).max() < 1e-6:
+        ax.scatter(*points[0], color="k", marker="*", s=90, depthshade=False, zorder=5,
+                   label=f"start p(0), all {len(points)} laws")
+    else:
+        for law, p0 in starts.items():
+            ax.scatter(*p0, color=COLORS.get(law, "k"), marker=MARKERS.get(law, "o"), s=40,
+                       edgecolors="k", depthshade=False, label=f"start, {law}")
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.set_zlabel("Z (m)")
-    title(fig, "Figure 5: reference and tool paths (markers: start)", pset)
-    legend_below(fig, ax)
+    title(fig, "Figure 5: reference and tool paths", pset)
+    legend_below(fig, ax, ncol=3)
     return save(fig, stem)
+
+
+ABS_WINDOW_S = 0.05  # the |e| panels: RMS and min-max of |e| per 50 ms
+ABS_ZORDER = {"FxNTSMC": 2, "NFTSMC1": 3, "NFTSMC2": 4}  # the proposed law's band lowest
+
+
+def abs_envelope(t: np.ndarray, y: np.ndarray, window_s: float = ABS_WINDOW_S):
+    """Per window of `window_s`: (centre time, min |y|, RMS of y, max |y|). An error that
+    chatters every step fills a sample-by-sample log plot solid over a decade; its RMS
+    per window is a line and its min-max a band, which leave the other laws visible."""
+    a = np.abs(np.asarray(y, dtype=float))
+    tb, lo, _mean, hi = envelope(t, a, window_s)
+    _tb, _lo, ms, _hi = envelope(t, a**2, window_s)
+    return tb, lo, np.sqrt(ms), hi
 
 
 def _error_grid(runs, stem, kind: str, text: str, pset: str) -> list[Path]:
     """Left: the signed error over the whole run; right: |e| over Table 4's window on a
-    log axis whose bottom is a decade below the smallest errors that matter (log_floor)."""
+    log axis whose bottom is a decade below the smallest errors that matter (log_floor),
+    as its RMS (line) and min-max (translucent band) per `ABS_WINDOW_S`, the proposed law
+    drawn first so that the baselines stay on top of its band."""
     labels = ("e_x (m)", "e_y (m)", "e_z (m)") if kind == "cart" else None
     first = next(iter(runs.values()))
     n = 3 if kind == "cart" else _cols(first["/joint_state"], "q").shape[1]
@@ -173,9 +196,13 @@ def _error_grid(runs, stem, kind: str, text: str, pset: str) -> list[Path]:
             t = js["t"].to_numpy()
             e = _cols(js, "q") - _cols(rf, "q_d")
         late = t >= 2.0
+        z = ABS_ZORDER.get(law, 5)
         for i in range(n):
             axes[i, 0].plot(t, e[:, i], lw=0.9, label=law, **style(law))
-            axes[i, 1].plot(t[late], np.abs(e[late, i]), lw=0.7, label=law, **style(law))
+            tb, lo, rms, hi = abs_envelope(t[late], e[late, i])
+            axes[i, 1].fill_between(tb, np.maximum(lo, 1e-300), hi, color=COLORS.get(law, "k"),
+                                    alpha=0.18, lw=0, zorder=z)
+            axes[i, 1].plot(tb, rms, lw=1.0, label=law, zorder=z + 0.5, **style(law))
             late_abs[i].append(e[late, i])
     unit = "m" if kind == "cart" else "rad"
     for i in range(n):
@@ -186,7 +213,8 @@ def _error_grid(runs, stem, kind: str, text: str, pset: str) -> list[Path]:
         axes[i, 1].set_ylabel(f"|{(labels[i] if labels else f'e_{i + 1}').split(' ')[0]}| "
                               f"({unit})")
     axes[0, 0].set_title("whole run")
-    axes[0, 1].set_title("t ≥ 2 s (Table 4's window), |e| on a log scale")
+    axes[0, 1].set_title(f"t ≥ 2 s (Table 4's window), |e| per {ABS_WINDOW_S * 1e3:g} ms: "
+                         "RMS (line), min-max (band)")
     axes[-1, 0].set_xlabel("t (s)")
     axes[-1, 1].set_xlabel("t (s)")
     title(fig, text, pset)
@@ -214,32 +242,79 @@ def envelope(t: np.ndarray, y: np.ndarray, window_s: float = 0.1):
     return tb, yb.min(axis=1), yb.mean(axis=1), yb.max(axis=1)
 
 
+def chattering_index(t: np.ndarray, tau: np.ndarray, window_s=(2.0, 20.0)) -> float:
+    """The chattering of `fxsmc metrics` summed over the joints (N m/s): the total
+    variation of tau over the window divided by the window's length (reports.metrics)."""
+    t1 = min(float(window_s[1]), float(t[-1]))
+    win = (t >= window_s[0] - 1e-9) & (t <= t1 + 1e-9)
+    if win.sum() < 2:
+        return float("nan")
+    span = float(t[win][-1] - t[win][0])
+    return float(np.sum(np.abs(np.diff(tau[win], axis=0))) / span)
+
+
+def _clip_note(ax, lo, hi, extremes) -> None:
+    """Say in the panel what its robust y range leaves out (the first instants' spike)."""
+    notes = [f"{law} reaches {v:.4g} N m at t = {tv:.3g} s" for law, v, tv in extremes
+             if v < lo or v > hi]
+    if notes:
+        ax.annotate("clipped: " + "; ".join(notes), (0.01, 0.02), xycoords="axes fraction",
+                    fontsize=6.5, va="bottom",
+                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "#999",
+                          "alpha": 0.85})
+
+
 def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1),
                  pset: str = "paper") -> list[Path]:
     """Torques of the three laws: the whole run as the min-max envelope and the mean over
-    100 ms windows, and a 100 ms zoom that shows the chattering step by step (Figure 8)."""
+    100 ms windows, and a 100 ms zoom that shows the chattering step by step (Figure 8).
+
+    The y range of each joint is the 0.5-99.5 % percentiles of all the laws' torques (the
+    first milliseconds' spike would otherwise flatten the rest); what it clips is said in
+    the panel. Each law's band has its colour and an edge of its own line style; the
+    legend gives each law's chattering index (reports.metrics: N m/s, summed over the
+    joints, t ≥ 2 s), the number the title promises."""
     first = next(iter(runs.values()))
     n = _cols(first["/control"], "tau").shape[1]
-    fig, axes = plt.subplots(n, 2, figsize=(10, 2.0 * n + 0.6),
+    fig, axes = plt.subplots(n, 2, figsize=(10, 2.0 * n + 0.8),
                              gridspec_kw={"width_ratios": [1.4, 1]}, layout="constrained")
     axes = np.atleast_2d(axes)
+    every = [[] for _ in range(n)]
+    extremes = [[] for _ in range(n)]
     for law, frames in _ordered(runs):
         c = frames["/control"]
         t = c["t"].to_numpy()
         tau = _cols(c, "tau")
         z = (t >= zoom_s[0]) & (t <= zoom_s[1])
+        label = f"{law}: chattering {chattering_index(t, tau):.3g} N m/s"
         for i in range(n):
             tb, lo, mean, hi = envelope(t, tau[:, i])
-            axes[i, 0].fill_between(tb, lo, hi, color=COLORS[law], alpha=0.18, lw=0)
-            axes[i, 0].plot(tb, mean, lw=0.9, label=law, **style(law))
-            axes[i, 1].plot(t[z], tau[z, i], lw=0.8, label=law, drawstyle="steps-post",
+            color = COLORS.get(law, "k")
+            axes[i, 0].fill_between(tb, lo, hi, facecolor=color, alpha=0.12, lw=0)
+            for edge in (lo, hi):
+                axes[i, 0].plot(tb, edge, color=color, lw=0.5, alpha=0.8,
+                                ls=LINESTYLES.get(law, "-"))
+            axes[i, 0].plot(tb, mean, lw=1.1, label=label, **style(law))
+            axes[i, 1].plot(t[z], tau[z, i], lw=0.8, label=label, drawstyle="steps-post",
                             **style(law))
+            every[i].append(tau[:, i])
+            k_lo, k_hi = int(np.argmin(tau[:, i])), int(np.argmax(tau[:, i]))
+            extremes[i] += [(law, float(tau[k_lo, i]), float(t[k_lo])),
+                            (law, float(tau[k_hi, i]), float(t[k_hi]))]
     for i in range(n):
+        lo, hi = np.percentile(np.concatenate(every[i]), [0.5, 99.5])
+        pad = 0.15 * (hi - lo) or 1.0
+        axes[i, 0].set_ylim(lo - pad, hi + pad)
+        _clip_note(axes[i, 0], lo - pad, hi + pad, extremes[i])
         axes[i, 0].set_ylabel(f"τ_{i + 1} (N m)")
-    axes[0, 0].set_title("whole run: mean (line) and min-max (band) per 100 ms")
+    axes[0, 0].set_title("whole run: mean (line) and min-max (band, edges) per 100 ms; "
+                         "y: 0.5-99.5 %", fontsize=8.5)
     axes[0, 1].set_title(f"zoom {zoom_s[0]:g}-{zoom_s[1]:g} s (held torque per step)")
     axes[-1, 0].set_xlabel("t (s)")
     axes[-1, 1].set_xlabel("t (s)")
     title(fig, "Figure 8: control torques and chattering", pset)
-    legend_below(fig, axes[0, 0])
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    keep = [(h, lab) for h, lab in zip(handles, labels, strict=True) if not lab.startswith("_")]
+    fig.legend([h for h, _ in keep], [lab for _, lab in keep], loc="outside lower center",
+               ncol=len(keep), frameon=False, fontsize=8)
     return save(fig, stem)

@@ -34,10 +34,15 @@ def mc_summary_step(samples_csv: str, csv: str, md: str, log: str) -> None:
     _log(log, f"{len(summary)} law/set groups -> {csv}, {md}")
 
 
-def mc_figures_step(samples_csv: str, sets: list[str], outdir: str, log: str) -> None:
-    """The three Monte Carlo figures of each parameter set in `sets`."""
+def mc_figures_step(samples_csv: str, sets: list[str], outdir: str, log: str,
+                    config: dict | None = None) -> None:
+    """The three Monte Carlo figures of each parameter set in `sets` (config: the
+    workflow's, for its `figures: {dpi: N}`)."""
+    from reports.figures import configure
     from reports.monte_carlo import read_samples_table
     from reports.monte_carlo_figures import all_figures
+
+    configure(config)
 
     df = read_samples_table(samples_csv)
     missing = [s for s in sets if not (df["params"] == s).any()]

@@ -52,11 +52,15 @@ def _completed(path) -> bool:
     return isinstance(status, dict) and status.get("status") == "completed"
 
 
-def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
+def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str,
+                       config: dict | None = None) -> None:
     """Figures 3-8 from the paper-case recordings; mcaps: '<law>/<set>' -> path. Only the
-    sets among the keys are drawn (the workflow runs one job per set)."""
+    sets among the keys are drawn (the workflow runs one job per set). config: the
+    workflow's (its `figures: {dpi: N}`)."""
     from reports import figures as F
+    from reports import observer_figures as OF
 
+    F.configure(config)
     out = Path(outdir)
     present = {k.split("/")[1] for k in mcaps}
     for pset in [p for p in ("paper", "equal-gain") if p in present]:
@@ -72,8 +76,8 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
         suffix = "" if pset == "paper" else "_equal-gain"
         if pset == "paper":
             if "FxNTSMC" in runs:
-                F.fig3_velocity(runs["FxNTSMC"], out / "fig3")
-                F.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
+                OF.fig3_velocity(runs["FxNTSMC"], out / "fig3")
+                OF.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
             else:
                 _placeholder_figures_named(out, ["fig3", "fig4"], "FxNTSMC/paper")
         F.fig5_path3d(runs, out / f"fig5{suffix}", pset=pset)
@@ -104,11 +108,15 @@ def _placeholder_figures(out: Path, pset: str, skipped: list[str]) -> None:
     _placeholder_figures_named(out, names, ", ".join(skipped))
 
 
-def study_figures_step(table_csv: str, outdir: str, log: str) -> None:
+def study_figures_step(table_csv: str, outdir: str, log: str, config: dict | None = None
+                       ) -> None:
     """The sweep figures from table4.csv (which carries each run's ||e1(0)|| and bound)."""
     import pandas as pd
 
+    from reports import figures as style
     from reports import sweep_figures as F
+
+    style.configure(config)
 
     df = pd.read_csv(table_csv)
     out = Path(outdir)

@@ -20,7 +20,7 @@ from reports.deviations import DEVIATIONS
 from reports.monte_carlo_report import monte_carlo_section
 from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS
 from reports.system_report import system_section
-from reports.tables import fmt_number
+from reports.tables import fmt_columns, fmt_number
 
 FIGURES: tuple[tuple[str, str, str], ...] = (
     ("fig3", "Figure 3", "Measured joint velocity and the FxDO's estimate v̂2 (FxNTSMC, paper "
@@ -54,10 +54,6 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
 _TEMPLATE = Path(__file__).with_name("templates") / "report.html.j2"
 
 
-def _fmt(x: Any) -> str:
-    return fmt_number(x)  # the template escapes the text
-
-
 def _img(path: Path) -> str | None:
     if not path.is_file():
         return None
@@ -66,26 +62,39 @@ def _img(path: Path) -> str | None:
 
 def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = True
                 ) -> list[dict]:
-    from reports.tables import in_study
+    """Table 4's rows: the paper's (with_paper) and ours per law and set, each {"law",
+    "source", "values", "ratios", "cls"}; one number format per column (`fmt_columns`, the
+    paper's values and ours together), and per row of ours the ratio ours/paper of each
+    column ("ratios", formatted per column too; empty for the paper's rows and without
+    with_paper)."""
+    from reports.tables import in_study, paper_ratio
 
-    rows = []
+    rows, numbers, ratios = [], [], []
     case = in_study(df, study)
     for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
         if with_paper:
-            rows.append({"law": law, "source": "paper (Table 4)",
-                         "values": [_fmt(v) for v in TABLE4[law]], "cls": "paper"})
+            rows.append({"law": law, "source": "paper (Table 4)", "cls": "paper"})
+            numbers.append((len(rows) - 1, list(TABLE4[law])))
         for pset in ("paper", "equal-gain"):
             r = case[(case["law"] == law) & (case["param_set"] == pset)]
             if r.empty:
                 continue
             r = r.iloc[0]
-            label = r["params"]
+            rows.append({"law": law, "source": f"ours, {r['params']}", "cls": f"ours-{pset}"})
             if r["status"] != "completed":
-                vals = [f"{r['status']}"] * len(TABLE4_COLUMNS)
-            else:
-                vals = [_fmt(r[c]) for c in TABLE4_COLUMNS]
-            rows.append({"law": law, "source": f"ours, {label}", "values": vals,
-                         "cls": f"ours-{pset}"})
+                rows[-1]["values"] = [f"{r['status']}"] * len(TABLE4_COLUMNS)
+                continue
+            numbers.append((len(rows) - 1, [r[c] for c in TABLE4_COLUMNS]))
+            if with_paper:
+                ratios.append((len(rows) - 1, [paper_ratio(law, c, r[c])
+                                               for c in TABLE4_COLUMNS]))
+    for (i, _), text in zip(numbers, fmt_columns([v for _, v in numbers]), strict=True):
+        rows[i]["values"] = text
+    blank = [""] * len(TABLE4_COLUMNS)
+    for r in rows:
+        r["ratios"] = blank
+    for (i, _), text in zip(ratios, fmt_columns([v for _, v in ratios]), strict=True):
+        rows[i]["ratios"] = text
     return rows
 
 
@@ -117,7 +126,9 @@ def metrics_rows(df: pd.DataFrame) -> tuple[list[dict], list[dict]]:
     for _, r in df.iterrows():
         out.append({"key": [str(r["law"]), str(r["params"]), str(r["ic"]),
                             f"s{float(r['scale']):g}"],
-                    "status": r["status"], "values": [_fmt(r[c]) for c in cols]})
+                    "status": r["status"], "values": [r[c] for c in cols]})
+    for row, text in zip(out, fmt_columns([r["values"] for r in out]), strict=True):
+        row["values"] = text  # one format per column over all the runs
     return out, groups
 
 

@@ -3,7 +3,8 @@
 table4.csv has one row per run: law, params, ic, scale, rmse_ex, rmse_ey, rmse_ez, rmse_e1,
 rmse_e2, rmse_e3 (the contract; rmse_e4... for a larger arm), sliding_bound_s, the other
 metrics flattened per joint (settle_s_1, peak_tau_1, chattering_1, observer_rmse_1,
-initial_error_1, ...), status, reason, param_set, studies, path, initial_error_norm.
+initial_error_1, ...), status, reason, param_set, studies, path, initial_error_norm, and
+for the paper-case runs ours/paper of each Table 4 column (paper_ratio_rmse_ex, ...).
 table4.md puts the paper's Table 4 beside ours for the paper case (s = 0.2, p(0) of the
 paper, both parameter sets).
 """
@@ -55,6 +56,56 @@ def fmt_number(x) -> str:
     return f"{v:.{decimals}f}"
 
 
+def _finite(x) -> float | None:
+    if x is None or isinstance(x, bool):
+        return None
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def column_is_scientific(values) -> bool:
+    """Whether a column of numbers is shown in scientific notation: when any of its finite,
+    non-zero values (rounded to 3 significant digits) is below 1e-3 or from 1e5 up, i.e.
+    when `fmt_number` alone would mix "9.00e-4" with "0.00110" in it."""
+    for x in values:
+        v = _finite(x)
+        if v is not None and v != 0.0:
+            a = abs(float(f"{v:.3g}"))
+            if a < 1e-3 or a >= 1e5:
+                return True
+    return False
+
+
+def fmt_column(values) -> list[str]:
+    """One format for a whole column: every number with 3 significant digits, all in
+    scientific notation ("9.00e-4", "1.10e-3") when the column needs it for any of them
+    (`column_is_scientific`), else all as `fmt_number` gives them; text, missing (—) and
+    infinite (∞) entries as `fmt_number` gives them."""
+    values = list(values)
+    if not column_is_scientific(values):
+        return [fmt_number(x) for x in values]
+    out = []
+    for x in values:
+        v = _finite(x)
+        if v is None or v == 0.0:
+            out.append(fmt_number(x))
+        else:
+            mantissa, exp = f"{v:.2e}".split("e")
+            out.append(f"{mantissa}e{int(exp)}")
+    return out
+
+
+def fmt_columns(rows: list[list]) -> list[list[str]]:
+    """`fmt_column` applied to each column of `rows` (a list of equally long rows)."""
+    if not rows:
+        return []
+    cols = [fmt_column(c) for c in zip(*rows, strict=True)]
+    return [list(r) for r in zip(*cols, strict=True)]
+
+
 def _flatten(m: dict) -> dict:
     row = {k: m.get(k) for k in (*KEY_COLUMNS, *TABLE4_COLUMNS)}
     # joints beyond the three of Table 4 (a generated arm) follow the contract's columns
@@ -93,7 +144,7 @@ def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> p
     df["initial_error_norm"] = (df[e0].astype(float) ** 2).sum(axis=1, min_count=1) ** 0.5
     df["_order"] = df["law"].map(LAW_ORDER)
     df = df.sort_values(["_order", "params", "ic", "scale"]).drop(columns="_order")
-    return df.reset_index(drop=True)
+    return add_paper_ratios(df.reset_index(drop=True))
 
 
 def in_study(df: pd.DataFrame, study: str) -> pd.DataFrame:
@@ -104,8 +155,32 @@ def in_study(df: pd.DataFrame, study: str) -> pd.DataFrame:
     return df[mask]
 
 
+RATIO_PREFIX = "paper_ratio_"  # table4.csv's ours/paper columns: paper_ratio_rmse_ex, ...
+
+
+def paper_ratio(law: str, col: str, value) -> float:
+    """Our value over the paper's Table 4 value of `law` and `col` (NaN without either)."""
+    v = _finite(value)
+    paper = TABLE4.get(law)
+    if v is None or paper is None or col not in TABLE4_COLUMNS:
+        return math.nan
+    return v / paper[TABLE4_COLUMNS.index(col)]
+
+
+def add_paper_ratios(df: pd.DataFrame) -> pd.DataFrame:
+    """The ours/paper columns (`RATIO_PREFIX` + each Table 4 column) of the paper-case
+    runs (the `paper_case` study, the case Table 4 is of); NaN for every other run."""
+    case = set(in_study(df, "paper_case").index)
+    for col in TABLE4_COLUMNS:
+        df[RATIO_PREFIX + col] = [paper_ratio(r["law"], col, r[col]) if i in case
+                                  and r["status"] == "completed" else math.nan
+                                  for i, r in df.iterrows()]
+    return df
+
+
 def table4_markdown(df: pd.DataFrame) -> str:
-    """The paper's Table 4 next to ours for the paper case, one block per parameter set."""
+    """The paper's Table 4 next to ours for the paper case, one block per parameter set;
+    each of our rows followed by its ours/paper ratio. One number format per column."""
     head = "| law | source | " + " | ".join(
         c.replace("rmse_", "RMSE(") + ")" for c in TABLE4_COLUMNS) + " |"
     sep = "|" + "---|" * (len(TABLE4_COLUMNS) + 2)
@@ -115,19 +190,36 @@ def table4_markdown(df: pd.DataFrame) -> str:
     case = in_study(df, "paper_case")
     for pset in ("paper", "equal-gain"):
         lines += [f"## Parameter set `{pset}`", "", head, sep]
+        numbers, labels, ratios, texts = [], [], [], {}
         for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
             paper = TABLE4[law]
-            lines.append(f"| {law} | paper | " + " | ".join(fmt_number(v) for v in paper) + " |")
+            labels.append((law, "paper"))
+            numbers.append(list(paper))
             row = case[(case["law"] == law) & (case["param_set"] == pset)]
             if row.empty:
-                lines.append(f"| {law} | ours | " + " | ".join("not run" for _ in paper) + " |")
+                texts[len(labels)] = f"| {law} | ours | " + " | ".join(
+                    "not run" for _ in paper) + " |"
+                labels.append(None)
             elif row.iloc[0]["status"] != "completed":
-                lines.append(f"| {law} | ours ({row.iloc[0]['params']}) | "
-                             f"{row.iloc[0]['status']}: {row.iloc[0]['reason']} |")
+                texts[len(labels)] = (f"| {law} | ours ({row.iloc[0]['params']}) | "
+                                      f"{row.iloc[0]['status']}: {row.iloc[0]['reason']} |")
+                labels.append(None)
             else:
                 r = row.iloc[0]
-                lines.append(f"| {law} | ours ({r['params']}) | "
-                             + " | ".join(fmt_number(r[c]) for c in TABLE4_COLUMNS) + " |")
+                labels.append((law, f"ours ({r['params']})"))
+                numbers.append([r[c] for c in TABLE4_COLUMNS])
+                ratios.append((len(labels) - 1, law,
+                               [paper_ratio(law, c, r[c]) for c in TABLE4_COLUMNS]))
+        shown = iter(fmt_columns(numbers))
+        ratio_text = dict(zip([i for i, _, _ in ratios],
+                              fmt_columns([v for _, _, v in ratios]), strict=True))
+        for i, lab in enumerate(labels):
+            if lab is None:
+                lines.append(texts[i])
+                continue
+            lines.append(f"| {lab[0]} | {lab[1]} | " + " | ".join(next(shown)) + " |")
+            if i in ratio_text:
+                lines.append(f"| {lab[0]} | ours/paper | " + " | ".join(ratio_text[i]) + " |")
         lines.append("")
     lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
               "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]
@@ -135,9 +227,11 @@ def table4_markdown(df: pd.DataFrame) -> str:
     if not branch.empty:
         lines += ["## The same case on the front/up IK branch (`ik_branch` study)", "",
                   "| law | set | " + head.split("| source | ")[1], sep]
+        done = branch[branch["status"] == "completed"]
+        shown = iter(fmt_columns([[r[c] for c in TABLE4_COLUMNS] for _, r in done.iterrows()]))
         for _, r in branch.iterrows():
-            vals = (" | ".join(fmt_number(r[c]) for c in TABLE4_COLUMNS)
-                    if r["status"] == "completed" else f"{r['status']}: {r['reason']}")
+            vals = (" | ".join(next(shown)) if r["status"] == "completed"
+                    else f"{r['status']}: {r['reason']}")
             lines.append(f"| {r['law']} | {r['params']} | {vals} |")
         lines.append("")
     return "\n".join(lines)

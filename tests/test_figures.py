@@ -84,11 +84,11 @@ def test_baselines_differ_in_line_style_and_legends_are_off_the_data(drawn, draw
     fig = drawn[0]
     assert all(ax.get_legend() is None for ax in fig.axes)
     assert len(fig.legends) == 1
-    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    labels = [t.get_text().split(":")[0] for t in fig.legends[0].get_texts()]
     assert {"FxNTSMC", "NFTSMC1", "NFTSMC2"} <= set(labels)
     styles = {}
     for line in fig.axes[0].get_lines():
-        styles.setdefault(line.get_label(), set()).add(str(line.get_linestyle()))
+        styles.setdefault(line.get_label().split(":")[0], set()).add(str(line.get_linestyle()))
     assert styles["NFTSMC1"] != styles["NFTSMC2"]
 
 
@@ -108,7 +108,10 @@ def test_whole_run_torques_are_an_envelope_and_a_mean(drawn):
     bands = [c for c in whole.collections if isinstance(c, PolyCollection)]
     assert len(bands) == 3  # one min-max band per law
     for line in whole.get_lines():
-        assert len(line.get_xdata()) == len(T) // 100  # 100 ms means, not 20 000 samples
+        assert len(line.get_xdata()) == len(T) // 100  # 100 ms windows, not 20 000 samples
+    means = [ln for ln in whole.get_lines() if not ln.get_label().startswith("_")]
+    assert len(means) == 3
+    for line in means:
         assert np.allclose(line.get_ydata()[10:], 50, atol=5)  # mean of 50 +- 40 switching
     t, lo, mean, hi = F.envelope(T, RUNS["NFTSMC1"]["/control"]["tau[1]"].to_numpy())
     assert np.allclose(lo, 10) and np.allclose(hi, 90) and np.all((lo <= mean) & (mean <= hi))
@@ -140,3 +143,123 @@ def test_never_settled_is_a_labelled_row_of_its_own(drawn):
                          if len(c.get_offsets())])
     assert ys.max() == pytest.approx(1.6) and main.get_ylim()[1] < 2.5
     assert any("Eq. 23" in t.get_text() for t in main.texts)
+
+
+# --- what the figures show (issue 25, item 7) ----------------------------------------------
+
+def _observer_frames(seed=4):
+    """A FxNTSMC run whose estimates are the truth plus a known error."""
+    rng = np.random.default_rng(seed)
+    base = _frames("FxNTSMC", 2e-5, seed)
+    dq = np.column_stack([np.cos(T), -np.sin(T), np.cos(2 * T)])
+    delta = 5 * np.column_stack([np.sin(3 * T), np.cos(T), np.sin(T)])
+    v2 = dq + 1e-3 * rng.standard_normal(dq.shape)
+    dh = delta + 0.05 * rng.standard_normal(delta.shape)
+    cols = lambda name, a: {f"{name}[{i + 1}]": a[:, i] for i in range(3)}  # noqa: E731
+    base["/joint_state"] = pd.DataFrame({"t": T, **cols("q", base["/joint_state"][
+        ["q[1]", "q[2]", "q[3]"]].to_numpy()), **cols("dq", dq)})
+    base["/uncertainty"] = pd.DataFrame({"t": T, **cols("delta", delta)})
+    base["/observer"] = pd.DataFrame({"t": T, **cols("v2_hat", v2), **cols("delta_hat", dh)})
+    return base, dq, v2, delta, dh
+
+
+@pytest.mark.parametrize("which", ["fig3", "fig4"])
+def test_observer_figures_have_an_error_panel_below_each_joint(drawn, monkeypatch, which):
+    """Below each joint's overlay: estimate − true, the very samples, with its RMS over
+    Table 4's window in the panel's title (the overlay alone hides the error)."""
+    from reports import observer_figures as OF
+
+    monkeypatch.setattr(OF, "save", lambda fig, stem: drawn.append(fig) or [])
+    frames, dq, v2, delta, dh = _observer_frames()
+    (OF.fig3_velocity if which == "fig3" else OF.fig4_uncertainty)(frames, "x")
+    fig = drawn[-1]
+    assert len(fig.axes) == 6
+    err = (v2 - dq) if which == "fig3" else (dh - delta)
+    win = (T >= 2.0) & (T <= 20.0)
+    for i in range(3):
+        panel = fig.axes[2 * i + 1]
+        line = panel.get_lines()[0]
+        assert np.array_equal(line.get_ydata(), err[:, i])
+        rms = float(np.sqrt(np.mean(err[win, i] ** 2)))
+        assert f"{rms:.3g}" in panel.get_title(loc="left")
+        lo, hi = panel.get_ylim()
+        assert hi - lo < 20 * rms  # the error's own scale, not the signal's
+
+
+def test_torque_range_ignores_the_spike_and_says_so(drawn):
+    """A -1500 N m spike in the first milliseconds: the y range stays on the 0.5-99.5 %
+    percentiles and the panel names what it clipped."""
+    runs = {law: {k: v.copy() for k, v in f.items()} for law, f in RUNS.items()}
+    runs["NFTSMC1"]["/control"].loc[3, "tau[2]"] = -1500.0
+    F.fig8_torques(runs, "x")
+    ax = drawn[0].axes[2]  # joint 2, whole run
+    lo, hi = ax.get_ylim()
+    assert lo > -100 and hi < 150
+    notes = " ".join(t.get_text() for t in ax.texts)
+    assert "clipped" in notes and "NFTSMC1 reaches -1500 N m at t = 0.003 s" in notes
+    assert not drawn[0].axes[0].texts  # joint 1 has no spike: nothing said
+
+
+def test_torque_legend_gives_the_metrics_chattering(drawn):
+    """The legend's chattering is `fxsmc metrics`' chattering, summed over the joints."""
+    from reports.metrics import compute_metrics
+
+    F.fig8_torques(RUNS, "x")
+    labels = [t.get_text() for t in drawn[0].legends[0].get_texts()]
+    for law, frames in RUNS.items():
+        m = compute_metrics(frames, {"law": law}, {"status": "completed"})
+        want = f"{law}: chattering {sum(m['chattering']):.3g} N m/s"
+        assert want in labels, (want, labels)
+
+
+def test_abs_error_panels_are_windowed_not_sample_by_sample(drawn):
+    """The |e| panels draw a 50 ms RMS per law (360 windows over 2-20 s, not 18 000
+    samples) with the proposed law lowest, so its chattering band leaves the baselines
+    visible."""
+    F.fig7_joint_errors(RUNS, "x")
+    right = [ax for ax in drawn[0].axes if ax.get_yscale() == "log"][0]
+    lines = {ln.get_label(): ln for ln in right.get_lines()}
+    assert all(len(ln.get_xdata()) == 360 for ln in lines.values())
+    assert lines["FxNTSMC"].get_zorder() < min(lines[k].get_zorder()
+                                               for k in ("NFTSMC1", "NFTSMC2"))
+    t, lo, rms, hi = F.abs_envelope(T, RUNS["NFTSMC1"]["/control"]["tau[1]"].to_numpy() - 50)
+    assert np.allclose(rms, 40) and np.allclose(lo, 40) and np.allclose(hi, 40)
+
+
+def test_path_figure_tells_the_laws_and_the_start_apart(drawn):
+    F.fig5_path3d(RUNS, "x")  # noisy starts: one start marker per law, in the legend
+    labels = [t.get_text() for t in drawn[0].legends[0].get_texts()]
+    assert {"start, FxNTSMC", "start, NFTSMC1", "start, NFTSMC2"} <= set(labels)
+    same = {law: {k: v.copy() for k, v in f.items()} for law, f in RUNS.items()}
+    for f in same.values():  # the paper case: every law starts at p(0)
+        f["/ee"].iloc[0] = RUNS["FxNTSMC"]["/ee"].iloc[0]
+    F.fig5_path3d(same, "y")
+    fig = drawn[1]
+    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "start p(0), all 3 laws" in labels and "start, NFTSMC1" not in labels
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    assert len({lines[k].get_marker() for k in ("FxNTSMC", "NFTSMC1", "NFTSMC2")}) == 3
+    assert lines["NFTSMC1"].get_linewidth() > 1.5 * lines["NFTSMC2"].get_linewidth()
+
+
+def test_print_resolution(tmp_path):
+    """figures: {dpi: 300} makes the PNG 300/110 times as many pixels wide; a bad value is
+    refused with one line naming it."""
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    sizes = {}
+    try:
+        for dpi in (None, 300):
+            F.configure({"figures": {"dpi": dpi}} if dpi else {})
+            fig, ax = plt.subplots(figsize=(4, 2))
+            ax.plot([0, 1])
+            png = F.save(fig, tmp_path / f"d{dpi}")[0]
+            with Image.open(png) as im:
+                sizes[dpi] = im.size[0]
+        assert sizes[300] / sizes[None] == pytest.approx(300 / 110, rel=0.03)
+        for bad in (0, 20000, 2.5, "300", True):
+            with pytest.raises(ValueError, match=f"figures.dpi: {bad!r} is not"):
+                F.set_dpi(bad)
+    finally:
+        F.set_dpi(None)

@@ -42,6 +42,20 @@ $defs:
         description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
+  figures:
+    type: object
+    additionalProperties: false
+    description: "how the figures are written (reports/figures.py, reports/clip.py)"
+    properties:
+      dpi:
+        type: integer
+        minimum: 50
+        maximum: 1200
+        description: "the PNGs' resolution (default 110; 300 for print); the SVGs are vector"
+      clip_s:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        description: "the clip's first seconds only (default null: the whole run)"
   recording:
     type: object
     additionalProperties: false

@@ -14,6 +14,12 @@
 
 results: results
 
+# The figures' PNG resolution (300 for print; the SVGs are vector graphics either way) and
+# the clip's length (null: the whole run; a number: its first seconds).
+figures:
+  dpi: 110
+  clip_s: null
+
 # How runs are recorded: ros1 (ros1msg, the default: the same values as json, bit for bit,
 # written about 6x faster and read faster) or json (JSON-schema channels); Foxglove reads
 # both (see the README's Performance section).

@@ -46,6 +46,7 @@ if mc_sample_files():
         params:
             sets=mc_sets(),
             outdir=lambda wildcards, output: os.path.dirname(output[0]),
+            figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
         conda:
             "../envs/fxsmc.yaml"
         log:

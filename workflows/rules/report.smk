@@ -34,6 +34,7 @@ if set_mcaps("paper"):
         params:
             mcaps=set_mcaps("paper"),
             outdir=lambda wildcards, output: os.path.dirname(output[0]),
+            figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
         conda:
             "../envs/fxsmc.yaml"
         log:
@@ -57,6 +58,7 @@ if set_mcaps("equal-gain"):
         params:
             mcaps=set_mcaps("equal-gain"),
             outdir=lambda wildcards, output: os.path.dirname(output[0]),
+            figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
         conda:
             "../envs/fxsmc.yaml"
         log:
@@ -79,6 +81,7 @@ rule study_figures:
         ),
     params:
         outdir=lambda wildcards, output: os.path.dirname(output[0]),
+        figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
     conda:
         "../envs/fxsmc.yaml"
     log:
@@ -123,6 +126,7 @@ if set_mcaps("paper"):
             f"{RES}/figures/paper_arm.gif",
         params:
             mcaps=set_mcaps("paper"),
+            figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
         conda:
             "../envs/fxsmc.yaml"
         log:
