@@ -110,6 +110,28 @@ def test_observer_rule_takes_the_worst_joint():
     assert C.claim_observer(frame(row), DELTA).verdict == C.FAILS
 
 
+def test_observer_accurate_only_with_the_small_switching_gain_is_partly():
+    """The equal-gain run's estimate is off by 45 % while the paper's gains give 1 %: the
+    accuracy depends on the controller's gain, so the claim holds only in part, and the
+    evidence says both numbers and why."""
+    v = C.claim_observer(frame(*paper_case({"observer": 0.01}, {"observer": 0.45})), DELTA)
+    assert v.verdict == C.PARTLY
+    assert "1.00 % with the paper's gains" in v.evidence and "45.0 % with equal gain" in v.evidence
+    assert "Theorem 2" in v.evidence and v.rule == C.OBSERVER_RULE
+    alone = frame(*[r for r in paper_case() if r["param_set"] == "paper"])
+    v = C.claim_observer(alone, DELTA)
+    assert v.verdict == C.HOLDS and "equal gain not run" in v.evidence
+
+
+def test_every_verdict_carries_its_rule():
+    df = frame(*paper_case(), *ic_study("paper", [1.0] * 4))
+    verdicts = C.all_verdicts(df, DELTA)
+    assert [v.rule for v in verdicts] == [C.CONVERGENCE_RULE, C.OBSERVER_RULE,
+                                          C.CHATTERING_RULE, C.FIXED_TIME_RULE,
+                                          C.ACCURACY_RULE]
+    assert all(len(v.rule) > 40 for v in verdicts)
+
+
 def test_observer_not_tested():
     assert C.claim_observer(frame(*paper_case()), {}).verdict == C.UNKNOWN
     diverged = frame(*paper_case({"status": "diverged"}))

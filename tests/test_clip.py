@@ -39,3 +39,16 @@ def test_no_frames_no_clip(runs, tmp_path):
     with pytest.raises(ValueError, match="no recording .* has link frames"):
         paper_clip(runs[1], tmp_path / "x.gif")
     assert not (tmp_path / "x.gif").exists()
+
+
+def test_clip_covers_the_whole_run_unless_told(runs, tmp_path):
+    """By default the clip runs to the end of the recordings (0.6 s at FPS: 1 + 0.6 x FPS
+    frames, one per 1/FPS s); clip_s = 0.3 stops it at 0.3 s."""
+    from reports.clip import FPS
+
+    with Image.open(paper_clip(runs[0], tmp_path / "whole.gif")) as im:
+        whole = im.n_frames
+    with Image.open(paper_clip(runs[0], tmp_path / "part.gif", clip_s=0.3)) as im:
+        part = im.n_frames
+    assert whole >= round(0.6 * FPS) and part < whole
+    assert abs(whole / part - 2.0) < 0.5

@@ -4,6 +4,7 @@ number format of every table."""
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -96,9 +97,10 @@ def test_report_from_a_sweep_with_a_diverged_run(tmp_path):
     # one verdict per claim; the equal-gain comparisons leave out the set with the
     # diverged run, and the fixed-time rule has no initial-condition study to judge
     verdicts = _section(html, "verdicts", "table4")
-    assert re.findall(r'<td class="l v-([a-z-]+)">', verdicts) == [
+    assert re.findall(r'<span class="v-([a-z-]+)">', verdicts) == [
         "holds", "holds", "does-not-hold", "not-tested", "does-not-hold"]
-    assert "at equal switching gain" not in verdicts and "equal-gain: FxNTSMC" not in verdicts
+    evidence = re.sub(r'<div class="small rule">.*?</div>', "", verdicts, flags=re.S)
+    assert "at equal switching gain" not in evidence and "equal-gain: FxNTSMC" not in evidence
 
 
 def test_every_figure_of_the_report_is_shown(tmp_path):
@@ -109,20 +111,109 @@ def test_every_figure_of_the_report_is_shown(tmp_path):
     assert 'id="fig6-equal-gain"' in html
 
 
-def test_one_number_format_in_every_table(tmp_path):
-    """Every number in the report's and table4.md's tables is 3 significant digits
-    (scientific below 1e-3), the paper's rows included."""
+def _rows(table_html: str) -> list[list[str]]:
+    return [re.findall(r"<td[^>]*>([^<]*)</td>", row)
+            for row in re.findall(r"<tr[^>]*>(.*?)</tr>", table_html, re.S)]
+
+
+def _is_number(c: str) -> bool:
+    return re.fullmatch(r"-?[0-9][0-9.e+-]*", c) is not None
+
+
+def _assert_one_format_per_column(rows: list[list[str]], where: str) -> int:
+    """Every column's numbers are 3 significant digits, either all in scientific notation
+    or none; returns how many columns held numbers."""
+    width = max((len(r) for r in rows), default=0)
+    columns = 0
+    for j in range(width):
+        col = [r[j] for r in rows if len(r) == width and _is_number(r[j])]
+        if not col:
+            continue
+        columns += 1
+        sci = ["e" in c for c in col]
+        assert all(sci) or not any(sci), (where, j, col)
+        for c in col:  # 3 significant digits, whichever notation
+            assert float(f"{float(c):.3g}") == float(c), (where, j, c)
+    return columns
+
+
+def test_one_number_format_per_column_in_every_table(tmp_path):
+    """No column mixes "9.00e-4" with "0.00110": Table 4's joint columns (the paper's
+    0.00110 beside its 3.74e-4) are scientific throughout, in the report and table4.md;
+    the other tables keep one format per column too."""
     html = render(tmp_path)
-    cells = re.findall(r"<td>([^<]*)</td>", html)
-    numeric = [c for c in cells if re.fullmatch(r"-?[0-9][0-9.e+-]*", c)]
-    assert numeric and all(c == fmt_number(float(c)) for c in numeric), numeric
-    assert "1.23e-4" in cells and "0.624" in cells and "1.60e-8" in cells  # ours, paper
-    assert "812" in cells and "1550" in cells
+    table4 = _section(html, "table4", "figures")
+    rows = _rows(table4[:table4.index("</table>")])
+    assert _assert_one_format_per_column([r[2::2] for r in rows if r], "table4") == 6
+    nftsmc1 = next(r for r in rows if r[:2] == ["NFTSMC1", "paper (Table 4)"])
+    assert nftsmc1[2::2] == ["6.24e-1", "9.00e-4", "1.00e-4", "1.10e-3", "3.00e-4", "7.00e-4"]
+    assert fmt_number(0.11e-2) == "0.00110"  # alone it is fixed-point; in its column, not
+    runs = _section(html, "all-runs", "provenance")
+    assert _assert_one_format_per_column(_rows(runs), "all runs") >= 6
     md = (tmp_path / "results/tables/table4.md").read_text()
-    md_cells = [c.strip() for line in md.splitlines() if line.startswith("|")
-                for c in line.strip("|").split("|")]
-    md_numeric = [c for c in md_cells if re.fullmatch(r"-?[0-9][0-9.e+-]*", c)]
-    assert md_numeric and all(c == fmt_number(float(c)) for c in md_numeric), md_numeric
+    for block in md.split("## ")[1:3]:  # the two parameter sets, each a table of its own
+        md_rows = [[c.strip() for c in line.strip("|").split("|")][1:]
+                   for line in block.splitlines() if line.startswith(("| NFTSMC", "| FxNTSMC"))]
+        values = [r[1:] for r in md_rows if r[0] != "ours/paper" and len(r) == 7]
+        ratios = [r[1:] for r in md_rows if r[0] == "ours/paper"]
+        assert "9.00e-4" in values[0] and "1.10e-3" in values[0]
+        assert _assert_one_format_per_column(values, "table4.md") == 6
+        assert ratios and _assert_one_format_per_column(ratios, "table4.md ratios") == 6
+
+
+@pytest.mark.parametrize("fmt_in, fmt_out", [
+    ([9e-4, 0.0011, 0.5], ["9.00e-4", "1.10e-3", "5.00e-1"]),
+    ([0.0011, 0.5, 12.345], ["0.00110", "0.500", "12.3"]),
+    ([None, float("inf"), 2e-5, "diverged"], ["—", "∞", "2.00e-5", "diverged"]),
+    ([0.0, 1e-4], ["0", "1.00e-4"]), ([2e5, 3.0], ["2.00e5", "3.00e0"]),
+])
+def test_column_format(fmt_in, fmt_out):
+    from reports.tables import fmt_column
+
+    assert fmt_column(fmt_in) == fmt_out
+
+
+def test_table4_ratio_is_ours_over_the_papers(tmp_path):
+    """table4.csv's paper_ratio_<col> is ours / the paper's for the paper-case runs (NaN for
+    the diverged one), and the report's ours/paper cells show those numbers."""
+    import pandas as pd
+
+    from reports.paper_values import TABLE4, TABLE4_COLUMNS
+
+    html = render(tmp_path)
+    df = pd.read_csv(tmp_path / "results/tables/table4.csv")
+    for _, r in df.iterrows():
+        for j, col in enumerate(TABLE4_COLUMNS):
+            got = r[f"paper_ratio_{col}"]
+            if r["status"] != "completed":
+                assert math.isnan(got)
+            else:
+                assert got == pytest.approx(r[col] / TABLE4[r["law"]][j], rel=1e-12)
+    table4 = _section(html, "table4", "figures")
+    rows = _rows(table4[:table4.index("</table>")])
+    fx = next(r for r in rows if r[:2] == ["FxNTSMC", "ours, paper"])
+    ratios = [float(c) for c in fx[3::2]]
+    want = [1.23456e-4 / v for v in TABLE4["FxNTSMC"]]
+    assert ratios == pytest.approx(want, rel=6e-3)  # 3 significant digits
+    paper = next(r for r in rows if r[:2] == ["FxNTSMC", "paper (Table 4)"])
+    assert paper[3::2] == [""] * 6
+    assert "ours/paper" in table4
+
+
+def test_each_verdict_shows_its_rule(tmp_path):
+    """Beside every verdict, in the same cell, the rule it follows from (e.g. the FxDO's
+    "holds if below 5 % with the paper's gains and with equal gain")."""
+    from reports import claims as C
+
+    html = render(tmp_path)
+    verdicts = _section(html, "verdicts", "table4")
+    cells = re.findall(r'<td class="l"><span class="v-[a-z-]+">[^<]*</span>\s*'
+                       r'<div class="small rule">Rule: ([^<]*)\.</div></td>', verdicts)
+    rules = [C.CONVERGENCE_RULE, C.OBSERVER_RULE, C.CHATTERING_RULE, C.FIXED_TIME_RULE,
+             C.ACCURACY_RULE]
+    from markupsafe import escape
+
+    assert cells == [str(escape(r)) for r in rules]
 
 
 def test_markdown_lists_the_diverged_run_with_its_reason(tmp_path):

@@ -162,3 +162,19 @@ def test_without_javascript_the_still_frames_show(browser, report):  # noqa: F81
         assert sizes and min(sizes) > 50, sizes
     finally:
         page.ws.close()
+
+
+def test_each_arm_stays_visible_where_the_laws_coincide(report):
+    """NFTSMC1 and NFTSMC2 follow nearly the same path: NFTSMC1 is drawn first, wide and
+    translucent, NFTSMC2 dashed on top; the page's data, its still frames and the caption's
+    legend carry those styles."""
+    out, _mcaps, anims = report
+    data = json.loads(anims["paper"]["json"])
+    st = data["styles"]
+    assert list(data["arms"])[:2] == ["NFTSMC1", "NFTSMC2"]  # the order they are drawn in
+    assert st["NFTSMC1"]["width"] > 1.5 * st["NFTSMC2"]["width"]
+    assert st["NFTSMC1"]["opacity"] < 0.7 and st["NFTSMC2"]["dash"] and not st["NFTSMC1"]["dash"]
+    strip = anims["paper"]["svg_strip"]
+    assert "stroke-dasharray" in strip
+    html = out.read_text(encoding="utf-8")
+    assert "NFTSMC2 dashed on top of it" in html
