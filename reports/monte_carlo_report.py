@@ -21,13 +21,20 @@ SUMMARY_NAME = "monte_carlo_summary.csv"
 FIGURES_SUBDIR = "monte_carlo"
 CAPTIONS = {
     "distributions": "Worst-joint RMSE over Table 4's window and the slowest joint's settling "
-    "time of every sampled robot, per law (boxes: quartiles and median, whiskers 5–95 %, "
-    "points: the runs; log scale); the strips above count the runs without a value.",
+    "time of every sampled robot, per law (boxes: quartiles and median of the runs with a "
+    "value, whiskers 5–95 %, points: the runs; log scale); the diamond is the median of all "
+    "the runs as the table gives it (a run without a value counts as ∞; \"median ∞\" when "
+    "more than half have none); under each law the count with a value, and the strips above "
+    "(shown only when some run has no value) count the diverged and never-settled runs.",
     "rmse_vs_parameter": "Worst-joint RMSE against the drawn parameter with the largest "
     "|Spearman ρ| with it (a diverged run ranked above every other), chosen per law and named "
-    "with its ρ in each panel's title; diverged runs in the strip above.",
+    "with its ρ in each panel's title; a log axis only when the RMSE spans a decade; diverged "
+    "runs in a strip above (only when a run diverged).",
     "success_vs_perturbation": "Success rate per bin of the sampled robot's perturbation size "
-    "(bins of equal count over all the samples), with Wilson 95 % intervals.",
+    "(the largest |u| of its relative draws: each mass, centre of mass, inertia, friction "
+    "and external torque is the nominal value × (1 + u)); bins of equal count over all the "
+    "samples, n samples per bin and law; points with Wilson 95 % intervals, not joined "
+    "(a few samples per bin show no trend).",
 }
 TITLES = {"distributions": "Monte Carlo: distributions",
           "rmse_vs_parameter": "Monte Carlo: RMSE against the most influential parameter",
