@@ -120,7 +120,7 @@ def _mc(html):
 
 def _verdicts(html):
     part = html[html.index('id="verdicts"'):html.index('id="table4"')]
-    return re.findall(r'<td class="l v-([a-z-]+)">', part)
+    return re.findall(r'<span class="v-([a-z-]+)">', part)
 
 
 MC_CONFIG = {"monte_carlo": {"samples": 12, "seed": 1}}
