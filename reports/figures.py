@@ -28,6 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from plant.files import atomic_write_bytes  # noqa: E402
+from reports.tables import fmt_number  # noqa: E402
 
 COLORS = {"FxNTSMC": "#c0392b", "NFTSMC1": "#2471a3", "NFTSMC2": "#229954", "ref": "#222222"}
 LINESTYLES = {"FxNTSMC": "-", "NFTSMC1": "-", "NFTSMC2": (0, (5, 2.5))}
@@ -242,6 +243,9 @@ def envelope(t: np.ndarray, y: np.ndarray, window_s: float = 0.1):
     return tb, yb.min(axis=1), yb.mean(axis=1), yb.max(axis=1)
 
 
+HATCHED_BANDS = {"NFTSMC2": "////"}  # the baselines' torque bands nearly coincide
+
+
 def chattering_index(t: np.ndarray, tau: np.ndarray, window_s=(2.0, 20.0)) -> float:
     """The chattering of `fxsmc metrics` summed over the joints (N m/s): the total
     variation of tau over the window divided by the window's length (reports.metrics)."""
@@ -254,14 +258,21 @@ def chattering_index(t: np.ndarray, tau: np.ndarray, window_s=(2.0, 20.0)) -> fl
 
 
 def _clip_note(ax, lo, hi, extremes) -> None:
-    """Say in the panel what its robust y range leaves out (the first instants' spike)."""
-    notes = [f"{law} reaches {v:.4g} N m at t = {tv:.3g} s" for law, v, tv in extremes
-             if v < lo or v > hi]
+    """Say in the panel what its robust y range leaves out (the first instants' spike):
+    the lowest value below `lo` and the highest above `hi`, with law and time."""
+    notes = []
+    low = min(extremes, key=lambda e: e[1], default=None)
+    high = max(extremes, key=lambda e: e[1], default=None)
+    for name, e, out in (("min", low, low is not None and low[1] < lo),
+                         ("max", high, high is not None and high[1] > hi)):
+        if out:
+            notes.append(f"{name} {e[1]:.4g} N m ({e[0]}, t = {e[2]:.3g} s)")
     if notes:
-        ax.annotate("clipped: " + "; ".join(notes), (0.01, 0.02), xycoords="axes fraction",
-                    fontsize=6.5, va="bottom",
-                    bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "#999",
-                          "alpha": 0.85})
+        text = ax.text(0.01, 0.03, "clipped: " + "; ".join(notes), transform=ax.transAxes,
+                       fontsize=6.5, va="bottom",
+                       bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "#999",
+                             "alpha": 0.85})
+        text.set_in_layout(False)
 
 
 def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1),
@@ -286,11 +297,15 @@ def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1),
         t = c["t"].to_numpy()
         tau = _cols(c, "tau")
         z = (t >= zoom_s[0]) & (t <= zoom_s[1])
-        label = f"{law}: chattering {chattering_index(t, tau):.3g} N m/s"
+        label = f"{law}: chattering {fmt_number(chattering_index(t, tau))} N m/s"
         for i in range(n):
             tb, lo, mean, hi = envelope(t, tau[:, i])
             color = COLORS.get(law, "k")
-            axes[i, 0].fill_between(tb, lo, hi, facecolor=color, alpha=0.12, lw=0)
+            if law in HATCHED_BANDS:  # on a band it would share: hatched, not filled
+                axes[i, 0].fill_between(tb, lo, hi, facecolor="none", edgecolor=color,
+                                        hatch=HATCHED_BANDS[law], lw=0, alpha=0.5)
+            else:
+                axes[i, 0].fill_between(tb, lo, hi, facecolor=color, alpha=0.12, lw=0)
             for edge in (lo, hi):
                 axes[i, 0].plot(tb, edge, color=color, lw=0.5, alpha=0.8,
                                 ls=LINESTYLES.get(law, "-"))

@@ -196,19 +196,20 @@ def test_torque_range_ignores_the_spike_and_says_so(drawn):
     lo, hi = ax.get_ylim()
     assert lo > -100 and hi < 150
     notes = " ".join(t.get_text() for t in ax.texts)
-    assert "clipped" in notes and "NFTSMC1 reaches -1500 N m at t = 0.003 s" in notes
+    assert "clipped: min -1500 N m (NFTSMC1, t = 0.003 s)" in notes
     assert not drawn[0].axes[0].texts  # joint 1 has no spike: nothing said
 
 
 def test_torque_legend_gives_the_metrics_chattering(drawn):
     """The legend's chattering is `fxsmc metrics`' chattering, summed over the joints."""
     from reports.metrics import compute_metrics
+    from reports.tables import fmt_number
 
     F.fig8_torques(RUNS, "x")
     labels = [t.get_text() for t in drawn[0].legends[0].get_texts()]
     for law, frames in RUNS.items():
         m = compute_metrics(frames, {"law": law}, {"status": "completed"})
-        want = f"{law}: chattering {sum(m['chattering']):.3g} N m/s"
+        want = f"{law}: chattering {fmt_number(sum(m['chattering']))} N m/s"
         assert want in labels, (want, labels)
 
 
