@@ -150,8 +150,8 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
                                 color=color, marker=MARKERS.get(law, "o"),
                                 rasterized=bool(mask.sum() > MAX_POINTS))
                     top.annotate(f"{int(mask.sum())} of {len(g)} "
-                                 f"({100 * mask.sum() / len(g):.0f} %)", (k + 0.3, r),
-                                 fontsize=7, va="center")
+                                 f"({100 * mask.sum() / len(g):.0f} %)", (k, r + 0.28),
+                                 fontsize=7, ha="center", va="top")
         if top is not None:
             if rows:
                 _strip(top, rows, "runs without a value")
@@ -164,10 +164,10 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
         ax.set_ylabel(ylabel)
         ax.set_xticks(range(len(laws)), ticks, fontsize=8)
         ax.set_xlim(-0.6, len(laws) - 0.4)
-    mains[0].set_title("boxes, points: the runs with a value; ◆: median of all runs, a "
-                       "diverged run as ∞", fontsize=7.5, loc="left")
-    mains[1].set_title("boxes, points: the runs that settled; ◆: median of all runs, a run "
-                       "that never settled as ∞", fontsize=7.5, loc="left")
+    mains[0].set_title("boxes: runs with a value; ◆: all runs, diverged = ∞", fontsize=7.5,
+                       loc="left")
+    mains[1].set_title("boxes: runs that settled; ◆: all runs, never settled = ∞",
+                       fontsize=7.5, loc="left")
     _title(fig, f"Monte Carlo: tracking over {d['sample'].nunique()} sampled robots", pset)
     handles, labels = mains[1].get_legend_handles_labels()
     handles.append(Line2D([], [], marker="D", color="k", ls="none", ms=5))
@@ -270,7 +270,9 @@ def success_vs_perturbation(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     count n; no lines between the bins (a handful of samples per bin shows no trend)."""
     d = df[df["params"] == pset]
     laws = _laws(d)
-    edges = perturbation_bins(d["perturbation_size"])
+    # every law runs the same robots: bin the robots, not the runs (5 robots per bin, not
+    # 5 runs that are the same robot under three laws)
+    edges = perturbation_bins(d.drop_duplicates("sample")["perturbation_size"])
     fig, ax = plt.subplots(figsize=(7.5, 4.4), layout="constrained")
     width = float(edges[-1] - edges[0]) or 1.0
     for k, law in enumerate(laws):

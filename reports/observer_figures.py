@@ -1,5 +1,6 @@
 """Figures 3 and 4: the FxDO's estimates beside what they estimate, each joint with the
-estimation error (estimate − true) in a panel of its own below it.
+estimation error (estimate − true) in a panel of its own below it (its min-max and mean
+per 50 ms: the error switches step by step, which sample by sample fills the panel solid).
 
 On the scale of the signals the estimate covers the true curve wherever the observer is
 good, so the overlay alone cannot show how good: the error panel can (its y range: the
@@ -15,10 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from reports.figures import COLORS, _cols, plt, save, title
+from reports.figures import COLORS, _cols, envelope, plt, save, title
 
 ERROR_FROM_S = 0.5  # the error panel's y range ignores the observer's first 0.5 s
 WINDOW_S = (2.0, 20.0)  # Table 4's window, for the error's RMS
+ERROR_WINDOW_S = 0.05  # the error chatters step by step: drawn per 50 ms window
 
 
 def robust_limits(y: np.ndarray, pct=(0.5, 99.5), pad: float = 0.15) -> tuple[float, float]:
@@ -51,7 +53,11 @@ def _estimate_figure(t, true, est, stem, *, unit: str, names: tuple[str, str, st
         if clip_signal:
             ax.set_ylim(*robust_limits(np.concatenate([true[late, i], est[late, i]])))
         ax.set_ylabel(f"joint {i + 1}\n({unit})")
-        ax_e.plot(t, err[:, i], color=COLORS["FxNTSMC"], lw=0.6, label=names[2])
+        tb, lo, mean, hi = envelope(t, err[:, i], ERROR_WINDOW_S)
+        ax_e.fill_between(tb, lo, hi, color=COLORS["FxNTSMC"], alpha=0.3, lw=0)
+        ax_e.plot(tb, mean, color=COLORS["FxNTSMC"], lw=0.8,
+                  label=f"{names[2]}: mean (line), min-max (band) per "
+                        f"{ERROR_WINDOW_S * 1e3:g} ms")
         ax_e.axhline(0.0, color=COLORS["ref"], lw=0.6)
         ax_e.set_ylim(*robust_limits(err[late, i] if late.any() else err[:, i]))
         ax_e.set_ylabel(f"error\n({unit})")

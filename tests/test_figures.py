@@ -165,7 +165,7 @@ def _observer_frames(seed=4):
 
 @pytest.mark.parametrize("which", ["fig3", "fig4"])
 def test_observer_figures_have_an_error_panel_below_each_joint(drawn, monkeypatch, which):
-    """Below each joint's overlay: estimate − true, the very samples, with its RMS over
+    """Below each joint's overlay: estimate − true per 50 ms window, with its RMS over
     Table 4's window in the panel's title (the overlay alone hides the error)."""
     from reports import observer_figures as OF
 
@@ -179,7 +179,9 @@ def test_observer_figures_have_an_error_panel_below_each_joint(drawn, monkeypatc
     for i in range(3):
         panel = fig.axes[2 * i + 1]
         line = panel.get_lines()[0]
-        assert np.array_equal(line.get_ydata(), err[:, i])
+        tb, lo, mean, hi = F.envelope(T, err[:, i], 0.05)
+        assert np.array_equal(line.get_ydata(), mean)  # the error's own samples, per 50 ms
+        assert np.allclose(mean, err[: len(tb) * 50, i].reshape(-1, 50).mean(axis=1))
         rms = float(np.sqrt(np.mean(err[win, i] ** 2)))
         assert f"{rms:.3g}" in panel.get_title(loc="left")
         lo, hi = panel.get_ylim()

@@ -150,3 +150,14 @@ def test_success_points_have_wilson_intervals_counts_and_no_trend_lines(tmp_path
     assert (lo, hi) == pytest.approx((0.23072, 0.88238), abs=2e-5)
     assert "n = 5" in [t.get_text() for t in ax.texts]
     assert SIZE_DEFINITION.split(":")[0] in ax.get_xlabel()
+
+
+def test_bins_count_robots_not_runs(tmp_path, drawn):
+    """12 robots under three laws are 36 runs but 12 robots: two bins of six, not six bins
+    of two robots each (the bins' rule asks for 5 samples per bin)."""
+    from reports.monte_carlo_figures import success_vs_perturbation
+
+    df = MC.samples_frame(S.write_study(tmp_path, n=12))
+    success_vs_perturbation(df, "paper", "x")
+    counts = sorted({t.get_text() for t in drawn[-1].axes[0].texts})
+    assert counts == ["n = 6"]
