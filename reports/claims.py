@@ -165,9 +165,9 @@ def claim_observer(df: pd.DataFrame, delta_rms: dict[str, float]) -> Verdict:
     else:
         ev += f"; {fmt_number(100 * worst2)} % with equal gain (B = 13.1)"
         if worst2 >= 0.05:
-            ev += (": the 13.1 rad/s² switching makes the true δ chatter through its "
-                   "0.2·M·p̈ part, faster than Theorem 2's |dδ/dt| < q̄ allows and than any "
-                   "smooth estimate follows")
+            ev += (": the 13.1 rad/s² switching makes the true δ jump every step through "
+                   "its 0.2·M·p̈ part, which no smooth estimate follows (Theorem 2 assumes "
+                   "|dδ/dt| < q̄)")
     if worst < 0.05 and (worst2 is None or worst2 < 0.05):
         verdict = HOLDS
     elif worst < 0.25:

@@ -28,7 +28,7 @@ from plant.files import atomic_write_bytes  # noqa: E402
 from reports.animation import arm_animation  # noqa: E402
 
 CLIP_S: Final = None  # the whole run; a number: its first CLIP_S seconds
-FPS: Final = 10.0
+FPS: Final = 12.5  # 25 Hz frames, every second one: real time
 TRAIL_S: Final = 2.0
 
 
