@@ -15,7 +15,7 @@ import pandas as pd
 
 from reports.claims import ROBUSTNESS_RULE, claim_robustness
 from reports.monte_carlo import BOOT_RESAMPLES, FIGURE_NAMES, METRICS, SUCCESS_RULE
-from reports.tables import LAW_ORDER, fmt_number
+from reports.tables import LAW_ORDER, fmt_column
 
 SUMMARY_NAME = "monte_carlo_summary.csv"
 FIGURES_SUBDIR = "monte_carlo"
@@ -56,26 +56,32 @@ def _img(path: Path) -> str | None:
 
 
 def _rows(summary: pd.DataFrame) -> tuple[list[dict], list[dict]]:
+    """The success and metrics tables' rows. One number format per column (`fmt_column`):
+    the success rates and their interval ends together, and each metric's medians,
+    intervals and ranges together (one metric, one unit, one format)."""
     order = summary.assign(_o=summary["law"].map(lambda law: LAW_ORDER.get(law, 99)))
     order = order.sort_values(["params", "_o", "law"], kind="stable")
+    rates = list(order["success_rate"]) + list(order["success_lo"]) + list(order["success_hi"])
+    text = fmt_column(rates)
+    k = len(order)
     success = [{"law": r["law"], "params": r["params"], "n": int(r["n"]),
                 "completed": int(r["n_completed"]), "success": int(r["n_success"]),
-                "rate": fmt_number(r["success_rate"]),
-                "interval": f"{fmt_number(r['success_lo'])} – {fmt_number(r['success_hi'])}"}
-               for _, r in order.iterrows()]
+                "rate": text[i], "interval": f"{text[k + i]} – {text[2 * k + i]}"}
+               for i, (_, r) in enumerate(order.iterrows())]
     metrics = []
     for col, label, unit, inf in METRICS:
         if f"{col}_median" not in summary:
             continue
-        for _, r in order.iterrows():
-            if int(r[f"{col}_n"]) == 0:
-                continue  # e.g. the observer RMSE of a law without an observer
+        rows = [r for _, r in order.iterrows() if int(r[f"{col}_n"]) > 0]  # e.g. no observer
+        keys = ("median", "ci_lo", "ci_hi", "p05", "p95")
+        text = fmt_column([r[f"{col}_{key}"] for key in keys for r in rows])
+        cell = {key: text[j * len(rows):(j + 1) * len(rows)] for j, key in enumerate(keys)}
+        for i, r in enumerate(rows):
             metrics.append({
                 "metric": f"{label} ({unit})", "law": r["law"], "params": r["params"],
-                "n": int(r[f"{col}_n"]), "median": fmt_number(r[f"{col}_median"]),
-                "ci": f"{fmt_number(r[f'{col}_ci_lo'])} – {fmt_number(r[f'{col}_ci_hi'])}",
-                "range": f"{fmt_number(r[f'{col}_p05'])} – {fmt_number(r[f'{col}_p95'])}",
-                "inf": inf})
+                "n": int(r[f"{col}_n"]), "median": cell["median"][i],
+                "ci": f"{cell['ci_lo'][i]} – {cell['ci_hi'][i]}",
+                "range": f"{cell['p05'][i]} – {cell['p95'][i]}", "inf": inf})
     return success, metrics
 
 

@@ -147,10 +147,19 @@ def test_the_report_shows_the_study_its_figures_and_its_verdict(tmp_path):
     assert "observer RMSE, worst joint (rad/s²)</td><td class=\"l\">NFTSMC1" not in sec
     toc = html[html.index('<nav class="toc"'):html.index("</nav>")]
     assert 'href="#monte-carlo"' in toc
-    # every value in the one number format (counts of runs aside: integers)
-    numeric = [v for c in re.findall(r"<td>([^<]*)</td>", sec) for v in c.split(" – ")
-               if re.fullmatch(r"-?[0-9][0-9.e+-]*", v) and not v.isdigit()]
-    assert numeric and all(c == fmt_number(float(c)) for c in numeric)
+    # 3 significant digits, one format per column: each metric's medians, intervals and
+    # ranges all scientific or none (counts of runs aside: integers)
+    groups = {}
+    for metric, cells in re.findall(r'<tr><td class="l">([^<]*)</td>(.*?)</tr>', sec, re.S):
+        vals = [v for c in re.findall(r"<td>([^<]*)</td>", cells) for v in c.split(" – ")
+                if re.fullmatch(r"-?[0-9][0-9.e+-]*", v) and not v.isdigit()]
+        groups.setdefault(metric, []).extend(vals)
+    numeric = [v for vals in groups.values() for v in vals]
+    assert numeric and all(float(f"{float(c):.3g}") == float(c) for c in numeric)
+    for metric, vals in groups.items():
+        sci = ["e" in v for v in vals]
+        assert all(sci) or not any(sci), (metric, vals)
+    assert any(all("e" in v for v in vals) for vals in groups.values() if vals)
 
 
 def test_without_the_study_the_section_says_so_and_a_stale_summary_is_ignored(tmp_path):
