@@ -287,6 +287,10 @@ def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1),
     joints, t ≥ 2 s), the number the title promises."""
     first = next(iter(runs.values()))
     n = _cols(first["/control"], "tau").shape[1]
+    t_end = float(first["/control"]["t"].iloc[-1])
+    if t_end < zoom_s[1]:  # a run shorter than the zoom's window: its last 100 ms
+        span = zoom_s[1] - zoom_s[0]
+        zoom_s = (max(0.0, t_end - span), t_end)
     fig, axes = plt.subplots(n, 2, figsize=(10, 2.0 * n + 0.8),
                              gridspec_kw={"width_ratios": [1.4, 1]}, layout="constrained")
     axes = np.atleast_2d(axes)

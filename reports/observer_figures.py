@@ -63,8 +63,9 @@ def _estimate_figure(t, true, est, stem, *, unit: str, names: tuple[str, str, st
         ax_e.set_ylabel(f"error\n({unit})")
         if win.sum() > 1:
             rms = float(np.sqrt(np.mean(err[win, i] ** 2)))
+            end = min(WINDOW_S[1], float(t[win][-1]))  # a shorter run: its own end
             ax_e.set_title(f"{names[2]}, joint {i + 1}: RMS over [{WINDOW_S[0]:g}, "
-                           f"{WINDOW_S[1]:g}] s = {rms:.3g} {unit}", fontsize=8, loc="left")
+                           f"{end:g}] s = {rms:.3g} {unit}", fontsize=8, loc="left")
     axes[-1].set_xlabel("t (s)")
     title(fig, text, "paper")
     handles = [h for ax in axes[:2] for h in ax.get_legend_handles_labels()[0]]

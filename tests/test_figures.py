@@ -266,3 +266,14 @@ def test_print_resolution(tmp_path):
                 F.set_dpi(bad)
     finally:
         F.set_dpi(None)
+
+
+def test_a_short_run_zooms_into_its_own_end(drawn):
+    """A 2.5 s run (the smoke workflow's) has no 5.0-5.1 s: the zoom shows its last 100 ms
+    instead of an empty panel."""
+    short = {law: {k: v[v["t"] <= 2.5].reset_index(drop=True) for k, v in f.items()}
+             for law, f in RUNS.items()}
+    F.fig8_torques(short, "x")
+    zoom = drawn[0].axes[1]
+    assert all(len(ln.get_xdata()) > 50 for ln in zoom.get_lines())
+    assert "zoom 2.4-2.5 s" in zoom.get_title()
