@@ -328,7 +328,7 @@ def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1),
         axes[i, 0].set_ylabel(f"τ_{i + 1} (N m)")
     axes[0, 0].set_title("whole run: mean (line) and min-max (band, edges) per 100 ms; "
                          "y: 0.5-99.5 %", fontsize=8.5)
-    axes[0, 1].set_title(f"zoom {zoom_s[0]:g}-{zoom_s[1]:g} s (held torque per step)")
+    axes[0, 1].set_title(f"zoom {zoom_s[0]:.3g}-{zoom_s[1]:.3g} s (held torque per step)")
     axes[-1, 0].set_xlabel("t (s)")
     axes[-1, 1].set_xlabel("t (s)")
     title(fig, "Figure 8: control torques and chattering", pset)
