@@ -205,3 +205,79 @@ def test_a_failure_on_the_second_file_leaves_neither(tmp_path, monkeypatch,
         build_system(Scenario(**SHORT), out, **parts)
     assert calls == [1]
     assert list(out.iterdir()) == []
+
+
+# -- sources that name a folder, another source's folder, or another spelling of a file ----
+
+SPELLINGS = {
+    "dot": (".", "empty or '.' path segment"),
+    "double-slash": ("resources//FxNTSMC.fmu", "empty or '.' path segment"),
+    "dot-segment": ("resources/./FxNTSMC.fmu", "empty or '.' path segment"),
+    "trailing-slash": ("resources/NFTSMC1.fmu/", "empty or '.' path segment"),
+    "inside-another": ("resources/FxNTSMC.fmu/x.fmu", "lies inside source"),
+}
+
+
+@pytest.mark.parametrize("case", SPELLINGS)
+def test_a_source_that_is_a_folder_or_another_spelling_is_refused(built, tmp_path,  # noqa: F811
+                                                                  case):
+    """Before: "." and a source inside another raised IsADirectoryError / NotADirectoryError
+    (a traceback); "resources//FxNTSMC.fmu" was written over component a's FMU, so a ran
+    b's law without a word."""
+    _, ssp, _ = built
+    source, reason = SPELLINGS[case]
+    crafted = _craft(ssp, tmp_path / "crafted.ssp", source)
+    work = tmp_path / "work"
+    work.mkdir()
+    with pytest.raises(SystemSpecError) as err:
+        read_ssp(crafted, work)
+    msg = str(err.value)
+    assert repr(source) in msg and reason in msg and "refused" in msg, msg
+    assert len(msg.splitlines()) == 1
+    assert list(work.iterdir()) == []
+
+
+@pytest.mark.parametrize("case", ["dot", "inside-another"])
+def test_the_cli_refuses_a_folder_source_with_exit_2_and_one_line(built, tmp_path,  # noqa: F811
+                                                                  case):
+    _, ssp, _ = built
+    source = SPELLINGS[case][0]
+    crafted = _craft(ssp, tmp_path / "crafted.ssp", source)
+    out = tmp_path / "r.mcap"
+    rc, err = _run(["system", "run", str(crafted), "--out", str(out)])
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert repr(source) in err and "refused" in err and not out.exists()
+
+
+def test_an_unwritable_member_is_one_line_not_a_traceback(built, tmp_path):  # noqa: F811
+    """An OSError while a member is written (here: a folder already where the file goes)."""
+    from fmus.system.archive import extract_member
+
+    _, ssp, _ = built
+    (tmp_path / "resources" / "FxNTSMC.fmu").mkdir(parents=True)
+    with zipfile.ZipFile(ssp) as zf, pytest.raises(SystemSpecError, match="cannot be "
+                                                   "written to .*; refused"):
+        extract_member(zf, zf.getinfo("resources/FxNTSMC.fmu"), tmp_path)
+
+
+def test_a_component_declared_twice_is_refused(built, tmp_path):  # noqa: F811
+    """Before: the second "b" replaced the first in a dict, and the file was accepted."""
+    import re
+
+    from tests.test_system import _rewrite
+
+    _, ssp, _ = built
+
+    def twice(name, data):
+        if name != SSD:
+            return data
+        comp = re.search(rb'<ssd:Component name="b".*?</ssd:Component>', data, re.S).group(0)
+        return data.replace(comp, comp + b"\n" + comp)
+
+    crafted = _rewrite(ssp, tmp_path / "twice.ssp", edit=twice)
+    work = tmp_path / "work"
+    work.mkdir()
+    with pytest.raises(SystemSpecError) as err:
+        read_ssp(crafted, work)
+    assert "component 'b' is declared twice" in str(err.value)
+    assert len(str(err.value).splitlines()) == 1 and list(work.iterdir()) == []

@@ -13,7 +13,9 @@ plant.files.atomic_output: a temporary beside it, the umask honoured, one rename
 archive_member: a `source` of an SSD names a member of the archive; one that would leave
 the archive's folder when extracted (absolute, `..`, a drive letter, a backslash, a NUL) or
 a member that is a symbolic link is refused with SystemSpecError naming it, before anything
-is written.
+is written; so is a source with an empty or "." segment ("a//b", "a/./b", "a/", "."), one
+spelling per file. distinct_targets: no source inside another, none equal to another but
+for case.
 """
 
 from __future__ import annotations
@@ -64,9 +66,31 @@ def leaves_archive(source: str | None) -> str | None:
         return "it is an absolute path"
     if _DRIVE.match(source):
         return "it starts with a drive letter"
-    if ".." in source.split("/"):
+    parts = source.split("/")
+    if ".." in parts:
         return "it climbs out with '..'"
+    # "a//b", "a/./b", "a/" and "." name a folder or the file of another spelling: one
+    # spelling per file, so that two sources are one file exactly when they are equal
+    if "" in parts or "." in parts:
+        return "it has an empty or '.' path segment"
     return None
+
+
+def distinct_targets(infos, where: str) -> None:
+    """SystemSpecError if one member would be written where another's folder goes
+    ("resources/Plant.fmu" and "resources/Plant.fmu/x.fmu"), or two different member names
+    would be written to one file (on a file system that folds case)."""
+    names = {i.filename for i in infos}
+    folded: dict[str, str] = {}
+    for name in sorted(names):
+        for parent in PurePosixPath(name).parents:
+            if str(parent) in names:
+                raise SystemSpecError(f"{where}: source {name!r} lies inside source "
+                                      f"{str(parent)!r}, a file; refused")
+        other = folded.setdefault(name.casefold(), name)
+        if other != name:
+            raise SystemSpecError(f"{where}: sources {other!r} and {name!r} differ only in "
+                                  f"case (one file where case is folded); refused")
 
 
 def archive_member(zf: zipfile.ZipFile, source: str | None, where: str) -> zipfile.ZipInfo:
@@ -93,8 +117,12 @@ def extract_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, workdir: Path) ->
     if not target.is_relative_to(root):     # e.g. a folder of workdir that is a link
         raise SystemSpecError(f"{info.filename}: would be written to {target}, outside "
                               f"{root}; refused")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_bytes(zf.read(info))
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(zf.read(info))
+    except OSError as exc:              # e.g. a folder of that name already there
+        raise SystemSpecError(f"{info.filename}: cannot be written to {target}: "
+                              f"{exc.strerror or exc}; refused") from None
     return target
 
 

@@ -30,7 +30,13 @@ from pathlib import Path
 
 from lxml import etree
 
-from fmus.system.archive import archive_member, extract_member, leaves_archive, write_zip
+from fmus.system.archive import (
+    archive_member,
+    distinct_targets,
+    extract_member,
+    leaves_archive,
+    write_zip,
+)
 from fmus.system.model import (
     Component,
     ResolvedSystem,
@@ -290,6 +296,8 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
         members, declared, parameters = {}, {}, {}
         for c in system.findall("ssd:Elements/ssd:Component", NS):
             name, source = c.get("name"), c.get("source")
+            if name in members:
+                raise SystemSpecError(f"{where}/{SSD}: component {name!r} is declared twice")
             if leaves_archive(source) is None and source not in names:
                 raise SystemSpecError(f"component {name!r}: its FMU {source} is missing "
                                       f"from {where}")
@@ -320,6 +328,7 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
                                           f"declares no connector {conn!r}")
             connections.append((a, b))
         meta = json.loads(zf.read(METADATA)) if METADATA in names else None
+        distinct_targets(members.values(), where)
         # written only now, every source (FMUs and parameter files) checked
         components = [Component(name, extract_member(zf, info, workdir))
                       for name, info in members.items()]
