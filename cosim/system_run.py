@@ -66,7 +66,9 @@ class SystemRunError(RuntimeError):
 
 @dataclass
 class SystemRun:
-    kind: str                                   # "ssp" | "ssp-ordered" | "fmu"
+    # "ssp-ordered" | "ssp-jacobi" | "fmu" (named as the workflow's via, where "ssp" is
+    # the ordered .ssp run; a kind is not recorded in any file)
+    kind: str
     path: Path
     t: np.ndarray                               # (K,) s
     values: dict[str, np.ndarray] = field(default_factory=dict)   # "comp.var" -> (K,)
@@ -81,18 +83,22 @@ class SystemRun:
 SCHEDULES = ("ordered", "jacobi")     # .ssp: the connection order | fmpy's simulate_ssp
 DEFAULT_SCHEDULE = "ordered"          # the experiment's: the system FMU's and our master's
 SCHEDULE_OF_KIND = {"ssp-ordered": "ordered (the SSD's connection order)",
-                    "ssp": "jacobi (fmpy's simulate_ssp, the torque one step late)",
+                    "ssp-jacobi": "jacobi (fmpy's simulate_ssp, the torque one step late)",
                     "fmu": "ordered (the system FMU's container)"}
 
 
 def run_system(path: str | Path, *, schedule: str = DEFAULT_SCHEDULE, **kw) -> SystemRun:
-    """The .ssp under `schedule` (SCHEDULES), or the system .fmu (its own schedule)."""
+    """The .ssp under `schedule` (SCHEDULES), or the system .fmu (its own schedule, the
+    ordered one: another schedule is refused)."""
     path = Path(path)
     if schedule not in SCHEDULES:
         raise SystemRunError(f"schedule {schedule!r}: expected one of {', '.join(SCHEDULES)}")
     if path.suffix == ".ssp":
         return run_ssp(path, **kw) if schedule == "jacobi" else run_ssp_ordered(path, **kw)
     if path.suffix == ".fmu":
+        if schedule != DEFAULT_SCHEDULE:    # the container's schedule is the only one
+            raise SystemRunError(f"{path.name}: --schedule {schedule} is for an .ssp; a "
+                                 f"system FMU runs its own (ordered) schedule")
         return run_system_fmu(path, **kw)
     raise SystemRunError(f"{path}: expected a .ssp or a .fmu file")
 
@@ -183,7 +189,7 @@ def run_ssp(path: str | Path, *, check_parameters: bool = True) -> SystemRun:
               if name not in parameter_connectors}
     # the row fmpy labels t_k holds the values after the step from t_k: they are at t_{k+1}
     t = t0 + (np.arange(n) + 1.0) * h
-    return SystemRun("ssp", path, t, values, dict(spec.parameters), h, t0, t1, meta, wall)
+    return SystemRun("ssp-jacobi", path, t, values, dict(spec.parameters), h, t0, t1, meta, wall)
 
 
 def run_ssp_ordered(path: str | Path, *, check_parameters: bool = True) -> SystemRun:

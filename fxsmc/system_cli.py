@@ -138,7 +138,13 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from cosim.loop import write_run
     from cosim.scenario import Scenario, ScenarioError
-    from cosim.system_run import SCHEDULE_OF_KIND, SystemRunError, run_result, run_system
+    from cosim.system_run import (
+        DEFAULT_SCHEDULE,
+        SCHEDULE_OF_KIND,
+        SystemRunError,
+        run_result,
+        run_system,
+    )
     from fmus.system.model import SystemSpecError
 
     path, out = Path(args.system), Path(args.out)
@@ -148,6 +154,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise _Usage(f"{path}: no such file")
     if path.suffix not in (".ssp", ".fmu"):
         raise _Usage(f"{path}: expected a .ssp or a .fmu file")
+    if path.suffix == ".fmu" and args.schedule != DEFAULT_SCHEDULE:
+        raise _Usage(f"--schedule {args.schedule}: for an .ssp only; {path.name} runs the "
+                     f"system FMU's own schedule ({DEFAULT_SCHEDULE})")
     try:
         # the file's structure and scenario first: bad input is exit 2 before any run
         meta = system_metadata(path) or {}

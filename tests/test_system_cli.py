@@ -188,3 +188,22 @@ def test_system_run_of_an_ssp_defaults_to_the_experiments_schedule(tmp_path,
     for topic, frame in runs["fmu"].items():
         assert frame.equals(runs["ssp"][topic]), topic
     assert not runs["jacobi"]["/control"].equals(runs["fmu"]["/control"])
+    # --schedule jacobi names a schedule of the .ssp; given with the system FMU it was
+    # ignored (the FMU's own schedule ran, exit 0): refused, one line, nothing written
+    out = tmp_path / "fmu-jacobi.mcap"
+    rc, _, err = _run_out(["system", "run", str(fmu), "--schedule", "jacobi", "--out",
+                           str(out)])
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "--schedule jacobi: for an .ssp only" in err and not out.exists()
+
+
+def test_the_kind_of_a_run_is_the_workflows_name_for_it():
+    """The workflow's via "ssp" is the ordered .ssp run and "ssp-jacobi" fmpy's loop
+    (workflows/rules/system.smk); a SystemRun's kind never calls the Jacobi run "ssp"."""
+    import inspect
+
+    from cosim import system_run
+
+    assert set(system_run.SCHEDULE_OF_KIND) == {"ssp-ordered", "ssp-jacobi", "fmu"}
+    assert system_run.SCHEDULE_OF_KIND["ssp-jacobi"].startswith("jacobi")
+    assert 'SystemRun("ssp-jacobi"' in inspect.getsource(system_run.run_ssp)
