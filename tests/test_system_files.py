@@ -281,3 +281,35 @@ def test_a_component_declared_twice_is_refused(built, tmp_path):  # noqa: F811
         read_ssp(crafted, work)
     assert "component 'b' is declared twice" in str(err.value)
     assert len(str(err.value).splitlines()) == 1 and list(work.iterdir()) == []
+
+
+def test_the_guid_follows_what_is_written_not_only_the_inputs(built, tmp_path,  # noqa: F811
+                                                              monkeypatch):
+    """Before: the GUID hashed the spec, so a change to the code that writes the model
+    description (here: its description attribute) kept the GUID of other bytes."""
+    import uuid
+
+    from fmus.system import container
+
+    system, _, fmu = built
+    guid = _guid(fmu)
+    assert uuid.UUID(guid.strip("{}")).version == 8
+    # the GUID is the hash of the written members with the GUID put back to the placeholder
+    with zipfile.ZipFile(fmu) as zf:
+        members = [(i.filename, zf.read(i).replace(guid.encode(),
+                                                   container.PLACEHOLDER_GUID.encode()))
+                   for i in zf.infolist()]
+        token = json.loads(zf.read("resources/container.json"))["instantiationToken"]
+    assert container.content_guid(members) == guid == token
+    same = container.write_system_fmu(system, tmp_path / "same.fmu")
+    assert _guid(same) == guid
+    real = container._model_description
+
+    def described(*a, **kw):
+        md = real(*a, **kw)
+        md.set("description", md.get("description") + " (changed)")
+        return md
+
+    monkeypatch.setattr(container, "_model_description", described)
+    other = container.write_system_fmu(system, tmp_path / "other.fmu")
+    assert _guid(other) != guid

@@ -180,44 +180,38 @@ def container_binary() -> Path:
         "container_fmu.so"
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+# written where the GUID goes while the content is hashed, then replaced by the GUID
+PLACEHOLDER_GUID = "{00000000-0000-0000-0000-000000000000}"
 
 
-def system_guid(system: ResolvedSystem, metadata: dict | None) -> str:
-    """The system FMU's GUID, derived from everything it is made of: the spec (names,
-    connections, parameter literals, outputs, experiment), the component FMUs' and the
-    container binary's bytes and the metadata. The same system gives the same GUID; any
-    change gives another, as FMI 2.0 asks of a GUID."""
-    spec = system.spec
-    content = {
-        "format": "fxsmc.system-fmu/1", "name": spec.name, "description": spec.description,
-        "components": [[c.name, _sha256(c.fmu)] for c in system.components],
-        "connections": [list(ab) for ab in spec.connections],
-        "parameters": [[p, literal(_fmi_type(system.variable(p)), v)]
-                       for p, v in spec.parameters.items()],
-        "outputs": list(spec.outputs),
-        "experiment": [repr(float(x)) for x in (spec.start_time_s, spec.stop_time_s,
-                                                spec.step_s)],
-        "container": _sha256(container_binary()), "metadata": metadata,
-    }
-    digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).digest()
-    return "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}"
+def content_guid(members: list[tuple[str, bytes]]) -> str:
+    """The GUID of an FMU whose (arcname, bytes) members hold PLACEHOLDER_GUID where the
+    GUID goes: a version-8 UUID (RFC 9562, "custom") of the first 122 bits of SHA-256 over
+    every member's name and bytes. Any change to what is written (modelDescription.xml,
+    container.json, a component FMU, the binary, the metadata) gives another GUID, as FMI
+    2.0 asks of one; the same bytes give the same GUID."""
+    h = hashlib.sha256(b"fxsmc.system-fmu/2\0")
+    for name, data in sorted(members):
+        h.update(hashlib.sha256(name.encode("utf-8")).digest())
+        h.update(hashlib.sha256(data).digest())
+    n = int.from_bytes(h.digest()[:16], "big")
+    n = (n & ~(0xF << 76)) | (0x8 << 76)        # version 8
+    n = (n & ~(0x3 << 62)) | (0x2 << 62)        # the RFC 4122/9562 variant
+    return "{" + str(uuid.UUID(int=n)) + "}"
 
 
 def write_system_fmu(system: ResolvedSystem, out: str | Path, *,
                      metadata: dict | None = None) -> Path:
     """Write `system` as one FMI 2.0 co-simulation FMU (linux64; atomically and
-    reproducibly: fmus.system.archive.write_zip, the GUID from system_guid)."""
+    reproducibly: fmus.system.archive.write_zip; the GUID from content_guid)."""
     out = Path(out)
-    guid = system_guid(system, metadata)
     with tempfile.TemporaryDirectory(prefix="fxsmc-container-") as tmp:
         root = Path(tmp)
         (root / "resources").mkdir()
-        md = _model_description(system, guid)
+        md = _model_description(system, PLACEHOLDER_GUID)
         (root / "modelDescription.xml").write_bytes(
             etree.tostring(md, xml_declaration=True, encoding="UTF-8", pretty_print=True))
-        _configuration(system, guid, root / "resources" / "container.json")
+        _configuration(system, PLACEHOLDER_GUID, root / "resources" / "container.json")
         for c in system.components:
             dest = root / "resources" / c.fmu.stem
             if not dest.exists():
@@ -228,8 +222,12 @@ def write_system_fmu(system: ResolvedSystem, out: str | Path, *,
         shutil.copyfile(container_binary(), binary / f"{CONTAINER_ID}.so")
         if metadata is not None:
             (root / METADATA).write_text(json.dumps(metadata, indent=1, sort_keys=True))
-        members = [(p.relative_to(root).as_posix(), p) for p in root.rglob("*")
+        members = [(p.relative_to(root).as_posix(), p.read_bytes()) for p in root.rglob("*")
                    if p.is_file()]
+        guid = content_guid(members)
+        members = [(name, data.replace(PLACEHOLDER_GUID.encode(), guid.encode())
+                    if name in ("modelDescription.xml", "resources/container.json") else data)
+                   for name, data in members]
         return write_zip(out, members, first=("modelDescription.xml",))
 
 
