@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -33,6 +34,7 @@ import numpy as np
 from fmus.system.model import Component, SystemSpec, SystemSpecError, array_connections
 
 FORMAT = "fxsmc.system/1"
+WORK_PREFIX = ".fxsmc-system-"     # the build's working folder in the out folder
 PLANT_FMU, REFERENCE_FMU = "Plant.fmu", "Reference.fmu"
 SYSTEM_FMI_VERSIONS = (2,)
 
@@ -173,7 +175,10 @@ def component_fmu(kind: str, out_dir: Path) -> Path:
 def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
                  reference_fmu=None, check_steps: int = 20,
                  fmi_version: int = 2) -> tuple[Path, Path]:
-    """Write out_dir/<Law>.ssp and out_dir/<Law>-system.fmu for `scenario`, both or none.
+    """Write out_dir/<Law>.ssp and out_dir/<Law>-system.fmu for `scenario`: on any error
+    both or neither (the previous pair stays); after a crash between the two renames the
+    pair is mixed, which pair_mismatch names, and this build, run again, replaces it and
+    removes the interrupted build's leftovers (archive.leftovers).
 
     The component FMUs default to the law's cached FMU (cosim.master.fmu_for_scenario)
     and `fxsmc fmu build --component plant|reference`. The system FMU is checked against
@@ -197,12 +202,20 @@ def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
 def _build(scenario, out_dir: Path, law_fmu, plant_fmu, reference_fmu,
            check_steps: int) -> tuple[Path, Path]:
     from cosim.master import fmu_for_scenario
-    from fmus.system.archive import replace_together
+    from fmus.system.archive import leftovers, replace_together
     from fmus.system.container import check_system_fmu, write_system_fmu
     from fmus.system.model import resolve
     from fmus.system.ssp import write_ssp
 
-    with tempfile.TemporaryDirectory(prefix=".fxsmc-system-", dir=out_dir) as tmp:
+    names = [f"{scenario.law}.ssp", f"{scenario.law}-system.fmu"]
+    # an interrupted build's leftovers (one build per folder at a time, as the workflow
+    # runs them): the pair itself is replaced below
+    for stale in leftovers(out_dir, names, WORK_PREFIX):
+        if stale.is_dir():
+            shutil.rmtree(stale)
+        else:
+            stale.unlink(missing_ok=True)
+    with tempfile.TemporaryDirectory(prefix=WORK_PREFIX, dir=out_dir) as tmp:
         work = Path(tmp)
         law_fmu = Path(law_fmu) if law_fmu else fmu_for_scenario(scenario)
         plant_fmu = Path(plant_fmu) if plant_fmu else component_fmu("plant", work)
@@ -212,11 +225,55 @@ def _build(scenario, out_dir: Path, law_fmu, plant_fmu, reference_fmu,
         meta = {"format": FORMAT, "scenario": scenario.to_dict(),
                 "n_dof": sum(1 for p in system.spec.connections if p[1].startswith("law.q[")),
                 "components": {c.name: c.fmu.name for c in system.components}}
-        ssp = write_ssp(system, work / f"{scenario.law}.ssp", metadata=meta)
-        fmu = write_system_fmu(system, work / f"{scenario.law}-system.fmu", metadata=meta)
+        fmu = write_system_fmu(system, work / names[1], metadata=meta)
+        # the .ssp records its system FMU, so that a mixed pair (a crash between the two
+        # renames below) is told apart: pair_mismatch
+        ssp = write_ssp(system, work / names[0], metadata={
+            **meta, "system_fmu": {"file": fmu.name, "guid": _guid(fmu)}})
         if check_steps:
             check_system_fmu(fmu, system, steps=check_steps)
         final = out_dir / ssp.name, out_dir / fmu.name
         # both or none: a failed rename puts the previous pair (or no file) back
         replace_together([(ssp, final[0]), (fmu, final[1])])
     return final
+
+
+def _guid(fmu: Path) -> str:
+    from fmpy import read_model_description
+
+    return read_model_description(str(fmu)).guid
+
+
+def pair_mismatch(path: Path, meta: dict) -> str | None:
+    """Why the .ssp or system FMU `path` (its fxsmc metadata `meta`) and the other file of
+    its build beside it are not one build; None if they are, or the other file is not
+    there, or the .ssp records no system FMU (built before the record)."""
+    import json
+    import zipfile
+
+    from fmus.system.ssp import METADATA
+
+    path = Path(path)
+    try:
+        if path.suffix == ".ssp":
+            ssp, record = path, meta.get("system_fmu")
+            fmu = path.with_name(record["file"]) if record else None
+        else:
+            ssp, fmu = path.with_name(f"{meta['scenario']['law']}.ssp"), path
+            if not ssp.is_file():
+                return None
+            with zipfile.ZipFile(ssp) as zf:
+                record = json.loads(zf.read(METADATA)).get("system_fmu")
+            if record and record.get("file") != fmu.name:
+                return None
+        if not record or not fmu.is_file():
+            return None
+        guid = _guid(fmu)
+    except Exception as exc:            # a broken other file: the pair is not one build
+        return (f"{path.name}: the other file of its build beside it cannot be read "
+                f"({(str(exc).splitlines() or [type(exc).__name__])[0]})")
+    if guid != record["guid"]:
+        return (f"{ssp.name} records the system FMU {record['guid']}, but {fmu.name} beside "
+                f"it is {guid}: not one build (an interrupted `fxsmc system build`?); "
+                f"build again")
+    return None

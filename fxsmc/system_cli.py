@@ -138,6 +138,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from cosim.loop import write_run
     from cosim.scenario import Scenario, ScenarioError
+    from cosim.system_build import pair_mismatch
     from cosim.system_run import (
         DEFAULT_SCHEDULE,
         SCHEDULE_OF_KIND,
@@ -169,6 +170,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
         scenario = Scenario.from_dict(meta["scenario"])
     except ScenarioError as exc:
         raise _Usage(f"{path}: resources/fxsmc-system.json: {exc}") from None
+    mismatch = pair_mismatch(path, meta)
+    if mismatch is not None:
+        raise _Usage(mismatch)
     try:
         run = run_system(path, schedule=args.schedule)
     except SystemSpecError as exc:

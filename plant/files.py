@@ -47,8 +47,8 @@ def create_temp(path: str | os.PathLike, *, mode: int = 0o666,
 
 @contextmanager
 def atomic_output(path: str | os.PathLike, *, mode: int = 0o666) -> Iterator[Path]:
-    """Yield a temporary path beside `path` (an empty file, umask-filtered `mode`); rename
-    it to `path` when the block ends without an exception, else delete it. The parent
+    """Yield a temporary path beside `path` (an empty file, umask-filtered `mode`); fsync
+    and rename it to `path` when the block ends without an exception, else delete it. The parent
     directories are created."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -56,6 +56,13 @@ def atomic_output(path: str | os.PathLike, *, mode: int = 0o666) -> Iterator[Pat
     os.close(fd)
     try:
         yield tmp
+        # the bytes on disk before the name points at them (as atomic_write_bytes): after
+        # a crash the file is the old one or the whole new one, never a truncated one
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

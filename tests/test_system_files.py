@@ -313,3 +313,74 @@ def test_the_guid_follows_what_is_written_not_only_the_inputs(built, tmp_path,  
     monkeypatch.setattr(container, "_model_description", described)
     other = container.write_system_fmu(system, tmp_path / "other.fmu")
     assert _guid(other) != guid
+
+
+# -- a crash between the two renames -----------------------------------------------------------
+
+_KILLED_BUILD = """
+import json, os, sys
+from pathlib import Path
+from cosim.scenario import Scenario
+from cosim.system_build import build_system
+out, parts, scale = Path(sys.argv[1]), json.loads(sys.argv[2]), float(sys.argv[3])
+target, real = out / "FxNTSMC-system.fmu", os.replace
+def replace(src, dst, *a, **kw):
+    if Path(dst) == target:
+        os._exit(137)               # as a SIGKILL: no except, no finally runs
+    return real(src, dst, *a, **kw)
+os.replace = replace
+build_system(Scenario(**json.loads(sys.argv[4]), uncertainty_scale=scale), out, **parts)
+"""
+
+
+def test_a_build_killed_between_the_renames_is_detected_and_the_next_build_repairs_it(
+        tmp_path, parts):  # noqa: F811
+    """Before: the new .ssp beside the old system FMU ran without a word, and the hidden
+    `.previous` links and the `.fxsmc-system-*` folder stayed for good."""
+    from cosim.system_build import pair_mismatch
+    from fxsmc.system_cli import system_metadata
+
+    out = tmp_path / "out"
+    old = build_system(Scenario(**SHORT), out, **parts)
+    old_fmu = old[1].read_bytes()
+    proc = subprocess.run([sys.executable, "-c", _KILLED_BUILD, str(out),
+                           json.dumps({k: str(v) for k, v in parts.items()}), "0.3",
+                           json.dumps(SHORT)], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 137, proc.stderr
+    # the state a kill leaves: the new .ssp, the old system FMU, the hidden leftovers
+    assert old[1].read_bytes() == old_fmu and old[0].is_file()
+    hidden = sorted(p.name for p in out.iterdir() if p.name.startswith("."))
+    assert any(n.endswith(".previous") for n in hidden), hidden
+    assert any(n.startswith(".fxsmc-system-") for n in hidden), hidden
+    # both commands see that the two files are not one build: exit 2, one line
+    for path in old:
+        assert "not one build" in pair_mismatch(path, system_metadata(path))
+        rc, err = _run(["system", "run", str(path), "--out", str(tmp_path / "r.mcap")])
+        assert rc == 2 and len(err.strip().splitlines()) == 1 and "not one build" in err, err
+    assert not (tmp_path / "r.mcap").exists()
+    # the next build puts the pair in place and removes every leftover
+    new = build_system(Scenario(**SHORT, uncertainty_scale=0.3), out, **parts)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in new)
+    fresh = build_system(Scenario(**SHORT, uncertainty_scale=0.3), tmp_path / "fresh", **parts)
+    for a, b in zip(new, fresh, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+    for path in new:
+        assert pair_mismatch(path, system_metadata(path)) is None
+
+
+def test_atomic_output_fsyncs_the_file_before_the_rename(tmp_path, monkeypatch):
+    """Before: atomic_output renamed without an fsync, so a crash could leave the new name
+    on a file whose bytes had not reached the disk."""
+    from plant.files import atomic_output
+
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+    monkeypatch.setattr(os, "fsync", lambda fd: (events.append(("fsync", os.readlink(
+        f"/proc/self/fd/{fd}"))), real_fsync(fd))[1])
+    monkeypatch.setattr(os, "replace", lambda a, b: (events.append(("replace", str(a))),
+                                                     real_replace(a, b))[1])
+    with atomic_output(tmp_path / "x.bin") as tmp:
+        tmp.write_bytes(b"data")
+    assert [e[0] for e in events] == ["fsync", "replace"]
+    assert events[0][1] == events[1][1] == str(tmp)

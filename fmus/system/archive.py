@@ -20,6 +20,7 @@ for case.
 
 from __future__ import annotations
 
+import glob
 import os
 import re
 import shutil
@@ -28,7 +29,7 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from fmus.system.model import SystemSpecError
-from plant.files import atomic_output, create_temp
+from plant.files import TEMP_NAME, atomic_output, create_temp
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)        # the earliest a zip entry can carry
 _DRIVE = re.compile(r"[A-Za-z]:")
@@ -126,14 +127,29 @@ def extract_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, workdir: Path) ->
     return target
 
 
+PREVIOUS_NAME = ".{name}.{token}.previous"
+
+
+def leftovers(folder: Path, names: list[str], work_prefix: str) -> list[Path]:
+    """What an interrupted build leaves in `folder` (a SIGKILL between two renames of
+    replace_together, or before its cleanup): the hidden `.previous` links and temporaries
+    of the files `names`, and the build's own working folders (`work_prefix`*)."""
+    found = [p for n in names for pattern in (PREVIOUS_NAME, TEMP_NAME)
+             for p in folder.glob(pattern.format(name=glob.escape(n), token="*"))]
+    found += [p for p in folder.glob(glob.escape(work_prefix) + "*") if p.is_dir()]
+    return sorted(found)
+
+
 def replace_together(pairs: list[tuple[Path, Path]]) -> None:
-    """Rename every (temporary, final) pair, both or none: if a rename fails, the finals
-    already renamed get their previous file back (or are removed if there was none)."""
+    """Rename every (temporary, final) pair, both or none on any error: if a rename fails,
+    the finals already renamed get their previous file back (or are removed if there was
+    none). A crash between two renames leaves a mixed pair and the `.previous` links
+    (`leftovers` finds them; the next build replaces the pair and removes them)."""
     backups: list[tuple[Path, Path | None]] = []
     try:
         for _, final in pairs:
             if final.exists():
-                keep, fd = create_temp(final, pattern=".{name}.{token}.previous")
+                keep, fd = create_temp(final, pattern=PREVIOUS_NAME)
                 os.close(fd)
                 os.unlink(keep)
                 try:
