@@ -129,7 +129,8 @@ class SpecBuilder:
 
     def add(self, name: str, causality: str, unit: str | None, description: str, *,
             start: float | None = None, variability: str | None = None, type_: str = "Real",
-            declared_type: str | None = None) -> Variable:
+            declared_type: str | None = None,
+            min_max: tuple[int, int] | None = None) -> Variable:
         if causality == "input":
             variability, initial, start = "continuous", None, 0.0 if start is None else start
         elif causality == "output":
@@ -143,7 +144,7 @@ class SpecBuilder:
         v = Variable(name=name, vr=len(self.variables), causality=causality,
                      variability=variability, unit=unit, description=description, start=start,
                      initial=initial, base=name.partition("[")[0], type=type_,
-                     declared_type=declared_type)
+                     declared_type=declared_type, min_max=min_max)
         self.variables.append(v)
         return v
 

@@ -204,6 +204,8 @@ def model_description3_xml(spec: FMUSpec, token: str, *, generation_tool: str,
                 attrs["displayUnit"] = DISPLAY_UNITS[first.unit][0]
         if v.causality == "independent":
             attrs["unit"] = "s"
+        if first is not None and first.min_max is not None:
+            attrs["min"], attrs["max"] = (str(int(x)) for x in first.min_max)
         start = _start_text(v) if v.elements else (
             str(spec.n_dof) if v.name == N_NAME else None)
         if start is not None:

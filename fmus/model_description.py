@@ -98,6 +98,8 @@ def model_description_xml(spec: FMUSpec, guid: str, source_files: list[str], *,
             typed["declaredType"] = v.declared_type
         if v.unit:
             typed["unit"] = v.unit
+        if v.min_max is not None:
+            typed["min"], typed["max"] = (str(int(x)) for x in v.min_max)
         if v.start is not None:
             typed["start"] = _num(v.start) if v.type == "Real" else str(int(v.start))
         ET.SubElement(sv, v.type, typed)

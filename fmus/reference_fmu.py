@@ -140,10 +140,13 @@ def reference_component(urdf_text: str):
 def _circle(arm: ArmModel):
     b = SpecBuilder(MODEL_IDENTIFIER, "reference", arm)
     _outputs(b, 3)
-    b.enumerations["IKBranch"] = IK_BRANCHES
+    # an Integer, not an Enumeration: libcosim ignores FMI 2.0 Enumeration variables and
+    # aborts on an ssc:Enumeration connector, so the items are named in the description
     b.add("ik_branch", "parameter", None,
-          "IK branch of the circle: nearest (to q0 at the start time), front-up, front-down, "
-          "back-up or back-down", start=0, type_="Enumeration", declared_type="IKBranch")
+          "IK branch of the circle: " + ", ".join(f"{i} {name}" for i, name in
+                                                  enumerate(IK_BRANCHES))
+          + " (nearest: to q0 at the start time)", start=0, type_="Integer",
+          min_max=(0, len(IK_BRANCHES) - 1))
     b.vector("q0", 3, "parameter", "rad",
              "initial position of joint {i} of the arm: ik_branch = nearest picks the "
              "branch nearest to it", starts=PAPER_Q0_RAD)

@@ -107,6 +107,7 @@ class Variable:
     base: str = ""            # signal or parameter base name (FMU spelling)
     type: str = "Real"        # Real | Integer | Enumeration (held as an exact double in C)
     declared_type: str | None = None  # Enumeration: its type in FMUSpec.enumerations
+    min_max: tuple[int, int] | None = None  # an Integer's declared min and max
 
     @property
     def flags(self) -> int:

@@ -326,16 +326,17 @@ def test_plant_refuses_non_finite_and_too_large_torque(components3):
         s.fmu.doStep(0.0, 1e-3)  # a refused call changed nothing: the instance goes on
 
 
-def test_reference_enumeration_is_int64_and_checked(components3):
+def test_reference_branch_is_int32_and_checked(components3):
+    """ik_branch is an Int32 0..4, as the FMI 2.0 FMU's Integer (not an Enumeration)."""
     with _session(components3["reference"]) as s:
         branch = _vr(s, "ik_branch")
         s.fmu.enterInitializationMode(startTime=0.0, stopTime=1.0)
-        assert _status(s, "fmi3SetInt64", _vrs(branch), 1, (ctypes.c_int64 * 1)(7), 1) == 0
+        assert _status(s, "fmi3SetInt32", _vrs(branch), 1, (ctypes.c_int32 * 1)(7), 1) == 0
         assert _status(s, "fmi3ExitInitializationMode") == 3
         assert any("ik_branch must be 0 (nearest)" in m for m in s.errors())
-        assert _status(s, "fmi3SetInt32", _vrs(branch), 1, (ctypes.c_int32 * 1)(1), 1) == 3
-        assert "is of type Enumeration (Int64), not Int32" in s.errors()[-1]
-        assert _status(s, "fmi3SetInt64", _vrs(branch), 1, (ctypes.c_int64 * 1)(1), 1) == 0
+        assert _status(s, "fmi3SetInt64", _vrs(branch), 1, (ctypes.c_int64 * 1)(1), 1) == 3
+        assert "is of type Int32, not Enumeration (Int64)" in s.errors()[-1]
+        assert _status(s, "fmi3SetInt32", _vrs(branch), 1, (ctypes.c_int32 * 1)(1), 1) == 0
         assert _status(s, "fmi3ExitInitializationMode") == 0
         s.fmu.doStep(0.0, 1e-3)
         assert s.fmu.getFloat64([_vr(s, "time")]) == [1e-3]

@@ -132,10 +132,11 @@ def test_fmpy_validate_simulate_and_no_libpython(ref3, tmp_path):
     assert report.ok, report.text()
     md = read_model_description(str(ref3))
     by = {v.name: v for v in md.modelVariables}
-    assert by["ik_branch"].type == "Enumeration" and by["ik_branch"].declaredType.name == \
-        "IKBranch"
-    assert [i.name for i in by["ik_branch"].declaredType.items] == \
-        ["nearest", "front-up", "front-down", "back-up", "back-down"]
+    # an Integer 0..4 (libcosim ignores Enumeration variables), the items in the description
+    branch = by["ik_branch"]
+    assert (branch.type, branch.declaredType, branch.min, branch.max) == \
+        ("Integer", None, "0", "4")
+    assert "0 nearest, 1 front-up, 2 front-down, 3 back-up, 4 back-down" in branch.description
     assert [v.name for v in md.modelVariables if v.causality == "input"] == []
     with zipfile.ZipFile(ref3) as zf:
         zf.extractall(tmp_path / "unz")

@@ -70,8 +70,8 @@ def run_fmi3_ordered(fmus: dict[str, Path], ssp: Path) -> dict[str, np.ndarray]:
                     f.setFloat64([v.valueReference], [float(x) for x in values])
                 elif v.type == "Int32":
                     f.setInt32([v.valueReference], [int(x) for x in values])
-                else:                               # ik_branch: an Enumeration, Int64
-                    f.setInt64([v.valueReference], [int(x) for x in values])
+                else:
+                    raise AssertionError(f"{comp}.{base}: type {v.type}")
         # the connections grouped per array: (src comp, src vr, dst comp, dst vr)
         wired: list[tuple[str, int, str, int]] = []
         size: dict[tuple[str, int], int] = {}       # elements of each connected output

@@ -72,9 +72,12 @@ def host_bindings(ssp: Path) -> tuple[dict[str, dict[str, tuple[str, object]]], 
     return values, errors
 
 
-def host_run(ssp: Path, tmp: Path, steps: int) -> dict[str, np.ndarray]:
+def host_run(ssp: Path, tmp: Path, steps: int, *,
+             jacobi: bool = False) -> dict[str, np.ndarray]:
     """The components of `ssp` with the host's bindings, in the SSD's connection order:
-    {"comp.var": (steps + 1,)} of every connected output, from t0 (after initialization)."""
+    {"comp.var": (steps + 1,)} of every connected output, from t0 (after initialization).
+    `jacobi`: after each step every output is read before any input is set (libcosim's
+    fixed-step master: the torque one step late), still in order at initialization."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -97,9 +100,10 @@ def host_run(ssp: Path, tmp: Path, steps: int) -> dict[str, np.ndarray]:
               k.get("endConnector")) for k in system.iterfind("ssd:Connections/ssd:Connection", NS)]
     vr = {(c, v): variables[c][v].valueReference for c in variables for v in variables[c]}
 
-    def propagate():
-        for ca, va, cb, vb in wires:
-            fmus[cb].setReal([vr[cb, vb]], fmus[ca].getReal([vr[ca, va]]))
+    def propagate(at_once=False):
+        got = [fmus[ca].getReal([vr[ca, va]]) for ca, va, _, _ in wires] if at_once else None
+        for k, (ca, va, cb, vb) in enumerate(wires):
+            fmus[cb].setReal([vr[cb, vb]], got[k] if at_once else fmus[ca].getReal([vr[ca, va]]))
 
     for name, f in fmus.items():
         f.instantiate()
@@ -122,7 +126,7 @@ def host_run(ssp: Path, tmp: Path, steps: int) -> dict[str, np.ndarray]:
             break
         for f in fmus.values():
             f.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
-        propagate()
+        propagate(jacobi)
     for f in fmus.values():
         f.terminate()
         f.freeInstance()
@@ -193,22 +197,48 @@ def test_fmpys_own_ssp_reader_sees_the_same_bindings(front_down):
             assert HOST_TYPES[kind](seen[f"{comp}.{var}"][1]) == value
 
 
-def test_libcosim_still_refuses_the_enumeration_connector(front_down, tmp_path):
-    """libcosim (libcosimpy 0.0.6) aborts on any ssc:Enumeration connector and ignores FMI
-    2.0 Enumeration variables (fmus/README.md says so): if this stops holding, the README's
-    sentence about libcosim is to be revisited."""
-    import subprocess
-    import sys
-
+def test_libcosim_loads_the_closed_loop_and_runs_the_branch_it_binds(front_down, tmp_path):
+    """libcosim (libcosimpy 0.0.6; it aborts on an ssc:Enumeration connector and ignores
+    FMI 2.0 Enumeration variables) loads the closed loop's .ssp, applies the Integer
+    ik_branch from the reference's inline set, and runs it: the reference (no inputs, so no
+    schedule matters) is our master's front-down q_d to 1e-12 rad, pi rad from the nearest
+    branch's; its master transfers the connections in order at initialization and, after
+    each step, all at once (the torque one step late from the second step on): tau equals
+    that schedule run by this file's host to 1e-9 N m, and its first value, before any
+    delay, is our master's tau(0) (the law's parameters and the branch's q_d reached it)."""
     pytest.importorskip("libcosimpy")
-    _, ssp = front_down
-    script = ("import sys\nfrom libcosimpy.CosimExecution import CosimExecution\n"
-              "CosimExecution.from_ssp_file(ssp_path=sys.argv[1], step_size=1000000)\n")
-    copy = shutil.copy(ssp, tmp_path / ssp.name)
-    proc = subprocess.run([sys.executable, "-c", script, str(copy)], capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode != 0
-    assert "Don't know how to handle Enumeration type" in proc.stderr + proc.stdout
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+
+    sc, ssp = front_down
+    steps = round(sc.duration_s / sc.step_s)
+    host = host_run(ssp, tmp_path, steps, jacobi=True)
+    ex = CosimExecution.from_ssp_file(ssp_path=str(ssp), step_size=round(sc.step_s * 1e9))
+    slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
+    assert set(slaves) == {"reference", "law", "plant"}
+    refs = {c: {v.name.decode(): v.reference for v in ex.slave_variables(i)}
+            for c, i in slaves.items()}
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    names = {"q_d": ("reference", "q_d"), "tau": ("law", "tau")}
+    rows: dict[str, list] = {k: [] for k in names}
+    for _ in range(steps):
+        assert ex.step()
+        for key, (comp, base) in names.items():
+            rows[key].append(obs.last_real_values(
+                slaves[comp], [refs[comp][f"{base}[{i}]"] for i in (1, 2, 3)]))
+    assert obs.last_integer_values(slaves["reference"],
+                                   [refs["reference"]["ik_branch"]]) == [2]
+    got = {k: np.array(v) for k, v in rows.items()}      # rows at t_1 .. T
+    master = simulate(sc, progress=False).signals
+    nearest = simulate(Scenario(**CASE, ik_branch="nearest"), progress=False).signals
+    assert np.max(np.abs(master["q_d"] - nearest["q_d"])) > 0.1
+    assert np.max(np.abs(got["q_d"][:-1] - master["q_d"][1:])) <= 1e-12
+    assert np.max(np.abs(got["tau"][0] - master["tau"][0])) <= 1e-9
+    tau = np.column_stack([host[f"law.tau[{i}]"] for i in (1, 2, 3)])
+    assert np.max(np.abs(got["tau"] - tau[:-1])) <= 1e-9
+    # (that is not the experiment: the delayed torque moves away from our master's)
+    assert np.max(np.abs(got["tau"][1:] - master["tau"][1:])) > 1e-3
 
 
 def test_a_string_parameter_is_refused_naming_it():

@@ -65,8 +65,10 @@ def _enum_items(variable) -> list[tuple[str, int]]:
 # ssv:Integer and ssv:Boolean and logs an error for any other (its Values.cpp,
 # importStartValuesHelper), so an ssv:Enumeration (an item name, SSP 1.0) or ssv:String
 # never reaches its FMU there. An FMI 2.0 Enumeration is set with fmi2SetInteger: it is
-# bound as ssv:Integer with its number, which OMSimulator and fmpy apply to it (libcosim
-# skips FMI 2.0 Enumeration variables altogether; fmus/README.md lists what each reads).
+# bound as ssv:Integer with its number, which OMSimulator and fmpy apply to it; libcosim
+# skips FMI 2.0 Enumeration variables and aborts on an ssc:Enumeration connector, so our
+# own components have none (the reference's ik_branch is an Integer; fmus/README.md lists
+# what each host reads).
 BINDING_TYPES = ("Real", "Integer", "Boolean")
 _BINDING_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean",
                  "Enumeration": "Integer"}
