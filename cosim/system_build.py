@@ -17,7 +17,7 @@ law.s[i], law.a_cmd[i], and law.v2_hat[i], law.delta_hat[i] where the law has th
 Parameter set: the law's parameters as cosim.loop.law_params makes them (named set,
 overrides, the scenario's uncertainty scale s; FMU names, q -> q_exp); the plant's q0[i],
 dq0[i] (the scenario's initial state), disturbance_scale and substeps; the reference's
-ik_branch (an Enumeration/Integer indexing cosim.scenario.IK_BRANCHES) and its
+ik_branch (an Integer indexing cosim.scenario.IK_BRANCHES) and its
 q0[i], the p(0) that "nearest" is nearest to (the master's reference's initial_state_rad).
 """
 
