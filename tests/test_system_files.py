@@ -205,3 +205,182 @@ def test_a_failure_on_the_second_file_leaves_neither(tmp_path, monkeypatch,
         build_system(Scenario(**SHORT), out, **parts)
     assert calls == [1]
     assert list(out.iterdir()) == []
+
+
+# -- sources that name a folder, another source's folder, or another spelling of a file ----
+
+SPELLINGS = {
+    "dot": (".", "empty or '.' path segment"),
+    "double-slash": ("resources//FxNTSMC.fmu", "empty or '.' path segment"),
+    "dot-segment": ("resources/./FxNTSMC.fmu", "empty or '.' path segment"),
+    "trailing-slash": ("resources/NFTSMC1.fmu/", "empty or '.' path segment"),
+    "inside-another": ("resources/FxNTSMC.fmu/x.fmu", "lies inside source"),
+}
+
+
+@pytest.mark.parametrize("case", SPELLINGS)
+def test_a_source_that_is_a_folder_or_another_spelling_is_refused(built, tmp_path,  # noqa: F811
+                                                                  case):
+    """Before: "." and a source inside another raised IsADirectoryError / NotADirectoryError
+    (a traceback); "resources//FxNTSMC.fmu" was written over component a's FMU, so a ran
+    b's law without a word."""
+    _, ssp, _ = built
+    source, reason = SPELLINGS[case]
+    crafted = _craft(ssp, tmp_path / "crafted.ssp", source)
+    work = tmp_path / "work"
+    work.mkdir()
+    with pytest.raises(SystemSpecError) as err:
+        read_ssp(crafted, work)
+    msg = str(err.value)
+    assert repr(source) in msg and reason in msg and "refused" in msg, msg
+    assert len(msg.splitlines()) == 1
+    assert list(work.iterdir()) == []
+
+
+@pytest.mark.parametrize("case", ["dot", "inside-another"])
+def test_the_cli_refuses_a_folder_source_with_exit_2_and_one_line(built, tmp_path,  # noqa: F811
+                                                                  case):
+    _, ssp, _ = built
+    source = SPELLINGS[case][0]
+    crafted = _craft(ssp, tmp_path / "crafted.ssp", source)
+    out = tmp_path / "r.mcap"
+    rc, err = _run(["system", "run", str(crafted), "--out", str(out)])
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert repr(source) in err and "refused" in err and not out.exists()
+
+
+def test_an_unwritable_member_is_one_line_not_a_traceback(built, tmp_path):  # noqa: F811
+    """An OSError while a member is written (here: a folder already where the file goes)."""
+    from fmus.system.archive import extract_member
+
+    _, ssp, _ = built
+    (tmp_path / "resources" / "FxNTSMC.fmu").mkdir(parents=True)
+    with zipfile.ZipFile(ssp) as zf, pytest.raises(SystemSpecError, match="cannot be "
+                                                   "written to .*; refused"):
+        extract_member(zf, zf.getinfo("resources/FxNTSMC.fmu"), tmp_path)
+
+
+def test_a_component_declared_twice_is_refused(built, tmp_path):  # noqa: F811
+    """Before: the second "b" replaced the first in a dict, and the file was accepted."""
+    import re
+
+    from tests.test_system import _rewrite
+
+    _, ssp, _ = built
+
+    def twice(name, data):
+        if name != SSD:
+            return data
+        comp = re.search(rb'<ssd:Component name="b".*?</ssd:Component>', data, re.S).group(0)
+        return data.replace(comp, comp + b"\n" + comp)
+
+    crafted = _rewrite(ssp, tmp_path / "twice.ssp", edit=twice)
+    work = tmp_path / "work"
+    work.mkdir()
+    with pytest.raises(SystemSpecError) as err:
+        read_ssp(crafted, work)
+    assert "component 'b' is declared twice" in str(err.value)
+    assert len(str(err.value).splitlines()) == 1 and list(work.iterdir()) == []
+
+
+def test_the_guid_follows_what_is_written_not_only_the_inputs(built, tmp_path,  # noqa: F811
+                                                              monkeypatch):
+    """Before: the GUID hashed the spec, so a change to the code that writes the model
+    description (here: its description attribute) kept the GUID of other bytes."""
+    import uuid
+
+    from fmus.system import container
+
+    system, _, fmu = built
+    guid = _guid(fmu)
+    assert uuid.UUID(guid.strip("{}")).version == 8
+    # the GUID is the hash of the written members with the GUID put back to the placeholder
+    with zipfile.ZipFile(fmu) as zf:
+        members = [(i.filename, zf.read(i).replace(guid.encode(),
+                                                   container.PLACEHOLDER_GUID.encode()))
+                   for i in zf.infolist()]
+        token = json.loads(zf.read("resources/container.json"))["instantiationToken"]
+    assert container.content_guid(members) == guid == token
+    same = container.write_system_fmu(system, tmp_path / "same.fmu")
+    assert _guid(same) == guid
+    real = container._model_description
+
+    def described(*a, **kw):
+        md = real(*a, **kw)
+        md.set("description", md.get("description") + " (changed)")
+        return md
+
+    monkeypatch.setattr(container, "_model_description", described)
+    other = container.write_system_fmu(system, tmp_path / "other.fmu")
+    assert _guid(other) != guid
+
+
+# -- a crash between the two renames -----------------------------------------------------------
+
+_KILLED_BUILD = """
+import json, os, sys
+from pathlib import Path
+from cosim.scenario import Scenario
+from cosim.system_build import build_system
+out, parts, scale = Path(sys.argv[1]), json.loads(sys.argv[2]), float(sys.argv[3])
+target, real = out / "FxNTSMC-system.fmu", os.replace
+def replace(src, dst, *a, **kw):
+    if Path(dst) == target:
+        os._exit(137)               # as a SIGKILL: no except, no finally runs
+    return real(src, dst, *a, **kw)
+os.replace = replace
+build_system(Scenario(**json.loads(sys.argv[4]), uncertainty_scale=scale), out, **parts)
+"""
+
+
+def test_a_build_killed_between_the_renames_is_detected_and_the_next_build_repairs_it(
+        tmp_path, parts):  # noqa: F811
+    """Before: the new .ssp beside the old system FMU ran without a word, and the hidden
+    `.previous` links and the `.fxsmc-system-*` folder stayed for good."""
+    from cosim.system_build import pair_mismatch
+    from fxsmc.system_cli import system_metadata
+
+    out = tmp_path / "out"
+    old = build_system(Scenario(**SHORT), out, **parts)
+    old_fmu = old[1].read_bytes()
+    proc = subprocess.run([sys.executable, "-c", _KILLED_BUILD, str(out),
+                           json.dumps({k: str(v) for k, v in parts.items()}), "0.3",
+                           json.dumps(SHORT)], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 137, proc.stderr
+    # the state a kill leaves: the new .ssp, the old system FMU, the hidden leftovers
+    assert old[1].read_bytes() == old_fmu and old[0].is_file()
+    hidden = sorted(p.name for p in out.iterdir() if p.name.startswith("."))
+    assert any(n.endswith(".previous") for n in hidden), hidden
+    assert any(n.startswith(".fxsmc-system-") for n in hidden), hidden
+    # both commands see that the two files are not one build: exit 2, one line
+    for path in old:
+        assert "not one build" in pair_mismatch(path, system_metadata(path))
+        rc, err = _run(["system", "run", str(path), "--out", str(tmp_path / "r.mcap")])
+        assert rc == 2 and len(err.strip().splitlines()) == 1 and "not one build" in err, err
+    assert not (tmp_path / "r.mcap").exists()
+    # the next build puts the pair in place and removes every leftover
+    new = build_system(Scenario(**SHORT, uncertainty_scale=0.3), out, **parts)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in new)
+    fresh = build_system(Scenario(**SHORT, uncertainty_scale=0.3), tmp_path / "fresh", **parts)
+    for a, b in zip(new, fresh, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
+    for path in new:
+        assert pair_mismatch(path, system_metadata(path)) is None
+
+
+def test_atomic_output_fsyncs_the_file_before_the_rename(tmp_path, monkeypatch):
+    """Before: atomic_output renamed without an fsync, so a crash could leave the new name
+    on a file whose bytes had not reached the disk."""
+    from plant.files import atomic_output
+
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+    monkeypatch.setattr(os, "fsync", lambda fd: (events.append(("fsync", os.readlink(
+        f"/proc/self/fd/{fd}"))), real_fsync(fd))[1])
+    monkeypatch.setattr(os, "replace", lambda a, b: (events.append(("replace", str(a))),
+                                                     real_replace(a, b))[1])
+    with atomic_output(tmp_path / "x.bin") as tmp:
+        tmp.write_bytes(b"data")
+    assert [e[0] for e in events] == ["fsync", "replace"]
+    assert events[0][1] == events[1][1] == str(tmp)

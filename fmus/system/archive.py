@@ -13,11 +13,14 @@ plant.files.atomic_output: a temporary beside it, the umask honoured, one rename
 archive_member: a `source` of an SSD names a member of the archive; one that would leave
 the archive's folder when extracted (absolute, `..`, a drive letter, a backslash, a NUL) or
 a member that is a symbolic link is refused with SystemSpecError naming it, before anything
-is written.
+is written; so is a source with an empty or "." segment ("a//b", "a/./b", "a/", "."), one
+spelling per file. distinct_targets: no source inside another, none equal to another but
+for case.
 """
 
 from __future__ import annotations
 
+import glob
 import os
 import re
 import shutil
@@ -26,7 +29,7 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from fmus.system.model import SystemSpecError
-from plant.files import atomic_output, create_temp
+from plant.files import TEMP_NAME, atomic_output, create_temp
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)        # the earliest a zip entry can carry
 _DRIVE = re.compile(r"[A-Za-z]:")
@@ -64,9 +67,31 @@ def leaves_archive(source: str | None) -> str | None:
         return "it is an absolute path"
     if _DRIVE.match(source):
         return "it starts with a drive letter"
-    if ".." in source.split("/"):
+    parts = source.split("/")
+    if ".." in parts:
         return "it climbs out with '..'"
+    # "a//b", "a/./b", "a/" and "." name a folder or the file of another spelling: one
+    # spelling per file, so that two sources are one file exactly when they are equal
+    if "" in parts or "." in parts:
+        return "it has an empty or '.' path segment"
     return None
+
+
+def distinct_targets(infos, where: str) -> None:
+    """SystemSpecError if one member would be written where another's folder goes
+    ("resources/Plant.fmu" and "resources/Plant.fmu/x.fmu"), or two different member names
+    would be written to one file (on a file system that folds case)."""
+    names = {i.filename for i in infos}
+    folded: dict[str, str] = {}
+    for name in sorted(names):
+        for parent in PurePosixPath(name).parents:
+            if str(parent) in names:
+                raise SystemSpecError(f"{where}: source {name!r} lies inside source "
+                                      f"{str(parent)!r}, a file; refused")
+        other = folded.setdefault(name.casefold(), name)
+        if other != name:
+            raise SystemSpecError(f"{where}: sources {other!r} and {name!r} differ only in "
+                                  f"case (one file where case is folded); refused")
 
 
 def archive_member(zf: zipfile.ZipFile, source: str | None, where: str) -> zipfile.ZipInfo:
@@ -93,19 +118,38 @@ def extract_member(zf: zipfile.ZipFile, info: zipfile.ZipInfo, workdir: Path) ->
     if not target.is_relative_to(root):     # e.g. a folder of workdir that is a link
         raise SystemSpecError(f"{info.filename}: would be written to {target}, outside "
                               f"{root}; refused")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    target.write_bytes(zf.read(info))
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(zf.read(info))
+    except OSError as exc:              # e.g. a folder of that name already there
+        raise SystemSpecError(f"{info.filename}: cannot be written to {target}: "
+                              f"{exc.strerror or exc}; refused") from None
     return target
 
 
+PREVIOUS_NAME = ".{name}.{token}.previous"
+
+
+def leftovers(folder: Path, names: list[str], work_prefix: str) -> list[Path]:
+    """What an interrupted build leaves in `folder` (a SIGKILL between two renames of
+    replace_together, or before its cleanup): the hidden `.previous` links and temporaries
+    of the files `names`, and the build's own working folders (`work_prefix`*)."""
+    found = [p for n in names for pattern in (PREVIOUS_NAME, TEMP_NAME)
+             for p in folder.glob(pattern.format(name=glob.escape(n), token="*"))]
+    found += [p for p in folder.glob(glob.escape(work_prefix) + "*") if p.is_dir()]
+    return sorted(found)
+
+
 def replace_together(pairs: list[tuple[Path, Path]]) -> None:
-    """Rename every (temporary, final) pair, both or none: if a rename fails, the finals
-    already renamed get their previous file back (or are removed if there was none)."""
+    """Rename every (temporary, final) pair, both or none on any error: if a rename fails,
+    the finals already renamed get their previous file back (or are removed if there was
+    none). A crash between two renames leaves a mixed pair and the `.previous` links
+    (`leftovers` finds them; the next build replaces the pair and removes them)."""
     backups: list[tuple[Path, Path | None]] = []
     try:
         for _, final in pairs:
             if final.exists():
-                keep, fd = create_temp(final, pattern=".{name}.{token}.previous")
+                keep, fd = create_temp(final, pattern=PREVIOUS_NAME)
                 os.close(fd)
                 os.unlink(keep)
                 try:

@@ -30,7 +30,13 @@ from pathlib import Path
 
 from lxml import etree
 
-from fmus.system.archive import archive_member, extract_member, leaves_archive, write_zip
+from fmus.system.archive import (
+    archive_member,
+    distinct_targets,
+    extract_member,
+    leaves_archive,
+    write_zip,
+)
 from fmus.system.model import (
     Component,
     ResolvedSystem,
@@ -59,8 +65,10 @@ def _enum_items(variable) -> list[tuple[str, int]]:
 # ssv:Integer and ssv:Boolean and logs an error for any other (its Values.cpp,
 # importStartValuesHelper), so an ssv:Enumeration (an item name, SSP 1.0) or ssv:String
 # never reaches its FMU there. An FMI 2.0 Enumeration is set with fmi2SetInteger: it is
-# bound as ssv:Integer with its number, which OMSimulator and fmpy apply to it (libcosim
-# skips FMI 2.0 Enumeration variables altogether; fmus/README.md lists what each reads).
+# bound as ssv:Integer with its number, which OMSimulator and fmpy apply to it; libcosim
+# skips FMI 2.0 Enumeration variables and aborts on an ssc:Enumeration connector, so our
+# own components have none (the reference's ik_branch is an Integer; fmus/README.md lists
+# what each host reads).
 BINDING_TYPES = ("Real", "Integer", "Boolean")
 _BINDING_TYPE = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean",
                  "Enumeration": "Integer"}
@@ -290,6 +298,8 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
         members, declared, parameters = {}, {}, {}
         for c in system.findall("ssd:Elements/ssd:Component", NS):
             name, source = c.get("name"), c.get("source")
+            if name in members:
+                raise SystemSpecError(f"{where}/{SSD}: component {name!r} is declared twice")
             if leaves_archive(source) is None and source not in names:
                 raise SystemSpecError(f"component {name!r}: its FMU {source} is missing "
                                       f"from {where}")
@@ -320,6 +330,7 @@ def read_ssp(path: str | Path, workdir: str | Path) -> tuple[SystemSpec, dict | 
                                           f"declares no connector {conn!r}")
             connections.append((a, b))
         meta = json.loads(zf.read(METADATA)) if METADATA in names else None
+        distinct_targets(members.values(), where)
         # written only now, every source (FMUs and parameter files) checked
         components = [Component(name, extract_member(zf, info, workdir))
                       for name, info in members.items()]
