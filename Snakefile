@@ -16,9 +16,11 @@ include: "workflows/rules/report.smk"
 
 rule all:
     input:
-        f"{RES}/report/report.html",
-        f"{RES}/tables/table4.csv",
-        f"{RES}/tables/table4.md",
+        # Table 4 and the report read the runs: none when the config runs only the Monte
+        # Carlo study (e.g. --config only_studies=monte_carlo; its own tables and figures
+        # are then the results)
+        [f"{RES}/report/report.html", f"{RES}/tables/table4.csv", f"{RES}/tables/table4.md"]
+        if RUNS else mc_report_inputs(),
         # every law's FMU as FMI 2.0 and FMI 3.0, validated (workflows/rules/robot.smk)
         list(FMU_VALIDATIONS.values()),
         # the clip of the paper case (reports/clip.py), where the paper set was run

@@ -12,14 +12,18 @@
 
     study = study_from_config(config)      # None without the study; MonteCarloError if bad
     study.samples_list()                   # [(law, set, i), ...], N x laws x sets
-    study.path(results, law, pset, i)      # results/monte_carlo/<law>/<set>/sample<i:05d>.json
-    spec = study.job_spec(law, pset, i)    # JSON-ready: everything sample i depends on
+    study.label(law, pset)                 # the set with the law's gains: 'paper', 'paper-K26'
+    study.path(results, law, label, i)     # results/monte_carlo/<law>/<label>/sample<i:05d>.json
+    spec = study.job_spec(law, label, i)   # JSON-ready: everything sample i depends on
     scenario, sample = sample_scenario(spec)
 
 Each sample is a scenario whose plant is the sampled robot (`plant.perturbation`: its own
 URDF, friction and external torque, `Scenario.plant_urdf_text` and the factors) while the
 controller keeps the nominal model of Table 2 (scaled by 1 - s). A job's spec holds neither N
 nor the other laws and sets, so adding samples (or a law) leaves every existing job as it is.
+A law's `gains:` that change the set name its samples' folder (`cosim.labels.set_label`, as
+the runs' folders): a variation never overwrites the set's samples, and going back to the
+set's values finds them again.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim.labels import effective_overrides, set_label
 from cosim.scenario import Scenario, ScenarioError
 from plant.perturbation import RobotSample, distribution_problems, parse_distributions
 
@@ -59,16 +64,36 @@ class MonteCarloStudy:
         return [(law, pset, i) for law in self.laws for pset in self.params
                 for i in range(self.samples)]
 
-    @staticmethod
-    def path(results: str | Path, law: str, pset: str, i: int) -> Path:
-        return Path(results) / "monte_carlo" / law / pset / f"sample{i:05d}.json"
+    def overrides(self, law: str, pset: str) -> dict[str, float]:
+        """The law's gains that change the set (those equal to the set's values are none)."""
+        return effective_overrides(law, pset, self.gains.get(law) or {})
 
-    def job_spec(self, law: str, pset: str, i: int) -> dict[str, Any]:
-        return {"law": law, "params": pset, "sample": int(i), "seed": self.seed,
+    def label(self, law: str, pset: str) -> str:
+        """The set with the law's overrides, as the runs' folders name it ('paper-K26')."""
+        return set_label(pset, self.overrides(law, pset))
+
+    @staticmethod
+    def path(results: str | Path, law: str, label: str, i: int) -> Path:
+        return Path(results) / "monte_carlo" / law / label / f"sample{i:05d}.json"
+
+    def sample_files(self, results: str | Path) -> list[Path]:
+        """Every sample file of the study, each in its law's and label's folder."""
+        return [self.path(results, law, self.label(law, pset), i)
+                for law, pset, i in self.samples_list()]
+
+    def job_spec(self, law: str, label: str, i: int) -> dict[str, Any]:
+        """Sample i of `law` with the set named by `label` (a set's name or its label).
+        `label` is in the spec only when the overrides change the set, so the paper's sets
+        keep the specs (and the jobs) they had."""
+        pset = next((p for p in self.params if self.label(law, p) == label), label)
+        spec = {"law": law, "params": pset, "sample": int(i), "seed": self.seed,
                 "uncertainty_scale": self.uncertainty_scale, "ic": self.ic,
                 "distributions": {k: list(v) for k, v in sorted(self.distributions.items())},
                 "defaults": dict(sorted(self.defaults.items())),
-                "param_overrides": dict(sorted((self.gains.get(law) or {}).items()))}
+                "param_overrides": dict(sorted(self.overrides(law, pset).items()))}
+        if self.label(law, pset) != pset:
+            spec["label"] = self.label(law, pset)
+        return spec
 
 
 def _where(key: str) -> str:

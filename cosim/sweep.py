@@ -20,33 +20,30 @@ with different scenarios is an error.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim.config_schema import (  # noqa: F401 (schema_problems, typed: used from here)
+    ConfigProblems,
+    active_studies,
+    nearest,
+    schema_problems,
+    typed,
+)
+from cosim.labels import effective_overrides, set_label
 from cosim.monte_carlo import MONTE_CARLO_STUDY, study_problems
 from cosim.scenario import Scenario, ScenarioError
 
 BUILTIN_ICS = ("paper", "on-path")
 
 
-class SweepError(ValueError):
+class SweepError(ConfigProblems):
     """A bad sweep configuration; one line per problem, each naming its key path."""
-
-    def __init__(self, problems: list[str]):
-        self.problems = list(problems)
-        n = len(self.problems)
-        super().__init__(f"{n} problem{'s' if n != 1 else ''} in the configuration:\n  - "
-                         + "\n  - ".join(self.problems))
 
 
 def scale_label(s: float) -> str:
     return f"s{float(s):g}"
-
-
-def _value_label(v: float) -> str:
-    return f"{float(v):g}"
 
 
 @dataclass(frozen=True)
@@ -66,29 +63,6 @@ class RunSpec:
         return Path(results) / "runs" / self.key / "run.mcap"
 
 
-def _effective(law: str, param_set: str, overrides: dict[str, float]) -> dict[str, float]:
-    """The overrides that change the named set (an override equal to the set's value is no
-    override: the run is the same run and is simulated once)."""
-    from controllers import LAWS, PARAM_SETS, named_params
-
-    if law not in LAWS or param_set not in PARAM_SETS:
-        return dict(overrides)  # the scenario check reports the bad name
-    base = named_params(law, param_set).as_dict()
-    out = {}
-    for name, value in overrides.items():
-        ref = base.get(name)
-        ref = ref[0] if isinstance(ref, tuple) else ref
-        if not isinstance(value, int | float) or isinstance(value, bool):
-            out[name] = value
-        elif ref is None or float(ref) != float(value):
-            out[name] = value
-    return out
-
-
-def _override_label(param_set: str, overrides: dict[str, float]) -> str:
-    return "-".join([param_set, *(f"{k}{_value_label(overrides[k])}" for k in sorted(overrides))])
-
-
 def _reference_q0():
     from plant.trajectory import paper_reference
 
@@ -97,9 +71,10 @@ def _reference_q0():
 
 def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
     """All runs of the config, keyed by `RunSpec.key` (ordered as the studies list them)."""
-    problems: list[str] = []
+    problems, gains = _gain_problems(config.get("gains", {}) or {})
+    # a bad gain is named once, as gains.<law>.<name>, not again by every study it reaches
+    config = {**config, "gains": gains}
     defaults = dict(config.get("defaults", {}))
-    gains = config.get("gains", {}) or {}
     ics = config.get("initial_conditions", {}) or {}
     for name in ics:
         if name in BUILTIN_ICS:
@@ -113,7 +88,8 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
         for law in spec["laws"]:
             for param_set in spec["params"]:
                 for variant_i, variant in enumerate(variants):
-                    overrides = _effective(law, param_set, {**(gains.get(law) or {}), **variant})
+                    overrides = effective_overrides(law, param_set,
+                                                    {**(gains.get(law) or {}), **variant})
                     for ic in spec["ics"]:
                         for scale in spec["scales"]:
                             where = (f"studies.{study}" + (f".overrides[{variant_i}]"
@@ -154,7 +130,7 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                             except ValueError as exc:
                                 problems.append(f"{where}: {exc}")
                                 continue
-                            label = _override_label(param_set, overrides)
+                            label = set_label(param_set, overrides)
                             ic_label = ic if branch == "nearest" else f"{ic}-{branch}"
                             rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,))
                             old = runs.get(rs.key)
@@ -173,24 +149,33 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
     return runs
 
 
+def _gain_problems(gains: dict[str, Any]) -> tuple[list[str], dict[str, dict]]:
+    """(one line per gain that names no parameter of its law, the gains without them)."""
+    from dataclasses import fields
+
+    from controllers import PARAM_CLASSES
+
+    problems, good = [], {}
+    for law, over in gains.items():
+        if law not in PARAM_CLASSES or not isinstance(over, dict):
+            good[law] = over  # the schema names it
+            continue
+        known = sorted({f.name for f in fields(PARAM_CLASSES[law])} - {"uncertainty_scale"})
+        good[law] = {}
+        for name, value in over.items():
+            if name in known:
+                good[law][name] = value
+            else:
+                problems.append(f"gains.{law}.{name}: {law} has no parameter {name!r}"
+                                f"{nearest(name, known)}; its parameters: {', '.join(known)} "
+                                "(the uncertainty scale is each study's own)")
+    return problems, good
+
+
 def _check_params(scenario: Scenario) -> None:
     from cosim.parts import law_params, robot_for
 
     law_params(scenario, robot_for(scenario).n_dof)
-
-
-def schema_problems(config: Any, schema_path: str | Path) -> list[str]:
-    """Every JSON-schema violation of the config, one message each, with its key path."""
-    import jsonschema
-    import yaml
-
-    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
-    validator = jsonschema.Draft202012Validator(schema)
-    out = []
-    for err in sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.path))):
-        where = ".".join(str(p) for p in err.absolute_path) or "(top level)"
-        out.append(f"config {where}: {err.message}")
-    return out
 
 
 def check_config(config: Any, schema_path: str | Path) -> dict[str, RunSpec]:
@@ -219,45 +204,13 @@ def deep_merge(base: Any, over: Any) -> Any:
     return over
 
 
-_INT = re.compile(r"[+-]?\d+")
-_TRUE, _FALSE = ("true", "yes", "on"), ("false", "no", "off")
-
-
-def typed(value: Any, node: dict[str, Any], schema: dict[str, Any]) -> Any:
-    """`value` typed as the schema `node` says. Snakemake parses a nested `--config` value
-    as YAML with every scalar a string ("5", "0.2", "true"); this gives them the types the
-    schema asks for. A value that does not convert is left as it is, for the schema check
-    to name."""
-    while "$ref" in node:  # only local references: '#/$defs/<name>'
-        node = schema["$defs"][node["$ref"].rsplit("/", 1)[-1]]
-    kind = node.get("type")
-    if isinstance(value, dict):
-        props, extra = node.get("properties", {}), node.get("additionalProperties")
-        return {k: typed(v, props.get(k, extra if isinstance(extra, dict) else {}), schema)
-                for k, v in value.items()}
-    if isinstance(value, list):
-        return [typed(v, node.get("items", {}), schema) for v in value]
-    if isinstance(value, str):
-        text = value.strip()
-        if kind == "integer" and _INT.fullmatch(text):
-            return int(text)
-        if kind == "number":
-            try:
-                return int(text) if _INT.fullmatch(text) else float(text)
-            except ValueError:
-                return value
-        if kind == "boolean" and text.lower() in _TRUE + _FALSE:
-            return text.lower() in _TRUE
-    elif kind == "string" and isinstance(value, int | float) and not isinstance(value, bool):
-        return str(value)  # a top-level `--config results=5` arrives as the number 5
-    return value
-
-
 def workflow_config(default: str | Path, configfiles: list[str | Path],
                     overrides: dict[str, Any], schema_path: str | Path) -> dict[str, Any]:
     """The workflow's config: the `default` file, or instead the `configfiles` merged in
     order (a --configfile replaces the default, so a small config does not inherit the
-    default studies), then the `--config` `overrides` merged over it, typed per the schema.
+    default studies), then the `--config` `overrides` merged over it, typed per the schema;
+    then only the studies that run (`cosim.config_schema.active_studies`: a study set to null
+    is switched off, `only_studies` keeps those it names).
     """
     import yaml
 
@@ -269,4 +222,8 @@ def workflow_config(default: str | Path, configfiles: list[str | Path],
             raise SweepError([f"{path}: not a mapping of config keys (got "
                               f"{type(layer).__name__})"])
         config = deep_merge(config, layer)
-    return deep_merge(config, typed(dict(overrides), schema, schema))
+    config = deep_merge(config, typed(dict(overrides), schema, schema))
+    try:
+        return active_studies(config)
+    except ConfigProblems as exc:
+        raise SweepError(exc.problems) from None

@@ -7,7 +7,9 @@ follows from it alone (`cosim.monte_carlo.sample_scenario`). Nothing is recorded
 simulated in memory and `reports.metrics.metrics_from_result` gives the same metrics as
 `fxsmc metrics` would from its recording. The output, written atomically, is one JSON object:
 
-    law, params, sample, seed, uncertainty_scale    the sample's identity
+    law, params, sample, seed, uncertainty_scale    the sample's identity (params: the
+                        label, the set with the law's overrides, e.g. paper-K26, as its folder)
+    param_set, param_overrides   the named set and the overrides that change it
     drawn               {name: value} of every draw (plant.perturbation.draw_names)
     perturbation_size   max |u| over the relative draws (plant.perturbation)
     metrics             the `fxsmc metrics` dict of the run (status and reason included)
@@ -27,7 +29,11 @@ from plant.files import append_log as _log
 def sample_document(spec: dict, result, sample) -> dict:
     from reports.metrics import metrics_from_result
 
-    return {"law": spec["law"], "params": spec["params"], "sample": int(spec["sample"]),
+    # params: the label (the set and the law's overrides, as the folder); param_set: the set
+    return {"law": spec["law"], "params": spec.get("label", spec["params"]),
+            "param_set": spec["params"],
+            "param_overrides": dict(spec.get("param_overrides") or {}),
+            "sample": int(spec["sample"]),
             "seed": int(spec["seed"]), "uncertainty_scale": float(spec["uncertainty_scale"]),
             "drawn": dict(sample.drawn), "perturbation_size": float(sample.perturbation_size),
             "metrics": metrics_from_result(result)}

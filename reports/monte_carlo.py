@@ -3,9 +3,11 @@
     samples_frame(paths) -> DataFrame      results/tables/monte_carlo.csv, one row per sample
     summary_frame(samples) -> DataFrame    results/tables/monte_carlo_summary.csv (+ .md)
 
-A sample file (`results/monte_carlo/<law>/<params>/sample<i:05d>.json`) holds law, params,
-sample, seed, uncertainty_scale, drawn (name -> value), perturbation_size and metrics (the
-`fxsmc metrics` dict). monte_carlo.csv: those fields, `drawn_<name>` per drawn value, the
+A sample file (`results/monte_carlo/<law>/<params>/sample<i:05d>.json`) holds law, params
+(the label: the set with the law's overrides, e.g. paper-K26, as its folder), param_set (the
+named set; a file without it is of the set `params`), sample, seed, uncertainty_scale, drawn
+(name -> value), perturbation_size and metrics (the `fxsmc metrics` dict). monte_carlo.csv:
+those fields (param_set after perturbation_size), `drawn_<name>` per drawn value, the
 metrics flattened as in table4.csv (per-joint lists as `<key>_<i>`), and three derived
 columns: rmse_joint_max, settle_s_max and success (SUCCESS_RULE). Rows are sorted by law,
 params, sample, the columns by a fixed rule: the same files give the same bytes.
@@ -95,7 +97,8 @@ def read_sample(path: str | Path) -> dict:
     row = {"law": str(s["law"]), "params": str(s["params"]), "sample": s["sample"],
            "seed": s["seed"],
            "uncertainty_scale": _number(s["uncertainty_scale"], f"{path}: 'uncertainty_scale'"),
-           "perturbation_size": _number(s["perturbation_size"], f"{path}: 'perturbation_size'")}
+           "perturbation_size": _number(s["perturbation_size"], f"{path}: 'perturbation_size'"),
+           "param_set": str(s.get("param_set", s["params"]))}
     for name in sorted(s["drawn"], key=_natural):
         row[f"drawn_{name}"] = _number(s["drawn"][name], f"{path}: drawn {name!r}")
     m = s["metrics"]
@@ -147,7 +150,8 @@ def _column_rank(col: str, first: list[str]) -> tuple:
 def samples_frame(paths) -> pd.DataFrame:
     """monte_carlo.csv's frame from the sample files (any order)."""
     rows = [read_sample(p) for p in paths]
-    first = ["law", "params", "sample", "seed", "uncertainty_scale", "perturbation_size"]
+    first = ["law", "params", "sample", "seed", "uncertainty_scale", "perturbation_size",
+             "param_set"]
     df = pd.DataFrame(rows, columns=first if not rows else None)
     if df.empty:
         return add_derived(df.assign(status=pd.Series(dtype=str), reason=pd.Series(dtype=str)))
@@ -264,13 +268,15 @@ def metric_values(g: pd.DataFrame, col: str, missing_is_inf: bool) -> np.ndarray
 
 
 def summary_frame(samples: pd.DataFrame, resamples: int = BOOT_RESAMPLES) -> pd.DataFrame:
-    """One row per law and set: n, n_completed, n_success, success_rate, success_lo/hi
-    (Wilson 95 %), and per metric <m>_n, <m>_median, <m>_p05, <m>_p95, <m>_ci_lo, <m>_ci_hi."""
+    """One row per law and set (params: its label; param_set: the named set): n, n_completed,
+    n_success, success_rate, success_lo/hi (Wilson 95 %), and per metric <m>_n, <m>_median,
+    <m>_p05, <m>_p95, <m>_ci_lo, <m>_ci_hi."""
     rows = []
     for (law, params), g in samples.groupby(["law", "params"], sort=True):
         n, k = len(g), int(g["success"].astype(bool).sum())
         lo, hi = wilson(k, n)
-        row = {"law": law, "params": params, "n": n,
+        sets = g["param_set"] if "param_set" in g else pd.Series([params])
+        row = {"law": law, "params": params, "param_set": str(sets.iloc[0]), "n": n,
                "n_completed": int((g["status"] == "completed").sum()), "n_success": k,
                "success_rate": k / n, "success_lo": lo, "success_hi": hi}
         rng = group_rng(law, params)

@@ -29,8 +29,17 @@ def _laws(df: pd.DataFrame) -> list[str]:
     return sorted(df["law"].unique(), key=lambda law: (LAW_ORDER.get(law, 99), law))
 
 
-def _title(fig, text: str, pset: str) -> None:
-    fig.suptitle(f"{text} — {SET_TITLES.get(pset, pset)}")
+def _title(fig, text: str, pset: str, d: pd.DataFrame | None = None) -> None:
+    """The set in the title, with the label of each law of `d` whose gains change it."""
+    from cosim.labels import group_title
+
+    labels = {} if d is None else dict(zip(d["law"], d["params"], strict=True))
+    fig.suptitle(f"{text} — {group_title(SET_TITLES.get(pset, pset), pset, labels)}")
+
+
+def _of_set(df: pd.DataFrame, pset: str) -> pd.DataFrame:
+    """The rows of one named set (param_set; a table without it: params)."""
+    return df[df["param_set" if "param_set" in df else "params"] == pset]
 
 
 def _ranks(v: np.ndarray) -> np.ndarray:
@@ -82,7 +91,7 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     """Box plots (5-95 % whiskers, every run as a point up to MAX_POINTS runs) of the
     worst-joint RMSE and of the slowest joint's settling time per law, log scale; the runs
     without a value in strips above: diverged (both panels), never settled (settling)."""
-    d = df[df["params"] == pset]
+    d = _of_set(df, pset)
     laws = _laws(d)
     fig, axes = plt.subplots(2, 2, figsize=(10, 5.2), layout="constrained",
                              gridspec_kw={"height_ratios": [1, 4]}, sharex="col")
@@ -116,7 +125,7 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
         ax.set_ylabel(ylabel)
         ax.set_xticks(range(len(laws)), laws)
         ax.set_xlim(-0.6, len(laws) - 0.4)
-    _title(fig, f"Monte Carlo: tracking over {d['sample'].nunique()} sampled robots", pset)
+    _title(fig, f"Monte Carlo: tracking over {d['sample'].nunique()} sampled robots", pset, d)
     legend_below(fig, axes[1, 0])
     return save(fig, stem)
 
@@ -124,7 +133,7 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
 def rmse_vs_parameter(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     """Per law, the worst-joint RMSE against its most influential drawn value (named with
     its Spearman ρ in the panel's title); diverged runs in a strip above."""
-    d = df[df["params"] == pset]
+    d = _of_set(df, pset)
     laws = _laws(d)
     fig, axes = plt.subplots(2, max(len(laws), 1), figsize=(4.2 * max(len(laws), 1), 4.4),
                              layout="constrained", gridspec_kw={"height_ratios": [1, 4]},
@@ -152,7 +161,7 @@ def rmse_vs_parameter(df: pd.DataFrame, pset: str, stem) -> list[Path]:
         ax.set_xlabel(f"drawn {name}")
         ax.set_ylabel("worst-joint RMSE (rad)")
     _title(fig, "Monte Carlo: RMSE against the most influential drawn parameter "
-           "(largest |Spearman ρ| with the worst-joint RMSE)", pset)
+           "(largest |Spearman ρ| with the worst-joint RMSE)", pset, d)
     handles = [h for ax in axes[1] for h in ax.get_legend_handles_labels()[0]]
     if handles:
         fig.legend(handles, [h.get_label() for h in handles], loc="outside lower center",
@@ -192,7 +201,7 @@ def binned_success(g: pd.DataFrame, edges: np.ndarray) -> list[tuple]:
 
 def success_vs_perturbation(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     """Success rate (SUCCESS_RULE) per bin of perturbation size, Wilson 95 % intervals."""
-    d = df[df["params"] == pset]
+    d = _of_set(df, pset)
     laws = _laws(d)
     edges = perturbation_bins(d["perturbation_size"])
     fig, ax = plt.subplots(figsize=(7.5, 4.2), layout="constrained")
@@ -212,7 +221,7 @@ def success_vs_perturbation(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     ax.set_xlabel("perturbation size of the sampled robot (bins of equal count: grey lines)")
     ax.set_ylabel("success rate (Wilson 95 % interval)")
     ax.set_title(SUCCESS_RULE, fontsize=7, loc="left", wrap=True)
-    _title(fig, "Monte Carlo: success rate against the perturbation size", pset)
+    _title(fig, "Monte Carlo: success rate against the perturbation size", pset, d)
     legend_below(fig, ax)
     return save(fig, stem)
 

@@ -90,7 +90,8 @@ def monte_carlo_section(config: dict, table_csv: str | Path, figures_dir: str | 
     out["present"] = True
     out["success"], out["metrics"] = _rows(summary)
     figdir = Path(figures_dir) / FIGURES_SUBDIR
-    for pset in sorted(summary["params"].unique()):
+    # one figure per named set (a law's overrides are in its title and in the tables' labels)
+    for pset in sorted(summary["param_set" if "param_set" in summary else "params"].unique()):
         for name in FIGURE_NAMES:
             src = _img(figdir / f"{name}_{pset}.png")
             if src is not None:

@@ -40,7 +40,8 @@ def mc_figures_step(samples_csv: str, sets: list[str], outdir: str, log: str) ->
     from reports.monte_carlo_figures import all_figures
 
     df = read_samples_table(samples_csv)
-    missing = [s for s in sets if not (df["params"] == s).any()]
+    set_col = "param_set" if "param_set" in df else "params"
+    missing = [s for s in sets if not (df[set_col] == s).any()]
     if missing:
         _fail(log, ValueError(f"{samples_csv} has no sample of the set {missing[0]!r}"))
     written = [p for s in sets for p in all_figures(df, s, Path(outdir))]

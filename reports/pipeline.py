@@ -159,11 +159,14 @@ def _animations(mcaps: dict[str, str]) -> dict[str, dict | None]:
 
 
 def report_step(table_csv: str, figures_dir: str, mcaps: dict[str, str], config: dict,
-                out_html: str, log: str) -> None:
+                out_html: str, log: str, any_run: str | None = None) -> None:
+    """The HTML report. mcaps: the paper case's recordings ('<law>/<set>' -> path), none when
+    the config leaves the paper case out; the provenance is that of one of them, else of
+    `any_run` (any recording of the config)."""
     from cosim.recording import read_metadata
     from reports.report import build_report
 
-    any_run = next(iter(mcaps.values()))
+    any_run = next(iter(mcaps.values()), any_run)
     meta = read_metadata(any_run)
     run, host = meta["fxsmc.run"], meta.get("fxsmc.host", {})
     provenance = {"git_commit": run.get("git_commit", "unknown"),

@@ -42,6 +42,15 @@ $defs:
         description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
+  only_studies:
+    type: array
+    items: {type: string}
+    minItems: 1
+    uniqueItems: true
+    description: >-
+      run only these studies of the config (the others are left as they are, not run); on
+      the command line `--config only_studies=paper_case,monte_carlo`. A study set to null
+      (`--config 'studies={"beta": null}'`) is switched off.
   recording:
     type: object
     additionalProperties: false

@@ -2,7 +2,8 @@
 # files and the inputs of its jobs; the jobs themselves (rule monte_carlo_sample, one per law,
 # parameter set and sample i) are in simulate.smk. Each simulates the sampled robot without a
 # recording and writes its draws and metrics to
-# results/monte_carlo/<law>/<set>/sample<i:05d>.json (fxsmc/monte_carlo_steps.py). A job's
+# results/monte_carlo/<law>/<label>/sample<i:05d>.json (fxsmc/monte_carlo_steps.py; <label>:
+# the set, plus the law's overrides under gains: when they change it, e.g. paper-K26). A job's
 # params hold everything its sample depends on but not the number of samples: adding samples
 # runs only the new ones. The study was checked with the rest of the config
 # (cosim.sweep.check_config) before any job. Included before the rules that use it.
@@ -27,7 +28,7 @@ def mc_sample_files():
     """Every sample file of the configured study (none without the study)."""
     if MC_STUDY is None:
         return []
-    return [str(MC_STUDY.path(RES, law, pset, i)) for law, pset, i in MC_STUDY.samples_list()]
+    return [str(p) for p in MC_STUDY.sample_files(RES)]
 
 
 def mc_fmu_inputs(wc):

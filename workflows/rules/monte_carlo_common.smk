@@ -10,8 +10,9 @@ if "mc_sample_files" not in globals():
 
 
 def mc_sets():
-    """The parameter sets of the samples (.../monte_carlo/<law>/<params>/sample<i>.json)."""
-    return sorted({os.path.basename(os.path.dirname(p)) for p in mc_sample_files()})
+    """The parameter sets of the samples (one figure per set; a law's overrides are in the
+    sample folder's label and in the figure's title, not in its name)."""
+    return sorted(MC_STUDY.params) if mc_sample_files() else []
 
 
 def mc_figure_files():

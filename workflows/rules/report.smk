@@ -90,6 +90,7 @@ rule study_figures:
 rule report:
     input:
         csv=f"{RES}/tables/table4.csv",
+        runs=all_mcaps()[:1],
         figures=set_figures("paper") + set_figures("equal-gain"),
         studies=rules.study_figures.output,
         mcaps=list(paper_case_mcaps().values()),
@@ -102,8 +103,10 @@ rule report:
                category="Report"),
     params:
         mcaps=paper_case_mcaps(),
+        # the provenance (versions, commit, host) of the first run, when there is no paper case
+        any_run=all_mcaps()[:1],
         config=config,
-        figures_dir=lambda wildcards, input: os.path.dirname(input.figures[0]),
+        figures_dir=f"{RES}/figures",
     conda:
         "../envs/fxsmc.yaml"
     log:

@@ -1,0 +1,59 @@
+"""The label of a parameter set with overrides: what names a run's folder, a Monte Carlo
+sample's folder, their rows in the tables and the figures' titles.
+
+    effective_overrides(law, "paper", {"K2": 6.0})  -> {"K2": 6.0}   (those that change the set)
+    set_label("paper", {"K2": 6.0})                 -> "paper-K26"
+    set_label("paper", {})                          -> "paper"       (the set's own name)
+    overrides_text({"K2": 6.0, "beta": 3.0})        -> "K2 = 6, beta = 3"
+    group_title("paper gains", "paper", {"NFTSMC2": "paper-K26"})
+                                          -> "paper gains; NFTSMC2: paper-K26"
+
+A label is the set's name followed by `-<name><value>` for each override that changes the
+set, in name order (values as `%g`). The paper's sets without overrides keep their own names,
+so their paths are those of the sets; a variation gets a folder of its own and never
+overwrites them, and going back to the set's values finds the set's results again.
+"""
+
+from __future__ import annotations
+
+
+def _value_label(v: float) -> str:
+    return f"{float(v):g}"
+
+
+def effective_overrides(law: str, param_set: str, overrides: dict) -> dict:
+    """The overrides that change the named set (an override equal to the set's value is no
+    override: the run is the same run and is simulated once). Unknown laws, sets or
+    parameter names pass through unchanged, for the scenario's checks to name."""
+    from controllers import LAWS, PARAM_SETS, named_params
+
+    overrides = dict(overrides or {})
+    if law not in LAWS or param_set not in PARAM_SETS:
+        return overrides
+    base = named_params(law, param_set).as_dict()
+    out = {}
+    for name, value in overrides.items():
+        ref = base.get(name)
+        ref = ref[0] if isinstance(ref, tuple) else ref
+        if not isinstance(value, int | float) or isinstance(value, bool):
+            out[name] = value
+        elif ref is None or float(ref) != float(value):
+            out[name] = value
+    return out
+
+
+def set_label(param_set: str, overrides: dict) -> str:
+    """`param_set`, then `<name><value>` per override in name order, joined by '-'."""
+    return "-".join([param_set, *(f"{k}{_value_label(overrides[k])}" for k in sorted(overrides))])
+
+
+def overrides_text(overrides: dict) -> str:
+    """The overrides as a reader would write them: 'K2 = 6, beta = 3' (name order)."""
+    return ", ".join(f"{k} = {_value_label(overrides[k])}" for k in sorted(overrides))
+
+
+def group_title(set_title: str, param_set: str, labels_by_law: dict[str, str]) -> str:
+    """A figure's set title with the label of every law whose overrides change the set:
+    'paper gains (Table 3); NFTSMC2: paper-K26'; the set title alone when none does."""
+    changed = [f"{law}: {label}" for law, label in labels_by_law.items() if label != param_set]
+    return "; ".join([set_title, *changed])
