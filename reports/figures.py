@@ -89,7 +89,7 @@ def log_floor(series) -> float:
     return float(10 ** (np.floor(np.log10(min(medians))) - 1))
 
 
-def fig3_velocity(frames: Mapping, stem) -> list[Path]:
+def fig3_velocity(frames: Mapping, stem, pset: str = "paper") -> list[Path]:
     """Measured joint velocity and the FxDO's estimate v2_hat (Figure 3)."""
     js, ob = frames["/joint_state"], frames["/observer"]
     t = js["t"].to_numpy()
@@ -103,12 +103,12 @@ def fig3_velocity(frames: Mapping, stem) -> list[Path]:
                 label="observed $\\hat v_2$")
         ax.set_ylabel(f"joint {i + 1} (rad/s)")
     axes[-1].set_xlabel("t (s)")
-    title(fig, "Figure 3: measured velocity and the observer's estimate (FxNTSMC)", "paper")
+    title(fig, "Figure 3: measured velocity and the observer's estimate (FxNTSMC)", pset)
     legend_below(fig, axes[0])
     return save(fig, stem)
 
 
-def fig4_uncertainty(frames: Mapping, stem) -> list[Path]:
+def fig4_uncertainty(frames: Mapping, stem, pset: str = "paper") -> list[Path]:
     """True lumped uncertainty delta and the FxDO's estimate delta_hat (Figure 4)."""
     un, ob = frames["/uncertainty"], frames["/observer"]
     t = un["t"].to_numpy()
@@ -126,7 +126,7 @@ def fig4_uncertainty(frames: Mapping, stem) -> list[Path]:
         ax.set_ylabel(f"joint {i + 1} (rad/s²)")
     axes[-1].set_xlabel("t (s)")
     title(fig, "Figure 4: lumped uncertainty and its estimate (FxNTSMC; y range: 0.5-99.5 %)",
-          "paper")
+          pset)
     legend_below(fig, axes[0])
     return save(fig, stem)
 

@@ -52,9 +52,29 @@ def _completed(path) -> bool:
     return isinstance(status, dict) and status.get("status") == "completed"
 
 
+def _label(path) -> str:
+    """The run's set with its overrides ('paper-K26'), from the scenario it recorded."""
+    from cosim.labels import set_label
+    from cosim.recording import read_metadata
+
+    scenario = read_metadata(path)["fxsmc.run"]["scenario"]
+    return set_label(scenario["params"], scenario.get("param_overrides") or {})
+
+
+def set_title(pset: str, mcaps: dict[str, str]) -> str:
+    """The title of a set's figures: the set, then each law whose gains change it, with its
+    label ('paper gains (Table 3); NFTSMC2: paper-K26'); mcaps: '<law>/<set>' -> path."""
+    from cosim.labels import group_title
+    from reports.figures import SET_TITLES
+
+    labels = {k.split("/")[0]: _label(p) for k, p in mcaps.items() if k.split("/")[1] == pset}
+    return group_title(SET_TITLES.get(pset, pset), pset, labels)
+
+
 def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
     """Figures 3-8 from the paper-case recordings; mcaps: '<law>/<set>' -> path. Only the
-    sets among the keys are drawn (the workflow runs one job per set)."""
+    sets among the keys are drawn (the workflow runs one job per set). The titles name the
+    set with every law's overrides, read from the recordings (`set_title`)."""
     from reports import figures as F
 
     out = Path(outdir)
@@ -70,17 +90,20 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
             _placeholder_figures(out, pset, skipped)
             continue
         suffix = "" if pset == "paper" else "_equal-gain"
+        # the figures' `pset` is only their title: the set with the laws' overrides
+        shown = set_title(pset, {k: mcaps[k] for k in keys})
         if pset == "paper":
             if "FxNTSMC" in runs:
-                F.fig3_velocity(runs["FxNTSMC"], out / "fig3")
-                F.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
+                fx = set_title(pset, {"FxNTSMC/paper": mcaps["FxNTSMC/paper"]})  # its own
+                F.fig3_velocity(runs["FxNTSMC"], out / "fig3", pset=fx)
+                F.fig4_uncertainty(runs["FxNTSMC"], out / "fig4", pset=fx)
             else:
                 _placeholder_figures_named(out, ["fig3", "fig4"], "FxNTSMC/paper")
-        F.fig5_path3d(runs, out / f"fig5{suffix}", pset=pset)
-        F.fig6_cartesian_errors(runs, out / f"fig6{suffix}", pset=pset)
-        F.fig7_joint_errors(runs, out / f"fig7{suffix}", pset=pset)
-        F.fig8_torques(runs, out / f"fig8{suffix}", pset=pset)
-        _log(log, f"figures 5-8 for {pset}: {sorted(runs)}")
+        F.fig5_path3d(runs, out / f"fig5{suffix}", pset=shown)
+        F.fig6_cartesian_errors(runs, out / f"fig6{suffix}", pset=shown)
+        F.fig7_joint_errors(runs, out / f"fig7{suffix}", pset=shown)
+        F.fig8_torques(runs, out / f"fig8{suffix}", pset=shown)
+        _log(log, f"figures 5-8 for {shown}: {sorted(runs)}")
 
 
 def _placeholder_figures_named(out: Path, names: list[str], what: str) -> None:
