@@ -11,10 +11,13 @@ What Snakemake (9.x) does after an interruption, as these tests pin it:
   resuming is the SIGKILL case below. The SIGTERM test allows for that.)
 - SIGKILL: Snakemake cannot remove its lock, so the same command again fails with a
   LockException naming ``--unlock``; after ``snakemake --unlock`` it redoes what is missing.
-- Only if an output was complete on disk but Snakemake had not yet registered its job as
-  finished (the job was killed between the atomic rename and its exit) does Snakemake ask
-  for ``--rerun-incomplete`` (IncompleteFilesException); with it that job is redone.
-  A job killed before the rename leaves no output, so Snakemake just sees a missing file.
+- An output on disk whose job Snakemake had not yet registered as finished (the job was
+  killed between the atomic rename and its exit, or between two outputs of a rule with
+  several) is marked incomplete; bare Snakemake then asks for ``--rerun-incomplete``
+  (IncompleteFilesException). The workflow's default profile (profiles/default) sets it,
+  so the same command again redoes that job. A job killed before the rename leaves no
+  output, so Snakemake just sees a missing file.
+- Ctrl-C: each job stopped in its step says so in one line (fxsmc.interrupt), no traceback.
 
 The workflow is stopped at a chosen point by freezing the whole process group (SIGSTOP),
 checking the state on disk and in Snakemake's output, and only then sending the signal, so
@@ -414,22 +417,20 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
     _check_nothing_looks_complete(tmp_path, missing)
 
     # The same command again. Snakemake checks for incomplete files (while building the DAG)
-    # before it takes the lock, which the SIGKILL left behind.
+    # before it takes the lock, which the SIGKILL left behind. It cannot tell a complete file
+    # from half a one, and the workflow's default profile (profiles/default) reruns a job
+    # whose outputs are marked: after-rename, the killed job is redone without being asked.
     extra: list[str] = []
-    redo = missing
+    redo = missing | ({killed} if when == "after-rename" else set())
     r = _smk("--cores", "2", cwd=tmp_path, config=config)
     assert r.returncode != 0
+    assert "IncompleteFilesException" not in r.stdout, r.stdout[-3000:]
     if when == "after-rename":
-        # Snakemake cannot tell a complete file from half a one: it asks.
-        # both outputs of the job: the recording and the metrics written after it
-        assert _incomplete_files(r.stdout) == {killed,
-                                               str(Path(killed).with_name("metrics.json"))}
-        assert "--rerun-incomplete" in r.stdout
-        extra = ["--rerun-incomplete"]
-        redo = missing | {killed}
-        r = _smk("--cores", "2", *extra, cwd=tmp_path, config=config)
-        assert r.returncode != 0
-    assert "LockException" in r.stdout and "--unlock" in r.stdout, r.stdout[-3000:]
+        # without the default profile Snakemake asks for --rerun-incomplete, naming both
+        # outputs of the job: the recording and the metrics written after it
+        bare = _smk("-n", "--workflow-profile", "none", cwd=tmp_path, config=config)
+        assert _incomplete_files(bare.stdout) == {killed,
+                                                  str(Path(killed).with_name("metrics.json"))}
     assert {x for x in RUNS if not (tmp_path / x).exists()} == missing  # nothing ran
     u = _smk("--unlock", cwd=tmp_path, config=config)
     assert u.returncode == 0 and "Unlocked working directory" in u.stdout, u.stdout[-3000:]
@@ -510,3 +511,89 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, uninterrupted, 
     again = _smk("-n", cwd=tmp_path, config=config)
     assert again.returncode == 0 and "Nothing to be done" in again.stdout, again.stdout[-2000:]
     _assert_same_outputs(uninterrupted, tmp_path)
+
+
+# ------------------------------------------------- 3. Ctrl-C in a rule with several outputs
+
+
+SMOKE = yaml.safe_load((REPO / "workflows/smoke.yaml").read_text())
+SMOKE["results"] = "results"
+FIGURES = [f"results/figures/fig{i}.{ext}" for i in range(3, 9) for ext in ("png", "svg")]
+REPORT = "results/report/report.html"
+INTERRUPTED_RE = re.compile(r"fxsmc: rule (\w+) interrupted; run the same command again")
+
+
+def _in_step(sid: int, script: str) -> list[int]:
+    """Pids of the job running workflows/scripts/<script> that are inside the step: numpy,
+    which only the step's own imports load (after fxsmc.interrupt is in place), is mapped."""
+    out = []
+    for pid, state, cmd in _alive(sid):
+        if f".{script}" in cmd and state not in "ZX":
+            try:
+                maps = Path(f"/proc/{pid}/maps").read_text()
+            except OSError:
+                continue
+            if "_multiarray_umath" in maps:
+                out.append(pid)
+    return out
+
+
+def _ctrl_c(wf: Workflow, script: str, ready) -> str:
+    """Wait until the job of `script` is inside its step and `ready()`, freeze the group,
+    check that it still is, send SIGINT to the whole group (as a terminal's Ctrl-C does)
+    and wait for every process to end; the workflow's output."""
+    deadline = time.monotonic() + 4 * TIMEOUT_S
+    while True:
+        if wf.proc.poll() is not None:
+            raise AssertionError("the workflow ended before the interrupt:\n"
+                                 + wf.log.read_text()[-3000:])
+        if _in_step(wf.sid, script) and ready():
+            _wait("the group to stop", wf._stopped, 30)
+            if _in_step(wf.sid, script) and ready():
+                break
+            os.killpg(wf.sid, signal.SIGCONT)
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{script} never reached its step")
+        time.sleep(POLL_S)
+    wf.stop(signal.SIGINT)
+    return wf.log.read_text()
+
+
+def test_ctrl_c_in_the_figures_and_the_report_then_the_same_command(tmp_path):
+    """Ctrl-C while Figures 3-8 are being written (some on disk, the rest not), then the same
+    command; Ctrl-C in the report, then the same command: each ends like a run never
+    stopped, and each interrupted job says so in one line, with no traceback. One core, so
+    that the interrupted job is the only one running."""
+    config = tmp_path / "smoke.yaml"
+    config.write_text(yaml.safe_dump(SMOKE))
+    wf = Workflow(tmp_path, config, cores=1)
+    try:
+        out = _ctrl_c(wf, "paper_figures.py", lambda: (tmp_path / FIGURES[0]).exists())
+    finally:
+        wf.close()
+    on_disk = [f for f in FIGURES if (tmp_path / f).exists()]
+    assert on_disk and len(on_disk) < len(FIGURES), on_disk  # stopped between two outputs
+    assert "Traceback" not in out and "KeyboardInterrupt" not in out, out[-4000:]
+    assert INTERRUPTED_RE.findall(out) == ["paper_figures"], out[-3000:]
+    # bare Snakemake takes the figures on disk for half-written ones and stops
+    bare = _smk("-n", "--workflow-profile", "none", cwd=tmp_path, config=config)
+    assert bare.returncode != 0 and _incomplete_files(bare.stdout) >= set(on_disk)
+
+    wf = Workflow(tmp_path, config, cores=1)  # the same command again
+    try:
+        out = _ctrl_c(wf, "report.py", lambda: all((tmp_path / f).exists() for f in FIGURES))
+    finally:
+        wf.close()
+    ran = _jobs(out)
+    assert {o for o in ran.outputs("paper_figures", finished=True)} == set(FIGURES)
+    assert not (tmp_path / REPORT).exists()
+    assert "Traceback" not in out and "KeyboardInterrupt" not in out, out[-4000:]
+    assert INTERRUPTED_RE.findall(out) == ["report"], out[-3000:]
+
+    r = _smk("--cores", "2", cwd=tmp_path, config=config)  # and again
+    assert r.returncode == 0, r.stdout[-3000:]
+    assert _job_stats(r.stdout).get("report") == 1 and "paper_figures" not in _job_stats(r.stdout)
+    html = (tmp_path / REPORT).read_text()
+    assert "</html>" in html and "Table 4" in html
+    again = _smk("-n", cwd=tmp_path, config=config)
+    assert again.returncode == 0 and "Nothing to be done" in again.stdout, again.stdout[-2000:]

@@ -47,3 +47,25 @@ def test_the_readme_says_where_the_smoke_results_go():
     assert smoke["results"] != default["results"]
     assert f"{smoke['results']}/report/report.html" in README
     assert f"--configfile workflows/smoke.yaml   # two short runs -> {smoke['results']}/" in README
+
+
+def test_the_cli_examples_write_under_the_ignored_results_folder():
+    """issue 25, item 5: the README's `fxsmc` examples leave nothing in the repository's
+    root: every file they write (--out, --json) is under results/, which git ignores."""
+    import subprocess
+
+    outs = []
+    for block in _bash_blocks(README):
+        for line in filter(None, block):
+            for cmd in (c.strip() for c in line.split("&&")):
+                words = cmd.split()
+                if words[:1] != ["fxsmc"]:
+                    continue
+                outs += [words[i + 1] for i, w in enumerate(words[:-1]) if w in ("--out",
+                                                                                   "--json")]
+    assert len(outs) >= 8, outs
+    bad = [o for o in outs if not o.startswith("results/")]
+    assert not bad, bad
+    ignored = subprocess.run(["git", "check-ignore", *outs], cwd=REPO, capture_output=True,
+                             text=True).stdout.split()
+    assert sorted(ignored) == sorted(outs)

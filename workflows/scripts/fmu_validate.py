@@ -1,4 +1,6 @@
-from fxsmc.workflow_steps import fmu_validate_step
+from fxsmc.interrupt import quiet_interrupt
 
 sm = snakemake  # noqa: F821
-fmu_validate_step(sm.input.fmu, sm.output[0], sm.log[0])
+with quiet_interrupt(sm.rule):  # inside: an interrupt during the imports too
+    from fxsmc.workflow_steps import fmu_validate_step
+    fmu_validate_step(sm.input.fmu, sm.output[0], sm.log[0])

@@ -1,3 +1,6 @@
-from reports.pipeline import metrics_step
+from fxsmc.interrupt import quiet_interrupt
 
-metrics_step(snakemake.input.mcap, snakemake.output.json, snakemake.log[0])  # noqa: F821
+sm = snakemake  # noqa: F821
+with quiet_interrupt(sm.rule):  # inside: an interrupt during the imports too
+    from reports.pipeline import metrics_step
+    metrics_step(sm.input.mcap, sm.output.json, sm.log[0])

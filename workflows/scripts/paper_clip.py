@@ -1,4 +1,6 @@
-from reports.clip import clip_step
+from fxsmc.interrupt import quiet_interrupt
 
 sm = snakemake  # noqa: F821
-clip_step(dict(sm.params.mcaps), sm.output[0], sm.log[0])
+with quiet_interrupt(sm.rule):  # inside: an interrupt during the imports too
+    from reports.clip import clip_step
+    clip_step(dict(sm.params.mcaps), sm.output[0], sm.log[0])

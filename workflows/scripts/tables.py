@@ -1,4 +1,6 @@
-from reports.pipeline import tables_step
+from fxsmc.interrupt import quiet_interrupt
 
 sm = snakemake  # noqa: F821
-tables_step(list(sm.input.metrics), sm.params.runs, sm.output.csv, sm.output.md, sm.log[0])
+with quiet_interrupt(sm.rule):  # inside: an interrupt during the imports too
+    from reports.pipeline import tables_step
+    tables_step(list(sm.input.metrics), sm.params.runs, sm.output.csv, sm.output.md, sm.log[0])

@@ -1,3 +1,6 @@
-from fxsmc.workflow_steps import urdf_step
+from fxsmc.interrupt import quiet_interrupt
 
-urdf_step(snakemake.output[0], snakemake.log[0])  # noqa: F821
+sm = snakemake  # noqa: F821
+with quiet_interrupt(sm.rule):  # inside: an interrupt during the imports too
+    from fxsmc.workflow_steps import urdf_step
+    urdf_step(sm.output[0], sm.log[0])
