@@ -355,3 +355,64 @@ def test_a_run_too_short_for_the_window_stops_the_workflow(tmp_path):
     r = _smk(tmp_path, tmp_path / "short.yaml", "-n", "--cores", "1")
     assert r.returncode != 0 and "Traceback" not in r.stderr
     assert "studies.monte_carlo.duration_s: 2.001 s is too short" in r.stderr
+
+
+# ------------------------------------------- issue 25, item 2: a variation has its own label
+def test_a_laws_gains_name_its_samples_folder_and_the_paper_keeps_its_own():
+    from controllers import named_params
+
+    plain = study_from_config(_config(laws=["FxNTSMC", "NFTSMC2"]))
+    cfg = _config(laws=["FxNTSMC", "NFTSMC2"])
+    cfg["gains"] = {"NFTSMC2": {"K2": 6}}
+    varied = study_from_config(cfg)
+    files = {str(p) for p in varied.sample_files("results")}
+    assert "results/monte_carlo/NFTSMC2/paper-K26/sample00000.json" in files
+    assert "results/monte_carlo/FxNTSMC/paper/sample00000.json" in files
+    assert not any("/NFTSMC2/paper/" in f for f in files)  # never the paper's folder
+    spec = varied.job_spec("NFTSMC2", "paper-K26", 1)
+    assert spec["params"] == "paper" and spec["label"] == "paper-K26"
+    assert spec["param_overrides"] == {"K2": 6}
+    assert sample_scenario(spec)[0].param_overrides == {"K2": 6.0}
+    # the paper's own sets: the paths and the specs (hence the jobs) they always had
+    assert [str(p) for p in plain.sample_files("results")] == [
+        f"results/monte_carlo/{law}/paper/sample{i:05d}.json"
+        for law in ("FxNTSMC", "NFTSMC2") for i in range(3)]
+    assert set(plain.job_spec("NFTSMC2", "paper", 1)) == {
+        "law", "params", "sample", "seed", "uncertainty_scale", "ic", "distributions",
+        "defaults", "param_overrides"}
+    # reverting the gain (to the set's own value) finds the paper's samples again
+    cfg["gains"] = {"NFTSMC2": {"K2": named_params("NFTSMC2", "paper").as_dict()["K2"]}}
+    back = study_from_config(cfg)
+    assert back.sample_files("results") == plain.sample_files("results")
+    assert back.job_spec("NFTSMC2", "paper", 1) == plain.job_spec("NFTSMC2", "paper", 1)
+
+
+def test_a_variation_writes_beside_the_paper_and_reverting_reruns_nothing(tmp_path):
+    """The workflow: the paper's samples, then NFTSMC2 with K2 = 6 (its own folder and label
+    in the sample file and in monte_carlo.csv; the paper's files untouched), then the gain
+    reverted: no sample job is planned."""
+    cfg = _config(laws=["NFTSMC2"], samples=1)
+    cfg["defaults"] = {"duration_s": 2.1, "via": "python"}
+    path = tmp_path / "mc.yaml"
+    path.write_text(yaml.safe_dump(cfg))
+    table = "results/tables/monte_carlo.csv"
+    r = _smk(tmp_path, path, "--cores", "1", "monte_carlo", table)
+    assert r.returncode == 0, r.stderr[-3000:]
+    paper = tmp_path / "results/monte_carlo/NFTSMC2/paper/sample00000.json"
+    before = paper.read_bytes()
+    r = _smk(tmp_path, path, "--cores", "1", "monte_carlo", table,
+             "--config", 'gains={"NFTSMC2": {"K2": 6}}')
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert paper.read_bytes() == before
+    doc = json.loads((tmp_path / "results/monte_carlo/NFTSMC2/paper-K26/sample00000.json")
+                     .read_text())
+    assert (doc["params"], doc["param_set"], doc["param_overrides"]) == (
+        "paper-K26", "paper", {"K2": 6})
+    assert doc["metrics"] != json.loads(before)["metrics"]  # another law, other numbers
+    import pandas as pd
+
+    rows = pd.read_csv(tmp_path / table)
+    assert list(zip(rows["params"], rows["param_set"], strict=True)) == [("paper-K26", "paper")]
+    r = _smk(tmp_path, path, "--cores", "1", "-n", "monte_carlo", table)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert _jobs(r.stdout, "monte_carlo_sample") == 0, r.stdout

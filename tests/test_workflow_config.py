@@ -28,6 +28,14 @@ def _smk(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
 
 
+PROFILE_NOTICE = "Using workflow specific profile"  # Snakemake's line for profiles/default
+
+
+def _problem_lines(r: subprocess.CompletedProcess) -> list[str]:
+    """stderr's lines without Snakemake's notice that it read the default profile."""
+    return [ln for ln in r.stderr.strip().splitlines() if not ln.startswith(PROFILE_NOTICE)]
+
+
 def _simulate_jobs(r: subprocess.CompletedProcess) -> int:
     for line in (r.stdout + r.stderr).splitlines():
         if line.split()[:1] == ["simulate"]:
@@ -124,7 +132,7 @@ def test_a_bad_config_is_one_line_naming_the_config_and_the_key(tmp_path, args, 
         source = "workflows/config.yaml + --config"
     r = _smk(*args, cwd=tmp_path)
     assert r.returncode != 0
-    lines = r.stderr.strip().splitlines()
+    lines = _problem_lines(r)
     assert len(lines) == 1, r.stderr
     assert source in lines[0] and key in lines[0], lines[0]
     assert "Traceback" not in r.stdout + r.stderr and 'File "' not in r.stderr
@@ -139,5 +147,78 @@ def test_a_bad_config_is_one_line_naming_the_config_and_the_key(tmp_path, args, 
 def test_a_misspelt_configfile_is_one_line(tmp_path):
     r = _smk("--configfile", "workflows/smoke.yml", cwd=tmp_path)
     assert r.returncode != 0
-    assert "Traceback" not in r.stderr and "smoke.yml" in r.stderr.strip().splitlines()[-1]
-    assert len(r.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in r.stderr and "smoke.yml" in _problem_lines(r)[-1]
+    assert len(_problem_lines(r)) == 1
+
+
+# ------------------------------------------------------ issue 25, item 4: config mistakes
+
+
+@pytest.mark.parametrize("config, key, hint", [
+    ('studies={"montecarlo": {"samples": 5}}', "studies.montecarlo", "studies.monte_carlo"),
+    ('gains={"FxNTSMC": {"BB": 1}}', "gains.FxNTSMC.BB", "did you mean B?"),
+    ("duration_s=5", "config duration_s", "defaults.duration_s"),
+    ('defaults={"duraton_s": 5}', "defaults.duraton_s", "did you mean duration_s?"),
+    ("only_studies=paper_case,montecarlo", "only_studies", "did you mean monte_carlo?"),
+    ('studies={"paper_case": {"laws": ["Fxntsmc"]}}', "studies.paper_case.laws.0",
+     "did you mean FxNTSMC?"),
+], ids=["study", "gain", "nested-key", "key", "only_studies", "law"])
+def test_a_config_mistake_is_one_line_with_the_nearest_name(tmp_path, config, key, hint):
+    """The issue's commands: one line each (not five schema lines for a misspelt study, not
+    one per study for a bad gain), naming the key and the nearest valid name."""
+    r = _smk("--config", config, cwd=tmp_path)
+    assert r.returncode != 0
+    lines = _problem_lines(r)
+    assert len(lines) == 1, r.stderr
+    assert key in lines[0] and hint in lines[0], lines[0]
+    assert "Traceback" not in r.stdout + r.stderr
+    assert not (tmp_path / "results").exists()
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "Snakemake 9.27 refuses a dotted --config key in its command line (snakemake/cli.py "
+    "parse_config: 'Config entry must start with a valid identifier', a ValueError with its "
+    "traceback) before the Snakefile is read; the README gives the form that works, "
+    "--config 'defaults={\"duration_s\": 5}'. This xpasses once Snakemake takes it"))
+def test_a_dotted_config_key_is_one_line(tmp_path):
+    r = _smk("--config", "defaults.duration_s=5", cwd=tmp_path)
+    assert "Traceback" not in r.stderr and len(_problem_lines(r)) <= 1
+
+
+def _studies(overrides: dict) -> set[str]:
+    cfg = workflow_config(DEFAULT, [], overrides, SCHEMA_PATH)
+    return set(cfg["studies"])
+
+
+def test_null_switches_a_study_off_and_only_studies_keeps_those_named():
+    every = set(load_config(DEFAULT)["studies"])
+    # as Snakemake hands over --config 'studies={"beta": null}': the string "null"
+    assert _studies({"studies": {"beta": "null"}}) == every - {"beta"}
+    assert _studies({"only_studies": "paper_case,monte_carlo"}) == {"paper_case", "monte_carlo"}
+    assert _studies({"only_studies": ["uncertainty"]}) == {"uncertainty"}
+    runs = expand(workflow_config(DEFAULT, [], {"studies": {"beta": "null"}}, SCHEMA_PATH))
+    full = expand(load_config(DEFAULT))
+    beta_only = {k for k, r in full.items() if r.studies == ("beta",)}
+    assert beta_only and set(runs) == set(full) - beta_only
+    with pytest.raises(SweepError) as exc:
+        _studies({"only_studies": ["beta"], "studies": {"beta": "null"}})
+    assert exc.value.problems == ["config only_studies: 'beta' is switched off (null)"]
+    with pytest.raises(SweepError) as exc:
+        _studies({"studies": {s: "null" for s in every}})
+    assert len(exc.value.problems) == 1 and "nothing to run" in exc.value.problems[0]
+
+
+def test_only_some_studies_dry_run(tmp_path):
+    """The README's way to run a subset: the Monte Carlo study alone (no runs, so no Table 4
+    and no report: its own tables and figures), and a study of runs without the paper case
+    (the report without Figures 3-8)."""
+    r = _smk("--config", "only_studies=monte_carlo", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = r.stdout + r.stderr
+    assert "monte_carlo_sample" in out and "rule simulate:" not in out
+    assert "results/tables/monte_carlo_summary.csv" in out and "table4.csv" not in out
+    r = _smk("--config", "only_studies=uncertainty", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert _simulate_jobs(r) == 15
+    out = r.stdout + r.stderr
+    assert "rule report:" in out and "rule paper_figures:" not in out

@@ -10,7 +10,11 @@
 #     the values typed as the schema says, e.g.
 #       snakemake --cores all --config 'recording={"encoding": "json"}' 'defaults={"seed": 5}'
 #     is this file with JSON recordings and seed 5.
-# A bad config stops the workflow before any job, one line per problem naming the key.
+#     (a nested key is given as a mapping like these: Snakemake refuses defaults.seed=5)
+# Only some studies: --config only_studies=paper_case,monte_carlo runs those named;
+# --config 'studies={"beta": null}' switches one off.
+# A bad config stops the workflow before any job, one line per problem naming the key (and
+# the nearest valid name when it is misspelt).
 
 results: results
 

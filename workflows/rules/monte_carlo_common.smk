@@ -12,7 +12,12 @@ if "mc_sample_files" not in globals():
 def mc_sets():
     """The parameter sets of the samples (one figure per set; a law's overrides are in the
     sample folder's label and in the figure's title, not in its name)."""
-    return sorted(MC_STUDY.params) if mc_sample_files() else []
+    if not mc_sample_files():
+        return []
+    if globals().get("MC_STUDY") is not None:
+        return sorted(MC_STUDY.params)
+    # sample files without the study (a stand-in workflow): their folders, named by set
+    return sorted({os.path.basename(os.path.dirname(p)) for p in mc_sample_files()})
 
 
 def mc_figure_files():
