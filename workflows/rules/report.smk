@@ -90,6 +90,7 @@ rule study_figures:
 rule report:
     input:
         csv=f"{RES}/tables/table4.csv",
+        # the provenance (versions, commit, host) of one run, when there is no paper case
         runs=all_mcaps()[:1],
         figures=set_figures("paper") + set_figures("equal-gain"),
         studies=rules.study_figures.output,
@@ -103,10 +104,10 @@ rule report:
                category="Report"),
     params:
         mcaps=paper_case_mcaps(),
-        # the provenance (versions, commit, host) of the first run, when there is no paper case
-        any_run=all_mcaps()[:1],
         config=config,
-        figures_dir=f"{RES}/figures",
+        # <results>/figures/, also when the config draws no Figures 3-8 (no paper case)
+        figures_dir=lambda wildcards, output: os.path.join(
+            os.path.dirname(os.path.dirname(output[0])), "figures"),
     conda:
         "../envs/fxsmc.yaml"
     log:
