@@ -113,3 +113,19 @@ def test_a_two_joint_recording_gives_two_joints_everywhere(tmp_path):
     assert [c for c in df.columns if c.startswith("settle_s_")] == ["settle_s_1", "settle_s_2"]
     assert sorted(_delta_rms({"FxNTSMC/paper": str(path)}, (0.01, 0.05))) == [
         "paper/1", "paper/2"]
+
+
+def test_the_figures_title_names_a_laws_overrides(tmp_path):
+    """issue 25, item 2: with gains NFTSMC2 K2 = 6 the figures of the paper set said "paper
+    gains (Table 3)"; their title now names the law and its label, read from the
+    recordings, as Table 4 names the run."""
+    from reports.figures import SET_TITLES
+    from reports.pipeline import set_title
+
+    fx = _record(tmp_path, "fx", law="FxNTSMC")
+    k2 = _record(tmp_path, "k2", law="NFTSMC2", param_overrides={"K2": 6.0})
+    plain = _record(tmp_path, "n2", law="NFTSMC2")
+    assert set_title("paper", {"FxNTSMC/paper": fx, "NFTSMC2/paper": k2}) == (
+        f"{SET_TITLES['paper']}; NFTSMC2: paper-K26")
+    assert set_title("paper", {"FxNTSMC/paper": fx, "NFTSMC2/paper": plain}) == (
+        SET_TITLES["paper"])

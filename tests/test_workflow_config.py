@@ -182,7 +182,7 @@ def test_a_config_mistake_is_one_line_with_the_nearest_name(tmp_path, config, ke
     "--config 'defaults={\"duration_s\": 5}'. This xpasses once Snakemake takes it"))
 def test_a_dotted_config_key_is_one_line(tmp_path):
     r = _smk("--config", "defaults.duration_s=5", cwd=tmp_path)
-    assert "Traceback" not in r.stderr and len(_problem_lines(r)) <= 1
+    assert "Traceback" not in r.stdout + r.stderr and len(_problem_lines(r)) <= 1
 
 
 def _studies(overrides: dict) -> set[str]:
