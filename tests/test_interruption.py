@@ -1,6 +1,8 @@
-"""Interrupting the workflow (issue 7, item 3): a killed `simulate` job leaves nothing a later
-rule takes as complete and is redone alone on the next invocation; a workflow stopped by
-SIGINT, SIGTERM or SIGKILL and then resumed ends with the same outputs as one never stopped.
+"""Interrupting the workflow (issue 7, item 3; issue 25, item 1): a killed `simulate` job
+leaves nothing a later rule takes as complete and is redone alone on the next invocation; a
+workflow stopped by SIGINT, SIGTERM or SIGKILL and then resumed ends with the same outputs as
+one never stopped; Ctrl-C in a rule with several outputs (Figures 3-8) or in the report, then
+the same command, completes, and the interrupted run prints no traceback.
 
 What Snakemake (9.x) does after an interruption, as these tests pin it:
 
@@ -310,8 +312,9 @@ class Workflow:
 
 
 def _resume(cwd: Path, config: Path) -> tuple[subprocess.CompletedProcess, list[str]]:
-    """README "Interrupted?": run the same command again; unlock or add --rerun-incomplete
-    when Snakemake asks. Returns the final run and what Snakemake asked for, in order."""
+    """README "Interrupted?": run the same command again; unlock when Snakemake asks (and
+    add --rerun-incomplete if it asks, which the default profile should make it never do).
+    Returns the final run and what Snakemake asked for, in order."""
     asked: list[str] = []
     extra: list[str] = []
     for _ in range(4):
