@@ -39,8 +39,17 @@ def nearest(name: str, choices, prefix: str = "") -> str:
 
 
 def _resolve(node: dict[str, Any], schema: dict[str, Any]) -> dict[str, Any]:
-    while "$ref" in node:  # only local references: '#/$defs/<name>'
+    """The node with its local references ('#/$defs/<name>') followed and an `allOf`'s
+    parts merged (as `studies.fmi_system` is: a study, plus limits)."""
+    while "$ref" in node:
         node = schema["$defs"][node["$ref"].rsplit("/", 1)[-1]]
+    if "allOf" in node:
+        merged: dict[str, Any] = {k: v for k, v in node.items() if k != "allOf"}
+        for part in node["allOf"]:
+            part = _resolve(part, schema)
+            props = {**part.get("properties", {}), **merged.get("properties", {})}
+            merged = {**part, **merged, "properties": props}
+        node = merged
     return node
 
 
