@@ -5,8 +5,6 @@ sample's folder, their rows in the tables and the figures' titles.
     set_label("paper", {"K2": 6.0})                 -> "paper-K26"
     set_label("paper", {})                          -> "paper"       (the set's own name)
     overrides_text({"K2": 6.0, "beta": 3.0})        -> "K2 = 6, beta = 3"
-    group_title("paper gains", "paper", {"NFTSMC2": "paper-K26"})
-                                          -> "paper gains; NFTSMC2: paper-K26"
 
 A label is the set's name followed by `-<name><value>` for each override that changes the
 set, in name order (values as `%g`). The paper's sets without overrides keep their own names,
@@ -50,10 +48,3 @@ def set_label(param_set: str, overrides: dict) -> str:
 def overrides_text(overrides: dict) -> str:
     """The overrides as a reader would write them: 'K2 = 6, beta = 3' (name order)."""
     return ", ".join(f"{k} = {_value_label(overrides[k])}" for k in sorted(overrides))
-
-
-def group_title(set_title: str, param_set: str, labels_by_law: dict[str, str]) -> str:
-    """A figure's set title with the label of every law whose overrides change the set:
-    'paper gains (Table 3); NFTSMC2: paper-K26'; the set title alone when none does."""
-    changed = [f"{law}: {label}" for law, label in labels_by_law.items() if label != param_set]
-    return "; ".join([set_title, *changed])

@@ -31,7 +31,7 @@ def _laws(df: pd.DataFrame) -> list[str]:
 
 def _title(fig, text: str, pset: str, d: pd.DataFrame | None = None) -> None:
     """The set in the title, with the label of each law of `d` whose gains change it."""
-    from cosim.labels import group_title
+    from reports.tables import group_title
 
     labels = {} if d is None else dict(zip(d["law"], d["params"], strict=True))
     fig.suptitle(f"{text} — {group_title(SET_TITLES.get(pset, pset), pset, labels)}")
