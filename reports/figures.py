@@ -243,3 +243,11 @@ def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1),
     title(fig, "Figure 8: control torques and chattering", pset)
     legend_below(fig, axes[0, 0])
     return save(fig, stem)
+
+
+def group_title(set_title: str, param_set: str, labels_by_law: dict[str, str]) -> str:
+    """A figure's set title (SET_TITLES) with the label of every law whose overrides change the set
+    (`cosim.labels.set_label`): 'paper gains (Table 3); NFTSMC2: paper-K26'; the set title
+    alone when none does."""
+    changed = [f"{law}: {label}" for law, label in labels_by_law.items() if label != param_set]
+    return "; ".join([set_title, *changed])

@@ -17,7 +17,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from reports.figures import COLORS, MARKERS, SET_TITLES, legend_below, plt, save
+from reports.figures import (
+    COLORS,
+    MARKERS,
+    SET_TITLES,
+    group_title,
+    legend_below,
+    plt,
+    save,
+)
 from reports.monte_carlo import FIGURE_NAMES, SUCCESS_RULE, wilson
 from reports.tables import LAW_ORDER
 
@@ -31,8 +39,6 @@ def _laws(df: pd.DataFrame) -> list[str]:
 
 def _title(fig, text: str, pset: str, d: pd.DataFrame | None = None) -> None:
     """The set in the title, with the label of each law of `d` whose gains change it."""
-    from reports.tables import group_title
-
     labels = {} if d is None else dict(zip(d["law"], d["params"], strict=True))
     fig.suptitle(f"{text} — {group_title(SET_TITLES.get(pset, pset), pset, labels)}")
 

@@ -64,8 +64,7 @@ def _label(path) -> str:
 def set_title(pset: str, mcaps: dict[str, str]) -> str:
     """The title of a set's figures: the set, then each law whose gains change it, with its
     label ('paper gains (Table 3); NFTSMC2: paper-K26'); mcaps: '<law>/<set>' -> path."""
-    from reports.figures import SET_TITLES
-    from reports.tables import group_title
+    from reports.figures import SET_TITLES, group_title
 
     labels = {k.split("/")[0]: _label(p) for k, p in mcaps.items() if k.split("/")[1] == pset}
     return group_title(SET_TITLES.get(pset, pset), pset, labels)

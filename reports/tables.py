@@ -149,11 +149,3 @@ def write_tables(metrics_files: list[str | Path], csv_path: str | Path, md_path:
     atomic_write_text(csv_path, df.to_csv(index=False))
     atomic_write_text(md_path, table4_markdown(df))
     return df
-
-
-def group_title(set_title: str, param_set: str, labels_by_law: dict[str, str]) -> str:
-    """A figure's set title with the label of every law whose overrides change the set
-    (`cosim.labels.set_label`): 'paper gains (Table 3); NFTSMC2: paper-K26'; the set title
-    alone when none does."""
-    changed = [f"{law}: {label}" for law, label in labels_by_law.items() if label != param_set]
-    return "; ".join([set_title, *changed])
