@@ -18,7 +18,15 @@ import numpy as np
 import pandas as pd
 from matplotlib.lines import Line2D
 
-from reports.figures import COLORS, MARKERS, SET_TITLES, legend_below, plt, save
+from reports.figures import (
+    COLORS,
+    MARKERS,
+    SET_TITLES,
+    group_title,
+    legend_below,
+    plt,
+    save,
+)
 from reports.monte_carlo import FIGURE_NAMES, SUCCESS_RULE, quantile, wilson
 from reports.tables import LAW_ORDER
 
@@ -30,8 +38,15 @@ def _laws(df: pd.DataFrame) -> list[str]:
     return sorted(df["law"].unique(), key=lambda law: (LAW_ORDER.get(law, 99), law))
 
 
-def _title(fig, text: str, pset: str) -> None:
-    fig.suptitle(f"{text} — {SET_TITLES.get(pset, pset)}")
+def _title(fig, text: str, pset: str, d: pd.DataFrame | None = None) -> None:
+    """The set in the title, with the label of each law of `d` whose gains change it."""
+    labels = {} if d is None else dict(zip(d["law"], d["params"], strict=True))
+    fig.suptitle(f"{text} — {group_title(SET_TITLES.get(pset, pset), pset, labels)}")
+
+
+def _of_set(df: pd.DataFrame, pset: str) -> pd.DataFrame:
+    """The rows of one named set (param_set; a table without it: params)."""
+    return df[df["param_set" if "param_set" in df else "params"] == pset]
 
 
 def _ranks(v: np.ndarray) -> np.ndarray:
@@ -111,7 +126,7 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     summary table gives it (a run without a value as ∞: an arrow "median ∞" when that is
     ∞); the count of runs with a value under each law's name; the runs without a value in
     strips above (diverged; never settled), each strip only when it has a run."""
-    d = df[df["params"] == pset]
+    d = _of_set(df, pset)
     laws = _laws(d)
     panels = (("rmse_joint_max", "worst-joint RMSE over the window (rad)"),
               ("settle_s_max", "settling time, slowest joint (s)"))
@@ -168,7 +183,7 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
                        loc="left")
     mains[1].set_title("boxes: runs that settled; ◆: all runs, never settled = ∞",
                        fontsize=7.5, loc="left")
-    _title(fig, f"Monte Carlo: tracking over {d['sample'].nunique()} sampled robots", pset)
+    _title(fig, f"Monte Carlo: tracking over {d['sample'].nunique()} sampled robots", pset, d)
     handles, labels = mains[1].get_legend_handles_labels()
     handles.append(Line2D([], [], marker="D", color="k", ls="none", ms=5))
     labels.append("median of all runs, as in the summary table (∞: more than half without "
@@ -193,7 +208,7 @@ def rmse_vs_parameter(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     """Per law, the worst-joint RMSE against its most influential drawn value (named with
     its Spearman ρ in the panel's title); a log y axis only over a decade or more
     (`use_log_axis`); diverged runs in a strip above, only when a run diverged."""
-    d = df[df["params"] == pset]
+    d = _of_set(df, pset)
     laws = _laws(d)
     diverged = bool(np.isnan(d["rmse_joint_max"].to_numpy(dtype=float)).any())
     ncols = max(len(laws), 1)
@@ -222,7 +237,7 @@ def rmse_vs_parameter(df: pd.DataFrame, pset: str, stem) -> list[Path]:
         ax.set_xlabel(f"drawn {name}")
         ax.set_ylabel("worst-joint RMSE (rad)")
     _title(fig, "Monte Carlo: RMSE against the most influential drawn parameter "
-           "(largest |Spearman ρ| with the worst-joint RMSE)", pset)
+           "(largest |Spearman ρ| with the worst-joint RMSE)", pset, d)
     handles = [h for ax in mains for h in ax.get_legend_handles_labels()[0]]
     if handles:
         fig.legend(handles, [h.get_label() for h in handles], loc="outside lower center",
@@ -268,7 +283,7 @@ def success_vs_perturbation(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     """Success rate (SUCCESS_RULE) per bin of perturbation size (`SIZE_DEFINITION`): one
     point per law and bin at the bin's mean size, its Wilson 95 % interval and the bin's
     count n; no lines between the bins (a handful of samples per bin shows no trend)."""
-    d = df[df["params"] == pset]
+    d = _of_set(df, pset)
     laws = _laws(d)
     # every law runs the same robots: bin the robots, not the runs (5 robots per bin, not
     # 5 runs that are the same robot under three laws)
@@ -295,7 +310,7 @@ def success_vs_perturbation(df: pd.DataFrame, pset: str, stem) -> list[Path]:
                   "bin and law", fontsize=7.5)
     ax.set_ylabel("success rate (Wilson 95 % interval)")
     ax.set_title(SUCCESS_RULE, fontsize=7, loc="left", wrap=True)
-    _title(fig, "Monte Carlo: success rate against the perturbation size", pset)
+    _title(fig, "Monte Carlo: success rate against the perturbation size", pset, d)
     legend_below(fig, ax)
     return save(fig, stem)
 

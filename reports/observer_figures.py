@@ -37,7 +37,7 @@ def robust_limits(y: np.ndarray, pct=(0.5, 99.5), pad: float = 0.15) -> tuple[fl
 
 
 def _estimate_figure(t, true, est, stem, *, unit: str, names: tuple[str, str, str],
-                     text: str, clip_signal: bool) -> list[Path]:
+                     text: str, clip_signal: bool, pset: str = "paper") -> list[Path]:
     """Per joint: true and estimate (top), estimate − true (below). names: labels of the
     true signal, the estimate and the error."""
     n = true.shape[1]
@@ -67,24 +67,24 @@ def _estimate_figure(t, true, est, stem, *, unit: str, names: tuple[str, str, st
             ax_e.set_title(f"{names[2]}, joint {i + 1}: RMS over [{WINDOW_S[0]:g}, "
                            f"{end:g}] s = {rms:.3g} {unit}", fontsize=8, loc="left")
     axes[-1].set_xlabel("t (s)")
-    title(fig, text, "paper")
+    title(fig, text, pset)
     handles = [h for ax in axes[:2] for h in ax.get_legend_handles_labels()[0]]
     fig.legend(handles, [h.get_label() for h in handles], loc="outside lower center",
                ncol=len(handles), frameon=False)
     return save(fig, stem)
 
 
-def fig3_velocity(frames: Mapping, stem) -> list[Path]:
+def fig3_velocity(frames: Mapping, stem, pset: str = "paper") -> list[Path]:
     """Measured joint velocity ṗ and the FxDO's estimate v̂2 (Figure 3), and v̂2 − ṗ."""
     js, ob = frames["/joint_state"], frames["/observer"]
     return _estimate_figure(
         js["t"].to_numpy(), _cols(js, "dq"), _cols(ob, "v2_hat"), stem, unit="rad/s",
         names=("measured $\\dot p$", "observed $\\hat v_2$", "$\\hat v_2 - \\dot p$"),
         text="Figure 3: measured velocity and the observer's estimate (FxNTSMC)",
-        clip_signal=False)
+        clip_signal=False, pset=pset)
 
 
-def fig4_uncertainty(frames: Mapping, stem) -> list[Path]:
+def fig4_uncertainty(frames: Mapping, stem, pset: str = "paper") -> list[Path]:
     """True lumped uncertainty δ and the FxDO's estimate δ̂ (Figure 4), and δ̂ − δ; the
     signal panels' y range: the 0.5-99.5 % percentiles after the first 0.5 s."""
     un, ob = frames["/uncertainty"], frames["/observer"]
@@ -92,4 +92,4 @@ def fig4_uncertainty(frames: Mapping, stem) -> list[Path]:
         un["t"].to_numpy(), _cols(un, "delta"), _cols(ob, "delta_hat"), stem, unit="rad/s²",
         names=("true $\\delta$", "estimate $\\hat\\delta$", "$\\hat\\delta - \\delta$"),
         text="Figure 4: lumped uncertainty and its estimate (FxNTSMC; y ranges: 0.5-99.5 %)",
-        clip_signal=True)
+        clip_signal=True, pset=pset)

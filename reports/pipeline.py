@@ -52,10 +52,29 @@ def _completed(path) -> bool:
     return isinstance(status, dict) and status.get("status") == "completed"
 
 
+def _label(path) -> str:
+    """The run's set with its overrides ('paper-K26'), from the scenario it recorded."""
+    from cosim.labels import set_label
+    from cosim.recording import read_metadata
+
+    scenario = read_metadata(path)["fxsmc.run"]["scenario"]
+    return set_label(scenario["params"], scenario.get("param_overrides") or {})
+
+
+def set_title(pset: str, mcaps: dict[str, str]) -> str:
+    """The title of a set's figures: the set, then each law whose gains change it, with its
+    label ('paper gains (Table 3); NFTSMC2: paper-K26'); mcaps: '<law>/<set>' -> path."""
+    from reports.figures import SET_TITLES, group_title
+
+    labels = {k.split("/")[0]: _label(p) for k, p in mcaps.items() if k.split("/")[1] == pset}
+    return group_title(SET_TITLES.get(pset, pset), pset, labels)
+
+
 def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str,
                        config: dict | None = None) -> None:
     """Figures 3-8 from the paper-case recordings; mcaps: '<law>/<set>' -> path. Only the
-    sets among the keys are drawn (the workflow runs one job per set). config: the
+    sets among the keys are drawn (the workflow runs one job per set). The titles name the
+    set with every law's overrides, read from the recordings (`set_title`). config: the
     workflow's (its `figures: {dpi: N}`)."""
     from reports import figures as F
     from reports import observer_figures as OF
@@ -74,17 +93,20 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str,
             _placeholder_figures(out, pset, skipped)
             continue
         suffix = "" if pset == "paper" else "_equal-gain"
+        # the figures' `pset` is only their title: the set with the laws' overrides
+        shown = set_title(pset, {k: mcaps[k] for k in keys})
         if pset == "paper":
             if "FxNTSMC" in runs:
-                OF.fig3_velocity(runs["FxNTSMC"], out / "fig3")
-                OF.fig4_uncertainty(runs["FxNTSMC"], out / "fig4")
+                fx = set_title(pset, {"FxNTSMC/paper": mcaps["FxNTSMC/paper"]})  # its own
+                OF.fig3_velocity(runs["FxNTSMC"], out / "fig3", pset=fx)
+                OF.fig4_uncertainty(runs["FxNTSMC"], out / "fig4", pset=fx)
             else:
                 _placeholder_figures_named(out, ["fig3", "fig4"], "FxNTSMC/paper")
-        F.fig5_path3d(runs, out / f"fig5{suffix}", pset=pset)
-        F.fig6_cartesian_errors(runs, out / f"fig6{suffix}", pset=pset)
-        F.fig7_joint_errors(runs, out / f"fig7{suffix}", pset=pset)
-        F.fig8_torques(runs, out / f"fig8{suffix}", pset=pset)
-        _log(log, f"figures 5-8 for {pset}: {sorted(runs)}")
+        F.fig5_path3d(runs, out / f"fig5{suffix}", pset=shown)
+        F.fig6_cartesian_errors(runs, out / f"fig6{suffix}", pset=shown)
+        F.fig7_joint_errors(runs, out / f"fig7{suffix}", pset=shown)
+        F.fig8_torques(runs, out / f"fig8{suffix}", pset=shown)
+        _log(log, f"figures 5-8 for {shown}: {sorted(runs)}")
 
 
 def _placeholder_figures_named(out: Path, names: list[str], what: str) -> None:
@@ -167,11 +189,14 @@ def _animations(mcaps: dict[str, str]) -> dict[str, dict | None]:
 
 
 def report_step(table_csv: str, figures_dir: str, mcaps: dict[str, str], config: dict,
-                out_html: str, log: str) -> None:
+                out_html: str, log: str, any_run: str | None = None) -> None:
+    """The HTML report. mcaps: the paper case's recordings ('<law>/<set>' -> path), none when
+    the config leaves the paper case out; the provenance is that of one of them, else of
+    `any_run` (any recording of the config)."""
     from cosim.recording import read_metadata
     from reports.report import build_report
 
-    any_run = next(iter(mcaps.values()))
+    any_run = next(iter(mcaps.values()), any_run)
     meta = read_metadata(any_run)
     run, host = meta["fxsmc.run"], meta.get("fxsmc.host", {})
     provenance = {"git_commit": run.get("git_commit", "unknown"),

@@ -56,6 +56,15 @@ properties:
         type: [number, "null"]
         exclusiveMinimum: 0
         description: "the clip's first seconds only (default null: the whole run)"
+  only_studies:
+    type: array
+    items: {type: string}
+    minItems: 1
+    uniqueItems: true
+    description: >-
+      run only these studies of the config (the others are left as they are, not run); on
+      the command line `--config only_studies=paper_case,monte_carlo`. A study set to null
+      (`--config 'studies={"beta": null}'`) is switched off.
   recording:
     type: object
     additionalProperties: false

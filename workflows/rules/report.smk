@@ -93,6 +93,8 @@ rule study_figures:
 rule report:
     input:
         csv=f"{RES}/tables/table4.csv",
+        # the provenance (versions, commit, host) of one run, when there is no paper case
+        runs=all_mcaps()[:1],
         figures=set_figures("paper") + set_figures("equal-gain"),
         studies=rules.study_figures.output,
         mcaps=list(paper_case_mcaps().values()),
@@ -106,7 +108,9 @@ rule report:
     params:
         mcaps=paper_case_mcaps(),
         config=config,
-        figures_dir=lambda wildcards, input: os.path.dirname(input.figures[0]),
+        # <results>/figures/, also when the config draws no Figures 3-8 (no paper case)
+        figures_dir=lambda wildcards, output: os.path.join(
+            os.path.dirname(os.path.dirname(output[0])), "figures"),
     conda:
         "../envs/fxsmc.yaml"
     log:
