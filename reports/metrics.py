@@ -19,7 +19,8 @@ Keys (units; per-joint values are lists in joint order):
     peak_tau                    per joint: max |tau| over the whole run (N m)
     chattering                  per joint: total variation of tau per second after the
                                 window start, sum |tau_k+1 - tau_k| / (t_end - t_start) (N m/s);
-                                a smooth torque scores its own slope, a switching one ~ 2 A f
+                                a smooth torque scores its own slope, a square wave
+                                between -A and +A at f Hz ~ 4 A f (2f jumps of 2A a second)
     observer_rmse               per joint: RMSE of delta_hat - delta over the window (rad/s^2),
                                 null for laws without an observer
     window_s                    [t_start, t_end] actually used (Table 4: [2, 20] s)
@@ -29,7 +30,9 @@ Keys (units; per-joint values are lists in joint order):
                                 FxNTSMC gains (named set + overrides of Gamma, q, eta) (s);
                                 null for the other laws; a design constant, given always
     status, reason              "completed", or "diverged" and why; for a diverged run every
-                                other numeric key is null (its partial data is not a result)
+                                other numeric key is null (its partial data is not a result);
+                                a completed run with a non-finite signal is refused
+                                (MetricsError), never given NaN
     law, params, ic, scale      from the recording's scenario
 """
 
@@ -46,6 +49,22 @@ TABLE4_WINDOW_S = (2.0, 20.0)
 
 class MetricsError(ValueError):
     """The recording cannot give the requested metrics (e.g. shorter than the window)."""
+
+
+class WindowError(MetricsError):
+    """The run holds fewer than two samples of the requested window (`with_fallback`
+    retries with a window that fits; any other MetricsError it lets through)."""
+
+
+def _check_finite(name: str, t: np.ndarray, x: np.ndarray) -> None:
+    """A completed run's signal must be finite: the loop stops a run whose torque or state
+    is not, so a NaN here is a damaged or inconsistent recording, and its metrics would be
+    NaN (which no JSON file holds) or inf."""
+    bad = ~np.isfinite(x).all(axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise MetricsError(f"the run is recorded as completed, but its {name} is not finite "
+                           f"at t = {t[k]:g} s ({int(bad.sum())} samples); it has no metrics")
 
 
 def _rmse(x: np.ndarray) -> list[float]:
@@ -109,12 +128,17 @@ def _metrics(signal, n: int, t: np.ndarray, has_observer: bool, scenario: dict, 
     x = signal("x")
     x_d = signal("x_d")
     tau = signal("tau")
+    used = {"q": q, "q_d": q_d, "x": x, "x_d": x_d, "tau": tau}
+    if has_observer:
+        used.update(delta_hat=signal("delta_hat"), delta=signal("delta"))
+    for name, values in used.items():
+        _check_finite(name, t, values)
 
     t0 = float(window_s[0])
     t1 = min(float(window_s[1]), float(t[-1]))
     win = (t >= t0 - 1e-9) & (t <= t1 + 1e-9)
     if win.sum() < 2:
-        raise MetricsError(
+        raise WindowError(
             f"the run covers t = {t[0]:g} .. {t[-1]:g} s, which holds fewer than two samples of "
             f"the metrics window [{window_s[0]:g}, {window_s[1]:g}] s; run longer or pass a "
             f"window that fits")
@@ -131,7 +155,7 @@ def _metrics(signal, n: int, t: np.ndarray, has_observer: bool, scenario: dict, 
     tv = np.sum(np.abs(np.diff(tau[win], axis=0)), axis=0)
     out["chattering"] = [float(v / span) for v in tv]
     if has_observer:
-        out["observer_rmse"] = _rmse((signal("delta_hat") - signal("delta"))[win])
+        out["observer_rmse"] = _rmse((used["delta_hat"] - used["delta"])[win])
     else:
         out["observer_rmse"] = None
     out["window_s"] = [float(t[win][0]), float(t[win][-1])]
@@ -193,7 +217,7 @@ def with_fallback(compute, duration_s, log) -> dict[str, Any]:
 
     try:
         return compute(TABLE4_WINDOW_S)
-    except MetricsError as exc:
+    except WindowError as exc:
         dur = float(duration_s())
         window = (0.2 * dur, dur)
         append_log(log, f"{exc}; using the window {window[0]:g}..{window[1]:g} s instead")
