@@ -88,11 +88,12 @@ def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
     return dt
 
 
-def run_seconds(via: str, record: bool, repeats: int, encoding: str = "ros1") -> float:
+def run_seconds(via: str, record: bool, repeats: int, encoding: str = "ros1",
+                duration_s: float = 20.0) -> float:
     from cosim.loop import simulate, write_run
     from cosim.scenario import Scenario
 
-    scenario = Scenario(via=via)
+    scenario = Scenario(via=via, duration_s=duration_s)
     with tempfile.TemporaryDirectory() as tmp:
         def once():
             r = simulate(scenario, progress=False)
@@ -122,14 +123,14 @@ def plant_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
             return time.perf_counter() - t0
 
 
-def record_seconds(repeats: int) -> tuple[float, float, float]:
+def record_seconds(repeats: int, duration_s: float = 20.0) -> tuple[float, float, float]:
     """(writing one recorded paper-case run as JSON, of which: formatting its JSON payloads;
     writing it as ros1, the default)."""
     from cosim.loop import simulate, write_run
     from cosim.recording import RunRecorder
     from cosim.scenario import Scenario
 
-    result = simulate(Scenario(), progress=False)
+    result = simulate(Scenario(duration_s=duration_s), progress=False)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "run.mcap"
         write = _median(lambda: write_run(result, path, encoding="json"), repeats)
@@ -161,31 +162,35 @@ def _groups(result) -> dict:
             if all(nm in s for nm in names)}
 
 
-def metrics_seconds(repeats: int) -> tuple[float, float]:
-    """(`metrics_from_mcap` of one paper-case run recorded as ros1, the same as JSON)."""
+def metrics_seconds(repeats: int, duration_s: float = 20.0) -> tuple[float, float]:
+    """(`metrics_from_mcap` of one paper-case run recorded as ros1, the same as JSON; a run
+    shorter than Table 4's window over its last 80 %, as the workflow does)."""
     from cosim.loop import simulate, write_run
     from cosim.scenario import Scenario
-    from reports.metrics import metrics_from_mcap
+    from reports.metrics import TABLE4_WINDOW_S, metrics_from_mcap
 
-    result = simulate(Scenario(), progress=False)
+    result = simulate(Scenario(duration_s=duration_s), progress=False)
+    window = TABLE4_WINDOW_S if duration_s >= TABLE4_WINDOW_S[1] else (0.2 * duration_s,
+                                                                       duration_s)
     out = []
     with tempfile.TemporaryDirectory() as tmp:
         for encoding in ("ros1", "json"):
             path = write_run(result, Path(tmp) / f"{encoding}.mcap", encoding=encoding)
-            metrics_from_mcap(path)  # warm: imports
-            out.append(_median(lambda p=path: metrics_from_mcap(p), repeats))
+            metrics_from_mcap(path, window)  # warm: imports
+            out.append(_median(lambda p=path: metrics_from_mcap(p, window), repeats))
     return out[0], out[1]
 
 
-def peak_rss_mb() -> float:
+def peak_rss_mb(duration_s: float = 20.0) -> float:
     code = ("import resource, tempfile, pathlib\n"
             "from cosim.loop import simulate, write_run\n"
             "from cosim.scenario import Scenario\n"
-            "from reports.metrics import metrics_from_result\n"
-            "d = tempfile.mkdtemp()\n"
-            "r = simulate(Scenario(via='fmu'), progress=False)\n"
-            "write_run(r, pathlib.Path(d)/'r.mcap')\n"
-            "metrics_from_result(r)\n"
+            "from reports.metrics import write_result_metrics\n"
+            "d = pathlib.Path(tempfile.mkdtemp())\n"
+            f"r = simulate(Scenario(via='fmu', duration_s={float(duration_s)!r}), "
+            "progress=False)\n"
+            "write_run(r, d/'r.mcap')\n"
+            "write_result_metrics(r, d/'metrics.json', d/'log.txt')\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                        env=dict(os.environ, PYTHONPATH=str(REPO)))
@@ -232,9 +237,11 @@ def system_table(res: dict) -> list[str]:
 
 def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
               sweep_studies: list[str] | None = None, mc: bool = True,
-              mc_samples: int | None = None) -> dict:
+              mc_samples: int | None = None, duration_s: float = 20.0) -> dict:
     """Every figure of the module docstring. `log` gets a line when a stage starts, one
-    when it ends (with its wall time), and during the sweeps one per finished job."""
+    when it ends (with its wall time), and during the sweeps one per finished job.
+    `duration_s`: the simulated time of each single-run figure (20 s: the paper case; the
+    tests time a short run); the keys keep their names."""
     from contextlib import contextmanager
 
     done = {"n": 0}
@@ -250,32 +257,33 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
     out: dict = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
                              "python": platform.python_version()},
                  "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-                 "repeats": repeats}
+                 "repeats": repeats, "duration_s": float(duration_s)}
     with stage("floor: PyBullet alone"):
-        out["floor_s"] = _median(floor_seconds, repeats)
+        out["floor_s"] = _median(lambda: floor_seconds(duration_s), repeats)
     with stage("native controller cost (FMU set/get/doStep)"):
-        costs = bench_step_cost("FxNTSMC")
+        costs = bench_step_cost("FxNTSMC", steps=max(2, int(round(duration_s / 1e-3))))
     out["fmu_step_us"] = costs["fmu_calls"]
     out["fmu_20s_s"] = costs["fmu_calls"] * 20_000 * 1e-6
     out["python_step_us"] = costs["python_step"]
     with stage("the plant alone (disturbance at every substep)"):
-        out["plant_s"] = _median(plant_seconds, repeats)
+        out["plant_s"] = _median(lambda: plant_seconds(duration_s), repeats)
     with stage("recording alone (ros1, JSON), and the JSON formatting"):
         out["record_json_write_s"], out["record_json_s"], out["record_s"] = record_seconds(
-            repeats)
+            repeats, duration_s)
         out["record_ros1_s"] = out["record_s"]
     with stage("metrics of one run from its recording (ros1, JSON)"):
-        out["metrics_s"], out["metrics_json_s"] = metrics_seconds(repeats)
+        out["metrics_s"], out["metrics_json_s"] = metrics_seconds(repeats, duration_s)
     for via in ("fmu", "python"):
         for record in (True, False):
             key = f"run_{via}_s" if record else f"run_{via}_norec_s"
             with stage(f"full run via {via}{'' if record else ', no recording'}"):
-                out[key] = run_seconds(via, record, repeats)
+                out[key] = run_seconds(via, record, repeats, duration_s=duration_s)
     out["run_fmu_ros1_s"] = out["run_fmu_s"]
     with stage("full run via fmu, recorded as JSON"):
-        out["run_fmu_json_s"] = run_seconds("fmu", True, repeats, encoding="json")
+        out["run_fmu_json_s"] = run_seconds("fmu", True, repeats, encoding="json",
+                                            duration_s=duration_s)
     with stage("peak memory of one run"):
-        out["peak_rss_mb"] = peak_rss_mb()
+        out["peak_rss_mb"] = peak_rss_mb(duration_s)
     with stage("the FMI system (system FMU, .ssp) beside our master"):
         out.update(system_seconds(repeats, log=log))
     if sweep:
@@ -322,7 +330,8 @@ def table(res: dict) -> str:
         lines.append(f"recording adds: {res['run_fmu_s'] / res['run_fmu_norec_s'] - 1:.0%} "
                      f"(FMU, ros1), {res['run_fmu_json_s'] / res['run_fmu_norec_s'] - 1:.0%} "
                      "(FMU, JSON)")
-        lines.append(f"real-time factor via FMU, recorded: {20.0 / res['run_fmu_s']:.1f}")
+        lines.append("real-time factor via FMU, recorded: "
+                     f"{res.get('duration_s', 20.0) / res['run_fmu_s']:.1f}")
     if "sweep_2core_s" in res:
         lines.append(f"sweep 2 cores / 1 core: {res['sweep_2core_s'] / res['sweep_1core_s']:.2f}"
                      f" ({res['sweep_subset']}; results/ {res['results_mb']:.0f} MB)")

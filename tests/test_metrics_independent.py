@@ -20,7 +20,7 @@ WINDOW = (0.2505, 0.5505)
 
 @pytest.fixture(scope="module")
 def short_runs():
-    return {law: simulate(Scenario(law=law, duration_s=0.6), progress=False)
+    return {law: simulate(Scenario(law=law, duration_s=0.6, via="python"), progress=False)
             for law in ("FxNTSMC", "NFTSMC2")}
 
 
