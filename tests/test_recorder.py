@@ -605,7 +605,11 @@ def test_git_commit_clean_and_dirty(tmp_path: Path) -> None:
 
 
 def test_write_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """Printed, not asserted: the cost of one 8-channel, n = 3 step."""
+    """The cost of one 8-channel, n = 3 step, written message by message as the recorder's
+    users do: printed, never asserted (timings on a shared machine flake). What is asserted
+    is what the figures are of: every message is in the file (the summary's statistics and
+    mcap's own reader count them per channel), it reads back bit for bit, and the printed
+    bytes per message are the file's size over that count."""
     n_steps, n_channels = 2000, 8
     chans = [Channel(f"/c{i}", {"a": 3, "b": 3}) for i in range(n_channels)]
     topics = [c.topic for c in chans]
@@ -620,16 +624,34 @@ def test_write_benchmark(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
                 rec.write(topic, t, a=row[i, 0], b=row[i, 1])
     elapsed = time.perf_counter() - start
     start = time.perf_counter()
-    read_run(path)
+    frames = read_run(path)
     read_s = time.perf_counter() - start
-    per_msg = elapsed / (n_steps * n_channels)
+    n_messages = n_steps * n_channels
+    with open(path, "rb") as fh:
+        reader = make_reader(fh)
+        stats = reader.get_summary().statistics
+        counted: dict[str, int] = {}
+        for _, channel, _ in reader.iter_messages():
+            counted[channel.topic] = counted.get(channel.topic, 0) + 1
+    assert counted == {topic: n_steps for topic in topics}
+    by_id = {ch.id: ch.topic for ch in reader.get_summary().channels.values()}
+    assert {by_id[i]: c for i, c in stats.channel_message_counts.items()} == counted
+    assert stats.message_count == n_messages
+    for i, topic in enumerate(topics):
+        df = frames[topic]
+        assert np.array_equal(bits(df["t"]), bits(np.arange(n_steps) * H))
+        for j, name in enumerate(("a", "b")):
+            got = df[[f"{name}[{m}]" for m in (1, 2, 3)]].to_numpy()
+            assert np.array_equal(bits(got), bits(values[:, i, j])), (topic, name)
+    per_msg = elapsed / n_messages
+    size_per_msg = path.stat().st_size / n_messages
     with capsys.disabled():
         print(
             f"\n[recorder] write: {per_msg * 1e6:.1f} us/message, "
             f"{per_msg * n_channels * 1e6:.0f} us per 8-channel step "
             f"(~{per_msg * n_channels * 20_000:.1f} s per 20 000 steps); "
-            f"read: {read_s / (n_steps * n_channels) * 1e6:.1f} us/message; "
-            f"{path.stat().st_size / (n_steps * n_channels):.0f} B/message on disk"
+            f"read: {read_s / n_messages * 1e6:.1f} us/message; "
+            f"{size_per_msg:.0f} B/message on disk"
         )
 
 
