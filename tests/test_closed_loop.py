@@ -2,8 +2,9 @@
 
 The twelve 20-second runs are simulated once per session, two at a time, and written to
 MCAP; the metrics are computed from the files. The tests assert properties (finite,
-bounded torque, the two plants agree) and pin this reproduction's headline results within a
-factor of 3 of what was measured (`HEADLINE`), never the paper's numbers.
+bounded torque, the two plants agree) and pin this reproduction's headline results
+(`HEADLINE`, `OBSERVER`), never the paper's numbers, each within the spread measured for it
+(`HEADLINE_TOL`, `OBSERVER_TOL`): a 30 % change of any of them fails.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from cosim.loop import simulate, write_run
 from cosim.recording import read_metadata, read_run
 from cosim.scenario import Scenario, ScenarioError
 from reports.metrics import metrics_from_mcap
+from tests.metrics_numpy import compare, table4
 
 LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
 PSETS = ("paper", "equal-gain")
@@ -66,11 +68,10 @@ def test_paper_scenario_runs_finite_and_bounded(paper_runs, law, pset, plant):
     assert max(m["peak_tau"]) < 5000.0
 
 
-# Table 4's metrics of this reproduction, measured 2026-12-15 (PyBullet; the RK4 reference
-# plant agrees within 1 %, see test_the_two_plants_agree_on_table4), pinned within a factor
-# of 3 either way: a change of the law, the plant, the reference or the metrics that moves a
-# headline result by more than that fails here. Columns: RMSE over [2, 20] s of e_x, e_y, e_z
-# (m) and e_1, e_2, e_3 (rad).
+# Table 4's metrics of this reproduction (PyBullet, 10 substeps, via the FMU), measured
+# 2026-12-21 (the nearest branch as on 2026-12-15; the front-up baselines' chattering floors
+# had moved by up to 2 % since). Columns: RMSE over [2, 20] s of e_x, e_y, e_z (m) and e_1,
+# e_2, e_3 (rad).
 #   - baselines, nearest branch (the paper case): 1e-4 rad on joints 2, 3 but ~1e-2 rad on
 #     joint 1, which they lose for a few seconds: near q1 = -pi the -2.2 q1^3 disturbance
 #     term pushes joint 1's lumped uncertainty above their switching gain 13.1 rad/s^2;
@@ -85,8 +86,8 @@ HEADLINE = {
     ("NFTSMC2", "nearest"): (6.11e-4, 7.82e-3, 2.03e-5, 1.05e-2, 8.27e-5, 1.41e-4),
     ("FxNTSMC/paper", "nearest"): (0.212, 0.123, 0.353, 0.263, 0.262, 0.276),
     ("FxNTSMC/equal-gain", "nearest"): (1.24e-5, 1.48e-5, 2.14e-5, 1.97e-5, 2.32e-5, 2.05e-5),
-    ("NFTSMC1", "front-up"): (5.59e-5, 4.77e-5, 4.27e-5, 5.55e-5, 3.86e-5, 1.36e-4),
-    ("NFTSMC2", "front-up"): (3.83e-5, 2.58e-5, 2.94e-5, 3.24e-5, 2.55e-5, 9.16e-5),
+    ("NFTSMC1", "front-up"): (5.57e-5, 4.83e-5, 4.22e-5, 5.65e-5, 3.84e-5, 1.35e-4),
+    ("NFTSMC2", "front-up"): (3.82e-5, 2.61e-5, 2.95e-5, 3.22e-5, 2.56e-5, 9.20e-5),
     ("FxNTSMC/paper", "front-up"): (0.157, 0.202, 0.0147, 0.264, 0.160, 0.264),
     ("FxNTSMC/equal-gain", "front-up"): (1.01e-5, 5.88e-6, 2.04e-5, 5.87e-6, 2.18e-5, 2.04e-5),
 }
@@ -96,9 +97,57 @@ TABLE4_KEYS = ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1", "rmse_e2", "rmse_e3")
 # true delta chatter through its 0.2 M ddq part, which no smooth estimate follows (~2.7).
 OBSERVER = {"paper": 0.043, "equal-gain": 2.66}
 
+# How far a run may be from its pin, relative, and why (measured 2026-12-21, issue 21).
+# The runs are deterministic: a rerun gives the same file bit for bit
+# (test_run_files_are_deterministic; the 20 s runs: the same metrics to the last bit), and
+# the FMU and the in-process CasADi step give the same torques bit for bit
+# (tests/test_fmu_parity.py; the 20 s runs: the same metrics to the last bit). What may move
+# a value without a change of ours is the arithmetic of another platform or build of the
+# pinned libraries (a libm or BLAS result a few ulp apart, PyBullet's solver). Measured
+# stand-ins, as the largest relative change of any value of a row (SPREAD):
+#   "ulp":       the initial state moved by 1e-12 rad (a few ulp of q), run 20 s;
+#   "substeps":  the plant integrated in 20 substeps instead of 10 (a far larger change of
+#                the arithmetic than any platform's: an upper bound);
+#   "reference": the RK4 reference plant instead of PyBullet (the nearest-branch pins hold
+#                for both plants; not run on the front-up branch).
+# A row's tolerance covers its largest measured spread with a margin (1.5 x, plus the 0.5 %
+# of rounding the pins to 3 digits) and stays at most MAX_TOL, so that a 30 % change of any
+# headline value fails (test_the_pins_reject_a_30_percent_change).
+SPREAD = {
+    ("NFTSMC1", "nearest"): {"ulp": 5e-9, "substeps": 0.034, "reference": 0.011},
+    ("NFTSMC2", "nearest"): {"ulp": 2e-12, "substeps": 0.024, "reference": 0.0068},
+    ("FxNTSMC/paper", "nearest"): {"ulp": 4.1e-4, "substeps": 4.9e-4, "reference": 6.3e-4},
+    ("FxNTSMC/equal-gain", "nearest"): {"ulp": 0.013, "substeps": 0.10, "reference": 0.047},
+    ("NFTSMC1", "front-up"): {"ulp": 0.031, "substeps": 0.028},
+    ("NFTSMC2", "front-up"): {"ulp": 0.10, "substeps": 0.11},
+    ("FxNTSMC/paper", "front-up"): {"ulp": 9.8e-4, "substeps": 0.0033},
+    ("FxNTSMC/equal-gain", "front-up"): {"ulp": 2.3e-7, "substeps": 0.034},
+}
+# (ulp: the largest of the initial state moved by +1e-12 rad, -1e-12 and +1e-11 where the
+# first moved anything; substeps: 20, and 5 on the nearest baselines. The smooth cases hardly
+# move; the chattering floors (equal-gain FxNTSMC, the front-up baselines at ~3e-5 rad) are
+# sums over sign() switchings whose instants any last-bit change reshuffles: NFTSMC2 on the
+# front-up branch moves 10 % for 1e-12 rad. Where the spread is below 1 %, 2 % is kept as a
+# floor for what no stand-in here measures (e.g. another PyBullet build's solver).)
+HEADLINE_TOL = {
+    ("NFTSMC1", "nearest"): 0.06, ("NFTSMC2", "nearest"): 0.05,
+    ("FxNTSMC/paper", "nearest"): 0.02, ("FxNTSMC/equal-gain", "nearest"): 0.16,
+    ("NFTSMC1", "front-up"): 0.06, ("NFTSMC2", "front-up"): 0.18,
+    ("FxNTSMC/paper", "front-up"): 0.02, ("FxNTSMC/equal-gain", "front-up"): 0.06,
+}
+# The observer's pins stand for every joint, both plants and both branches at once: their
+# spread is the largest distance of any of those values (and of the ulp, substeps and
+# reference runs above) from the pin: 0.0427 .. 0.0433 and 2.655 .. 2.678.
+OBSERVER_SPREAD = {"paper": 0.0073, "equal-gain": 0.0069}
+OBSERVER_TOL = {"paper": 0.02, "equal-gain": 0.02}
+MAX_TOL = 0.2
+PIN_ROUNDING = 0.005
 
-def _within_3x(value: float, pinned: float) -> bool:
-    return pinned / 3.0 <= value <= 3.0 * pinned
+
+def _off_pin(got, pinned, tol: float) -> list[int]:
+    """The indices of `got` farther than `tol` (relative) from `pinned`."""
+    return [i for i, (g, p) in enumerate(zip(got, pinned, strict=True))
+            if not abs(g - p) <= tol * abs(p)]
 
 
 @pytest.fixture(scope="module")
@@ -130,10 +179,9 @@ def _headline_key(law, pset):
 @pytest.mark.parametrize("law, pset", [(law, pset) for law in LAWS for pset in PSETS])
 def test_headline_results_nearest_branch(paper_runs, law, pset, plant):
     m = paper_runs[(law, pset, plant)]["metrics"]
-    pinned = HEADLINE[(_headline_key(law, pset), "nearest")]
-    got = {k: m[k] for k in TABLE4_KEYS}
-    assert all(_within_3x(got[k], v) for k, v in zip(TABLE4_KEYS, pinned, strict=True)), (
-        got, pinned)
+    row = (_headline_key(law, pset), "nearest")
+    got = [m[k] for k in TABLE4_KEYS]
+    assert _off_pin(got, HEADLINE[row], HEADLINE_TOL[row]) == [], (got, HEADLINE[row])
 
 
 @pytest.mark.parametrize("law, pset", [("FxNTSMC", "paper"), ("FxNTSMC", "equal-gain"),
@@ -141,22 +189,55 @@ def test_headline_results_nearest_branch(paper_runs, law, pset, plant):
 def test_headline_results_front_up_branch(front_up_runs, law, pset):
     m = front_up_runs[(law, pset)]["metrics"]
     assert m["status"] == "completed", m["reason"]
-    pinned = HEADLINE[(_headline_key(law, pset), "front-up")]
-    got = {k: m[k] for k in TABLE4_KEYS}
-    assert all(_within_3x(got[k], v) for k, v in zip(TABLE4_KEYS, pinned, strict=True)), (
-        got, pinned)
+    row = (_headline_key(law, pset), "front-up")
+    got = [m[k] for k in TABLE4_KEYS]
+    assert _off_pin(got, HEADLINE[row], HEADLINE_TOL[row]) == [], (got, HEADLINE[row])
 
 
-def test_the_pins_are_tight_enough_to_tell_the_cases_apart():
-    """A factor-3 band around each value: the baselines on the two branches, and FxNTSMC
-    with the two sets, fall in disjoint bands on their worst joint."""
-    def worst(key):
-        return max(HEADLINE[key][3:])
+def test_the_pins_reject_a_30_percent_change():
+    """The checking function the headline tests use, on the pins themselves: each pinned
+    value passes, the same value 30 % higher or lower fails (one value at a time), and
+    every tolerance covers its measured spread and stays below MAX_TOL."""
+    assert set(HEADLINE_TOL) == set(HEADLINE) == set(SPREAD)
+    for row, pinned in HEADLINE.items():
+        tol = HEADLINE_TOL[row]
+        assert 1.5 * max(SPREAD[row].values()) + PIN_ROUNDING <= tol <= MAX_TOL, row
+        assert _off_pin(pinned, pinned, tol) == []
+        for i in range(len(pinned)):
+            for factor in (1.3, 0.7):
+                moved = list(pinned)
+                moved[i] *= factor
+                assert _off_pin(moved, pinned, tol) == [i], (row, i, factor)
+    for pset, pinned in OBSERVER.items():
+        tol = OBSERVER_TOL[pset]
+        assert 1.5 * OBSERVER_SPREAD[pset] + PIN_ROUNDING <= tol <= MAX_TOL, pset
+        assert _off_pin([pinned * 1.3], [pinned], tol) == [0]
+        assert _off_pin([pinned * 0.7], [pinned], tol) == [0]
+
+
+def test_the_pins_tell_the_cases_apart():
+    """Within their tolerances, the baselines on the two branches, and FxNTSMC with the
+    two sets, fall in disjoint bands on their worst joint."""
+    def band(key):
+        worst, tol = max(HEADLINE[key][3:]), HEADLINE_TOL[key]
+        return worst * (1 - tol), worst * (1 + tol)
 
     for a, b in ((("NFTSMC2", "nearest"), ("NFTSMC2", "front-up")),
                  (("FxNTSMC/paper", "nearest"), ("FxNTSMC/equal-gain", "nearest")),
                  (("NFTSMC1", "nearest"), ("NFTSMC2", "front-up"))):
-        assert worst(a) / worst(b) > 9 or worst(b) / worst(a) > 9, (a, b)
+        (lo_a, hi_a), (lo_b, hi_b) = band(a), band(b)
+        assert hi_a < lo_b or hi_b < lo_a, (a, b)
+
+
+def test_table4_from_the_raw_channels(paper_runs):
+    """Table 4's window [2, 20] s of the headline run (FxNTSMC, equal-gain), recomputed with
+    numpy from the raw MCAP channels (tests/metrics_numpy.py: mcap's own reader, none of our
+    code), equals `fxsmc metrics` in every key. (One run: reading 20 s message by message
+    costs seconds; tests/test_metrics_independent.py covers the other laws on short runs.)"""
+    run = paper_runs[("FxNTSMC", "equal-gain", "pybullet")]
+    mine = table4(run["path"], (2.0, 20.0))
+    assert mine["window_s"] == [2.0, pytest.approx(19.999, abs=1e-12)]
+    compare(mine, run["metrics"])
 
 
 def _joint_error(path):
@@ -192,12 +273,13 @@ def test_fxntsmc_with_the_papers_gains_stalls(paper_runs, front_up_runs, branch)
 
 @pytest.mark.parametrize("pset", PSETS)
 def test_observer_error_both_sets(paper_runs, front_up_runs, pset):
-    """The FxDO's error on every joint, both branches and plants, within 3x of OBSERVER."""
+    """The FxDO's error on every joint, both branches and plants, within OBSERVER_TOL of
+    OBSERVER."""
     runs = [paper_runs[("FxNTSMC", pset, plant)] for plant in PLANTS]
     runs.append(front_up_runs[("FxNTSMC", pset)])
     for run in runs:
         obs = run["metrics"]["observer_rmse"]
-        assert len(obs) == 3 and all(_within_3x(v, OBSERVER[pset]) for v in obs), obs
+        assert len(obs) == 3 and _off_pin(obs, [OBSERVER[pset]] * 3, OBSERVER_TOL[pset]) == [], obs
     for law in ("NFTSMC1", "NFTSMC2"):  # no observer, no number
         assert paper_runs[(law, pset, "pybullet")]["metrics"]["observer_rmse"] is None
 
