@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from plant.files import atomic_write_bytes  # noqa: E402
-from reports.tables import fmt_number  # noqa: E402
+from reports.numbers import fmt_number  # noqa: E402
 
 COLORS = {"FxNTSMC": "#c0392b", "NFTSMC1": "#2471a3", "NFTSMC2": "#229954", "ref": "#222222"}
 LINESTYLES = {"FxNTSMC": "-", "NFTSMC1": "-", "NFTSMC2": (0, (5, 2.5))}
