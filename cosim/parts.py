@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 
 from controllers import build_law, named_params
-from cosim.scenario import Scenario
+from cosim.scenario import CIRCLE_FIELDS, Scenario
 from plant.disturbance import PaperDisturbance
 from plant.robot import GRAVITY_MPS2, TABLE2_ARM, SerialArm, generic_arm
-from plant.trajectory import JointReference, JointSineReference, paper_reference
+from plant.trajectory import CirclePath, JointReference, JointSineReference, paper_reference
 
 
 class StepRefused(RuntimeError):
@@ -71,9 +71,11 @@ def arm_for(scenario: Scenario) -> Arm:
 
 
 def reference_for(scenario: Scenario, robot: SerialArm | Arm):
-    """q_d(t): the paper's circle through the IK (arm3), else a joint-space sine."""
+    """q_d(t): the circle through the IK (arm3; the paper's unless the scenario's circle_*
+    fields say otherwise), else a joint-space sine."""
     if scenario.reference == "circle":
-        if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0:
+        custom = any(getattr(scenario, k) is not None for k in CIRCLE_FIELDS)
+        if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0 and not custom:
             return paper_reference()
         branch = None
         if scenario.ik_branch != "nearest":
@@ -81,23 +83,54 @@ def reference_for(scenario: Scenario, robot: SerialArm | Arm):
 
             shoulder, elbow = scenario.ik_branch.split("-")
             branch = IKBranch(shoulder, elbow)
-        return JointReference(t1_s=max(20.0, scenario.duration_s), branch=branch)
+        return JointReference(circle_path(scenario), t1_s=max(20.0, scenario.duration_s),
+                              branch=branch)
     n = robot.n_dof
     return JointSineReference(center_rad=np.linspace(0.3, -0.3, n), amplitude_rad=0.4,
                               omega_rps=np.linspace(0.5, 1.2, n))
 
 
+def circle_path(scenario: Scenario) -> CirclePath:
+    """The scenario's circle: the paper's `CirclePath()` with the circle_* fields given
+    (centre at t = 0, radius in Y and Z, angular speed, the centre's drift along X)."""
+    paper = CirclePath()
+    x0, y0, z0 = scenario.circle_center_m or (paper.x0_m, paper.y0_m, paper.z0_m)
+    r_y = paper.y_amp_m if scenario.circle_radius_m is None else scenario.circle_radius_m
+    r_z = paper.z_amp_m if scenario.circle_radius_m is None else scenario.circle_radius_m
+    w = paper.omega_radps if scenario.circle_omega_rps is None else scenario.circle_omega_rps
+    v = paper.x_rate_mps if scenario.circle_drift_mps is None else scenario.circle_drift_mps
+    return CirclePath(x0_m=x0, x_rate_mps=v, y0_m=y0, y_amp_m=r_y, z0_m=z0, z_amp_m=r_z,
+                      omega_radps=w)
+
+
 def disturbance_for(scenario: Scenario, n: int) -> PaperDisturbance:
-    """The paper's per-joint coefficients; for n != 3 joint i takes joint (i mod 3)'s; a
-    sampled robot's factors on friction and external torque and its phase offset on top
-    (`plant.disturbance.with_factors`; without them the coefficients are the paper's)."""
+    """f_r + tau_d of the scenario's n-joint arm: the model's coefficients (`paper`: the
+    paper's, joint i taking joint (i mod 3)'s; `none`: zeros; the default is `paper` on the
+    Table 2 arm and `none` on any other, `Scenario.disturbance_model`), each coefficient the
+    scenario gives in their place, then a sampled robot's factors on friction and external
+    torque and its phase offset on top (`plant.disturbance.with_factors`)."""
+    model = scenario.disturbance_model or ("paper" if scenario.robot == "arm3" else "none")
     base = PaperDisturbance()
     pick = [i % 3 for i in range(n)]
+
+    def coef(field: str, paper: tuple[float, ...]) -> tuple[float, ...]:
+        given = getattr(scenario, field)
+        if given is not None:
+            if len(given) != n:
+                raise ValueError(f"{field}: {len(given)} values for a {n}-joint arm: one per "
+                                 f"joint")
+            return tuple(given)
+        return tuple(paper[i] for i in pick) if model == "paper" else (0.0,) * n
+
     dist = PaperDisturbance(
-        coulomb_nm=tuple(base.coulomb_nm[i] for i in pick),
-        viscous_nms=tuple(base.viscous_nms[i] for i in pick),
-        modulated_nms=tuple(base.modulated_nms[i] for i in pick),
-        cubic_nm=tuple(base.cubic_nm[i] for i in pick),
+        coulomb_nm=coef("friction_coulomb_nm", base.coulomb_nm),
+        viscous_nms=coef("friction_viscous_nms", base.viscous_nms),
+        modulated_nms=coef("tau_ext_modulated_nms", base.modulated_nms),
+        cubic_nm=coef("tau_ext_cubic_nm", base.cubic_nm),
+        omega_rps=(base.omega_rps if scenario.tau_ext_omega_rps is None
+                   else scenario.tau_ext_omega_rps),
+        phase_rad=(base.phase_rad if scenario.tau_ext_phase_rad is None
+                   else scenario.tau_ext_phase_rad),
         scale=scenario.disturbance_scale,
     )
     if (scenario.friction_factors is None and scenario.tau_ext_factors is None
@@ -108,6 +141,22 @@ def disturbance_for(scenario: Scenario, n: int) -> PaperDisturbance:
     return with_factors(dist, friction=scenario.friction_factors,
                         tau_ext=scenario.tau_ext_factors,
                         phase_offset_rad=scenario.tau_ext_phase_offset_rad or 0.0)
+
+
+def check_parts(scenario: Scenario) -> None:
+    """ValueError (naming the field) if the scenario's disturbance or circle cannot be made:
+    a coefficient per joint for another number of joints, a circle out of reach."""
+    from cosim.scenario import DISTURBANCE_SCALARS, DISTURBANCE_VECTORS
+
+    arm = arm_for(scenario)
+    if any(getattr(scenario, k) is not None for k in DISTURBANCE_VECTORS + DISTURBANCE_SCALARS):
+        disturbance_for(scenario, arm.n_dof)
+    given = [k for k in CIRCLE_FIELDS if getattr(scenario, k) is not None]
+    if given:
+        try:
+            reference_for(scenario, arm)
+        except ValueError as exc:
+            raise ValueError(f"{', '.join(given)}: {exc}") from None
 
 
 def plant_urdf_for(scenario: Scenario, arm: Arm) -> str:

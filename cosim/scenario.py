@@ -25,7 +25,17 @@ REFERENCES = ("circle", "joint-sine")
 IK_BRANCHES = ("nearest", "front-up", "front-down", "back-up", "back-down")
 # Left out of `to_dict` when None (added after recordings existed that do not have them).
 OPTIONAL_FIELDS = ("urdf_text", "plant_urdf_text", "friction_factors", "tau_ext_factors",
-                   "tau_ext_phase_offset_rad")
+                   "tau_ext_phase_offset_rad", "disturbance_model", "friction_coulomb_nm",
+                   "friction_viscous_nms", "tau_ext_modulated_nms", "tau_ext_cubic_nm",
+                   "tau_ext_omega_rps", "tau_ext_phase_rad", "circle_center_m",
+                   "circle_radius_m", "circle_omega_rps", "circle_drift_mps")
+DISTURBANCE_MODELS = ("paper", "none")
+# Per-joint coefficients of f_r + tau_d (plant.disturbance.PaperDisturbance), scalars of tau_d
+# and of the circle; None (absent) is the paper's value, or the model's (`disturbance_model`)
+DISTURBANCE_VECTORS = ("friction_coulomb_nm", "friction_viscous_nms", "tau_ext_modulated_nms",
+                       "tau_ext_cubic_nm")
+DISTURBANCE_SCALARS = ("tau_ext_omega_rps", "tau_ext_phase_rad")
+CIRCLE_FIELDS = ("circle_center_m", "circle_radius_m", "circle_omega_rps", "circle_drift_mps")
 
 
 class ScenarioError(ValueError):
@@ -69,6 +79,25 @@ class Scenario:
     friction_factors: tuple[float, ...] | None = None
     tau_ext_factors: tuple[float, ...] | None = None
     tau_ext_phase_offset_rad: float | None = None
+    # f_r + tau_d (plant.disturbance): the model the coefficients start from, None = "paper"
+    # on the Table 2 arm (robot arm3) and "none" on any other arm (the paper's coefficients
+    # are sized for Table 2's links: reports.deviations); then each coefficient given here
+    # replaces the model's (per joint: Coulomb N m, viscous N m s, modulated N m s, cubic N m;
+    # tau_d's angular frequency rad/s and phase rad). Absent: the model's, so every run
+    # recorded before these fields existed is the same scenario.
+    disturbance_model: str | None = None         # paper | none
+    friction_coulomb_nm: tuple[float, ...] | None = None
+    friction_viscous_nms: tuple[float, ...] | None = None
+    tau_ext_modulated_nms: tuple[float, ...] | None = None
+    tau_ext_cubic_nm: tuple[float, ...] | None = None
+    tau_ext_omega_rps: float | None = None       # paper: 10 rad/s
+    tau_ext_phase_rad: float | None = None       # paper: -20 rad
+    # The circle reference (reference "circle"; plant.trajectory.CirclePath), None = the
+    # paper's X = 0.85 - 0.01 t, Y = 0.2 + 0.2 sin(0.5 t), Z = 0.7 + 0.2 cos(0.5 t):
+    circle_center_m: tuple[float, ...] | None = None  # (X, Y, Z) at t = 0: (0.85, 0.2, 0.7)
+    circle_radius_m: float | None = None         # 0.2 m
+    circle_omega_rps: float | None = None        # 0.5 rad/s (tool speed r omega = 0.1 m/s)
+    circle_drift_mps: float | None = None        # dX/dt of the centre: -0.01 m/s
 
     def __post_init__(self) -> None:
         problems = _problems(self)
@@ -78,12 +107,13 @@ class Scenario:
                            {k: float(v) for k, v in sorted(self.param_overrides.items())})
         if self.q0_rad is not None:
             object.__setattr__(self, "q0_rad", tuple(float(x) for x in self.q0_rad))
-        for name in ("dq0_rps", "friction_factors", "tau_ext_factors"):
+        for name in ("dq0_rps", "friction_factors", "tau_ext_factors", *DISTURBANCE_VECTORS,
+                     "circle_center_m"):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
-        if self.tau_ext_phase_offset_rad is not None:
-            object.__setattr__(self, "tau_ext_phase_offset_rad",
-                               float(self.tau_ext_phase_offset_rad))
+        for name in ("tau_ext_phase_offset_rad", *DISTURBANCE_SCALARS, *CIRCLE_FIELDS[1:]):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, float(getattr(self, name)))
 
     @property
     def n_steps(self) -> int:
@@ -101,7 +131,8 @@ class Scenario:
         """JSON-ready; `urdf_text` and the sampled robot's fields only when set, so the
         scenarios of the generated arms (every workflow run) read as before they existed."""
         d = asdict(self)
-        for k in ("q0_rad", "dq0_rps", "friction_factors", "tau_ext_factors"):
+        for k in ("q0_rad", "dq0_rps", "friction_factors", "tau_ext_factors",
+                  *DISTURBANCE_VECTORS, "circle_center_m"):
             if d[k] is not None:
                 d[k] = list(d[k])
         for k in OPTIONAL_FIELDS:
@@ -197,8 +228,42 @@ def _problems(s: Scenario) -> list[str]:
     v = s.tau_ext_phase_offset_rad
     if v is not None and not _is_number(v):
         p.append(f"tau_ext_phase_offset_rad: must be a finite number, got {v!r}")
+    p += _disturbance_and_circle_problems(s)
     if s.ic == "custom" and s.q0_rad is None:
         p.append("q0_rad: required when ic is 'custom'")
     if s.ic != "custom" and s.q0_rad is not None:
         p.append(f"q0_rad: given but ic is {s.ic!r}; use ic: custom")
+    return p
+
+
+def _disturbance_and_circle_problems(s: Scenario) -> list[str]:
+    p: list[str] = []
+    if s.disturbance_model is not None and s.disturbance_model not in DISTURBANCE_MODELS:
+        p.append(f"disturbance_model: {s.disturbance_model!r} is not one of "
+                 f"{', '.join(DISTURBANCE_MODELS)}")
+    n = int(s.robot[3:]) if isinstance(s.robot, str) and s.robot[3:].isdigit() else None
+    for name in DISTURBANCE_VECTORS:
+        v = getattr(s, name)
+        if v is None:
+            continue
+        if not isinstance(v, list | tuple) or not v or not all(_is_number(x) for x in v):
+            p.append(f"{name}: must be a list of finite numbers (one per joint), got {v!r}")
+        elif name.startswith("friction_") and min(v) < 0:
+            p.append(f"{name}: friction must be >= 0 (it dissipates), got {list(v)!r}")
+        elif n is not None and len(v) != n:
+            p.append(f"{name}: {len(v)} values for the {n}-joint arm {s.robot}: one per joint")
+    for name in DISTURBANCE_SCALARS + CIRCLE_FIELDS[1:]:
+        v = getattr(s, name)
+        if v is not None and not _is_number(v):
+            p.append(f"{name}: must be a finite number, got {v!r}")
+    if _is_number(s.circle_radius_m) and s.circle_radius_m <= 0:
+        p.append(f"circle_radius_m: must be > 0, got {s.circle_radius_m!r}")
+    c = s.circle_center_m
+    if c is not None and (not isinstance(c, list | tuple) or len(c) != 3
+                          or not all(_is_number(x) for x in c)):
+        p.append(f"circle_center_m: must be three finite numbers (X, Y, Z in m), got {c!r}")
+    given = [name for name in CIRCLE_FIELDS if getattr(s, name) is not None]
+    if given and s.reference != "circle":
+        p.append(f"{given[0]}: a property of the circle reference; the {s.reference!r} "
+                 f"reference has none")
     return p

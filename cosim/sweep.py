@@ -89,10 +89,19 @@ def _override_label(param_set: str, overrides: dict[str, float]) -> str:
     return "-".join([param_set, *(f"{k}{_value_label(overrides[k])}" for k in sorted(overrides))])
 
 
-def _reference_q0():
-    from plant.trajectory import paper_reference
+def _reference_q0(defaults: dict[str, Any]):
+    """p_d(0) of the defaults' circle (the paper's without circle_* keys)."""
+    from cosim.parts import reference_for
+    from cosim.scenario import CIRCLE_FIELDS
+    from plant.robot import TABLE2_ARM
 
-    return paper_reference().on_path_initial_state()
+    circle = {k: v for k, v in defaults.items() if k in CIRCLE_FIELDS}
+    try:
+        return reference_for(Scenario(**circle), TABLE2_ARM).on_path_initial_state()
+    except ValueError:  # a bad circle: every run's scenario check names it
+        from plant.trajectory import paper_reference
+
+        return paper_reference().on_path_initial_state()
 
 
 def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
@@ -128,7 +137,7 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                                 kw["ic"] = ic
                             elif ic in ics:
                                 if q_ref is None:
-                                    q_ref = _reference_q0()
+                                    q_ref = _reference_q0(defaults)
                                 if branch != "nearest":
                                     problems.append(f"{where}.ics: offsets ({ic!r}) are "
                                                     "defined on the nearest branch only")
@@ -174,9 +183,10 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
 
 
 def _check_params(scenario: Scenario) -> None:
-    from cosim.parts import law_params, robot_for
+    from cosim.parts import check_parts, law_params, robot_for
 
     law_params(scenario, robot_for(scenario).n_dof)
+    check_parts(scenario)
 
 
 def schema_problems(config: Any, schema_path: str | Path) -> list[str]:

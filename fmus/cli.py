@@ -84,6 +84,10 @@ def _cmd_build(args: argparse.Namespace) -> int:
         return _fail("build", f"--params {args.params} is for --law; the {args.component} "
                               f"FMU's parameters are its own (see its modelDescription)")
     params = args.params or "paper"
+    from plant.files import source_folder_problem
+
+    if source_folder_problem("--out", out_dir):
+        return _fail("build", source_folder_problem("--out", out_dir))
     if out_dir.exists() and not out_dir.is_dir():
         return _fail("build", f"--out {out_dir} is a file; give a directory (the FMU is "
                               f"written as {out_dir}/{stem}.fmu)")

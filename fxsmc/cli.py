@@ -13,9 +13,11 @@ from pathlib import Path
 
 from controllers.params import LAWS, PARAM_SETS
 from cosim.scenario import IK_BRANCHES, VIAS
+from fxsmc import run_options
 from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
     UsageError,
     _floats,
+    check_out,
     parse_overrides,
     scenario_usage_error,
 )
@@ -57,14 +59,22 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _cmd_urdf(args: argparse.Namespace) -> int:
-    from plant.robot import TABLE2_ARM
+    from plant.robot import TABLE2_ARM, generic_arm
     from plant.urdf import write_urdf_file
 
     out = Path(args.out)
+    dof = 3 if args.dof is None else args.dof
+    if not 1 <= dof <= 99:
+        raise UsageError(f"--dof {dof}: must be 1 ... 99 (joints)")
     if out.exists() and out.is_dir():
-        raise UsageError(f"--out {out} is a directory; give a file path such as {out}/arm3.urdf")
-    write_urdf_file(TABLE2_ARM, out)
-    print(f"wrote {out} ({TABLE2_ARM.n_dof}-DOF arm '{TABLE2_ARM.name}', Table 2 of the paper)")
+        raise UsageError(f"--out {out} is a directory; give a file path such as "
+                         f"{out}/arm{dof}.urdf")
+    check_out("--out", out)
+    arm = TABLE2_ARM if dof == 3 else generic_arm(dof)
+    write_urdf_file(arm, out)
+    what = ("Table 2 of the paper" if dof == 3 else
+            "generated: plant.robot.generic_arm, the scenario's robot arm" + str(dof))
+    print(f"wrote {out} ({arm.n_dof}-DOF arm '{arm.name}', {what})")
     return EXIT_OK
 
 
@@ -76,9 +86,13 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
-    p = sub.add_parser("urdf", help="write the Table 2 arm as a URDF file",
+    p = sub.add_parser("urdf", help="write the Table 2 arm (or an N-joint arm) as a URDF file",
                        description="Write the paper's Table 2 arm as a URDF (deterministic text).")
     p.add_argument("--out", required=True, metavar="PATH", help="URDF file to write")
+    p.add_argument("--dof", type=int, metavar="N",
+                   help="joints: 3 (default) is the Table 2 arm; any other N from 1 to 99 a "
+                        "generated N-joint arm (plant.robot.generic_arm: 0.3 m links of "
+                        "4 kg / (1 + 0.3 i), first joint about z, then y and x in turn)")
     p.set_defaults(func=_cmd_urdf)
     p = sub.add_parser(
         "run", help="simulate one closed-loop run and record it to MCAP",
@@ -127,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "json, bit for bit, smaller and faster to write and read) or json "
                         "(JSON-schema channels)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    run_options.add_arguments(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser(
@@ -246,10 +261,12 @@ def _scenario_from_args(args: argparse.Namespace):
         kw.update(ic="custom", q0_rad=tuple(_floats("--q0", args.q0, n)))
     if args.dq0 is not None:
         kw.update(dq0_rps=tuple(_floats("--dq0", args.dq0, n)))
+    kw.update(run_options.scenario_fields(args, n))
     try:
         scenario = Scenario(**kw)
     except ScenarioError as exc:
         raise scenario_usage_error(exc) from None
+    run_options.check(scenario)
     try:
         from cosim.parts import law_params
 
@@ -267,6 +284,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(f"--out {out} is a directory; give a file such as {out}/run.mcap")
     if out.suffix != ".mcap":
         raise UsageError(f"--out {out}: the file name must end in .mcap")
+    check_out("--out", out)
     scenario = _scenario_from_args(args)
     if args.fmu is not None:
         if scenario.via != "fmu":

@@ -109,6 +109,14 @@ def scenario_from_args(args: argparse.Namespace):
     return scenario
 
 
+def _check_out(out) -> None:
+    from plant.files import source_folder_problem
+
+    problem = source_folder_problem("--out", out)
+    if problem:
+        raise _Usage(problem)
+
+
 def _cmd_build(args: argparse.Namespace) -> int:
     from cosim.system_build import build_system, check_fmi_version
     from fmus.system.model import SystemSpecError
@@ -117,6 +125,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         check_fmi_version(args.fmi_version)
     except SystemSpecError as exc:
         raise _Usage(str(exc)) from None
+    _check_out(args.out)
     scenario = scenario_from_args(args)
     for opt in ("plant_fmu", "reference_fmu"):
         v = getattr(args, opt)
@@ -142,6 +151,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     path, out = Path(args.system), Path(args.out)
     if out.is_dir() or out.suffix != ".mcap":
         raise _Usage(f"--out {out}: give a file name ending in .mcap")
+    _check_out(out)
     if not path.is_file():
         raise _Usage(f"{path}: no such file")
     if path.suffix not in (".ssp", ".fmu"):

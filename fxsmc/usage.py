@@ -10,6 +10,15 @@ class UsageError(Exception):
     """Bad input the user can fix; printed as one line, exit code 2."""
 
 
+def check_out(option: str, path) -> None:
+    """UsageError when an output `path` lies in one of the project's source folders."""
+    from plant.files import source_folder_problem
+
+    problem = source_folder_problem(option, path)
+    if problem:
+        raise UsageError(problem)
+
+
 def _floats(option: str, text: str, n: int | None = None) -> list[float]:
     try:
         vals = [float(v) for v in text.split(",")]
@@ -38,7 +47,16 @@ def parse_overrides(items: list[str]) -> dict[str, float]:
 SCENARIO_FLAGS = {"uncertainty_scale": "--scale", "disturbance_scale": "--disturbance-scale",
                   "duration_s": "--duration", "step_s": "--step", "substeps": "--substeps",
                   "q0_rad": "--q0", "dq0_rps": "--dq0", "ik_branch": "--ik-branch",
-                  "urdf_text": "--urdf"}
+                  "urdf_text": "--urdf",
+                  # fxsmc/run_options.py: the disturbance's coefficients and the circle
+                  "disturbance_model": "--disturbance-model",
+                  "friction_coulomb_nm": "--friction-coulomb",
+                  "friction_viscous_nms": "--friction-viscous",
+                  "tau_ext_modulated_nms": "--tau-ext-modulated",
+                  "tau_ext_cubic_nm": "--tau-ext-cubic", "tau_ext_omega_rps": "--tau-ext-omega",
+                  "tau_ext_phase_rad": "--tau-ext-phase", "circle_center_m": "--circle-center",
+                  "circle_radius_m": "--circle-radius", "circle_omega_rps": "--circle-omega",
+                  "circle_drift_mps": "--circle-drift"}
 
 
 def scenario_usage_error(exc) -> UsageError:

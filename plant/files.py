@@ -27,6 +27,32 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
+# The project's source folders: an output written into one of them (`--out fmus`) would mix
+# generated files with the code (and `fmus/` is the package the FMU builder itself is).
+SOURCE_FOLDERS = ("plant", "controllers", "fmus", "cosim", "reports", "fxsmc", "workflows",
+                  "tests", "foxglove")
+
+
+def source_folder_of(path: str | os.PathLike) -> str | None:
+    """The project source folder (`SOURCE_FOLDERS`, beside this package) that `path` is or
+    lies in, or None. The path need not exist; symbolic links are resolved."""
+    target = Path(path).resolve()
+    for name in SOURCE_FOLDERS:
+        folder = (REPO_ROOT / name).resolve()
+        if folder.is_dir() and (target == folder or folder in target.parents):
+            return name
+    return None
+
+
+def source_folder_problem(option: str, path: str | os.PathLike) -> str | None:
+    """The one-line refusal of an output `path` inside a source folder, or None."""
+    name = source_folder_of(path)
+    if name is None:
+        return None
+    return (f"{option} {path}: inside the project's source folder {name}/; write outputs "
+            f"elsewhere, e.g. under results/ ({option} results/{Path(path).name})")
+
+
 TEMP_NAME = ".{name}.{token}.tmp"  # hidden, and never named like an output
 
 

@@ -12,6 +12,16 @@ $defs:
     type: object
     description: "parameter name -> value (e.g. beta = 3.0); names are checked against the law"
     additionalProperties: {type: number}
+  per_joint:
+    type: array
+    description: "one number per joint"
+    items: {type: number}
+    minItems: 1
+  per_joint_nonneg:
+    type: array
+    description: "one number >= 0 per joint"
+    items: {type: number, minimum: 0}
+    minItems: 1
   range:
     type: array
     description: "[low, high] of a uniform distribution (low <= high; [0, 0]: not varied)"
@@ -65,6 +75,26 @@ properties:
       disturbance_scale: {type: number, minimum: 0}
       max_velocity_rps: {type: number, exclusiveMinimum: 0}
       seed: {type: integer}
+      # f_r + tau_d and the circle (cosim.scenario.Scenario; absent = the paper's values)
+      disturbance_model:
+        type: string
+        enum: [paper, none]
+        description: "default: paper on the Table 2 arm, none on any other arm"
+      friction_coulomb_nm: {$ref: "#/$defs/per_joint_nonneg"}
+      friction_viscous_nms: {$ref: "#/$defs/per_joint_nonneg"}
+      tau_ext_modulated_nms: {$ref: "#/$defs/per_joint"}
+      tau_ext_cubic_nm: {$ref: "#/$defs/per_joint"}
+      tau_ext_omega_rps: {type: number, description: "rad/s (paper: 10)"}
+      tau_ext_phase_rad: {type: number, description: "rad (paper: -20)"}
+      circle_center_m:
+        type: array
+        items: {type: number}
+        minItems: 3
+        maxItems: 3
+        description: "the circle's centre (X, Y, Z) at t = 0 in m (paper: 0.85, 0.2, 0.7)"
+      circle_radius_m: {type: number, exclusiveMinimum: 0, description: "m (paper: 0.2)"}
+      circle_omega_rps: {type: number, description: "rad/s (paper: 0.5)"}
+      circle_drift_mps: {type: number, description: "dX/dt of the centre, m/s (paper: -0.01)"}
   gains:
     type: object
     additionalProperties: false
