@@ -174,10 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     import fmus.cli
+    import fxsmc.export_cli
     import fxsmc.system_cli
 
     fmus.cli.register(sub)
     fxsmc.system_cli.add_parser(sub)
+    fxsmc.export_cli.add_parser(sub)
     return parser
 
 

@@ -5,7 +5,7 @@ the same names; absent = the paper's values, so a run without them is the run it
                                           Table 2 arm, none on any other arm)
     --friction-coulomb C1,..,Cn           N m      0.1 sign(dq_i) in the paper
     --friction-viscous V1,..,Vn           N m s    2 dq_i
-    --tau-ext-modulated A1,..,An          N m s    a_i sin(omega t + phase) dq_i, a = (2.5, 2.3, 3.5)
+    --tau-ext-modulated A1,..,An          N m s    a_i sin(w t + phase) dq_i, a = 2.5,2.3,3.5
     --tau-ext-cubic K1,..,Kn              N m      c_i q_i^3, c = (-2.2, -4.2, 3.2)
     --tau-ext-omega W / --tau-ext-phase P rad/s, rad   10, -20
     --circle-center X,Y,Z                 m        the centre at t = 0: (0.85, 0.2, 0.7)
