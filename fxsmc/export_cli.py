@@ -45,7 +45,7 @@ def signal_table(frames: dict):
     import pandas as pd
 
     table = None
-    for topic, df in frames.items():
+    for df in frames.values():
         units = df.attrs.get("units", {})
         named = {c: f"{c} [{units.get(c.partition('[')[0], NO_UNIT)}]"
                  for c in df.columns if c != "t"}
