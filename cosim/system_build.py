@@ -84,6 +84,31 @@ def law_parameters(scenario, n: int) -> dict[str, float]:
     return out
 
 
+def _disturbance_and_circle(scenario, n: int, ref_vars) -> dict[str, float]:
+    """The plant's f_r + tau_d coefficients and the reference's circle when the scenario
+    departs from the components' start values (the paper's: bound only then, so that the
+    paper case's parameter set stays as it was)."""
+    from cosim.parts import circle_path, disturbance_for
+    from cosim.scenario import CIRCLE_FIELDS, DISTURBANCE_SCALARS, DISTURBANCE_VECTORS
+
+    out: dict[str, float] = {}
+    own = [k for k in ("disturbance_model", *DISTURBANCE_VECTORS, *DISTURBANCE_SCALARS)
+           if getattr(scenario, k) is not None]
+    if own or scenario.robot != "arm3":
+        d = disturbance_for(scenario, n)
+        for name, values in (("coulomb", d.coulomb_nm), ("viscous", d.viscous_nms),
+                             ("modulated", d.modulated_nms), ("cubic", d.cubic_nm)):
+            out.update({f"plant.{name}[{i + 1}]": float(v) for i, v in enumerate(values)})
+        out.update({"plant.omega_d": d.omega_rps, "plant.phase_d": d.phase_rad})
+    if any(getattr(scenario, k) is not None for k in CIRCLE_FIELDS) and "circle_x0" in ref_vars:
+        c = circle_path(scenario)
+        out.update({"reference.circle_x0": c.x0_m, "reference.circle_x_rate": c.x_rate_mps,
+                    "reference.circle_y0": c.y0_m, "reference.circle_y_amp": c.y_amp_m,
+                    "reference.circle_z0": c.z0_m, "reference.circle_z_amp": c.z_amp_m,
+                    "reference.circle_omega": c.omega_radps})
+    return out
+
+
 def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
     from fmpy import read_model_description
 
@@ -123,6 +148,7 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
         params[f"plant.q0[{i + 1}]"] = float(q0[i])
         params[f"plant.dq0[{i + 1}]"] = float(dq0[i])
     params["plant.disturbance_scale"] = float(scenario.disturbance_scale)
+    params.update(_disturbance_and_circle(scenario, n, ref_vars))
     params["plant.substeps"] = int(scenario.substeps)
     if "substeps" in plant_vars and plant_vars["substeps"].type == "Real":
         params["plant.substeps"] = float(scenario.substeps)
