@@ -175,11 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     import fmus.cli
     import fxsmc.export_cli
+    import fxsmc.monte_carlo_cli
     import fxsmc.system_cli
 
     fmus.cli.register(sub)
     fxsmc.system_cli.add_parser(sub)
     fxsmc.export_cli.add_parser(sub)
+    fxsmc.monte_carlo_cli.add_parser(sub)
     return parser
 
 
