@@ -85,6 +85,20 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
      "The proposed law's B = 13.1, the baselines' q̄ + B.",
      "The paper compares laws at switching gains 0.1 vs 13.1; this separates the effect "
      "of the gain from that of the law."),
+    ("Friction and external torque on another arm",
+     "f_r + τ_d defined for the three joints of Table 2's arm (Section 4).",
+     "On the Table 2 arm exactly the paper's. On any other arm (a generated arm<N>, a URDF "
+     "arm) none by default; on request (`disturbance_model: paper`) joint i takes the "
+     "paper's joint (i mod 3) coefficients, or the coefficients given per joint.",
+     "Not in the paper. Its coefficients are sized for 15–34 kg links; on the generated "
+     "six-joint arm's 1.6–4 kg links (roll joints of ~3e-3 kg m²) they are far beyond every "
+     "law's switching gain: all six law × set runs diverged within 0.6–3.1 s on both plants."),
+    ("The disturbance's coefficients and the circle as options",
+     "One disturbance and one circle (Section 4).",
+     "Scenario fields, `fxsmc run` options and config keys for each coefficient, τ_d's "
+     "frequency and phase, and the circle's centre, radius, angular speed and drift; absent, "
+     "they are the paper's values.",
+     "Not in the paper; without them every run is the paper's, bit for bit."),
     ("Robustness over many robots (Monte Carlo)",
      "Robustness to model uncertainty, shown on one case (nominal model = 0.8 × true).",
      "A study over sampled true robots: each link's mass, CoM and second moments of mass, a "

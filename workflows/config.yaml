@@ -96,10 +96,11 @@ studies:
   # (Table 2 x (1 - uncertainty_scale)), results in results/monte_carlo/<law>/<set>/.
   # Sample i is a pure function of (seed, i): raising `samples` runs only the new ones, e.g.
   #   snakemake --cores all --config 'studies={"monte_carlo": {"samples": 10000}}'
-  # (a --config mapping merges key by key; the target comes before --config). A sample costs
-  # about 5 s of CPU (fxsmc bench: mc_cpu_s_per_sample; 2.7 kB on disk), so the 90 samples
-  # below add about 4 minutes on 2 idle cores; 10,000 per law (30,000) about 21 h, or a
-  # cluster (workflows/profiles/slurm batches them).
+  # (a --config mapping merges key by key; the target comes before --config). What samples
+  # cost (time per sample, the projection for 10,000 per law, disk) is measured by
+  # `fxsmc bench` and stated once, in the README's Performance section; for many samples use
+  # a cluster (workflows/profiles/slurm batches them). A few without Snakemake:
+  #   fxsmc monte-carlo --law NFTSMC2 --samples 5 --out results/mc-try
   monte_carlo:
     laws: [FxNTSMC, NFTSMC1, NFTSMC2]
     params: [paper]
