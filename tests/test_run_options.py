@@ -129,3 +129,24 @@ def test_the_system_binds_a_changed_circle_and_disturbance():
                                   {"circle_x0": None})
     assert got["reference.circle_y_amp"] == got["reference.circle_z_amp"] == 0.25
     assert got["plant.phase_d"] == 0.5 and got["plant.cubic[1]"] == -2.2
+
+
+def test_a_system_of_a_changed_circle_and_disturbance_follows_our_master(tmp_path):
+    """The system FMU with the scenario's circle and coefficients bound: the same torques as
+    our master on the same scenario (to 1e-9 N m over 0.5 s, as for the paper case), and
+    not those of the paper's circle."""
+    from cosim.loop import simulate
+    from cosim.system_build import build_system, component_fmu
+    from cosim.system_run import run_system_fmu
+
+    parts = {"plant_fmu": component_fmu("plant", tmp_path / "parts"),
+             "reference_fmu": component_fmu("reference", tmp_path / "parts")}
+    common = dict(law="NFTSMC1", plant="reference", via="fmu", duration_s=0.5)
+    sc = Scenario(**common, circle_radius_m=0.25, circle_center_m=(0.8, 0.2, 0.7),
+                  tau_ext_phase_rad=0.5, tau_ext_cubic_nm=(0.0, -4.2, 3.2))
+    _, fmu = build_system(sc, tmp_path / "system", **parts)
+    run = run_system_fmu(fmu)
+    tau = np.column_stack([run.values[f"law.tau[{i}]"] for i in (1, 2, 3)])[:-1]
+    assert np.max(np.abs(tau - simulate(sc, progress=False).signals["tau"])) <= 1e-9
+    paper = simulate(Scenario(**common), progress=False).signals["tau"]
+    assert np.max(np.abs(tau - paper)) > 1e-3
