@@ -87,7 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     p = sub.add_parser("urdf", help="write the Table 2 arm (or an N-joint arm) as a URDF file",
-                       description="Write the paper's Table 2 arm as a URDF (deterministic text).")
+                       description="Write the paper's Table 2 arm, or with --dof N a "
+                                   "generated N-joint arm, as a URDF (deterministic text).")
     p.add_argument("--out", required=True, metavar="PATH", help="URDF file to write")
     p.add_argument("--dof", type=int, metavar="N",
                    help="joints: 3 (default) is the Table 2 arm; any other N from 1 to 99 a "

@@ -110,3 +110,9 @@ def test_every_law_and_set_completes_the_full_horizon_on_the_six_joint_arm(law, 
     err = np.abs(r.signals["q"] - r.signals["q_d"])[-2000:].max()
     print(f"{law} {params} {plant}: max |e| over the last 2 s {err:.3g} rad")
     assert err < (1.0 if (law, params) == ("FxNTSMC", "paper") else 0.05)
+
+
+@pytest.mark.parametrize("sub", [["urdf"], ["export"], ["monte-carlo"]])
+def test_the_new_commands_have_help(sub):
+    r = _fxsmc(*sub, "--help")
+    assert r.returncode == 0 and f"usage: fxsmc {sub[0]}" in r.stdout
