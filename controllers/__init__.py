@@ -1,4 +1,5 @@
-"""The three control laws and the observer, written once as CasADi step functions.
+"""The control laws (the paper's three, and computed-torque control) and the observer,
+written once as CasADi step functions.
 
     build_law("FxNTSMC", urdf_text) -> LawFunctions   (see controllers.common)
     named_params("FxNTSMC", "paper", n_dof=3)         (see controllers.params)
@@ -10,7 +11,6 @@ from functools import lru_cache
 from typing import TYPE_CHECKING
 
 from controllers.params import (
-    LAWS,
     PARAM_CLASSES,
     PARAM_SETS,
     LawParams,
@@ -24,6 +24,10 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str):
+    if name == "LAWS":  # read at each use, so a law registered later is listed
+        from controllers import params
+
+        return params.LAWS
     # `from controllers import LawFunctions` without importing CasADi for every user of
     # LAWS / PARAM_SETS (the command line's choices, the scenario's checks)
     if name == "LawFunctions":
@@ -35,12 +39,12 @@ def __getattr__(name: str):
 
 @lru_cache(maxsize=16)
 def _build(law: str, urdf_text: str, gravity_mps2: float) -> LawFunctions:
-    from controllers import fxntsmc, nftsmc1, nftsmc2
+    import importlib
+
     from controllers.nominal import NominalModel
 
     nominal = NominalModel.from_urdf(urdf_text, gravity_mps2=gravity_mps2)
-    module = {"FxNTSMC": fxntsmc, "NFTSMC1": nftsmc1, "NFTSMC2": nftsmc2}[law]
-    return module.build(nominal)
+    return importlib.import_module(PARAM_CLASSES[law].module).build(nominal)
 
 
 def build_law(law: str, urdf_text: str, *, gravity_mps2: float | None = None) -> LawFunctions:
@@ -48,8 +52,8 @@ def build_law(law: str, urdf_text: str, *, gravity_mps2: float | None = None) ->
 
     gravity_mps2: the robot's g (m/s^2; callers pass `SerialArm.gravity_mps2`); None means
     `controllers.nominal.DEFAULT_GRAVITY_MPS2`, which a test holds equal to the plants'."""
-    if law not in LAWS:
-        raise ParameterError(f"unknown law {law!r}; choose one of {list(LAWS)}")
+    if law not in PARAM_CLASSES:
+        raise ParameterError(f"unknown law {law!r}; choose one of {list(PARAM_CLASSES)}")
     if gravity_mps2 is None:
         from controllers.nominal import DEFAULT_GRAVITY_MPS2
 

@@ -179,12 +179,24 @@ def _check_params(scenario: Scenario) -> None:
     law_params(scenario, robot_for(scenario).n_dof)
 
 
+def load_schema(schema_path: str | Path) -> dict[str, Any]:
+    """The config schema with its law and parameter-set enums set from the registry
+    (controllers.params.LAWS, PARAM_SETS): the YAML file names no law."""
+    import yaml
+
+    from controllers.params import LAWS, PARAM_SETS
+
+    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    schema["$defs"]["law"]["enum"] = list(LAWS)
+    schema["$defs"]["param_set"]["enum"] = list(PARAM_SETS)
+    return schema
+
+
 def schema_problems(config: Any, schema_path: str | Path) -> list[str]:
     """Every JSON-schema violation of the config, one message each, with its key path."""
     import jsonschema
-    import yaml
 
-    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    schema = load_schema(schema_path)
     validator = jsonschema.Draft202012Validator(schema)
     out = []
     for err in sorted(validator.iter_errors(config), key=lambda e: list(map(str, e.path))):
@@ -259,9 +271,7 @@ def workflow_config(default: str | Path, configfiles: list[str | Path],
     order (a --configfile replaces the default, so a small config does not inherit the
     default studies), then the `--config` `overrides` merged over it, typed per the schema.
     """
-    import yaml
-
-    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    schema = load_schema(schema_path)
     config: Any = {}
     for path in [Path(f) for f in configfiles] or [Path(default)]:
         layer = load_config(path)

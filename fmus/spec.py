@@ -69,6 +69,8 @@ UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
     "s": {"s": 1},
+    "1/s": {"s": -1},   # CTC's K_d (rad/s^2 per rad/s)
+    "1/s2": {"s": -2},  # CTC's K_p (rad/s^2 per rad)
 }
 
 # Parameter fields whose Python name is also a signal name (structured-name clash).

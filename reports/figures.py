@@ -21,12 +21,39 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from controllers.params import LAWS  # noqa: E402
 from plant.files import atomic_write_bytes  # noqa: E402
 
-COLORS = {"FxNTSMC": "#c0392b", "NFTSMC1": "#2471a3", "NFTSMC2": "#229954", "ref": "#222222"}
-LINESTYLES = {"FxNTSMC": "-", "NFTSMC1": "-", "NFTSMC2": (0, (5, 2.5))}
-MARKERS = {"FxNTSMC": "o", "NFTSMC1": "s", "NFTSMC2": "^"}
-DRAW_ORDER = ("NFTSMC1", "NFTSMC2", "FxNTSMC")  # the proposed law on top
+
+class _LawStyle(dict):
+    """Fixed entries for the known laws; any other registered law (controllers.params.LAWS)
+    gets one derived from its place in the registry, so a new law needs no edit here."""
+
+    def __init__(self, fixed: dict, derive):
+        super().__init__(fixed)
+        self._derive = derive
+
+    def __missing__(self, law: str):
+        if law not in LAWS:
+            raise KeyError(law)
+        return self._derive(LAWS.index(law))
+
+    def get(self, law, default=None):
+        return self[law] if law in self or law in LAWS else default
+
+
+_PALETTE = ("#d68910", "#17a589", "#884ea0", "#7f8c8d", "#a04000", "#1f618d")
+COLORS = _LawStyle({"FxNTSMC": "#c0392b", "NFTSMC1": "#2471a3", "NFTSMC2": "#229954",
+                    "CTC": "#7d3c98", "ref": "#222222"},
+                   lambda i: _PALETTE[i % len(_PALETTE)])
+LINESTYLES = _LawStyle({"FxNTSMC": "-", "NFTSMC1": "-", "NFTSMC2": (0, (5, 2.5)),
+                        "CTC": (0, (6, 1.5, 1.5, 1.5))},
+                       lambda i: (0, (2 + i % 3, 1.5)))
+MARKERS = _LawStyle({"FxNTSMC": "o", "NFTSMC1": "s", "NFTSMC2": "^", "CTC": "D"},
+                    lambda i: "vP*Xph"[i % 6])
+# the proposed law on top; any other registered law below the known ones
+DRAW_ORDER = (*(law for law in LAWS if law not in ("CTC", "NFTSMC1", "NFTSMC2", "FxNTSMC")),
+              "CTC", "NFTSMC1", "NFTSMC2", "FxNTSMC")
 SET_TITLES = {"paper": "paper gains (Table 3)",
               "equal-gain": "equal-gain set (FxNTSMC's B = 13.1, the baselines' q̄ + B)"}
 plt.rcParams.update({"figure.dpi": 110, "savefig.dpi": 110, "font.size": 9,

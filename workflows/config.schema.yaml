@@ -7,7 +7,11 @@ type: object
 additionalProperties: false
 required: [results, defaults, studies]
 $defs:
-  law: {type: string, enum: [FxNTSMC, NFTSMC1, NFTSMC2]}
+  # The registry (controllers.params.PARAM_CLASSES) is the one list of the laws and of the
+  # parameter sets: cosim.sweep.load_schema sets these two enums from it when it loads this
+  # file, so a registered law needs no edit here.
+  law: {type: string, description: "a registered law (controllers.params.LAWS)"}
+  param_set: {type: string, description: "a named set (controllers.params.PARAM_SETS)"}
   overrides:
     type: object
     description: "parameter name -> value (e.g. beta = 3.0); names are checked against the law"
@@ -26,7 +30,7 @@ $defs:
       laws: {type: array, items: {$ref: "#/$defs/law"}, minItems: 1, uniqueItems: true}
       params:
         type: array
-        items: {type: string, enum: [paper, equal-gain]}
+        items: {$ref: "#/$defs/param_set"}
         minItems: 1
         uniqueItems: true
       ics: {type: array, items: {type: string}, minItems: 1, uniqueItems: true}
@@ -67,11 +71,9 @@ properties:
       seed: {type: integer}
   gains:
     type: object
-    additionalProperties: false
-    properties:
-      FxNTSMC: {$ref: "#/$defs/overrides"}
-      NFTSMC1: {$ref: "#/$defs/overrides"}
-      NFTSMC2: {$ref: "#/$defs/overrides"}
+    description: "law -> parameter overrides applied to every run of that law"
+    propertyNames: {$ref: "#/$defs/law"}
+    additionalProperties: {$ref: "#/$defs/overrides"}
   initial_conditions:
     type: object
     description: named initial conditions, q0 = p_d(0) + offset_rad
@@ -111,7 +113,7 @@ properties:
           laws: {type: array, items: {$ref: "#/$defs/law"}, minItems: 1, uniqueItems: true}
           params:
             type: array
-            items: {type: string, enum: [paper, equal-gain]}
+            items: {$ref: "#/$defs/param_set"}
             minItems: 1
             uniqueItems: true
           samples: {type: integer, minimum: 1, description: "N per law and set"}

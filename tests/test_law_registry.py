@@ -1,0 +1,96 @@
+"""Every place that lists the laws by name reads the one registry (issue 24, item 3).
+
+A toy law registered in a fresh interpreter, before anything else is imported, must appear in
+the command line's choices (fxsmc run, fxsmc fmu build, fxsmc system build), the workflow
+schema's enum as the workflow validates a config with it, and the report's styles; a name
+that is not registered stays refused by the same schema.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+PROBE = r'''
+import contextlib, io, json, sys
+from dataclasses import dataclass
+from typing import ClassVar
+
+from controllers import params as P
+
+
+@dataclass(frozen=True)
+class ToyParams(P.CTCParams):
+    law: ClassVar[str] = "ToyPD"
+
+
+P.register_law(ToyParams)
+
+from fxsmc.cli import main  # noqa: E402  (imported after the registration, as a plug-in is)
+
+helps = {}
+for argv in (["run", "--help"], ["fmu", "build", "--help"], ["system", "build", "--help"]):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+        main(argv)
+    helps[" ".join(argv[:-1])] = out.getvalue()
+
+from cosim.sweep import load_schema, schema_problems  # noqa: E402
+
+schema = sys.argv[1]
+config = {"results": "r", "defaults": {}, "gains": {"ToyPD": {"Kp": 4.0}},
+          "studies": {"a": {"laws": ["ToyPD", "CTC"], "params": ["paper"], "ics": ["paper"],
+                            "scales": [0.2]}}}
+bad = json.loads(json.dumps(config))
+bad["studies"]["a"]["laws"] = ["NotALaw"]
+bad["gains"] = {"NotALaw": {}}
+
+from reports import figures as F  # noqa: E402
+
+print(json.dumps({
+    "helps": helps,
+    "enum": load_schema(schema)["$defs"]["law"]["enum"],
+    "problems": schema_problems(config, schema),
+    "bad": schema_problems(bad, schema),
+    "style": {k: [str(m["ToyPD"]) for m in (F.COLORS, F.LINESTYLES, F.MARKERS)]
+              for k in ("ToyPD",)},
+    "known": [str(F.COLORS[k]) for k in P.LAWS if k != "ToyPD"] + [F.COLORS["ref"]],
+    "known_markers": [F.MARKERS[k] for k in P.LAWS if k != "ToyPD"],
+    "get": F.style("ToyPD")["color"],
+    "draw": list(F.DRAW_ORDER),
+}))
+'''
+
+
+def _probe() -> dict:
+    r = subprocess.run([sys.executable, "-c", PROBE, str(REPO / "workflows/config.schema.yaml")],
+                       capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout.splitlines()[-1])
+
+
+def test_a_registered_law_appears_everywhere_the_laws_are_listed():
+    got = _probe()
+    for command, text in got["helps"].items():
+        assert "ToyPD" in text, command
+        assert "CTC" in text, command
+    assert got["enum"][-1] == "ToyPD" and "CTC" in got["enum"]
+    assert got["problems"] == []  # the workflow accepts the new law in a study and in gains
+    assert any("NotALaw" in p and "studies.a.laws" in p for p in got["bad"]), got["bad"]
+    assert any("NotALaw" in p and "gains" in p for p in got["bad"]), got["bad"]
+    color, _ls, marker = got["style"]["ToyPD"]
+    assert color.startswith("#") and color not in got["known"]
+    assert marker not in got["known_markers"]
+    assert got["get"] == color  # style() and .get() derive it too, not a black fallback
+    assert "ToyPD" in got["draw"] and got["draw"][-1] == "FxNTSMC"
+
+
+def test_the_schema_file_names_no_law():
+    # the enum is set from the registry when the schema is loaded, never written by hand
+    text = (REPO / "workflows/config.schema.yaml").read_text()
+    for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2", "CTC"):
+        assert law not in text, law
