@@ -209,7 +209,7 @@ class NFTSMC2Params(LawParams):
 # e(t) = (e0 + (de0 + w e0) t) exp(-w t) on the nominal plant): `paper` has w matched to the
 # baselines' convergence in the paper case, `equal-gain` w matched to their peak torque.
 # The measurements behind both are in reports/deviations.py.
-CTC_OMEGA = {"paper": 6.0, "equal-gain": 6.0}  # rad/s
+CTC_OMEGA = {"paper": 16.0, "equal-gain": 8.0}  # rad/s (16.15 and 8.07 measured, rounded)
 
 
 @dataclass(frozen=True)

@@ -70,6 +70,27 @@ def _sum(r, prefix) -> float:
     return float(sum(float(r[c]) for c in r.index if str(c).startswith(prefix)))
 
 
+REFERENCE_LAW = "CTC"  # computed-torque control: the classical reference (not in the paper)
+
+
+def _against_reference(df, value, what: str) -> str:
+    """The same comparison against computed-torque control, per set run in the paper case;
+    it does not change a verdict (the paper's claims are about its baselines), it says it.
+    value: row -> float (lower is better)."""
+    parts = []
+    for pset in ("paper", "equal-gain"):
+        fx, ref = _row(df, "FxNTSMC", pset), _row(df, REFERENCE_LAW, pset)
+        if fx is None or ref is None or {fx["status"], ref["status"]} != {"completed"}:
+            continue
+        a, b = value(fx), value(ref)
+        parts.append(f"{pset} sets: FxNTSMC {fmt_number(a)} vs CTC {fmt_number(b)} "
+                     f"({'below' if a < b else 'not below'} it)")
+    if not parts:
+        return ""
+    return (f" Against computed-torque control (not in the paper), {what}: "
+            + "; ".join(parts) + ".")
+
+
 def claim_convergence(df: pd.DataFrame) -> Verdict:
     """Rule: holds if every FxNTSMC run of the initial-condition study and the paper case,
     with the paper's set, settles (|e| <= 1e-3 rad) within one constant: its own Eq. 23
@@ -167,7 +188,8 @@ def claim_chattering(df: pd.DataFrame) -> Verdict:
     verdict = HOLDS if ok_paper and ok_equal else (PARTLY if ok_paper else FAILS)
     if verdict == PARTLY:
         ev += ": the reduction comes with the smaller switching gain, not from the law itself"
-    return Verdict(claim, verdict, ev + ".", "fig8")
+    ev += "." + _against_reference(df, lambda r: _sum(r, "chattering_"), "chattering index")
+    return Verdict(claim, verdict, ev, "fig8")
 
 
 def claim_fixed_time_bound(df: pd.DataFrame) -> Verdict:
@@ -234,6 +256,7 @@ def claim_accuracy(df: pd.DataFrame) -> Verdict:
     if "equal-gain" in out:
         ev += f"; equal-gain: {fmt('equal-gain')}"
     ev += ". The paper reports about 1.6e-8 rad per joint for FxNTSMC."
+    ev += _against_reference(df, _joint_norm, "‖RMSE(e1..en)‖ in rad")
     verdict = HOLDS if best("paper") else (
         PARTLY if "equal-gain" in out and best("equal-gain") else FAILS)
     return Verdict(claim, verdict, ev, "fig7")
@@ -250,7 +273,8 @@ MC_MIN_SAMPLES = 10  # fewer robots say nothing about a rate of 95 %
 ROBUSTNESS_RULE = (
     "holds if at least 95 % of FxNTSMC's sampled robots (paper gains) succeed and the "
     "bootstrap 95 % interval of its median worst-joint RMSE lies wholly below that of each "
-    "baseline run in the study with the same set (with no baseline run: at most partly); "
+    "other law run in the study with the same set, the baselines and computed-torque "
+    "control (with no baseline run: at most partly); "
     "partly if at least 80 % succeed; does not hold below 80 %; not tested with fewer than "
     f"{MC_MIN_SAMPLES} FxNTSMC samples")
 

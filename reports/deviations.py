@@ -94,4 +94,22 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
      "Not in the paper; the ranges are our choice and are listed in the config. Second moments "
      "are perturbed rather than principal moments so that every draw is a physical inertia; "
      "the external torque keeps one phase for all joints, as in the paper's sin(10t − 20)."),
+    ("Computed-torque control (CTC), a fourth law", "Not in the paper.",
+     "The classical reference: τ = M̂(ddq_d − K_d ė − K_p e) + Ĉq̇ + Ĝ with the same nominal "
+     "model Table 2 × (1 − s), e = q − q_d, so that the nominal plant's error obeys "
+     "ë + K_d ė + K_p e = 0; no state, no switching term. Its rows are marked "
+     "“not in the paper” in Table 4.",
+     "Every robotics course's answer to the question the paper raises; it shows what the "
+     "sliding-mode terms add over exact-model feedback linearisation under a 20 % model error."),
+    ("CTC's two parameter sets", "Not in the paper.",
+     "Critically damped, K_p = ω², K_d = 2ω. Under the set names every study uses: `paper` = "
+     "ω = 16 rad/s, matched to the baselines' convergence in the paper case (the nominal "
+     "error (e0 + (ė0 + ω e0)t)e^(−ωt) from the paper's initial error enters |e| ≤ 1e-3 rad on "
+     "its slowest joint at 0.590 s, the mean of the baselines' measured settling times of "
+     "joints 2 and 3, 0.552 … 0.626 s; joint 1 never settles under the disturbance; "
+     "ω = 16.15 exactly, rounded); `equal-gain` = ω = 8 rad/s, matched to the baselines' "
+     "peak torque (CTC's largest |τ| at t = 0 in the paper case equals the baselines' "
+     "1424 N m, which both reach at t = 0; ω = 8.07 exactly, rounded).",
+     "A stated rule instead of a hand-tuned gain: one set as fast as the baselines, one with "
+     "the same peak effort."),
 )

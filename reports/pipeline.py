@@ -60,8 +60,9 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str) -> None:
     out = Path(outdir)
     present = {k.split("/")[1] for k in mcaps}
     for pset in [p for p in ("paper", "equal-gain") if p in present]:
-        keys = [f"{law}/{pset}" for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")
-                if f"{law}/{pset}" in mcaps]
+        from controllers.params import LAWS
+
+        keys = [f"{law}/{pset}" for law in LAWS if f"{law}/{pset}" in mcaps]
         skipped = [k for k in keys if not _completed(mcaps[k])]
         if skipped:
             _log(log, f"left out of the figures (did not complete): {skipped}")

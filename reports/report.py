@@ -66,14 +66,19 @@ def _img(path: Path) -> str | None:
 
 def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = True
                 ) -> list[dict]:
-    from reports.tables import in_study
+    from reports.tables import LAW_ORDER, NOT_IN_PAPER, in_study
 
     rows = []
     case = in_study(df, study)
-    for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
+    # the paper's laws, then any other registered law that was run (CTC: no paper row values)
+    laws = [law for law in LAW_ORDER
+            if law in TABLE4 or (not case.empty and (case["law"] == law).any())]
+    for law in laws:
         if with_paper:
-            rows.append({"law": law, "source": "paper (Table 4)",
-                         "values": [_fmt(v) for v in TABLE4[law]], "cls": "paper"})
+            paper = TABLE4.get(law)
+            rows.append({"law": law, "source": "paper (Table 4)" if paper else NOT_IN_PAPER,
+                         "values": [_fmt(v) for v in paper] if paper
+                         else ["—"] * len(TABLE4_COLUMNS), "cls": "paper"})
         for pset in ("paper", "equal-gain"):
             r = case[(case["law"] == law) & (case["param_set"] == pset)]
             if r.empty:

@@ -16,11 +16,15 @@ from pathlib import Path
 
 import pandas as pd
 
+from controllers.params import LAWS
 from plant.files import atomic_write_text
 from reports.paper_values import TABLE4, TABLE4_COLUMNS
 
 KEY_COLUMNS = ["law", "params", "ic", "scale"]
-LAW_ORDER = {"NFTSMC1": 0, "NFTSMC2": 1, "FxNTSMC": 2}
+# the paper's order (baselines, then the proposed law), then every other registered law
+LAW_ORDER = {law: i for i, law in enumerate(
+    ("NFTSMC1", "NFTSMC2", "FxNTSMC", *(k for k in LAWS if k not in TABLE4)))}
+NOT_IN_PAPER = "not in the paper"
 
 
 def joint_indices(names, prefix: str = "rmse_e") -> list[int]:
@@ -91,7 +95,7 @@ def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> p
     e0 = [f"initial_error_{i}" for i in joint_indices(df, "initial_error_")]
     # ||e1(0)|| (rad), the x axis of the initial-condition study, from each recording
     df["initial_error_norm"] = (df[e0].astype(float) ** 2).sum(axis=1, min_count=1) ** 0.5
-    df["_order"] = df["law"].map(LAW_ORDER)
+    df["_order"] = df["law"].map(lambda law: LAW_ORDER.get(law, len(LAW_ORDER)))
     df = df.sort_values(["_order", "params", "ic", "scale"]).drop(columns="_order")
     return df.reset_index(drop=True)
 
@@ -113,11 +117,16 @@ def table4_markdown(df: pd.DataFrame) -> str:
              "Paper case (the `paper_case` study): s = 0.2, p(0) = (-1.6, -1, -0.5) rad, "
              "20 s, h = 1 ms.", ""]
     case = in_study(df, "paper_case")
+    # the paper's laws always; a law the paper does not have (CTC) when it was run
+    laws = [law for law in LAW_ORDER
+            if law in TABLE4 or (not case.empty and (case["law"] == law).any())]
     for pset in ("paper", "equal-gain"):
         lines += [f"## Parameter set `{pset}`", "", head, sep]
-        for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
-            paper = TABLE4[law]
-            lines.append(f"| {law} | paper | " + " | ".join(fmt_number(v) for v in paper) + " |")
+        for law in laws:
+            paper = TABLE4.get(law, (None,) * len(TABLE4_COLUMNS))
+            source = "paper" if law in TABLE4 else f"paper: {NOT_IN_PAPER}"
+            lines.append(f"| {law} | {source} | " + " | ".join(fmt_number(v) for v in paper)
+                         + " |")
             row = case[(case["law"] == law) & (case["param_set"] == pset)]
             if row.empty:
                 lines.append(f"| {law} | ours | " + " | ".join("not run" for _ in paper) + " |")
@@ -131,6 +140,10 @@ def table4_markdown(df: pd.DataFrame) -> str:
         lines.append("")
     lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
               "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]
+    if any(law not in TABLE4 for law in laws):
+        lines += ["CTC (computed-torque control) is not in the paper: its `paper` set is "
+                  "matched to the baselines' convergence, `equal-gain` to their peak torque "
+                  "(the report's deviations give the rule).", ""]
     branch = in_study(df, "ik_branch")
     if not branch.empty:
         lines += ["## The same case on the front/up IK branch (`ik_branch` study)", "",

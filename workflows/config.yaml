@@ -30,10 +30,13 @@ defaults:
   disturbance_scale: 1.0
 
 # Per-law parameter overrides applied to every run of that law (empty = the named set).
+# CTC (computed-torque control) is not in the paper: the classical reference, with its own
+# `paper` and `equal-gain` sets (controllers/params.py, the report's deviations).
 gains:
   FxNTSMC: {}
   NFTSMC1: {}
   NFTSMC2: {}
+  CTC: {}
 
 # Initial conditions besides the built-in `paper` (p(0) = (-1.6, -1, -0.5) rad) and
 # `on-path` (p_d(0)): q0 = p_d(0) + offset_rad, dq0 = 0.
@@ -46,17 +49,17 @@ initial_conditions:
 
 studies:
   paper_case:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper, equal-gain]
     ics: [paper]
     scales: [0.2]
   uncertainty:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper]
     ics: [paper]
     scales: [0.0, 0.1, 0.2, 0.3, 0.4]
   initial_condition:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper]
     ics: [on-path, err0.3, err0.8, err1.5, err2.5, err4]
     scales: [0.2]
@@ -71,7 +74,7 @@ studies:
   # the lumped uncertainty exceeds the baselines' switching gain 13.1; front/up keeps it
   # below. The same paper case on that branch shows how much Table 4 depends on the choice.
   ik_branch:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper, equal-gain]
     ics: [paper]
     scales: [0.2]
@@ -86,7 +89,7 @@ studies:
   # the system FMU of each law and set land in results/system/<law>/<set>/ (artifacts), and
   # the report compares their metrics with our master on the same plant model.
   fmi_system:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper, equal-gain]
     ics: [paper]
     scales: [0.2]
@@ -97,11 +100,11 @@ studies:
   # Sample i is a pure function of (seed, i): raising `samples` runs only the new ones, e.g.
   #   snakemake --cores all --config 'studies={"monte_carlo": {"samples": 10000}}'
   # (a --config mapping merges key by key; the target comes before --config). A sample costs
-  # about 5 s of CPU (fxsmc bench: mc_cpu_s_per_sample; 2.7 kB on disk), so the 90 samples
-  # below add about 4 minutes on 2 idle cores; 10,000 per law (30,000) about 21 h, or a
+  # about 5 s of CPU (fxsmc bench: mc_cpu_s_per_sample; 2.7 kB on disk), so the 120 samples
+  # below add about 5 minutes on 2 idle cores; 10,000 per law (40,000) about 28 h, or a
   # cluster (workflows/profiles/slurm batches them).
   monte_carlo:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper]
     samples: 30
     seed: 0

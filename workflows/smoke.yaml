@@ -11,7 +11,7 @@ defaults:
   plant: pybullet
   via: fmu
   disturbance_scale: 1.0
-gains: {FxNTSMC: {}, NFTSMC1: {}, NFTSMC2: {}}
+gains: {FxNTSMC: {}, NFTSMC1: {}, NFTSMC2: {}, CTC: {}}
 initial_conditions: {}
 studies:
   paper_case:
