@@ -13,13 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from controllers import build_law, named_params
+from controllers import build_law, named_params, params
 from cosim.master import cached_fmu
 from fmus.session import FMUSession
 from plant.robot import TABLE2_ARM, generic_arm
 from plant.urdf import write_urdf
 
-LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
+LAWS = tuple(params.LAWS)  # every registered law, CTC included
 PSETS = ("paper", "equal-gain")
 H = 1e-3
 HOST_DIR = Path(__file__).parent
