@@ -166,3 +166,42 @@ def test_ctc_paper_case_headline(ctc_paper_metrics):
     assert abs(max(m["peak_tau"]) / CTC_HEADLINE["peak_tau_max"] - 1) < 0.05
     assert m["observer_rmse"] is None  # no observer
     assert max(m["chattering"]) < 100  # no switching term: smooth torque
+
+
+def test_the_verdicts_say_the_comparison_against_ctc():
+    """The accuracy and chattering verdicts add FxNTSMC vs CTC per set, and their rule
+    (against the paper's baselines) is unchanged by it."""
+    from tests.test_claims import frame, paper_case, run
+
+    from reports import claims as C
+
+    rows = paper_case(fx_paper={"rmse": 1e-4, "chattering": 1.0},
+                      fx_equal={"rmse": 1e-4, "chattering": 1.0})
+    without = [C.claim_accuracy(frame(*rows)), C.claim_chattering(frame(*rows))]
+    ctc = [run("CTC", "paper", rmse=2e-2, chattering=0.5),
+           run("CTC", "equal-gain", rmse=5e-5, chattering=0.5)]
+    acc, chat = C.claim_accuracy(frame(*rows, *ctc)), C.claim_chattering(frame(*rows, *ctc))
+    assert (acc.verdict, chat.verdict) == (without[0].verdict, without[1].verdict)
+    for v in without:
+        assert "computed-torque" not in v.evidence
+    assert "Against computed-torque control (not in the paper)" in acc.evidence
+    assert "paper sets: FxNTSMC 1.73e-4 vs CTC 0.0346 (below it)" in acc.evidence
+    assert "equal-gain sets: FxNTSMC 1.73e-4 vs CTC 8.66e-5 (not below it)" in acc.evidence
+    assert "paper sets: FxNTSMC 3.00 vs CTC 1.50 (not below it)" in chat.evidence
+
+
+def test_table4_lists_ctc_with_a_not_in_the_paper_row(tmp_path):
+    from tests.test_claims import frame, run
+
+    from reports.report import table4_rows
+    from reports.tables import table4_markdown
+
+    df = frame(*[run(law, "paper") for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC", "CTC")])
+    md = table4_markdown(df)
+    assert "| CTC | paper: not in the paper | — | — | — | — | — | — |" in md
+    assert "| CTC | ours (paper) | 0.00100 |" in md
+    html_rows = [r for r in table4_rows(df) if r["law"] == "CTC"]
+    assert html_rows[0]["source"] == "not in the paper" and set(html_rows[0]["values"]) == {"—"}
+    assert html_rows[1]["source"] == "ours, paper"
+    # without a CTC run the paper's three laws stay as they were, and no CTC row appears
+    assert "CTC" not in table4_markdown(df[df["law"] != "CTC"])
