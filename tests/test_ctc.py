@@ -171,9 +171,8 @@ def test_ctc_paper_case_headline(ctc_paper_metrics):
 def test_the_verdicts_say_the_comparison_against_ctc():
     """The accuracy and chattering verdicts add FxNTSMC vs CTC per set, and their rule
     (against the paper's baselines) is unchanged by it."""
-    from tests.test_claims import frame, paper_case, run
-
     from reports import claims as C
+    from tests.test_claims import frame, paper_case, run
 
     rows = paper_case(fx_paper={"rmse": 1e-4, "chattering": 1.0},
                       fx_equal={"rmse": 1e-4, "chattering": 1.0})
@@ -191,10 +190,9 @@ def test_the_verdicts_say_the_comparison_against_ctc():
 
 
 def test_table4_lists_ctc_with_a_not_in_the_paper_row(tmp_path):
-    from tests.test_claims import frame, run
-
     from reports.report import table4_rows
     from reports.tables import table4_markdown
+    from tests.test_claims import frame, run
 
     df = frame(*[run(law, "paper") for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC", "CTC")])
     md = table4_markdown(df)
