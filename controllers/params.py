@@ -262,6 +262,25 @@ def register_law(cls: type[LawParams]) -> None:
     LAWS = tuple(PARAM_CLASSES)
 
 
+ENTRY_POINT_GROUP = "fxsmc.laws"  # a user's law: an installed package's entry point
+
+
+def _register_installed_laws() -> None:
+    """Register every law an installed package declares in the entry-point group
+    `fxsmc.laws` (name = the law, value = its LawParams subclass, e.g.
+    `PD = "my_pkg.params:PDParams"`); the class's `module` names its build(nominal)."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in PARAM_CLASSES:
+            continue  # a built-in law keeps its own class
+        cls = ep.load()
+        if not (isinstance(cls, type) and issubclass(cls, LawParams)) or cls.law != ep.name:
+            raise ParameterError(f"entry point {ep.name} = {ep.value} in {ENTRY_POINT_GROUP}: "
+                                 f"not a LawParams subclass whose law is {ep.name!r}")
+        register_law(cls)
+
+
 def named_params(law: str, name: str = "paper", n_dof: int = 3, **overrides) -> LawParams:
     """The named parameter set of `law` for an n-DOF arm, with optional field overrides."""
     if law not in PARAM_CLASSES:
@@ -279,3 +298,6 @@ def named_params(law: str, name: str = "paper", n_dof: int = 3, **overrides) -> 
         w = CTC_OMEGA[name]
         base = replace(base, Kp=w * w, Kd=2.0 * w)
     return replace(base, **overrides) if overrides else base
+
+
+_register_installed_laws()  # last: a plug-in's class may import this module's names

@@ -140,7 +140,7 @@ def table4_markdown(df: pd.DataFrame) -> str:
         lines.append("")
     lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
               "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]
-    if any(law not in TABLE4 for law in laws):
+    if "CTC" in laws:
         lines += ["CTC (computed-torque control) is not in the paper: its `paper` set is "
                   "matched to the baselines' convergence, `equal-gain` to their peak torque "
                   "(the report's deviations give the rule).", ""]
