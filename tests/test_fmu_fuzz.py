@@ -80,7 +80,7 @@ def fuzz_seed(value: str | None) -> int:
 
 
 FUZZ_SEED = fuzz_seed(os.environ.get("FXSMC_FUZZ_SEED"))
-EXAMPLES = {"FxNTSMC": 150, "NFTSMC1": 75, "NFTSMC2": 75}  # call sequences per law
+EXAMPLES = {"FxNTSMC": 150, "NFTSMC1": 75, "NFTSMC2": 75, "CTC": 75}  # call sequences per law
 SCALE = float(os.environ.get("FXSMC_FUZZ_SCALE", "1"))  # e.g. 0.1 for a quick look
 SLOW_FACTOR = 10
 MAX_OPS = 60
