@@ -127,12 +127,24 @@ def _unknown_keys(err, schema: dict[str, Any], where: str) -> list[str]:
     return out
 
 
+def load_schema(schema_path: str | Path) -> dict[str, Any]:
+    """The config schema with its law and parameter-set enums set from the registry
+    (controllers.params.LAWS, PARAM_SETS): the YAML file names no law."""
+    import yaml
+
+    from controllers.params import LAWS, PARAM_SETS
+
+    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    schema["$defs"]["law"]["enum"] = list(LAWS)
+    schema["$defs"]["param_set"]["enum"] = list(PARAM_SETS)
+    return schema
+
+
 def schema_problems(config: Any, schema_path: str | Path) -> list[str]:
     """Every JSON-schema violation of the config, one message each, with its key path."""
     import jsonschema
-    import yaml
 
-    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    schema = load_schema(schema_path)
     validator = jsonschema.Draft202012Validator(schema)
     special = list(_resolve(schema, schema)["properties"]["studies"].get("properties", {}))
     out: list[str] = []

@@ -24,9 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosim.config_schema import (  # noqa: F401 (schema_problems, typed: used from here)
+from cosim.config_schema import (  # noqa: F401 (schema_problems, load_schema: used from here)
     ConfigProblems,
     active_studies,
+    load_schema,
     nearest,
     schema_problems,
     typed,
@@ -222,9 +223,7 @@ def workflow_config(default: str | Path, configfiles: list[str | Path],
     then only the studies that run (`cosim.config_schema.active_studies`: a study set to null
     is switched off, `only_studies` keeps those it names).
     """
-    import yaml
-
-    schema = yaml.safe_load(Path(schema_path).read_text(encoding="utf-8"))
+    schema = load_schema(schema_path)
     config: Any = {}
     for path in [Path(f) for f in configfiles] or [Path(default)]:
         layer = load_config(path)

@@ -73,14 +73,22 @@ def table4_rows(df: pd.DataFrame, study: str = "paper_case", with_paper: bool = 
     paper's values and ours together), and per row of ours the ratio ours/paper of each
     column ("ratios", formatted per column too; empty for the paper's rows and without
     with_paper)."""
-    from reports.tables import in_study, paper_ratio
+    from reports.tables import LAW_ORDER, NOT_IN_PAPER, in_study, paper_ratio
 
     rows, numbers, ratios = [], [], []
     case = in_study(df, study)
-    for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
+    # the paper's laws, then any other registered law that was run (CTC: no paper row values)
+    laws = [law for law in LAW_ORDER
+            if law in TABLE4 or (not case.empty and (case["law"] == law).any())]
+    for law in laws:
         if with_paper:
-            rows.append({"law": law, "source": "paper (Table 4)", "cls": "paper"})
-            numbers.append((len(rows) - 1, list(TABLE4[law])))
+            paper = TABLE4.get(law)
+            rows.append({"law": law, "source": "paper (Table 4)" if paper else NOT_IN_PAPER,
+                         "cls": "paper"})
+            if paper:
+                numbers.append((len(rows) - 1, list(paper)))
+            else:
+                rows[-1]["values"] = ["—"] * len(TABLE4_COLUMNS)
         for pset in ("paper", "equal-gain"):
             r = case[(case["law"] == law) & (case["param_set"] == pset)]
             if r.empty:

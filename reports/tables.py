@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from controllers.params import LAWS
 from plant.files import atomic_write_text
 from reports.numbers import (  # noqa: F401  (re-exported: the tables' format)
     _finite,
@@ -28,7 +29,10 @@ from reports.numbers import (  # noqa: F401  (re-exported: the tables' format)
 from reports.paper_values import TABLE4, TABLE4_COLUMNS
 
 KEY_COLUMNS = ["law", "params", "ic", "scale"]
-LAW_ORDER = {"NFTSMC1": 0, "NFTSMC2": 1, "FxNTSMC": 2}
+# the paper's order (baselines, then the proposed law), then every other registered law
+LAW_ORDER = {law: i for i, law in enumerate(
+    ("NFTSMC1", "NFTSMC2", "FxNTSMC", *(k for k in LAWS if k not in TABLE4)))}
+NOT_IN_PAPER = "not in the paper"
 
 
 def joint_indices(names, prefix: str = "rmse_e") -> list[int]:
@@ -75,7 +79,7 @@ def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> p
     e0 = [f"initial_error_{i}" for i in joint_indices(df, "initial_error_")]
     # ||e1(0)|| (rad), the x axis of the initial-condition study, from each recording
     df["initial_error_norm"] = (df[e0].astype(float) ** 2).sum(axis=1, min_count=1) ** 0.5
-    df["_order"] = df["law"].map(LAW_ORDER)
+    df["_order"] = df["law"].map(lambda law: LAW_ORDER.get(law, len(LAW_ORDER)))
     df = df.sort_values(["_order", "params", "ic", "scale"]).drop(columns="_order")
     return add_paper_ratios(df.reset_index(drop=True))
 
@@ -121,13 +125,22 @@ def table4_markdown(df: pd.DataFrame) -> str:
              "Paper case (the `paper_case` study): s = 0.2, p(0) = (-1.6, -1, -0.5) rad, "
              "20 s, h = 1 ms.", ""]
     case = in_study(df, "paper_case")
+    # the paper's laws always; a law the paper does not have (CTC) when it was run
+    laws = [law for law in LAW_ORDER
+            if law in TABLE4 or (not case.empty and (case["law"] == law).any())]
     for pset in ("paper", "equal-gain"):
         lines += [f"## Parameter set `{pset}`", "", head, sep]
         numbers, labels, ratios, texts = [], [], [], {}
-        for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC"):
-            paper = TABLE4[law]
-            labels.append((law, "paper"))
-            numbers.append(list(paper))
+        for law in laws:
+            paper = TABLE4.get(law)
+            if paper is None:  # a law the paper does not have (CTC): a row of "—"
+                paper = (None,) * len(TABLE4_COLUMNS)
+                texts[len(labels)] = (f"| {law} | paper: {NOT_IN_PAPER} | "
+                                      + " | ".join("—" for _ in paper) + " |")
+                labels.append(None)
+            else:
+                labels.append((law, "paper"))
+                numbers.append(list(paper))
             row = case[(case["law"] == law) & (case["param_set"] == pset)]
             if row.empty:
                 texts[len(labels)] = f"| {law} | ours | " + " | ".join(
@@ -141,8 +154,9 @@ def table4_markdown(df: pd.DataFrame) -> str:
                 r = row.iloc[0]
                 labels.append((law, f"ours ({r['params']})"))
                 numbers.append([r[c] for c in TABLE4_COLUMNS])
-                ratios.append((len(labels) - 1, law,
-                               [paper_ratio(law, c, r[c]) for c in TABLE4_COLUMNS]))
+                if law in TABLE4:
+                    ratios.append((len(labels) - 1, law,
+                                   [paper_ratio(law, c, r[c]) for c in TABLE4_COLUMNS]))
         shown = iter(fmt_columns(numbers))
         ratio_text = dict(zip([i for i, _, _ in ratios],
                               fmt_columns([v for _, _, v in ratios]), strict=True))
@@ -156,6 +170,10 @@ def table4_markdown(df: pd.DataFrame) -> str:
         lines.append("")
     lines += ["The paper lists one parameter set (Table 3); `equal-gain` gives the proposed "
               "law the baselines' switching gain 13.1, so its rows compare our runs only.", ""]
+    if "CTC" in laws:
+        lines += ["CTC (computed-torque control) is not in the paper: its `paper` set is "
+                  "matched to the baselines' convergence, `equal-gain` to their peak torque "
+                  "(the report's deviations give the rule).", ""]
     branch = in_study(df, "ik_branch")
     if not branch.empty:
         lines += ["## The same case on the front/up IK branch (`ik_branch` study)", "",

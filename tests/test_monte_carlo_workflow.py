@@ -112,8 +112,11 @@ def test_each_rule_depends_on_the_code_it_runs_and_no_more():
     assert "reports/monte_carlo.py" in code["mc_table"] & code["mc_summary"] & code["mc_figures"]
     assert "reports/monte_carlo_figures.py" in code["mc_figures"]
     assert "reports/monte_carlo_figures.py" not in code["mc_table"] | code["mc_summary"]
+    # controllers/ may be reached: the laws' names and styles come from the one registry
+    # (controllers.params, which names each law's module), and a change there reruns the
+    # samples anyway
     assert not {f for c in code.values() for f in c
-                if f.startswith(("fmus/", "cosim/", "controllers/", "plant/_native"))}
+                if f.startswith(("fmus/", "cosim/", "plant/_native"))}
     report = {Path(f).relative_to(REPO).as_posix() for f in
               index.script_code(REPO / "workflows/scripts/report.py")}
     assert {"reports/monte_carlo_report.py", "reports/templates/monte_carlo.html.j2",

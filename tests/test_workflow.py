@@ -92,7 +92,7 @@ def test_bad_config_is_rejected_before_any_job(tmp_path):
     assert r.returncode != 0
     out = r.stdout + r.stderr
     assert "config defaults.substeps: 0 is less than the minimum of 1" in out
-    assert "config studies.paper_case: Additional properties are not allowed ('bogus'" in out
+    assert "config studies.paper_case.bogus: unknown key; the keys here: laws," in out
     assert not (tmp_path / "results").exists()
 
 

@@ -219,6 +219,7 @@ def test_only_some_studies_dry_run(tmp_path):
     assert "results/tables/monte_carlo_summary.csv" in out and "table4.csv" not in out
     r = _smk("--config", "only_studies=uncertainty", cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert _simulate_jobs(r) == 15
+    study = load_config(REPO / "workflows/config.yaml")["studies"]["uncertainty"]
+    assert _simulate_jobs(r) == len(study["laws"]) * len(study["scales"])  # one IC, one set
     out = r.stdout + r.stderr
     assert "rule report:" in out and "rule paper_figures:" not in out

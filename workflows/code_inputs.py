@@ -14,7 +14,10 @@ rule never reaches must not. So a rule's code inputs are derived, not listed by 
    the `__init__.py` of every package on a module's dotted path;
 4. the non-Python sources a reached module names (a string constant equal to a sibling
    file's name, e.g. "_native_plant.c", or to a folder beside it, e.g. "templates"), of
-   the kinds SOURCE_SUFFIXES, and the files those C sources `#include "..."`.
+   the kinds SOURCE_SUFFIXES, and the files those C sources `#include "..."`;
+5. a project module named by its dotted name in a string constant of a reached module
+   (`module = "controllers.fxntsmc"`, loaded with importlib by the law registry), as if
+   it were imported.
 
 Everything is static (ast, nothing is imported) and computed once per workflow load:
 `CodeIndex(root)` parses each project module at most once (a few tens of ms in all).
@@ -115,6 +118,11 @@ class CodeIndex:
                     imports |= self._resolve(node, module)
                 elif isinstance(node, ast.Constant) and isinstance(node.value, str):
                     consts.add(node.value)
+            for name in consts:  # point 5: a module loaded by its name (importlib)
+                if "." in name and name in self.modules:
+                    parts = name.split(".")
+                    imports |= {".".join(parts[:i]) for i in range(1, len(parts) + 1)
+                                if ".".join(parts[:i]) in self.modules}
             self._deps_cache[module] = (imports, self._data_files(module, consts))
         return self._deps_cache[module]
 

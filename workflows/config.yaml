@@ -40,10 +40,13 @@ defaults:
   disturbance_scale: 1.0
 
 # Per-law parameter overrides applied to every run of that law (empty = the named set).
+# CTC (computed-torque control) is not in the paper: the classical reference, with its own
+# `paper` and `equal-gain` sets (controllers/params.py, the report's deviations).
 gains:
   FxNTSMC: {}
   NFTSMC1: {}
   NFTSMC2: {}
+  CTC: {}
 
 # Initial conditions besides the built-in `paper` (p(0) = (-1.6, -1, -0.5) rad) and
 # `on-path` (p_d(0)): q0 = p_d(0) + offset_rad, dq0 = 0.
@@ -56,17 +59,17 @@ initial_conditions:
 
 studies:
   paper_case:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper, equal-gain]
     ics: [paper]
     scales: [0.2]
   uncertainty:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper]
     ics: [paper]
     scales: [0.0, 0.1, 0.2, 0.3, 0.4]
   initial_condition:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper]
     ics: [on-path, err0.3, err0.8, err1.5, err2.5, err4]
     scales: [0.2]
@@ -81,7 +84,7 @@ studies:
   # the lumped uncertainty exceeds the baselines' switching gain 13.1; front/up keeps it
   # below. The same paper case on that branch shows how much Table 4 depends on the choice.
   ik_branch:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper, equal-gain]
     ics: [paper]
     scales: [0.2]
@@ -96,7 +99,7 @@ studies:
   # the system FMU of each law and set land in results/system/<law>/<set>/ (artifacts), and
   # the report compares their metrics with our master on the same plant model.
   fmi_system:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper, equal-gain]
     ics: [paper]
     scales: [0.2]
@@ -112,7 +115,7 @@ studies:
   # a cluster (workflows/profiles/slurm batches them). A few without Snakemake:
   #   fxsmc monte-carlo --law NFTSMC2 --samples 5 --out results/mc-try
   monte_carlo:
-    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2, CTC]
     params: [paper]
     samples: 30
     seed: 0
