@@ -94,10 +94,10 @@ def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float | None =
 
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = root / fmu_cache_key(law, urdf_text, params, gravity_mps2) / f"{law}.fmu"
-    if not path.is_file():
-        # build_fmu writes a temporary file and renames it: concurrent builders are safe
-        build_fmu(law, urdf_text, path, params=params, gravity_mps2=gravity_mps2)
-    return path
+    # built by one process while the others that want it wait (parallel jobs, test
+    # workers); build_fmu writes a temporary file and renames it
+    return files.build_once(path, lambda p: build_fmu(law, urdf_text, p, params=params,
+                                                       gravity_mps2=gravity_mps2))
 
 
 def fmu_for_scenario(scenario: Scenario, *, cache_dir: str | Path | None = None) -> Path:

@@ -24,7 +24,12 @@ from controllers import build_law, named_params
 from cosim.scenario import Scenario
 from plant.disturbance import PaperDisturbance
 from plant.robot import GRAVITY_MPS2, TABLE2_ARM, SerialArm, generic_arm
-from plant.trajectory import JointReference, JointSineReference, paper_reference
+from plant.trajectory import (
+    PAPER_DURATION_S,
+    JointReference,
+    JointSineReference,
+    paper_reference,
+)
 
 
 class StepRefused(RuntimeError):
@@ -73,7 +78,7 @@ def arm_for(scenario: Scenario) -> Arm:
 def reference_for(scenario: Scenario, robot: SerialArm | Arm):
     """q_d(t): the paper's circle through the IK (arm3), else a joint-space sine."""
     if scenario.reference == "circle":
-        if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0:
+        if scenario.ik_branch == "nearest" and scenario.duration_s <= PAPER_DURATION_S:
             return paper_reference()
         branch = None
         if scenario.ik_branch != "nearest":
@@ -81,7 +86,7 @@ def reference_for(scenario: Scenario, robot: SerialArm | Arm):
 
             shoulder, elbow = scenario.ik_branch.split("-")
             branch = IKBranch(shoulder, elbow)
-        return JointReference(t1_s=max(20.0, scenario.duration_s), branch=branch)
+        return JointReference(t1_s=max(PAPER_DURATION_S, scenario.duration_s), branch=branch)
     n = robot.n_dof
     return JointSineReference(center_rad=np.linspace(0.3, -0.3, n), amplitude_rad=0.4,
                               omega_rps=np.linspace(0.5, 1.2, n))

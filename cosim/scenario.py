@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from controllers.params import LAWS, PARAM_SETS
-from plant.trajectory import PAPER_INITIAL_STATE_RAD
+from plant.robot import MAX_VELOCITY_RPS
+from plant.trajectory import PAPER_DURATION_S, PAPER_INITIAL_STATE_RAD, PAPER_STEP_S
 
 ICS = ("paper", "on-path", "custom")
 PLANTS = ("pybullet", "reference")
@@ -51,13 +52,12 @@ class Scenario:
     dq0_rps: tuple[float, ...] | None = None     # default zeros (the paper's dp(0) = 0)
     uncertainty_scale: float = 0.2               # s of the nominal model (1 - s) M
     disturbance_scale: float = 1.0               # factor on f_r + tau_d
-    duration_s: float = 20.0
-    step_s: float = 1e-3                         # communication step h
+    duration_s: float = PAPER_DURATION_S
+    step_s: float = PAPER_STEP_S                 # communication step h
     substeps: int = 10                           # plant steps per communication step
     plant: str = "pybullet"
     via: str = "fmu"
-    max_velocity_rps: float = 1e3                # |dq| beyond this stops the run as diverged
-    seed: int = 0                                # nothing is random yet; kept for sweeps
+    max_velocity_rps: float = MAX_VELOCITY_RPS   # |dq| beyond this stops the run as diverged
     # robot "urdf": the arm's URDF text (a fixed-base serial arm of revolute joints with a
     # link "ee"), kept in the scenario so that a recording says which arm it ran
     urdf_text: str | None = None
@@ -114,6 +114,15 @@ class Scenario:
         if not isinstance(data, dict):
             raise ScenarioError([f"{where}: must be a mapping, got {type(data).__name__}"])
         known = {f.name for f in fields(cls)}
+        if "seed" in data:
+            # `seed` was a field that nothing read (nothing in a run is random): recordings
+            # and configs from before carry seed 0, which is dropped; any other value was
+            # meant to change something and did not, so it is refused, saying so.
+            if data["seed"] != 0 or isinstance(data["seed"], bool):
+                raise ScenarioError([f"{where}.seed: {data['seed']!r} has no effect: `seed` is "
+                                     "no longer a scenario key (nothing in a run is random; "
+                                     "the Monte Carlo draws use studies.monte_carlo.seed)"])
+            data = {k: v for k, v in data.items() if k != "seed"}
         unknown = sorted(set(data) - known)
         problems = [f"{where}.{k}: unknown key (known: {', '.join(sorted(known))})"
                     for k in unknown]
@@ -178,8 +187,6 @@ def _problems(s: Scenario) -> list[str]:
         p.append(f"step_s: {s.step_s!r} is longer than duration_s {s.duration_s!r}")
     if isinstance(s.substeps, bool) or not isinstance(s.substeps, int) or s.substeps < 1:
         p.append(f"substeps: must be an integer >= 1, got {s.substeps!r}")
-    if isinstance(s.seed, bool) or not isinstance(s.seed, int):
-        p.append(f"seed: must be an integer, got {s.seed!r}")
     for name in ("q0_rad", "dq0_rps"):
         v = getattr(s, name)
         if v is None:

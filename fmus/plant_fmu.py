@@ -26,12 +26,12 @@ import casadi as cs
 
 from fmus.codegen import call_block, simple_rule_checks, work_sizes
 from fmus.component import ArmModel, SpecBuilder
-from plant.robot import GRAVITY_MPS2
+from plant.robot import GRAVITY_MPS2, MAX_VELOCITY_RPS
 
 MODEL_IDENTIFIER = "Plant"
 DEFAULT_SUBSTEPS = 10
 DEFAULT_TAU_MAX_NM = 1e6      # |tau| beyond this is refused as an input (not a torque)
-DEFAULT_DQ_MAX_RPS = 1e3      # |dq| beyond this after a step: blown up (the loop's bound)
+DEFAULT_DQ_MAX_RPS = MAX_VELOCITY_RPS  # |dq| beyond this after a step: blown up (the loop's)
 
 CONVENTION = """
 <p>The arm: set tau at t<sub>k</sub> (held over the step), read q, dq, the true

@@ -33,6 +33,7 @@ import numpy as np
 
 from fmus.codegen import c_double, call_block, simple_rule_checks, work_sizes
 from fmus.component import ArmModel, SpecBuilder
+from plant.kinematics import DET_REL_TOL
 from plant.trajectory import PAPER_INITIAL_STATE_RAD as PAPER_Q0_RAD
 
 MODEL_IDENTIFIER = "Reference"
@@ -46,7 +47,6 @@ CIRCLE = (("circle_x0", "m", 0.85, "X at t = 0"),
           ("circle_z0", "m", 0.7, "centre of Z"),
           ("circle_z_amp", "m", 0.2, "amplitude of Z (times cos(circle_omega t))"),
           ("circle_omega", "rad/s", 0.5, "angular frequency of the circle"))
-DET_REL_TOL = 1e-3
 GRID_S = 1e-3
 MAX_TURN_RAD = math.pi / 4
 REACH_SLACK = 1e-12  # relative to l2 + l3: a boundary point may round an ulp outside

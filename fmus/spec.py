@@ -26,14 +26,16 @@ import casadi as cs
 
 from controllers.common import STEP_INPUTS, LawFunctions
 from controllers.params import LawParams
+from plant.trajectory import PAPER_DURATION_S, PAPER_STEP_S
 
 # Bumped whenever the generated C, the glue or the model description changes meaning;
 # part of the FMU cache key (cosim/master.py) and of generationTool.
 CODEGEN_VERSION = "2"
 
 DEFAULT_START_S = 0.0
-DEFAULT_STOP_S = 20.0
-DEFAULT_STEP_S = 1e-3
+# the defaultExperiment of every FMU: the paper's experiment (one source, plant.trajectory)
+DEFAULT_STOP_S = PAPER_DURATION_S
+DEFAULT_STEP_S = PAPER_STEP_S
 
 INPUT_SIGNALS: tuple[tuple[str, str, str], ...] = (
     ("q", "rad", "measured position of joint {i}"),

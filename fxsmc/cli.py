@@ -7,18 +7,22 @@ rule, no traceback, nothing written); 3 a run that diverged (its log is still wr
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from pathlib import Path
 
 from controllers.params import LAWS, PARAM_SETS
-from cosim.scenario import IK_BRANCHES, VIAS
+from cosim.scenario import IK_BRANCHES, PLANTS, VIAS, Scenario
 from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
     UsageError,
     _floats,
     parse_overrides,
     scenario_usage_error,
 )
+
+# `fxsmc run`'s defaults: the fields of Scenario (the paper's experiment), read, not restated.
+_SCENARIO_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -84,9 +88,12 @@ def build_parser() -> argparse.ArgumentParser:
         "run", help="simulate one closed-loop run and record it to MCAP",
         description="Simulate one closed-loop run (law + plant + reference + disturbance) and "
                     "record every signal to an MCAP file. Defaults: the paper's scenario.")
-    p.add_argument("--law", default="FxNTSMC", choices=LAWS)
-    p.add_argument("--params", default="paper", choices=PARAM_SETS,
-                   help="named parameter set (default: paper = Table 3, beta = 2.5)")
+    # Every default is Scenario's own (one source: tests/test_architecture.py checks it).
+    d = _SCENARIO_DEFAULTS
+    p.add_argument("--law", default=d["law"], choices=LAWS)
+    p.add_argument("--params", default=d["params"], choices=PARAM_SETS,
+                   help="named parameter set (default: %(default)s; paper = Table 3, "
+                        "beta = 2.5)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter of the set, e.g. --set beta=3 (repeatable)")
     p.add_argument("--ic", choices=("paper", "on-path"),
@@ -102,20 +109,23 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default: the paper's Table 2 arm). Any other arm follows a "
                         "joint-space sine reference; with --via fmu, --fmu names its FMU "
                         "(`fxsmc fmu build --urdf`) or one is built into the cache")
-    p.add_argument("--ik-branch", default="nearest", choices=IK_BRANCHES,
+    p.add_argument("--ik-branch", default=d["ik_branch"], choices=IK_BRANCHES,
                    help="IK branch of the Table 2 arm's circle: the one nearest p(0) at t = 0 "
                         "(default, the paper's case) or a named one")
-    p.add_argument("--scale", type=float, default=0.2, metavar="S",
-                   help="uncertainty scale s: nominal model = (1 - s) x true (default 0.2)")
-    p.add_argument("--disturbance-scale", type=float, default=1.0, metavar="D",
-                   help="factor on the paper's friction + external torque (default 1)")
-    p.add_argument("--duration", type=float, default=20.0, metavar="T", help="seconds (20)")
-    p.add_argument("--step", type=float, default=1e-3, metavar="H",
-                   help="communication step in s (0.001)")
-    p.add_argument("--substeps", type=int, default=10, metavar="N",
-                   help="plant steps per communication step (10)")
-    p.add_argument("--plant", default="pybullet", choices=("pybullet", "reference"))
-    p.add_argument("--via", default="fmu", choices=VIAS,
+    p.add_argument("--scale", type=float, default=d["uncertainty_scale"], metavar="S",
+                   help="uncertainty scale s: nominal model = (1 - s) x true "
+                        "(default %(default)g)")
+    p.add_argument("--disturbance-scale", type=float, default=d["disturbance_scale"],
+                   metavar="D",
+                   help="factor on the paper's friction + external torque (default %(default)g)")
+    p.add_argument("--duration", type=float, default=d["duration_s"], metavar="T",
+                   help="seconds (%(default)g)")
+    p.add_argument("--step", type=float, default=d["step_s"], metavar="H",
+                   help="communication step in s (%(default)g)")
+    p.add_argument("--substeps", type=int, default=d["substeps"], metavar="N",
+                   help="plant steps per communication step (%(default)s)")
+    p.add_argument("--plant", default=d["plant"], choices=PLANTS)
+    p.add_argument("--via", default=d["via"], choices=VIAS,
                    help="fmu: the law's FMI 2.0 FMU through fmpy (default; built on first "
                         "use into results/fmus/cache); python: the CasADi step in process")
     p.add_argument("--fmu", metavar="LAW.fmu",

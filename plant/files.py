@@ -9,6 +9,7 @@ import upwards (or copy them) to follow them.
     with atomic_output(path) as tmp:     # for writers that need a path (zip, compiler)
         write_into(tmp)
     cache_dir(env="FXSMC_FMU_CACHE", checkout="results/fmus/cache", user="fmus")
+    build_once(path, build)              # a cached file built by one process, not by each
     append_log(log_path, "one line")
 
 Outputs honour the umask like a plain `open(path, "w")`: the temporary file is created
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import os
 import secrets
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -101,6 +102,28 @@ def cache_dir(*, env: str, checkout: str, user: str) -> Path:
         return REPO_ROOT / checkout
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     return Path(base) / "fxsmc" / user
+
+
+def build_once(path: str | os.PathLike, build: Callable[[Path], object]) -> Path:
+    """`path`, calling `build(path)` first when it is not a file, with the other processes
+    that want the same `path` waiting meanwhile (an exclusive lock on `<path>.lock`), so
+    that parallel jobs or test workers build a cache entry once instead of each building
+    it. `build` must write `path` atomically (`atomic_output`): a process that does not
+    take the lock (an older copy) then still sees the old file or the whole new one."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a") as lock:
+        try:
+            import fcntl
+        except ImportError:  # no POSIX locks (Windows): concurrent builders stay safe, only
+            fcntl = None    # not shared
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file is closed
+        if not path.is_file():  # another process may have built it while this one waited
+            build(path)
+    return path
 
 
 def append_log(log_path: str | os.PathLike, text: str) -> None:

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plant.files import atomic_output, cache_dir
+from plant.files import atomic_output, build_once, cache_dir
 
 SOURCE = Path(__file__).with_name("_native_plant.c")
 CACHE_ENV = "FXSMC_NATIVE_CACHE"
@@ -179,9 +179,7 @@ def library_path(cache_dir: str | Path | None = None) -> Path:
     """The compiled library for this source and this pybullet, built if not cached."""
     root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     try:
-        path = root / cache_key() / "libfxsmc_native_plant.so"
-        if not path.is_file():
-            build(path)
+        path = build_once(root / cache_key() / "libfxsmc_native_plant.so", build)
     except OSError as exc:  # an unwritable cache, a vanished compiler, ...
         raise NativeBuildError(f"building the native substep loop under {root} failed: "
                                f"{exc}; set {CACHE_ENV} to a writable directory, or use "

@@ -20,6 +20,9 @@ import math
 from dataclasses import dataclass, field
 
 GRAVITY_MPS2 = 9.81  # one constant for every plant and nominal model in the project
+# |dq| (rad/s) beyond which a run has blown up: the closed loop's default bound
+# (Scenario.max_velocity_rps) and the plant FMU's default dq_max, one value for both.
+MAX_VELOCITY_RPS = 1e3
 
 Vec3 = tuple[float, float, float]
 

@@ -67,7 +67,8 @@ from plant.kinematics import (
 from plant.robot import TABLE2_ARM
 
 PAPER_INITIAL_STATE_RAD: tuple[float, float, float] = (-1.6, -1.0, -0.5)
-PAPER_DURATION_S = 20.0
+PAPER_DURATION_S = 20.0  # the experiment's span (s): Scenario's, the FMUs' and the system's
+PAPER_STEP_S = 1e-3      # the communication step h (s), 1 ms: the same readers
 
 
 # Largest change of an unwrapped angle between grid points that we trust to follow the
@@ -312,7 +313,7 @@ class JointReference:
         return self.at(self._t0)[0]
 
 
-def paper_reference(dt_s: float = 1e-3) -> JointReference:
+def paper_reference(dt_s: float = PAPER_STEP_S) -> JointReference:
     """The paper's reference: `CirclePath()` on `TABLE2_ARM` over [0, 20] s, branch nearest p(0)."""
     return JointReference(CirclePath(), TABLE2_ARM, t0_s=0.0, t1_s=PAPER_DURATION_S, dt_s=dt_s)
 

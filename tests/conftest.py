@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 from collections.abc import Iterator
 
@@ -35,8 +36,6 @@ def arm6_urdf(tmp_path_factory):
 
 def _private_dir(variable: str, directory) -> Iterator[None]:
     """Point the environment variable at `directory` for the session, then restore it."""
-    import os
-
     old = os.environ.get(variable)
     os.environ[variable] = str(directory)
     yield
@@ -46,13 +45,25 @@ def _private_dir(variable: str, directory) -> Iterator[None]:
         os.environ[variable] = old
 
 
+def _shared_cache(tmp_path_factory, name: str):
+    """A cache directory of this test session. Under pytest-xdist every worker has its own
+    temporary directory below one per-run root: the caches live in that root, so the
+    workers share them and an FMU or the native loop is built once per run, not once per
+    worker (`plant.files.build_once` makes the others wait for the first builder)."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = tmp_path_factory.getbasetemp().parent / name
+        root.mkdir(exist_ok=True)
+        return root
+    return tmp_path_factory.mktemp(name)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _native_cache(tmp_path_factory):
     """The native plant loop is compiled into a per-session cache, not into the repository."""
-    yield from _private_dir("FXSMC_NATIVE_CACHE", tmp_path_factory.mktemp("native_cache"))
+    yield from _private_dir("FXSMC_NATIVE_CACHE", _shared_cache(tmp_path_factory, "native_cache"))
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _fmu_cache(tmp_path_factory):
     """FMUs built by the tests go to a per-session cache, not into the repository."""
-    yield from _private_dir("FXSMC_FMU_CACHE", tmp_path_factory.mktemp("fmu_cache"))
+    yield from _private_dir("FXSMC_FMU_CACHE", _shared_cache(tmp_path_factory, "fmu_cache"))

@@ -200,3 +200,98 @@ def test_log_lines_and_atomic_writes_are_written_once():
                 defs.setdefault(node.name, []).append(str(path.relative_to(REPO)))
     assert defs == {"append_log": ["plant/files.py"], "atomic_write_bytes": ["plant/files.py"],
                     "atomic_write_text": ["plant/files.py"]}
+
+
+@pytest.mark.parametrize("name, home", [
+    ("PAPER_DURATION_S", "plant/trajectory.py"),
+    ("PAPER_STEP_S", "plant/trajectory.py"),
+    ("MAX_VELOCITY_RPS", "plant/robot.py"),
+    ("DET_REL_TOL", "plant/kinematics.py"),
+])
+def test_one_source_per_default(name, home):
+    assert _assignments(name) == [home]
+
+
+# A default restated as a literal: a name for the experiment's span or step, or for the
+# velocity bound, bound to a number (module constant, class field or dataclass default).
+_RESTATED = {
+    "plant/trajectory.py": re.compile(r"(duration|stop|stop_time|step)(_s)?", re.I),
+    "plant/robot.py": re.compile(r".*(max_velocity|dq_max).*", re.I),
+}
+
+
+def restated_defaults(source: str, where: str) -> list[str]:
+    """`where:line name = <number>` for each binding in `source` (module or class level) of
+    a name that `_RESTATED` reserves for another module."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.Module | ast.ClassDef):
+            continue
+        for stmt in node.body:
+            if isinstance(stmt, ast.Assign):
+                targets, value = stmt.targets, stmt.value
+            elif isinstance(stmt, ast.AnnAssign) and stmt.value is not None:
+                targets, value = [stmt.target], stmt.value
+            else:
+                continue
+            # 0 is a placeholder (a result record before it is filled), not a default
+            if not (isinstance(value, ast.Constant) and isinstance(value.value, int | float)
+                    and value.value != 0):
+                continue
+            for t in targets:
+                if not isinstance(t, ast.Name):
+                    continue
+                for home, pattern in _RESTATED.items():
+                    bare = re.sub(r"^(default|paper)_", "", t.id, flags=re.I)
+                    if home != where and pattern.fullmatch(bare):
+                        found.append(f"{where}:{stmt.lineno} {t.id} = {value.value!r}")
+    return found
+
+
+def test_no_module_restates_the_experiments_defaults():
+    """20 s, 1 ms and 1e3 rad/s are written in plant/ once; every other module reads them."""
+    found = []
+    for _pkg, path in project_modules():
+        found += restated_defaults(path.read_text(), str(path.relative_to(REPO)))
+    assert found == []
+
+
+def test_a_restated_default_is_caught():
+    src = ("DEFAULT_STOP_S = 20.0\n"
+           "class Spec:\n    step_s: float = 1e-3\n    dq_max_rps: float = 1e3\n"
+           "GRID_S = 1e-3\nstop_time_s = 0.0\n")
+    assert restated_defaults(src, "fmus/x.py") == [
+        "fmus/x.py:1 DEFAULT_STOP_S = 20.0", "fmus/x.py:3 step_s = 0.001",
+        "fmus/x.py:4 dq_max_rps = 1000.0"]
+
+
+# `fxsmc run`'s flag -> the Scenario field it sets
+CLI_FIELDS = {"--law": "law", "--params": "params", "--ik-branch": "ik_branch",
+              "--scale": "uncertainty_scale", "--disturbance-scale": "disturbance_scale",
+              "--duration": "duration_s", "--step": "step_s", "--substeps": "substeps",
+              "--plant": "plant", "--via": "via"}
+
+
+def test_the_clis_run_defaults_are_read_from_scenario():
+    """The defaults of `fxsmc run` equal Scenario's, and none is written as a literal in
+    fxsmc/cli.py (a literal equal today would drift the day Scenario changes)."""
+    import dataclasses
+
+    from cosim.scenario import Scenario
+    from fxsmc.cli import build_parser
+
+    run = next(a for a in build_parser()._subparsers._group_actions[0].choices.items()
+               if a[0] == "run")[1]
+    defaults = {f.name: f.default for f in dataclasses.fields(Scenario)}
+    by_flag = {a.option_strings[0]: a for a in run._actions if a.option_strings}
+    for flag, name in CLI_FIELDS.items():
+        assert by_flag[flag].default == defaults[name], flag
+    literal = []
+    for node in ast.walk(ast.parse((REPO / "fxsmc/cli.py").read_text())):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "add_argument" and node.args
+                and isinstance(node.args[0], ast.Constant) and node.args[0].value in CLI_FIELDS):
+            for kw in node.keywords:
+                if kw.arg == "default" and isinstance(kw.value, ast.Constant):
+                    literal.append(f"{node.args[0].value} default={kw.value.value!r}")
+    assert literal == []

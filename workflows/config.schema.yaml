@@ -64,6 +64,7 @@ properties:
       via: {type: string, enum: [python, fmu]}
       disturbance_scale: {type: number, minimum: 0}
       max_velocity_rps: {type: number, exclusiveMinimum: 0}
+      # deprecated: nothing in a run is random; only 0 (the old default) is accepted
       seed: {type: integer}
   gains:
     type: object

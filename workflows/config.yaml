@@ -8,8 +8,8 @@
 #     it inherited (workflows/smoke.yaml runs its two runs, not the studies below);
 #   - then --config KEY=VALUE merged over that, mappings key by key, anything else replaced,
 #     the values typed as the schema says, e.g.
-#       snakemake --cores all --config 'recording={"encoding": "json"}' 'defaults={"seed": 5}'
-#     is this file with JSON recordings and seed 5.
+#       snakemake --cores all --config 'recording={"encoding": "json"}' 'defaults={"substeps": 20}'
+#     is this file with JSON recordings and 20 plant substeps.
 # A bad config stops the workflow before any job, one line per problem naming the key.
 
 results: results

@@ -24,6 +24,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from plant.trajectory import PAPER_DURATION_S, PAPER_STEP_S
+
 # fmpy's SSP simulation matches parameters to components by name prefix ("law" would also
 # claim "law2.beta"), and a dot would split a name: plain identifiers, none a prefix of
 # another, are the names every importer accepts.
@@ -48,8 +50,8 @@ class SystemSpec:
     parameters: dict[str, float | int | bool | str] = field(default_factory=dict)
     outputs: list[str] = field(default_factory=list)
     start_time_s: float = 0.0
-    stop_time_s: float = 20.0
-    step_s: float = 1e-3
+    stop_time_s: float = PAPER_DURATION_S
+    step_s: float = PAPER_STEP_S
     description: str = ""
 
 

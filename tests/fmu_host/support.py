@@ -6,6 +6,7 @@ session, so the test modules share the builds.
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 import sys
@@ -26,7 +27,10 @@ HOST_DIR = Path(__file__).parent
 
 
 def cache_dir(tmp_path_factory) -> Path:
-    return tmp_path_factory.getbasetemp() / "fmu-cache"
+    """The tests' FMU cache of this run: one for all pytest-xdist workers (their temporary
+    directories share a parent), so that each FMU is built once (`plant.files.build_once`)."""
+    base = tmp_path_factory.getbasetemp()
+    return (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "fmu-cache"
 
 
 def urdf_text(n_dof: int = 3) -> str:
