@@ -23,10 +23,10 @@ from fmus.spec import (
     DEFAULT_STEP_S,
     DEFAULT_STOP_S,
     LOG_CATEGORIES,
-    UNIT_DEFINITIONS,
     FMUSpec,
     Variable,
 )
+from fmus.units import UNIT_DEFINITIONS, add_unit
 
 N_NAME = "n"
 FIXED_3 = frozenset({"x", "x_d"})  # tool-point positions: 3 elements on any arm
@@ -169,11 +169,11 @@ def model_description3_xml(spec: FMUSpec, token: str, *, generation_tool: str,
     units = ET.SubElement(root, "UnitDefinitions")
     for name, exps in UNIT_DEFINITIONS.items():
         if name in used:
-            u = ET.SubElement(units, "Unit", {"name": name})
-            ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
+            display = None
             if name in DISPLAY_UNITS:
                 dname, factor = DISPLAY_UNITS[name]
-                ET.SubElement(u, "DisplayUnit", {"name": dname, "factor": _num(factor)})
+                display = {"name": dname, "factor": _num(factor)}
+            add_unit(ET.SubElement, units, name, exps, display=display)
     if spec.enumerations:
         types = ET.SubElement(root, "TypeDefinitions")
         for name, items in spec.enumerations.items():

@@ -13,9 +13,9 @@ from fmus.spec import (
     DEFAULT_STEP_S,
     DEFAULT_STOP_S,
     LOG_CATEGORIES,
-    UNIT_DEFINITIONS,
     FMUSpec,
 )
+from fmus.units import UNIT_DEFINITIONS, add_unit
 
 
 def _num(x: float) -> str:
@@ -61,8 +61,7 @@ def model_description_xml(spec: FMUSpec, guid: str, source_files: list[str], *,
     used = {v.unit for v in spec.variables if v.unit}
     for name, exps in UNIT_DEFINITIONS.items():
         if name in used:
-            u = ET.SubElement(units, "Unit", {"name": name})
-            ET.SubElement(u, "BaseUnit", {k: str(e) for k, e in exps.items()})
+            add_unit(ET.SubElement, units, name, exps)
     missing = used - set(UNIT_DEFINITIONS)
     if missing:
         raise ValueError(f"units without a definition: {sorted(missing)}")

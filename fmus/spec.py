@@ -26,6 +26,7 @@ import casadi as cs
 
 from controllers.common import STEP_INPUTS, LawFunctions
 from controllers.params import LawParams
+from fmus.units import UNIT_DEFINITIONS  # noqa: F401 (fmus.spec.UNIT_DEFINITIONS)
 from plant.trajectory import PAPER_DURATION_S, PAPER_STEP_S
 
 # Bumped whenever the generated C, the glue or the model description changes meaning;
@@ -59,19 +60,7 @@ OUTPUT_DESCRIPTIONS: dict[str, str] = {
 # Discrete outputs change only at fmi2DoStep (observer states); the others follow the inputs.
 DISCRETE_OUTPUTS = frozenset({"v2_hat", "delta_hat"})
 
-# FMI 2.0 units: name -> SI base-unit exponents.
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "rad/s2": {"rad": 1, "s": -2},
-    "rad/s3": {"rad": 1, "s": -3},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N.m.s": {"kg": 1, "m": 2, "s": -1},
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "s": {"s": 1},
-}
+# The units (their definitions and how they are written): fmus.units
 
 # Parameter fields whose Python name is also a signal name (structured-name clash).
 PARAMETER_RENAMES = {"q": "q_exp"}

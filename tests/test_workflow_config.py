@@ -141,3 +141,20 @@ def test_a_misspelt_configfile_is_one_line(tmp_path):
     assert r.returncode != 0
     assert "Traceback" not in r.stderr and "smoke.yml" in r.stderr.strip().splitlines()[-1]
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_the_removed_seed_key_reads_old_files_and_refuses_a_value_that_did_nothing():
+    """`seed` was a scenario key nothing read: seed 0 (what every recording and config had
+    unless set) is dropped, so old recordings and configs still load into the same scenario;
+    any other seed is refused, naming the key, rather than rerunning every run unchanged."""
+    from cosim.scenario import Scenario, ScenarioError
+
+    old = dict(Scenario(duration_s=2.0).to_dict(), seed=0)
+    assert Scenario.from_dict(old) == Scenario(duration_s=2.0)
+    assert "seed" not in Scenario().to_dict()
+    with pytest.raises(ScenarioError, match=r"^defaults\.seed: 5 has no effect"):
+        Scenario.from_dict(dict(old, seed=5), where="defaults")
+    config = load_config(SMOKE)
+    expand(deep_merge(config, {"defaults": {"seed": 0}}))
+    with pytest.raises(SweepError, match=r"seed: 5 has no effect"):
+        expand(deep_merge(config, {"defaults": {"seed": 5}}))

@@ -42,6 +42,7 @@ from lxml import etree
 
 from fmus.system.model import ResolvedSystem, SystemSpecError, literal
 from fmus.system.ssp import METADATA, write_atomic_zip
+from fmus.units import add_unit, base_of
 
 CONTAINER_ID = "container_fmu"
 _JSON_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
@@ -87,14 +88,8 @@ def _model_description(system: ResolvedSystem, guid: str) -> etree._Element:
                    if system.variable(p).unit} & set(units))
     if used:
         ud = etree.SubElement(md, "UnitDefinitions")
-        for name in used:
-            u = etree.SubElement(ud, "Unit", name=name)
-            b = units[name].baseUnit
-            if b is not None:
-                base = etree.SubElement(u, "BaseUnit")
-                for attr in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
-                    if getattr(b, attr, 0):
-                        base.set(attr, str(int(getattr(b, attr))))
+        for name in used:  # as the component's FMU defines it, factor and offset too
+            add_unit(etree.SubElement, ud, name, base_of(units[name]))
     etree.SubElement(md, "DefaultExperiment", startTime=repr(float(spec.start_time_s)),
                      stopTime=repr(float(spec.stop_time_s)), stepSize=repr(float(spec.step_s)))
     mv = etree.SubElement(md, "ModelVariables")

@@ -37,6 +37,7 @@ from fmus.system.model import (
     literal,
     resolve,
 )
+from fmus.units import add_unit, base_of
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -175,18 +176,8 @@ def ssd_tree(system: ResolvedSystem, ssv_source: str) -> etree._Element:
     if used_units:
         units_el = etree.SubElement(root, _q("ssd", "Units"))
         for name in used_units:
-            u = units[name]
-            uel = etree.SubElement(units_el, _q("ssc", "Unit"), name=name)
-            base = etree.SubElement(uel, _q("ssc", "BaseUnit"))
-            if u.baseUnit is not None:
-                for attr in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
-                    val = getattr(u.baseUnit, attr, 0)
-                    if val:
-                        base.set(attr, str(int(val)))
-                if float(u.baseUnit.factor) != 1.0:
-                    base.set("factor", repr(float(u.baseUnit.factor)))
-                if float(u.baseUnit.offset) != 0.0:
-                    base.set("offset", repr(float(u.baseUnit.offset)))
+            add_unit(etree.SubElement, units_el, name, base_of(units[name]) or {},
+                     qualify=lambda tag: _q("ssc", tag))
     etree.SubElement(root, _q("ssd", "DefaultExperiment"),
                      startTime=repr(float(spec.start_time_s)),
                      stopTime=repr(float(spec.stop_time_s)))
