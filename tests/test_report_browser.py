@@ -21,8 +21,11 @@ import pytest
 
 from tests.test_report import render
 
-CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium"
-                                        if Path("/usr/bin/chromium").is_file() else None)
+# Debian's chromium (.ci/setup installs it); else a Chromium or Chrome already there (GitHub's
+# Ubuntu runners have google-chrome, and Ubuntu's chromium package is a snap)
+CHROMIUM = next((shutil.which(b) for b in ("chromium", "chromium-browser", "google-chrome")
+                 if shutil.which(b)),
+                "/usr/bin/chromium" if Path("/usr/bin/chromium").is_file() else None)
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync")
 
