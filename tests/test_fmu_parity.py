@@ -5,9 +5,13 @@ The FMU is driven by the master (cosim/master.py) through fmpy, the plant is PyB
 CasADi's own code, compiled without fast-math or FMA contraction, the two paths agree to
 the last bit; the assertion is the stated target, <= 1e-12 relative at every step.
 
-Every law and parameter set over the paper's full 20 s, in the default suite: twelve
-closed loops (six FMU, six in process) on two worker processes, about 50 s on 2 cores.
-`-m slow` adds the per-step cost benchmark.
+Every law and parameter set over the first 5 s of the paper case (the reaching phase, where
+the laws switch hardest, and the first seconds of tracking), in the default suite: twelve
+closed loops (six FMU, six in process) on two worker processes. The same identity over the
+full 20 s, for every law and set and for FMI 3.0 as well, is
+`tests/test_fmi3.py::test_every_law_and_set_fmi3_bit_identical` (`-m slow`, run by
+`.ci/run`), and the default suite keeps the paper case's 20 s there. `-m slow` adds the
+per-step cost benchmark.
 """
 
 from __future__ import annotations
@@ -66,9 +70,12 @@ def _run_pairs(tmp_path_factory, duration: float) -> dict:
     return {(r["law"], r["pset"]): r for r in results}
 
 
+PARITY_S = 5.0
+
+
 @pytest.fixture(scope="module")
-def parity_20s(tmp_path_factory):
-    return _run_pairs(tmp_path_factory, 20.0)
+def parity(tmp_path_factory):
+    return _run_pairs(tmp_path_factory, PARITY_S)
 
 
 def _check(r: dict, steps: int) -> None:
@@ -79,8 +86,8 @@ def _check(r: dict, steps: int) -> None:
 
 
 @pytest.mark.parametrize("law, pset", PAIRS)
-def test_fmu_and_python_give_the_same_torques_20s(parity_20s, law, pset):
-    _check(parity_20s[(law, pset)], 20000)
+def test_fmu_and_python_give_the_same_torques(parity, law, pset):
+    _check(parity[(law, pset)], int(round(PARITY_S / 1e-3)))
 
 
 def test_fmu_controller_follows_the_python_controller_protocol(tmp_path_factory):
