@@ -128,3 +128,34 @@ def test_append_log_one_line_each(tmp_path):
     files.append_log(log, "a\n\n")
     files.append_log(log, "b")
     assert log.read_text() == "a\nb\n"
+
+
+def _build_slowly(path):
+    """A cache builder that takes long enough for a second process to ask meanwhile; each
+    call leaves one line in builds.log."""
+    import time
+
+    path = Path(path)
+    files.append_log(path.parent / "builds.log", f"built by {os.getpid()}")
+    time.sleep(1.0)
+    files.atomic_write_text(path, "the entry")
+
+
+def _want(path):
+    return str(files.build_once(path, _build_slowly))
+
+
+def test_build_once_builds_a_cache_entry_once_for_concurrent_processes(tmp_path):
+    """Two processes (parallel jobs, test workers) that want the same missing entry: one
+    builds it, the other waits and takes it; a later call builds nothing."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    path = tmp_path / "key" / "entry.bin"
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        list(pool.map(abs, [0, 0]))  # both workers up before they ask
+        got = list(pool.map(_want, [path, path]))
+    assert got == [str(path), str(path)]
+    assert path.read_text() == "the entry"
+    assert len((tmp_path / "key" / "builds.log").read_text().splitlines()) == 1
+    assert files.build_once(path, _build_slowly) == path
+    assert len((tmp_path / "key" / "builds.log").read_text().splitlines()) == 1
