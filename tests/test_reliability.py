@@ -144,8 +144,11 @@ def test_terminated_recording_cleans_its_temporary_file(tmp_path):
 # --- determinism across core counts ----------------------------------------------------
 
 def _smk(cwd: Path, cores: int, config: Path) -> None:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--directory", str(cwd), "--cores", str(cores), "--configfile", str(config)]
+    # Table 4 needs every run and its metrics, which is all that is compared: the figures
+    # and the report (most of the smoke workflow's time) are left out.
+    cmd = [sys.executable, "-m", "snakemake", "results/tables/table4.csv", "--snakefile",
+           str(REPO / "Snakefile"), "--directory", str(cwd), "--cores", str(cores),
+           "--configfile", str(config)]
     r = subprocess.run(cmd, capture_output=True, text=True,
                        env=dict(os.environ, PYTHONPATH=str(REPO)))
     assert r.returncode == 0, r.stderr[-2000:]
