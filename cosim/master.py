@@ -108,9 +108,9 @@ def cached_fmu(law: str, urdf_text: str, params, *, gravity_mps2: float | None =
     with stage_law_fmu(law, urdf_text, params=params, gravity_mps2=gravity_mps2) as staged:
         key = staged.fingerprint()[:_KEY_LEN]
         path = root / key / f"{law}.fmu"
-        if not path.is_file():
-            # write() renames a temporary file into place: concurrent builders are safe
-            staged.write(path)
+        # built by one process while the others that want it wait (parallel jobs, test
+        # workers); write() renames a temporary file into place
+        files.build_once(path, staged.write)
     _KEYS[memo] = key
     return path
 

@@ -24,7 +24,13 @@ from controllers import build_law, named_params
 from cosim.scenario import CIRCLE_FIELDS, Scenario
 from plant.disturbance import PaperDisturbance
 from plant.robot import GRAVITY_MPS2, TABLE2_ARM, SerialArm, generic_arm
-from plant.trajectory import CirclePath, JointReference, JointSineReference, paper_reference
+from plant.trajectory import (
+    PAPER_DURATION_S,
+    CirclePath,
+    JointReference,
+    JointSineReference,
+    paper_reference,
+)
 
 
 class StepRefused(RuntimeError):
@@ -75,7 +81,8 @@ def reference_for(scenario: Scenario, robot: SerialArm | Arm):
     fields say otherwise), else a joint-space sine."""
     if scenario.reference == "circle":
         custom = any(getattr(scenario, k) is not None for k in CIRCLE_FIELDS)
-        if scenario.ik_branch == "nearest" and scenario.duration_s <= 20.0 and not custom:
+        if (scenario.ik_branch == "nearest" and scenario.duration_s <= PAPER_DURATION_S
+                and not custom):
             return paper_reference()
         branch = None
         if scenario.ik_branch != "nearest":
@@ -83,8 +90,8 @@ def reference_for(scenario: Scenario, robot: SerialArm | Arm):
 
             shoulder, elbow = scenario.ik_branch.split("-")
             branch = IKBranch(shoulder, elbow)
-        return JointReference(circle_path(scenario), t1_s=max(20.0, scenario.duration_s),
-                              branch=branch)
+        return JointReference(circle_path(scenario),
+                              t1_s=max(PAPER_DURATION_S, scenario.duration_s), branch=branch)
     n = robot.n_dof
     return JointSineReference(center_rad=np.linspace(0.3, -0.3, n), amplitude_rad=0.4,
                               omega_rps=np.linspace(0.5, 1.2, n))

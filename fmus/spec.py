@@ -26,14 +26,17 @@ import casadi as cs
 
 from controllers.common import STEP_INPUTS, LawFunctions
 from controllers.params import LawParams
+from fmus.units import UNIT_DEFINITIONS  # noqa: F401 (fmus.spec.UNIT_DEFINITIONS)
+from plant.trajectory import PAPER_DURATION_S, PAPER_STEP_S
 
 # Bumped whenever the generated C, the glue or the model description changes meaning;
 # part of the FMU cache key (cosim/master.py) and of generationTool.
 CODEGEN_VERSION = "2"
 
 DEFAULT_START_S = 0.0
-DEFAULT_STOP_S = 20.0
-DEFAULT_STEP_S = 1e-3
+# the defaultExperiment of every FMU: the paper's experiment (one source, plant.trajectory)
+DEFAULT_STOP_S = PAPER_DURATION_S
+DEFAULT_STEP_S = PAPER_STEP_S
 
 INPUT_SIGNALS: tuple[tuple[str, str, str], ...] = (
     ("q", "rad", "measured position of joint {i}"),
@@ -57,21 +60,7 @@ OUTPUT_DESCRIPTIONS: dict[str, str] = {
 # Discrete outputs change only at fmi2DoStep (observer states); the others follow the inputs.
 DISCRETE_OUTPUTS = frozenset({"v2_hat", "delta_hat"})
 
-# FMI 2.0 units: name -> SI base-unit exponents.
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "rad/s2": {"rad": 1, "s": -2},
-    "rad/s3": {"rad": 1, "s": -3},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "N.m.s": {"kg": 1, "m": 2, "s": -1},
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "s": {"s": 1},
-    "1/s": {"s": -1},   # CTC's K_d (rad/s^2 per rad/s)
-    "1/s2": {"s": -2},  # CTC's K_p (rad/s^2 per rad)
-}
+# The units (their definitions and how they are written): fmus.units
 
 # Parameter fields whose Python name is also a signal name (structured-name clash).
 PARAMETER_RENAMES = {"q": "q_exp"}

@@ -223,3 +223,20 @@ def test_only_some_studies_dry_run(tmp_path):
     assert _simulate_jobs(r) == len(study["laws"]) * len(study["scales"])  # one IC, one set
     out = r.stdout + r.stderr
     assert "rule report:" in out and "rule paper_figures:" not in out
+
+
+def test_the_removed_seed_key_reads_old_files_and_refuses_a_value_that_did_nothing():
+    """`seed` was a scenario key nothing read: seed 0 (what every recording and config had
+    unless set) is dropped, so old recordings and configs still load into the same scenario;
+    any other seed is refused, naming the key, rather than rerunning every run unchanged."""
+    from cosim.scenario import Scenario, ScenarioError
+
+    old = dict(Scenario(duration_s=2.0).to_dict(), seed=0)
+    assert Scenario.from_dict(old) == Scenario(duration_s=2.0)
+    assert "seed" not in Scenario().to_dict()
+    with pytest.raises(ScenarioError, match=r"^defaults\.seed: 5 has no effect"):
+        Scenario.from_dict(dict(old, seed=5), where="defaults")
+    config = load_config(SMOKE)
+    expand(deep_merge(config, {"defaults": {"seed": 0}}))
+    with pytest.raises(SweepError, match=r"seed: 5 has no effect"):
+        expand(deep_merge(config, {"defaults": {"seed": 5}}))

@@ -47,6 +47,7 @@ from fmus.system.model import (
 )
 from fmus.system.schema import NS, OMS_ANNOTATION, validate_xml
 from fmus.system.schema import q as _q
+from fmus.units import add_unit, base_of
 
 METADATA = "resources/fxsmc-system.json"
 SSD = "SystemStructure.ssd"
@@ -167,18 +168,8 @@ def ssd_tree(system: ResolvedSystem, ssv_source: str) -> etree._Element:
     if used_units:
         units_el = etree.SubElement(root, _q("ssd", "Units"))
         for name in used_units:
-            u = units[name]
-            uel = etree.SubElement(units_el, _q("ssc", "Unit"), name=name)
-            base = etree.SubElement(uel, _q("ssc", "BaseUnit"))
-            if u.baseUnit is not None:
-                for attr in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
-                    val = getattr(u.baseUnit, attr, 0)
-                    if val:
-                        base.set(attr, str(int(val)))
-                if float(u.baseUnit.factor) != 1.0:
-                    base.set("factor", repr(float(u.baseUnit.factor)))
-                if float(u.baseUnit.offset) != 0.0:
-                    base.set("offset", repr(float(u.baseUnit.offset)))
+            add_unit(etree.SubElement, units_el, name, base_of(units[name]) or {},
+                     qualify=lambda tag: _q("ssc", tag))
     etree.SubElement(root, _q("ssd", "DefaultExperiment"),
                      startTime=repr(float(spec.start_time_s)),
                      stopTime=repr(float(spec.stop_time_s)))
