@@ -1,4 +1,4 @@
-"""Parameter sets of the three laws, and the rules they must obey.
+"""Parameter sets of the registered laws, and the rules they must obey.
 
 A parameter set is a frozen dataclass whose fields are scalars or per-joint tuples. It
 flattens to a vector `theta` (the last input of every step function) with names such as
@@ -39,7 +39,7 @@ from controllers.rules import (  # noqa: F401 - the rule machinery's names, impo
 )
 
 # ---------------------------------------------------------------------------------------
-# The three parameter sets. Field order = theta order = FMU parameter order.
+# The laws' parameter classes. Field order = theta order = FMU parameter order.
 
 _POS = "must be > 0"
 

@@ -85,6 +85,11 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
     # a bad gain is named once, as gains.<law>.<name>, not again by every study it reaches
     config = {**config, "gains": gains}
     defaults = dict(config.get("defaults", {}))
+    if "seed" in defaults:  # the removed key: checked once, as defaults.seed, not per study
+        try:
+            Scenario.from_dict({"seed": defaults.pop("seed")}, where="defaults")
+        except ScenarioError as exc:
+            problems += exc.problems
     ics = config.get("initial_conditions", {}) or {}
     for name in ics:
         if name in BUILTIN_ICS:

@@ -1,4 +1,4 @@
-"""The report's animation: the three laws' arms, overlaid, moving along the reference.
+"""The report's animation: every registered law's arm, overlaid, moving along the reference.
 
     anim = arm_animation({"FxNTSMC": path, ...}, pset="paper")   # None if no frames at all
     html = anim["svg_strip"]     # still frames for readers without JavaScript

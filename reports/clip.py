@@ -1,4 +1,4 @@
-"""A short clip of the paper case for slides and the README: the three laws' arms, overlaid,
+"""A short clip of the paper case for slides and the README: the laws' arms, overlaid,
 along the reference, as an animated GIF (matplotlib's animation writer through Pillow, which
 matplotlib already depends on).
 

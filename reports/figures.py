@@ -152,7 +152,7 @@ def log_floor(series) -> float:
 
 
 def fig5_path3d(runs: Mapping[str, Mapping], stem, pset: str = "paper") -> list[Path]:
-    """The reference circle and the tool paths of the three laws (Figure 5).
+    """The reference circle and the tool paths of the laws (Figure 5).
 
     The laws' paths coincide for most of the run, so each is told apart by colour, line
     style, width (NFTSMC1 wide and translucent underneath) and its marker every
@@ -307,7 +307,7 @@ def _clip_note(ax, lo, hi, extremes) -> None:
 
 def fig8_torques(runs, stem, zoom_s: tuple[float, float] = (5.0, 5.1),
                  pset: str = "paper") -> list[Path]:
-    """Torques of the three laws: the whole run as the min-max envelope and the mean over
+    """Torques of the laws: the whole run as the min-max envelope and the mean over
     100 ms windows, and a 100 ms zoom that shows the chattering step by step (Figure 8).
 
     The y range of each joint is the 0.5-99.5 % percentiles of all the laws' torques (the

@@ -29,15 +29,15 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
     ("fig4", "Figure 4", "True lumped uncertainty δ = p̈ − (Zu + A), from the plant's true "
      "acceleration, and the FxDO's estimate δ̂ (FxNTSMC, paper gains), and below each joint "
      "the error δ̂ − δ with its RMS over [2, 20] s (the observer verdict's numerator)."),
-    ("fig5", "Figure 5", "Reference circle and the tool paths of the three laws from p(0) = "
+    ("fig5", "Figure 5", "Reference circle and the tool paths of the laws from p(0) = "
      "(−1.6, −1, −0.5) rad (paper gains): NFTSMC1 wide and translucent under NFTSMC2's "
      "dashes, each law's marker along its path, the common start as a star."),
-    ("fig6", "Figure 6", "Tool-point errors e_x, e_y, e_z of the three laws (paper gains); "
+    ("fig6", "Figure 6", "Tool-point errors e_x, e_y, e_z of the laws (paper gains); "
      "right: |e| over Table 4's window on a log scale as its RMS (line) and min-max (band) "
      "per 50 ms, FxNTSMC drawn lowest (NFTSMC2 dashed)."),
-    ("fig7", "Figure 7", "Joint errors of the three laws (paper gains); right: |e| over "
+    ("fig7", "Figure 7", "Joint errors of the laws (paper gains); right: |e| over "
      "Table 4's window on a log scale, per 50 ms as in Figure 6."),
-    ("fig8", "Figure 8", "Control torques of the three laws (paper gains): over the whole run "
+    ("fig8", "Figure 8", "Control torques of the laws (paper gains): over the whole run "
      "the mean and the min-max band per 100 ms, and a 100 ms zoom that shows the switching "
      "(chattering) of each law step by step; the y range is the 0.5–99.5 % percentiles (what "
      "it clips, e.g. the first milliseconds' spike, is named in the panel); the legend gives "

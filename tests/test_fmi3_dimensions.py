@@ -25,11 +25,12 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
+from controllers.params import LAWS
 from fmus.build import build_component_fmu, build_fmu
 from fmus.session import FMUSession
 from tests.fmu_host import support
 
-WHICH = ("FxNTSMC", "NFTSMC1", "NFTSMC2", "plant", "reference")
+WHICH = (*LAWS, "plant", "reference")  # every registered law, CTC included
 OK, ERROR = 0, 3
 
 
@@ -37,9 +38,9 @@ OK, ERROR = 0, 3
 def fmus3(tmp_path_factory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("fmi3-dimensions")
     urdf = support.urdf_text(3)
-    out = {law: build_fmu(law, urdf, d / f"{law}.fmu", fmi_version=3) for law in WHICH[:3]}
+    out = {law: build_fmu(law, urdf, d / f"{law}.fmu", fmi_version=3) for law in LAWS}
     out.update({c: build_component_fmu(c, urdf, d / f"{c}.fmu", fmi_version=3)
-                for c in WHICH[3:]})
+                for c in WHICH[len(LAWS):]})
     return out
 
 

@@ -238,5 +238,9 @@ def test_the_removed_seed_key_reads_old_files_and_refuses_a_value_that_did_nothi
         Scenario.from_dict(dict(old, seed=5), where="defaults")
     config = load_config(SMOKE)
     expand(deep_merge(config, {"defaults": {"seed": 0}}))
-    with pytest.raises(SweepError, match=r"seed: 5 has no effect"):
+    with pytest.raises(SweepError) as exc:
         expand(deep_merge(config, {"defaults": {"seed": 5}}))
+    # once, as the key the user wrote, not once per study
+    assert [p for p in exc.value.problems if "seed" in p] == [
+        p for p in exc.value.problems if p.startswith("defaults.seed: 5 has no effect")]
+    assert len([p for p in exc.value.problems if "seed" in p]) == 1

@@ -8,8 +8,8 @@ additionalProperties: false
 required: [results, defaults, studies]
 $defs:
   # The registry (controllers.params.PARAM_CLASSES) is the one list of the laws and of the
-  # parameter sets: cosim.sweep.load_schema sets these two enums from it when it loads this
-  # file, so a registered law needs no edit here.
+  # parameter sets: cosim.config_schema.load_schema sets these two enums from it when it
+  # loads this file, so a registered law needs no edit here.
   law: {type: string, description: "a registered law (controllers.params.LAWS)"}
   param_set: {type: string, description: "a named set (controllers.params.PARAM_SETS)"}
   overrides:

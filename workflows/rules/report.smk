@@ -119,7 +119,7 @@ rule report:
         "../scripts/report.py"
 
 
-# A short clip of the paper case (the arms of the three laws, from the recordings' /tf frames).
+# A short clip of the paper case (the arms of every registered law, from the recordings' /tf frames).
 if set_mcaps("paper"):
 
     rule paper_clip:
