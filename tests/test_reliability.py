@@ -77,7 +77,8 @@ def test_every_config_is_accepted_and_runnable_or_rejected_with_messages(cfg):
     except SweepError as exc:
         assert exc.problems and all(isinstance(p, str) and p for p in exc.problems)
         for p in exc.problems:  # every message names where the problem is
-            assert p.startswith(("config ", "studies.", "initial_conditions.")), p
+            assert p.startswith(("config ", "studies.", "initial_conditions.", "gains.",
+                                 "defaults.")), p
         return
     assert runs  # accepted: every run has a valid scenario and parameter set
     from cosim.loop import law_params
@@ -96,7 +97,7 @@ def test_every_config_is_accepted_and_runnable_or_rejected_with_messages(cfg):
     (lambda c: c["gains"].update(FxNTSMC={"eta": 4.0}), "eta must be a positive odd integer"),
     (lambda c: c["gains"].update(FxNTSMC={"q": 5.0, "eta": 3.0}), "1 < eta/q < 2"),
     (lambda c: c["gains"].update(FxNTSMC={"beta": 2.0}), "beta > 2"),
-    (lambda c: c["defaults"].update(lawz=1), "Additional properties are not allowed ('lawz'"),
+    (lambda c: c["defaults"].update(lawz=1), "config defaults.lawz: unknown key"),
     (lambda c: c["studies"]["paper_case"].update(laws=["PID"]), "'PID' is not one of"),
 ])
 def test_config_rule_messages(mutate, fragment):
