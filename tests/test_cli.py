@@ -274,6 +274,7 @@ def test_run_rejects_a_bad_urdf_or_a_mismatched_fmu(tmp_path, arm6_urdf):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.urdf", "fmu3"]
 
 
+@pytest.mark.slow  # a timed sweep: run by .ci/run
 def test_bench_sweep_shows_progress_per_finished_job():
     """`fxsmc bench` times whole sweeps through Snakemake: it reports each finished job (and
     the runs among them) as Snakemake finishes it, instead of minutes of silence."""

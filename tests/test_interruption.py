@@ -46,6 +46,10 @@ from mcap.reader import make_reader
 
 from cosim.recording import RUN_RECORD, RecordingError, read_metadata, read_run
 
+# Every test here interrupts and resumes real workflows (~8 min in all): out of the default
+# suite, run by .ci/run.
+pytestmark = pytest.mark.slow
+
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 # Four short runs (2 laws x 2 scales), so that a kill can find runs finished, one running

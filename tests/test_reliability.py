@@ -69,6 +69,7 @@ def configs(draw):
     return cfg
 
 
+@pytest.mark.slow  # 200 hypothesis configs, ~3.5 min: run by .ci/run
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(cfg=configs())
 def test_every_config_is_accepted_and_runnable_or_rejected_with_messages(cfg):
@@ -155,6 +156,7 @@ def _smk(cwd: Path, cores: int, config: Path) -> None:
     assert r.returncode == 0, r.stderr[-2000:]
 
 
+@pytest.mark.slow  # two sweeps: run by .ci/run
 def test_same_results_with_one_and_two_cores(tmp_path):
     cfg = tmp_path / "smoke.yaml"
     cfg.write_text(yaml.safe_dump(SMOKE))

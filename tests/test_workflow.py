@@ -106,6 +106,7 @@ def test_sweep_names_every_problem():
     assert "unknown initial condition 'nowhere'" in text
 
 
+@pytest.mark.slow  # a whole smoke workflow three times: run by .ci/run
 def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
     cfg = tmp_path / "smoke.yaml"
     shutil.copy(REPO / "workflows/smoke.yaml", cfg)
@@ -144,6 +145,7 @@ def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
     assert "runs/NFTSMC2/paper-K26/paper/s0.2/run.mcap" in out  # the one simulate job
 
 
+@pytest.mark.slow  # a sweep: run by .ci/run
 def test_a_diverging_run_is_reported_and_the_sweep_goes_on(tmp_path):
     """NFTSMC2 with K2 = 5000 at h = 1 ms is unstable (K2 h = 5 > 2): it must stop cleanly,
     be recorded with its status, listed in the report, and not stop the workflow."""
