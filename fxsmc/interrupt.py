@@ -9,8 +9,9 @@ Python. Python's default is a KeyboardInterrupt traceback per job (often from in
 import or matplotlib, tens of lines each); Snakemake reports each job's end anyway. Here a
 job says in one line that it was interrupted and exits with 130 (128 + SIGINT, as a shell
 does). Its outputs were never renamed into place (plant.files writes them to temporary
-files, removed on the way out), and the workflow marks incomplete outputs for a rerun
-(workflows/rules/common.smk), so the same command again redoes the job. This module imports
+files, removed on the way out), and the workflow's default profile redoes a job whose
+outputs Snakemake marked incomplete (profiles/default/config.yaml: rerun-incomplete), so the
+same command again redoes the job. This module imports
 nothing heavy, so that it is in place before the step's imports begin.
 """
 
