@@ -45,7 +45,13 @@ def eq28_holds(kappa1: float, kappa2: float, lam: float) -> bool:
     if kappa1 <= 0.0:
         return False
     if kappa1 <= 2.0 * math.sqrt(lam):
-        return kappa2 > kappa1**2 / 4.0 + 4.0 * lam**2 / kappa1**2
+        try:
+            bound = kappa1**2 / 4.0 + 4.0 * lam**2 / kappa1**2
+        except (OverflowError, ZeroDivisionError):
+            # IEEE arithmetic, as the FMU's C: kappa1**2 that underflows to 0 or lam**2 that
+            # overflows makes the bound inf (Python's floats raise instead)
+            bound = math.inf
+        return kappa2 > bound
     return kappa2 > 2.0 * lam
 
 

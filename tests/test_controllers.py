@@ -247,3 +247,13 @@ def test_eq28_warning_names_the_bound():
                                              r"Eq. 28 for lambda = 100") as record:
         FxNTSMCParams(lam=100.0)
     assert len(record) == 3  # one message per joint
+
+
+def test_eq28_is_judged_in_ieee_arithmetic_at_the_float_limits():
+    """kappa1**2 that underflows (5e-324) or lam**2 that overflows gives an infinite bound,
+    as the FMU's C does, not a ZeroDivisionError/OverflowError (found by the FMU fuzzing)."""
+    from controllers.rules import eq28_holds
+
+    assert eq28_holds(5e-324, 180.0, 13.0) is False
+    assert eq28_holds(1.0, 1e300, 1e200) is False
+    assert eq28_holds(1.0, 1e5, 13.0) is True  # 1/4 + 676 < 1e5: the ordinary case holds

@@ -686,9 +686,9 @@ def expected_violations(law: str, theta) -> tuple[list[str], list[str]]:
         # judge Eq. 28 in IEEE arithmetic, as the FMU does
         from unittest import mock
 
-        import controllers.params as params_module
+        import controllers.rules as rules_module
 
-        with mock.patch.object(params_module, "eq28_holds", _eq28_holds_ieee):
+        with mock.patch.object(rules_module, "eq28_holds", _eq28_holds_ieee):
             return violations(p)
 
 
