@@ -28,7 +28,7 @@ tables and glue, the FMI headers, modelDescription.xml; no compiler run) and has
 flags and the compiler's version (`fmus.build.StagedFMU.fingerprint`), so an edited law is
 a new key and a new build. Where: `$FXSMC_FMU_CACHE`, else
 `<repo>/results/fmus/cache` in a source checkout, else `~/.cache/fxsmc/fmus` (the one rule
-of `plant.files.cache_dir`, shared with the native plant loop), one directory `<key>/` per
+of `filerules.cache_dir`, shared with the native plant loop), one directory `<key>/` per
 FMU holding `<Law>.fmu`.
 """
 
@@ -39,9 +39,9 @@ from pathlib import Path
 
 import numpy as np
 
+import filerules as files
 from cosim.parts import StepRefused
 from cosim.scenario import Scenario
-from plant import files
 
 CACHE_ENV = "FXSMC_FMU_CACHE"
 

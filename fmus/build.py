@@ -30,6 +30,7 @@ from pathlib import Path
 
 from controllers import PARAM_CLASSES, LawParams, build_law, named_params
 from controllers.params import ParameterError
+from filerules import atomic_output
 from fmus.codegen import (
     FMI2_HEADERS,
     GLUE_DIR,
@@ -40,7 +41,6 @@ from fmus.codegen import (
 )
 from fmus.model_description import documentation_html, model_description_xml
 from fmus.spec import CODEGEN_VERSION, FMUSpec, make_spec
-from plant.files import atomic_output
 from plant.robot import GRAVITY_MPS2
 
 CFLAGS = ("-std=c99", "-O2", "-fno-fast-math", "-ffp-contract=off", "-fPIC",

@@ -84,7 +84,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         return _fail("build", f"--params {args.params} is for --law; the {args.component} "
                               f"FMU's parameters are its own (see its modelDescription)")
     params = args.params or "paper"
-    from plant.files import source_folder_problem
+    from filerules import source_folder_problem
 
     if source_folder_problem("--out", out_dir):
         return _fail("build", source_folder_problem("--out", out_dir))

@@ -351,7 +351,7 @@ def main_bench(json_path: str | None, repeats: int, sweep: bool,
                     sweep_studies=sweep_studies, mc=mc, mc_samples=mc_samples)
     print(table(res))
     if json_path:
-        from plant.files import atomic_write_text
+        from filerules import atomic_write_text
 
         atomic_write_text(json_path, json.dumps(res, indent=1) + "\n")
         print(f"wrote {json_path}")

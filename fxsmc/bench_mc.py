@@ -58,7 +58,7 @@ def mc_bench(samples: int | None = None, *, log=print) -> dict:
     import yaml
 
     from cosim.monte_carlo import study_from_config
-    from plant.files import atomic_write_text
+    from filerules import atomic_write_text
 
     cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
     study_cfg = dict(cfg["studies"]["monte_carlo"])

@@ -82,7 +82,7 @@ def _mat_dict(frames: dict) -> dict:
 
 def cmd_export(args: argparse.Namespace) -> int:
     from cosim.recording import RecordingError, read_run
-    from plant.files import atomic_output
+    from filerules import atomic_output
 
     fmt = args.format.lower()
     if fmt not in FORMATS:

@@ -8,7 +8,7 @@ Ctrl-C sends SIGINT to every process of the terminal's group: Snakemake and each
 Python. Python's default is a KeyboardInterrupt traceback per job (often from inside an
 import or matplotlib, tens of lines each); Snakemake reports each job's end anyway. Here a
 job says in one line that it was interrupted and exits with 130 (128 + SIGINT, as a shell
-does). Its outputs were never renamed into place (plant.files writes them to temporary
+does). Its outputs were never renamed into place (filerules writes them to temporary
 files, removed on the way out), and the workflow's default profile redoes a job whose
 outputs Snakemake marked incomplete (profiles/default/config.yaml: rerun-incomplete), so the
 same command again redoes the job. This module imports

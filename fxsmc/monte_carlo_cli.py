@@ -6,7 +6,7 @@
 The study is the config's `studies.monte_carlo` (default: the checkout's
 workflows/config.yaml; its distributions, uncertainty scale, initial condition, defaults and
 gains), with the laws, sets, sample count, seed and duration the options give. Each sample
-is the workflow's own step (`fxsmc.monte_carlo_steps.run_sample`: the same scenario, the same
+is the workflow's own step (`fxsmc.monte_carlo_sample_step.run_sample`: the same scenario, the same
 file), so sample i here is sample i of the workflow with the same study: written to
 DIR/monte_carlo/<law>/<set>/sample<i:05d>.json, then DIR/monte_carlo.csv and
 DIR/monte_carlo_summary.csv / .md (reports.monte_carlo), the summary printed. One progress
@@ -53,7 +53,7 @@ def add_parser(sub) -> None:
 def _config(args: argparse.Namespace) -> dict:
     from cosim.monte_carlo import MONTE_CARLO_STUDY
     from cosim.sweep import load_config
-    from plant.files import REPO_ROOT
+    from filerules import REPO_ROOT
 
     path = Path(args.config) if args.config else REPO_ROOT / "workflows" / "config.yaml"
     if not path.is_file():
@@ -82,8 +82,8 @@ def _config(args: argparse.Namespace) -> dict:
 
 def cmd_monte_carlo(args: argparse.Namespace) -> int:
     from cosim.monte_carlo import MonteCarloError, study_from_config
-    from fxsmc.monte_carlo_steps import run_sample, sample_json
-    from plant.files import atomic_write_text
+    from filerules import atomic_write_text
+    from fxsmc.monte_carlo_sample_step import run_sample, sample_json
     from reports.metrics import TABLE4_WINDOW_S
     from reports.monte_carlo import summary_markdown, write_samples_table, write_summary
 

@@ -112,7 +112,7 @@ def scenario_from_args(args: argparse.Namespace):
 
 
 def _check_out(out) -> None:
-    from plant.files import source_folder_problem
+    from filerules import source_folder_problem
 
     problem = source_folder_problem("--out", out)
     if problem:
@@ -236,7 +236,7 @@ def system_build_step(scenario_json: str, out_dir: str | Path, log: str | Path,
 
     from cosim.scenario import Scenario
     from cosim.system_build import build_system
-    from plant.files import append_log
+    from filerules import append_log
 
     scenario = replace(Scenario.from_dict(json.loads(scenario_json)), plant="reference",
                        via="fmu")
@@ -249,7 +249,7 @@ def system_build_step(scenario_json: str, out_dir: str | Path, log: str | Path,
 def system_run_step(system: str | Path, schedule: str, out: str | Path, log: str | Path,
                     encoding: str = "json") -> None:
     """`fxsmc system run SYSTEM --schedule S --out OUT`; a refusal or failure raises."""
-    from plant.files import append_log
+    from filerules import append_log
 
     parser = argparse.ArgumentParser(prog="fxsmc")
     add_parser(parser.add_subparsers(dest="command", required=True))

@@ -12,7 +12,7 @@ class UsageError(Exception):
 
 def check_out(option: str, path) -> None:
     """UsageError when an output `path` lies in one of the project's source folders."""
-    from plant.files import source_folder_problem
+    from filerules import source_folder_problem
 
     problem = source_folder_problem(option, path)
     if problem:

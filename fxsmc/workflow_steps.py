@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from cosim.scenario import Scenario
-from plant.files import append_log as _log
+from filerules import append_log as _log
 
 
 def _shown(path: str | Path | None) -> str:
@@ -71,8 +71,8 @@ def fmu_build_step(law: str, urdf: str | Path, out: str | Path, log: str | Path,
 
 def fmu_validate_step(fmu: str | Path, out: str | Path, log: str | Path) -> None:
     """fmpy's validation plus our own checks; a problem fails the job (and every run)."""
+    from filerules import atomic_write_text
     from fmus.validate import check_fmu
-    from plant.files import atomic_write_text
 
     report = check_fmu(fmu)
     _log(log, report.text())

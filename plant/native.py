@@ -14,7 +14,7 @@ The library links against the pybullet extension module by path (with an rpath),
 calls the very Bullet code that `import pybullet` runs, and is loaded into the process that
 has imported pybullet (one copy of the module). It is built with the system C compiler
 ($CC, else gcc, else cc) into `$FXSMC_NATIVE_CACHE`, else `<repo>/results/native/` in a
-source checkout, else `~/.cache/fxsmc/native` (`plant.files.cache_dir`), under a
+source checkout, else `~/.cache/fxsmc/native` (`filerules.cache_dir`), under a
 key hashing the C source, the flags and the pybullet module (path, version, size, mtime):
 another pybullet means another build. Builds go to a temporary file that is renamed into
 place, so concurrent processes may build at the same time.
@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plant.files import atomic_output, build_once, cache_dir
+from filerules import atomic_output, build_once, cache_dir
 
 SOURCE = Path(__file__).with_name("_native_plant.c")
 CACHE_ENV = "FXSMC_NATIVE_CACHE"
@@ -72,7 +72,7 @@ class NativeError(RuntimeError):
 
 def default_cache_dir() -> Path:
     """$FXSMC_NATIVE_CACHE; else results/native/ of the source checkout this module is in;
-    else (an installed package) ~/.cache/fxsmc/native (`plant.files.cache_dir`)."""
+    else (an installed package) ~/.cache/fxsmc/native (`filerules.cache_dir`)."""
     return cache_dir(env=CACHE_ENV, checkout="results/native", user="native")
 
 

@@ -15,7 +15,7 @@ import math
 import os
 from pathlib import Path
 
-from plant.files import atomic_write_text
+from filerules import atomic_write_text
 from plant.robot import Link, SerialArm
 
 _RADIUS_M = 0.05

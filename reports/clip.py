@@ -24,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 
-from plant.files import atomic_write_bytes  # noqa: E402
+from filerules import atomic_write_bytes  # noqa: E402
 from reports.animation import arm_animation  # noqa: E402
 
 CLIP_S: Final = None  # the whole run; a number: its first CLIP_S seconds
@@ -88,7 +88,7 @@ def clip_step(mcaps: dict[str, str], out: str, log: str, clip_s: float | None = 
               ) -> None:
     """The workflow's step: mcaps '<law>/paper' -> recording; clip_s: the config's
     `figures: {clip_s: S}` (None: the whole run)."""
-    from plant.files import append_log
+    from filerules import append_log
 
     runs = {k.split("/")[0]: p for k, p in mcaps.items()}
     path = paper_clip(runs, out, clip_s=clip_s)

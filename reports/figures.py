@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from controllers.params import LAWS  # noqa: E402
-from plant.files import atomic_write_bytes  # noqa: E402
+from filerules import atomic_write_bytes  # noqa: E402
 from reports.numbers import fmt_number  # noqa: E402
 
 

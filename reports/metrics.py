@@ -213,7 +213,7 @@ def metrics_from_mcap(path: str | Path,
 def with_fallback(compute, duration_s, log) -> dict[str, Any]:
     """compute(window) over Table 4's window; a run too short for it uses its last 80 %
     (said in the log, and in window_s). duration_s() gives the run's duration (s)."""
-    from plant.files import append_log
+    from filerules import append_log
 
     try:
         return compute(TABLE4_WINDOW_S)
@@ -229,7 +229,7 @@ def write_metrics(m: dict[str, Any], out, log, shown: str | None = None) -> None
     it as `shown` (default: `out` as given)."""
     import json
 
-    from plant.files import append_log, atomic_write_text
+    from filerules import append_log, atomic_write_text
 
     atomic_write_text(out, json.dumps(m, indent=1, allow_nan=False) + "\n")
     append_log(log, f"{m['status']}: wrote {out if shown is None else shown}")

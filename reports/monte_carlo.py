@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from plant.files import atomic_write_text
+from filerules import atomic_write_text
 from reports.tables import fmt_number, joint_indices
 
 SUCCESS_RULE = ("success: the run completed and every joint settled, |e_i| ≤ 1e-3 rad from "

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from plant.files import append_log as _log
+from filerules import append_log as _log
 
 
 def metrics_step(mcap: str, out: str, log: str) -> None:

@@ -14,7 +14,7 @@ from typing import Any
 import jinja2
 import pandas as pd
 
-from plant.files import atomic_write_text
+from filerules import atomic_write_text
 from reports.claims import all_verdicts
 from reports.deviations import DEVIATIONS
 from reports.monte_carlo_report import monte_carlo_section

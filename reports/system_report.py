@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from plant.files import append_log, atomic_write_text
+from filerules import append_log, atomic_write_text
 from reports.paper_values import TABLE4_COLUMNS, TABLE4_UNITS
 from reports.tables import fmt_number
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from controllers.params import LAWS
-from plant.files import atomic_write_text
+from filerules import atomic_write_text
 from reports.numbers import (  # noqa: F401  (re-exported: the tables' format)
     _finite,
     column_is_scientific,

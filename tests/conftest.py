@@ -49,7 +49,7 @@ def _shared_cache(tmp_path_factory, name: str):
     """A cache directory of this test session. Under pytest-xdist every worker has its own
     temporary directory below one per-run root: the caches live in that root, so the
     workers share them and an FMU or the native loop is built once per run, not once per
-    worker (`plant.files.build_once` makes the others wait for the first builder)."""
+    worker (`filerules.build_once` makes the others wait for the first builder)."""
     if os.environ.get("PYTEST_XDIST_WORKER"):
         root = tmp_path_factory.getbasetemp().parent / name
         root.mkdir(exist_ok=True)

@@ -3,11 +3,12 @@
 Layers, bottom to top (a module may import its own package and the packages of lower
 layers, nothing else):
 
-    0  plant, controllers   (side by side: neither imports the other)
-    1  fmus
-    2  cosim
-    3  reports
-    4  fxsmc                (the command line and the workflow's step functions)
+    0  filerules            (the file rules: atomic outputs, caches, log lines)
+    1  plant, controllers   (side by side: neither imports the other)
+    2  fmus
+    3  cosim
+    4  reports
+    5  fxsmc                (the command line and the workflow's step functions)
 
 Every import counts, also those inside functions (a lazy import is still a dependency).
 `test_an_upward_import_is_caught` feeds the checker synthetic modules with an upward, a
@@ -23,7 +24,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-LAYERS = {"plant": 0, "controllers": 0, "fmus": 1, "cosim": 2, "reports": 3, "fxsmc": 4}
+LAYERS = {"filerules": 0, "plant": 1, "controllers": 1, "fmus": 2, "cosim": 3, "reports": 4,
+          "fxsmc": 5}
 MAX_LINES = 420  # "about 400": a module a person can hold in their head
 
 
@@ -88,6 +90,8 @@ def test_no_import_against_the_layer_order():
     ("controllers", "import plant.robot as r\n", "sideways"),
     ("fmus", "from fxsmc import bench\n", "upward"),
     ("cosim", "from . import loop\n", "relative"),
+    ("filerules", "from plant.robot import ROBOT\n", "upward"),
+    ("plant", "from filerules import atomic_write_text\nimport reports.figures\n", "upward"),
 ])
 def test_an_upward_import_is_caught(package, source, expected):
     found = violations(package, "synthetic.py", source)
@@ -96,8 +100,8 @@ def test_an_upward_import_is_caught(package, source, expected):
 
 @pytest.mark.parametrize("package, source", [
     ("fxsmc", "from reports.metrics import metrics_from_mcap\nimport cosim.loop\n"),
-    ("reports", "from cosim.recording import read_run\nfrom plant.files import append_log\n"),
-    ("fmus", "from controllers import build_law\nfrom plant.files import atomic_output\n"),
+    ("reports", "from cosim.recording import read_run\nfrom filerules import append_log\n"),
+    ("fmus", "from controllers import build_law\nfrom filerules import atomic_output\n"),
     ("cosim", "import numpy as np\nfrom cosim.scenario import Scenario\n"),
 ])
 def test_downward_and_own_imports_pass(package, source):
@@ -145,6 +149,25 @@ def test_modules_stay_small_or_say_why():
         if n > MAX_LINES and not re.search(r"\bindivisible\b", doc):
             big.append(f"{path.relative_to(REPO)}: {n} lines")
     assert not big, "\n".join(big)
+
+
+def test_step_modules_are_named_for_what_they_do_once():
+    """A workflow step module (`*_step.py`, `*_steps.py`) has a name no other package uses:
+    `reports/monte_carlo_steps.py` (the tables and figures) and `fxsmc/monte_carlo_steps.py`
+    (one sample simulated) once shared a name across two layers."""
+    homes = {}
+    for _pkg, path in project_modules():
+        if path.stem.endswith(("_step", "_steps")):
+            homes.setdefault(path.name, []).append(str(path.relative_to(REPO)))
+    assert homes and not {n: h for n, h in homes.items() if len(h) > 1}, homes
+
+
+def test_the_file_rules_are_a_package_of_their_own():
+    """The file rules are no physics: they live in the bottom package, not in plant/."""
+    assert not (REPO / "plant" / "files.py").exists()
+    for _pkg, path in project_modules():
+        for _line, name in imported_modules(path.read_text()):
+            assert name != "plant.files", path
 
 
 def test_workflow_scripts_call_the_top_layer_only():
@@ -198,8 +221,8 @@ def test_log_lines_and_atomic_writes_are_written_once():
             if isinstance(node, ast.FunctionDef) and node.name in (
                     "_log", "append_log", "atomic_write_bytes", "atomic_write_text"):
                 defs.setdefault(node.name, []).append(str(path.relative_to(REPO)))
-    assert defs == {"append_log": ["plant/files.py"], "atomic_write_bytes": ["plant/files.py"],
-                    "atomic_write_text": ["plant/files.py"]}
+    home = ["filerules/__init__.py"]
+    assert defs == {"append_log": home, "atomic_write_bytes": home, "atomic_write_text": home}
 
 
 @pytest.mark.parametrize("name, home", [

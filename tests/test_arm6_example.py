@@ -61,7 +61,7 @@ def test_urdf_dof_rejects_bad_values(tmp_path, args, fragment):
 ])
 def test_outputs_inside_a_source_folder_are_refused(cmd):
     """`--out fmus` wrote the FMU into the package `fmus/` itself."""
-    from plant.files import REPO_ROOT
+    from filerules import REPO_ROOT
 
     before = sorted(p.name for p in (REPO_ROOT / cmd[-1].split("/")[0]).iterdir())
     r = _fxsmc(*cmd, cwd=REPO_ROOT)

@@ -1,4 +1,4 @@
-"""plant.files: outputs honour the umask, atomic writes leave nothing behind, one cache rule.
+"""filerules: outputs honour the umask, atomic writes leave nothing behind, one cache rule.
 
 Every output is compared with what a plain `open(path, "w")` gives under the same umask
 (the independent computation); 0o027 is used because it differs both from mkstemp's 0600
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from plant import files
+import filerules as files
 from plant.robot import TABLE2_ARM
 from plant.urdf import write_urdf, write_urdf_file
 

@@ -31,7 +31,7 @@ from plant.native import CACHE_ENV as NATIVE_CACHE_ENV
 from tests.fmu_host import support
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("controllers", "cosim", "fmus", "fxsmc", "plant", "reports")
+PACKAGES = ("controllers", "cosim", "filerules", "fmus", "fxsmc", "plant", "reports")
 SURFACE = 'return de + a * e + b * sig(e, p["omega2"])'
 EDITED = 'return de + 2.5 * a * e + b * sig(e, p["omega2"])'  # a steeper linear term
 DURATION_S = 0.5

@@ -64,7 +64,7 @@ CONFIG["results"] = "results"  # the paths below (the smoke config's own is resu
 RUNS = [f"results/runs/{law}/paper/paper/s{s}/run.mcap"
         for law in ("FxNTSMC", "NFTSMC2") for s in ("0.1", "0.2")]
 MCAP_TMP_RE = re.compile(r"\.run\.mcap\.tmp-\w+")  # cosim.recording's temporary file
-TMP_RE = re.compile(rf"{MCAP_TMP_RE.pattern}|\.metrics\.json\.\w+\.tmp")  # + plant.files
+TMP_RE = re.compile(rf"{MCAP_TMP_RE.pattern}|\.metrics\.json\.\w+\.tmp")  # + filerules
 POLL_S = 0.01
 TIMEOUT_S = 120.0
 

@@ -21,7 +21,7 @@ def _fxsmc(*args: str, cwd=None) -> subprocess.CompletedProcess:
 def test_samples_are_the_workflows_and_a_summary_is_printed(tmp_path):
     from cosim.monte_carlo import study_from_config
     from cosim.sweep import load_config
-    from fxsmc.monte_carlo_steps import run_sample, sample_json
+    from fxsmc.monte_carlo_sample_step import run_sample, sample_json
 
     out = tmp_path / "mc"
     r = _fxsmc("monte-carlo", "--law", "NFTSMC2", "--samples", "2", "--seed", "3",

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 from reports import monte_carlo as MC
-from reports.monte_carlo_steps import mc_figures_step, mc_summary_step, mc_table_step
+from reports.monte_carlo_summary_steps import mc_figures_step, mc_summary_step, mc_table_step
 from tests import mc_samples as S
 
 SPECIAL = {("NFTSMC1", 3): {"status": "diverged"}, ("NFTSMC2", 5): {"never": (2,)},

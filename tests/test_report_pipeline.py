@@ -36,19 +36,40 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
-# plant.files is the bottom layer's file utility (atomic writes honouring the umask, the
-# cache rule), no model: the one module of plant that reports may use.
-FILE_UTILITIES = {"plant.files"}
+# What reports may read from the layers below: recordings and their labels, the laws'
+# names and parameter rules, and the file rules (the bottom package `filerules`). Nothing
+# that builds or simulates: no plant, no FMU, no loop, no master, no scenario runner.
+READ_ONLY_IMPORTS = ("cosim.recording", "cosim.labels", "controllers", "filerules")
 
 
-def test_reports_import_neither_plant_nor_fmus():
+def _simulates(module: str) -> bool:
+    top = module.split(".")[0]
+    if top in {"plant", "fmus"}:
+        return True
+    if top in {"cosim", "controllers", "filerules"}:
+        return not any(module == ok or module.startswith(ok + ".") for ok in READ_ONLY_IMPORTS)
+    return False
+
+
+def test_reports_read_recordings_and_do_not_simulate():
     """Every import in reports/, at any depth of a function: `import plant.trajectory` in a
-    step (as the reference used to be recomputed) would be caught here."""
-    bad = {str(p.relative_to(REPO)): sorted(m for m in _imports(p) - FILE_UTILITIES
-                                            if m.split(".")[0] in {"plant", "fmus"})
+    step (as the reference used to be recomputed), `from cosim.loop import simulate` or
+    `from plant.files import ...` (where the file rules used to live) is caught here."""
+    bad = {str(p.relative_to(REPO)): sorted(m for m in _imports(p) if _simulates(m))
            for p in sorted((REPO / "reports").rglob("*.py"))}
     assert not {k: v for k, v in bad.items() if v}
     assert not (REPO / "reports/steps.py").exists()  # no `steps.py` in reports
+
+
+@pytest.mark.parametrize("module, simulates", [
+    ("plant.trajectory", True), ("plant.files", True), ("fmus.build", True),
+    ("cosim.loop", True), ("cosim.master", True), ("cosim.scenario", True),
+    ("cosim.recording", False), ("cosim.recording.robot", False), ("cosim.labels", False),
+    ("cosim.labelsx", True), ("controllers.params", False), ("filerules", False),
+    ("numpy", False),
+])
+def test_the_read_only_rule_itself(module, simulates):
+    assert _simulates(module) is simulates
 
 
 def _record(tmp_path, name, **kw) -> Path:

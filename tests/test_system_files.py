@@ -372,7 +372,7 @@ def test_a_build_killed_between_the_renames_is_detected_and_the_next_build_repai
 def test_atomic_output_fsyncs_the_file_before_the_rename(tmp_path, monkeypatch):
     """Before: atomic_output renamed without an fsync, so a crash could leave the new name
     on a file whose bytes had not reached the disk."""
-    from plant.files import atomic_output
+    from filerules import atomic_output
 
     events = []
     real_fsync, real_replace = os.fsync, os.replace

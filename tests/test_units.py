@@ -61,7 +61,7 @@ class _Factory:
 
 def test_only_fmus_units_writes_a_base_unit():
     """A fifth writer of unit definitions (one that could drop factor/offset) fails here."""
-    writers = sorted(str(p.relative_to(REPO)) for pkg in ("plant", "controllers", "fmus",
-                                                          "cosim", "reports", "fxsmc")
+    packages = ("filerules", "plant", "controllers", "fmus", "cosim", "reports", "fxsmc")
+    writers = sorted(str(p.relative_to(REPO)) for pkg in packages
                      for p in (REPO / pkg).rglob("*.py") if '"BaseUnit"' in p.read_text())
     assert writers == ["fmus/units.py"]

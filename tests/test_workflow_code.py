@@ -163,7 +163,7 @@ def test_derived_inputs_are_not_everything():
             "fmus/c/fxsmc_fmi2.c"} <= code["system_build"]
     assert {"cosim/system_run.py", "fmus/system/ssp.py"} <= code["system_run"]
     assert "reports/system_report.py" in code["system_table"]
-    assert {"cosim/monte_carlo.py", "plant/perturbation.py", "fxsmc/monte_carlo_steps.py",
+    assert {"cosim/monte_carlo.py", "plant/perturbation.py", "fxsmc/monte_carlo_sample_step.py",
             "reports/metrics.py", "plant/_native_plant.c"} <= code["monte_carlo_sample"]
 
 

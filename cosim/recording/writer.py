@@ -42,7 +42,7 @@ from cosim.recording.channel import (
 )
 from cosim.recording.chunks import ChunkedWriter, fsync_dir
 from cosim.recording.provenance import encode_metadata, host_info
-from plant.files import create_temp
+from filerules import create_temp
 
 _FORMAT: Final = "fxsmc.recorder/1"
 

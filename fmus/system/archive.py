@@ -8,7 +8,7 @@ archive, and put in place as a pair (both or none).
 write_zip: the members sorted by name (the `first` ones leading), every entry dated
 1980-01-01 00:00 with mode 0644 (0755 in a binaries/ folder), deflated; two writes of the same
 members give the same bytes, as the law FMUs (fmus/build.py). The file is written through
-plant.files.atomic_output: a temporary beside it, the umask honoured, one rename.
+filerules.atomic_output: a temporary beside it, the umask honoured, one rename.
 
 archive_member: a `source` of an SSD names a member of the archive; one that would leave
 the archive's folder when extracted (absolute, `..`, a drive letter, a backslash, a NUL) or
@@ -28,8 +28,8 @@ import stat
 import zipfile
 from pathlib import Path, PurePosixPath
 
+from filerules import TEMP_NAME, atomic_output, create_temp
 from fmus.system.model import SystemSpecError
-from plant.files import TEMP_NAME, atomic_output, create_temp
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)        # the earliest a zip entry can carry
 _DRIVE = re.compile(r"[A-Za-z]:")

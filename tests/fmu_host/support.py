@@ -28,7 +28,7 @@ HOST_DIR = Path(__file__).parent
 
 def cache_dir(tmp_path_factory) -> Path:
     """The tests' FMU cache of this run: one for all pytest-xdist workers (their temporary
-    directories share a parent), so that each FMU is built once (`plant.files.build_once`)."""
+    directories share a parent), so that each FMU is built once (`filerules.build_once`)."""
     base = tmp_path_factory.getbasetemp()
     return (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "fmu-cache"
 

@@ -2,7 +2,7 @@
 # files and the inputs of its jobs; the jobs themselves (rule monte_carlo_sample, one per law,
 # parameter set and sample i) are in simulate.smk. Each simulates the sampled robot without a
 # recording and writes its draws and metrics to
-# results/monte_carlo/<law>/<label>/sample<i:05d>.json (fxsmc/monte_carlo_steps.py; <label>:
+# results/monte_carlo/<law>/<label>/sample<i:05d>.json (fxsmc/monte_carlo_sample_step.py; <label>:
 # the set, plus the law's overrides under gains: when they change it, e.g. paper-K26). A job's
 # params hold everything its sample depends on but not the number of samples: adding samples
 # runs only the new ones. The study was checked with the rest of the config

@@ -23,7 +23,7 @@ import json
 import time
 from pathlib import Path
 
-from plant.files import append_log as _log
+from filerules import append_log as _log
 
 
 def sample_document(spec: dict, result, sample) -> dict:
@@ -57,7 +57,7 @@ def sample_json(doc: dict) -> str:
 
 def monte_carlo_sample_step(spec_json: str, out: str | Path, log: str | Path,
                             fmu: str | Path | None = None) -> None:
-    from plant.files import atomic_write_text
+    from filerules import atomic_write_text
 
     spec = json.loads(spec_json)
     _log(log, f"sample: {spec_json}")

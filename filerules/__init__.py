@@ -1,9 +1,10 @@
 """File conventions every layer shares: atomic outputs, where caches live, log lines.
 
-Why here: `plant` is the bottom layer (ARCHITECTURE.md) and already the first to write files
-(the URDF, the native substep loop's cache); every layer above may import `plant`, none
-below it exists. So this is the one place these rules are written, and no layer has to
-import upwards (or copy them) to follow them.
+Why a package of its own: these rules are not physics, and every layer writes files (the
+URDF and the native plant's cache in `plant`, FMUs in `fmus`, recordings in `cosim`, tables
+and figures in `reports`). As the bottom layer (ARCHITECTURE.md) it imports none of ours,
+so each layer follows one copy of the rules, and `reports` reads recordings without
+importing the plant (tests/test_report_pipeline.py checks that by imports).
 
     atomic_write_text(path, text)        # a reader sees the old file or the whole new one
     with atomic_output(path) as tmp:     # for writers that need a path (zip, compiler)
@@ -30,8 +31,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 
 # The project's source folders: an output written into one of them (`--out fmus`) would mix
 # generated files with the code (and `fmus/` is the package the FMU builder itself is).
-SOURCE_FOLDERS = ("plant", "controllers", "fmus", "cosim", "reports", "fxsmc", "workflows",
-                  "tests", "foxglove")
+SOURCE_FOLDERS = ("filerules", "plant", "controllers", "fmus", "cosim", "reports", "fxsmc",
+                  "workflows", "tests", "foxglove")
 
 
 def source_folder_of(path: str | os.PathLike) -> str | None:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from plant.files import append_log as _log
+from filerules import append_log as _log
 
 
 def _fail(log: str, exc: Exception):
