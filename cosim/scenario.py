@@ -17,7 +17,12 @@ from typing import Any
 
 from controllers.params import LAWS, PARAM_SETS
 from plant.robot import MAX_VELOCITY_RPS
-from plant.trajectory import PAPER_DURATION_S, PAPER_INITIAL_STATE_RAD, PAPER_STEP_S
+from plant.trajectory import (
+    DEFAULT_SUBSTEPS,
+    PAPER_DURATION_S,
+    PAPER_INITIAL_STATE_RAD,
+    PAPER_STEP_S,
+)
 
 ICS = ("paper", "on-path", "custom")
 PLANTS = ("pybullet", "reference")
@@ -64,7 +69,7 @@ class Scenario:
     disturbance_scale: float = 1.0               # factor on f_r + tau_d
     duration_s: float = PAPER_DURATION_S
     step_s: float = PAPER_STEP_S                 # communication step h
-    substeps: int = 10                           # plant steps per communication step
+    substeps: int = DEFAULT_SUBSTEPS             # plant steps per communication step
     plant: str = "pybullet"
     via: str = "fmu"
     max_velocity_rps: float = MAX_VELOCITY_RPS   # |dq| beyond this stops the run as diverged

@@ -27,9 +27,9 @@ import casadi as cs
 from fmus.codegen import call_block, simple_rule_checks, work_sizes
 from fmus.component import ArmModel, SpecBuilder
 from plant.robot import GRAVITY_MPS2, MAX_VELOCITY_RPS
+from plant.trajectory import DEFAULT_SUBSTEPS
 
 MODEL_IDENTIFIER = "Plant"
-DEFAULT_SUBSTEPS = 10
 DEFAULT_TAU_MAX_NM = 1e6      # |tau| beyond this is refused as an input (not a torque)
 DEFAULT_DQ_MAX_RPS = MAX_VELOCITY_RPS  # |dq| beyond this after a step: blown up (the loop's)
 

@@ -48,6 +48,7 @@ from pathlib import Path
 
 from fxsmc.bench_steps import bench_step_cost  # noqa: F401 (re-exported)
 from fxsmc.bench_sweep import check_studies, sweep_seconds, timed_sweep  # noqa: F401 (re-exported)
+from plant.trajectory import DEFAULT_SUBSTEPS, PAPER_DURATION_S, PAPER_STEP_S
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -61,7 +62,8 @@ def _median(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
-def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10) -> float:
+def floor_seconds(duration_s: float = PAPER_DURATION_S, h: float = PAPER_STEP_S,
+                  substeps: int = DEFAULT_SUBSTEPS) -> float:
     """One timed pass of PyBullet alone (the plant's setup, then engine-side substepping)."""
     from plant.native import import_pybullet
     pb = import_pybullet()
@@ -89,7 +91,7 @@ def floor_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
 
 
 def run_seconds(via: str, record: bool, repeats: int, encoding: str = "ros1",
-                duration_s: float = 20.0) -> float:
+                duration_s: float = PAPER_DURATION_S) -> float:
     from cosim.loop import simulate, write_run
     from cosim.scenario import Scenario
 
@@ -103,7 +105,8 @@ def run_seconds(via: str, record: bool, repeats: int, encoding: str = "ros1",
         return _median(once, repeats)
 
 
-def plant_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10) -> float:
+def plant_seconds(duration_s: float = PAPER_DURATION_S, h: float = PAPER_STEP_S,
+                  substeps: int = DEFAULT_SUBSTEPS) -> float:
     """The plant as the closed loop drives it (PyBulletPlant.step with the paper's
     disturbance at every substep and the logged acceleration), with a constant torque."""
     from plant.disturbance import paper_disturbance
@@ -123,7 +126,8 @@ def plant_seconds(duration_s: float = 20.0, h: float = 1e-3, substeps: int = 10)
             return time.perf_counter() - t0
 
 
-def record_seconds(repeats: int, duration_s: float = 20.0) -> tuple[float, float, float]:
+def record_seconds(repeats: int,
+                   duration_s: float = PAPER_DURATION_S) -> tuple[float, float, float]:
     """(writing one recorded paper-case run as JSON, of which: formatting its JSON payloads;
     writing it as ros1, the default)."""
     from cosim.loop import simulate, write_run
@@ -162,7 +166,7 @@ def _groups(result) -> dict:
             if all(nm in s for nm in names)}
 
 
-def metrics_seconds(repeats: int, duration_s: float = 20.0) -> tuple[float, float]:
+def metrics_seconds(repeats: int, duration_s: float = PAPER_DURATION_S) -> tuple[float, float]:
     """(`metrics_from_mcap` of one paper-case run recorded as ros1, the same as JSON; a run
     shorter than Table 4's window over its last 80 %, as the workflow does)."""
     from cosim.loop import simulate, write_run
@@ -181,7 +185,7 @@ def metrics_seconds(repeats: int, duration_s: float = 20.0) -> tuple[float, floa
     return out[0], out[1]
 
 
-def peak_rss_mb(duration_s: float = 20.0) -> float:
+def peak_rss_mb(duration_s: float = PAPER_DURATION_S) -> float:
     code = ("import resource, tempfile, pathlib\n"
             "from cosim.loop import simulate, write_run\n"
             "from cosim.scenario import Scenario\n"
@@ -237,7 +241,7 @@ def system_table(res: dict) -> list[str]:
 
 def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
               sweep_studies: list[str] | None = None, mc: bool = True,
-              mc_samples: int | None = None, duration_s: float = 20.0) -> dict:
+              mc_samples: int | None = None, duration_s: float = PAPER_DURATION_S) -> dict:
     """Every figure of the module docstring. `log` gets a line when a stage starts, one
     when it ends (with its wall time), and during the sweeps one per finished job.
     `duration_s`: the simulated time of each single-run figure (20 s: the paper case; the
@@ -261,7 +265,7 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
     with stage("floor: PyBullet alone"):
         out["floor_s"] = _median(lambda: floor_seconds(duration_s), repeats)
     with stage("native controller cost (FMU set/get/doStep)"):
-        costs = bench_step_cost("FxNTSMC", steps=max(2, int(round(duration_s / 1e-3))))
+        costs = bench_step_cost("FxNTSMC", steps=max(2, int(round(duration_s / PAPER_STEP_S))))
     out["fmu_step_us"] = costs["fmu_calls"]
     out["fmu_20s_s"] = costs["fmu_calls"] * 20_000 * 1e-6
     out["python_step_us"] = costs["python_step"]

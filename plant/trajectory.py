@@ -69,6 +69,10 @@ from plant.robot import TABLE2_ARM
 PAPER_INITIAL_STATE_RAD: tuple[float, float, float] = (-1.6, -1.0, -0.5)
 PAPER_DURATION_S = 20.0  # the experiment's span (s): Scenario's, the FMUs' and the system's
 PAPER_STEP_S = 1e-3      # the communication step h (s), 1 ms: the same readers
+# Plant steps per communication step: 0.1 ms substeps. Not in the paper (its Simscape solver
+# picks its own steps): chosen, and listed in reports/deviations.py. Scenario and the Plant
+# FMU read it.
+DEFAULT_SUBSTEPS = 10
 
 
 # Largest change of an unwrapped angle between grid points that we trust to follow the

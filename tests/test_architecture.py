@@ -228,6 +228,7 @@ def test_log_lines_and_atomic_writes_are_written_once():
 @pytest.mark.parametrize("name, home", [
     ("PAPER_DURATION_S", "plant/trajectory.py"),
     ("PAPER_STEP_S", "plant/trajectory.py"),
+    ("DEFAULT_SUBSTEPS", "plant/trajectory.py"),
     ("MAX_VELOCITY_RPS", "plant/robot.py"),
     ("DET_REL_TOL", "plant/kinematics.py"),
 ])
@@ -235,10 +236,11 @@ def test_one_source_per_default(name, home):
     assert _assignments(name) == [home]
 
 
-# A default restated as a literal: a name for the experiment's span or step, or for the
-# velocity bound, bound to a number (module constant, class field or dataclass default).
+# A default restated as a literal: a name for the experiment's span, step or substeps, or for
+# the velocity bound, bound to a number (module constant, class field, dataclass default or
+# a function's keyword default).
 _RESTATED = {
-    "plant/trajectory.py": re.compile(r"(duration|stop|stop_time|step)(_s)?", re.I),
+    "plant/trajectory.py": re.compile(r"(duration|stop|stop_time|step|h|substeps)(_s)?", re.I),
     "plant/robot.py": re.compile(r".*(max_velocity|dq_max).*", re.I),
 }
 
@@ -248,6 +250,15 @@ def restated_defaults(source: str, where: str) -> list[str]:
     a name that `_RESTATED` reserves for another module."""
     found = []
     for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            a = node.args
+            positional = a.posonlyargs + a.args
+            pairs = list(zip(positional[len(positional) - len(a.defaults):], a.defaults,
+                             strict=True))
+            pairs += [(arg, d) for arg, d in zip(a.kwonlyargs, a.kw_defaults, strict=True)
+                      if d is not None]
+            found += _restated(where, node.lineno, [(arg.arg, d) for arg, d in pairs])
+            continue
         if not isinstance(node, ast.Module | ast.ClassDef):
             continue
         for stmt in node.body:
@@ -257,18 +268,25 @@ def restated_defaults(source: str, where: str) -> list[str]:
                 targets, value = [stmt.target], stmt.value
             else:
                 continue
-            # 0 is a placeholder (a result record before it is filled), not a default
-            if not (isinstance(value, ast.Constant) and isinstance(value.value, int | float)
-                    and value.value != 0):
-                continue
-            for t in targets:
-                if not isinstance(t, ast.Name):
-                    continue
-                for home, pattern in _RESTATED.items():
-                    bare = re.sub(r"^(default|paper)_", "", t.id, flags=re.I)
-                    if home != where and pattern.fullmatch(bare):
-                        found.append(f"{where}:{stmt.lineno} {t.id} = {value.value!r}")
+            found += _restated(where, stmt.lineno,
+                               [(t.id, value) for t in targets if isinstance(t, ast.Name)])
     return found
+
+
+def _restated(where: str, line: int, bindings) -> list[str]:
+    out = []
+    for name, value in bindings:
+        # 0 is a placeholder (a result record before it is filled), not a default; an
+        # integer 1 is "one" (a plant's single step per call); a bool is a switch
+        if not (isinstance(value, ast.Constant) and isinstance(value.value, int | float)
+                and not isinstance(value.value, bool) and value.value != 0
+                and not (type(value.value) is int and value.value == 1)):
+            continue
+        bare = re.sub(r"^(default|paper)_", "", name, flags=re.I)
+        for home, pattern in _RESTATED.items():
+            if home != where and pattern.fullmatch(bare):
+                out.append(f"{where}:{line} {name} = {value.value!r}")
+    return out
 
 
 def test_no_module_restates_the_experiments_defaults():
@@ -282,10 +300,15 @@ def test_no_module_restates_the_experiments_defaults():
 def test_a_restated_default_is_caught():
     src = ("DEFAULT_STOP_S = 20.0\n"
            "class Spec:\n    step_s: float = 1e-3\n    dq_max_rps: float = 1e3\n"
-           "GRID_S = 1e-3\nstop_time_s = 0.0\n")
+           "GRID_S = 1e-3\nstop_time_s = 0.0\n"
+           "def f(n, duration_s: float = 20.0, h=1e-3, *, substeps=10, dt=1e-3, quiet=True):\n"
+           "    pass\n"
+           "def g(substeps=1, step_s=1.0):\n"
+           "    pass\n")
     assert restated_defaults(src, "fmus/x.py") == [
         "fmus/x.py:1 DEFAULT_STOP_S = 20.0", "fmus/x.py:3 step_s = 0.001",
-        "fmus/x.py:4 dq_max_rps = 1000.0"]
+        "fmus/x.py:4 dq_max_rps = 1000.0", "fmus/x.py:7 duration_s = 20.0",
+        "fmus/x.py:7 h = 0.001", "fmus/x.py:7 substeps = 10", "fmus/x.py:9 step_s = 1.0"]
 
 
 # `fxsmc run`'s flag -> the Scenario field it sets
