@@ -126,14 +126,25 @@ def build_baseline(law: str, nominal, params_cls, surface, rate_term, k_name: st
                    ) -> LawFunctions:
     """Assemble a stateless sliding-mode baseline (Eqs. 37, 38) from its surface s(e, de, p)
     and its derivative term R(e, de, p): a_cmd = ddq_d - R - K s - (qbar + B) sign(s)."""
+    def command(ddq_d, e, de, s, p):
+        return ddq_d - (rate_term(e, de, p) + p[k_name] * s + (p["qbar"] + p["B"]) * cs.sign(s))
+
+    return build_stateless(law, nominal, params_cls, surface, rate_term, command)
+
+
+def build_stateless(law: str, nominal, params_cls, surface, rate_term, command
+                    ) -> LawFunctions:
+    """Assemble a law without internal state from its surface s(e, de, p), the derivative
+    term R(e, de, p) of ds/dt = D de/dt + R (D = 1) and its commanded acceleration
+    command(ddq_d, e, de, s, p); tau = M^ a_cmd + C^ dq + G^ with the (1 - s) nominal model.
+    Diagnostics: (s[i], a_cmd[i]). The baselines and CTC are built here."""
     n = nominal.n_dof
     sym = Symbols.make(n, 0, n_params(params_cls, n))
     p = unpack(sym.theta, params_cls, n)
     e = sym.q - sym.q_d
     de = sym.dq - sym.dq_d
     s = surface(e, de, p)
-    x_term = rate_term(e, de, p) + p[k_name] * s + (p["qbar"] + p["B"]) * cs.sign(s)
-    a_cmd = sym.ddq_d - x_term
+    a_cmd = command(sym.ddq_d, e, de, s, p)
     tau = computed_torque(nominal, sym.q, sym.dq, p["uncertainty_scale"], a_cmd)
     step = cs.Function(f"{law}_step", sym.inputs(), [cs.SX(0, 1), tau, cs.vertcat(s, a_cmd)],
                        list(STEP_INPUTS), list(STEP_OUTPUTS), {"cse": True})

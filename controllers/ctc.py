@@ -17,18 +17,7 @@ error the law acts on (a_cmd = ddq_d - K_d s), so ds/dt = de2/dt + R with R = (K
 
 from __future__ import annotations
 
-import casadi as cs
-
-from controllers.common import (
-    STEP_INPUTS,
-    STEP_OUTPUTS,
-    LawFunctions,
-    Symbols,
-    computed_torque,
-    n_params,
-    unpack,
-    vector_names,
-)
+from controllers.common import LawFunctions, build_stateless
 from controllers.params import CTCParams
 
 LAW = "CTC"
@@ -38,28 +27,13 @@ def _surface(e1, e2, p):
     return e2 + (p["Kp"] / p["Kd"]) * e1
 
 
+def _rate_term(e1, e2, p):
+    return (p["Kp"] / p["Kd"]) * e2
+
+
+def _command(ddq_d, e1, e2, s, p):
+    return ddq_d - p["Kd"] * e2 - p["Kp"] * e1
+
+
 def build(nominal) -> LawFunctions:
-    n = nominal.n_dof
-    sym = Symbols.make(n, 0, n_params(CTCParams, n))
-    p = unpack(sym.theta, CTCParams, n)
-    e1 = sym.q - sym.q_d
-    e2 = sym.dq - sym.dq_d
-    a_cmd = sym.ddq_d - p["Kd"] * e2 - p["Kp"] * e1
-    tau = computed_torque(nominal, sym.q, sym.dq, p["uncertainty_scale"], a_cmd)
-    step = cs.Function(f"{LAW}_step", sym.inputs(),
-                       [cs.SX(0, 1), tau, cs.vertcat(_surface(e1, e2, p), a_cmd)],
-                       list(STEP_INPUTS), list(STEP_OUTPUTS), {"cse": True})
-    init = cs.Function(f"{LAW}_init", [sym.q, sym.dq, sym.theta], [cs.SX(0, 1)],
-                       ["q", "dq", "theta"], ["x0"])
-    ea, eb = cs.SX.sym("e1", n), cs.SX.sym("e2", n)
-    surface = cs.Function(f"{LAW}_surface", [ea, eb, sym.theta], [_surface(ea, eb, p)],
-                          ["e1", "e2", "theta"], ["s"])
-    rate = cs.Function(f"{LAW}_surface_rate_terms", [ea, eb, sym.theta],
-                       [cs.DM.ones(n), (p["Kp"] / p["Kd"]) * eb], ["e1", "e2", "theta"],
-                       ["D", "R"])
-    return LawFunctions(
-        law=LAW, n_dof=n, nx=0, step=step, init=init, surface=surface,
-        surface_rate_terms=rate, state_names=(),
-        diag_names=tuple(vector_names("s", n) + vector_names("a_cmd", n)),
-        param_names=tuple(CTCParams().names()),
-    )
+    return build_stateless(LAW, nominal, CTCParams, _surface, _rate_term, _command)
