@@ -120,11 +120,22 @@ def compile_binary(src_dir: Path, ident: str, out_lib: Path, cc: str | None = No
                             f"{proc.returncode})" + (f":\n{detail}" if detail else ""))
 
 
+def guid_from_digest(digest: bytes) -> str:
+    """"{...}": a version-8 UUID (RFC 9562, "custom": version 5 would promise SHA-1) of the
+    first 122 bits of a SHA-256 digest, the variant bits 10. Python 3.11's `uuid` refuses
+    version=8, so the bits are set here. Every FMU's GUID is written by this function."""
+    n = int.from_bytes(digest[:16], "big")
+    n = (n & ~(0xF << 76)) | (0x8 << 76)        # version 8
+    n = (n & ~(0x3 << 62)) | (0x2 << 62)        # the RFC 4122/9562 variant
+    return "{" + str(uuid.UUID(int=n)) + "}"
+
+
 def _guid(*parts: str) -> str:
+    """The GUID of a law's or component's FMU from the texts that make it."""
     h = hashlib.sha256()
     for p in parts:
         h.update(hashlib.sha256(p.encode("utf-8")).digest())
-    return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
+    return guid_from_digest(h.digest())
 
 
 def _zip_dir(root: Path, target: Path) -> None:

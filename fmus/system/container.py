@@ -35,12 +35,12 @@ import hashlib
 import json
 import shutil
 import tempfile
-import uuid
 import zipfile
 from pathlib import Path
 
 from lxml import etree
 
+from fmus.build import guid_from_digest
 from fmus.system.archive import write_zip
 from fmus.system.model import ResolvedSystem, SystemSpecError, literal
 from fmus.system.ssp import METADATA
@@ -189,10 +189,7 @@ def content_guid(members: list[tuple[str, bytes]]) -> str:
     for name, data in sorted(members):
         h.update(hashlib.sha256(name.encode("utf-8")).digest())
         h.update(hashlib.sha256(data).digest())
-    n = int.from_bytes(h.digest()[:16], "big")
-    n = (n & ~(0xF << 76)) | (0x8 << 76)        # version 8
-    n = (n & ~(0x3 << 62)) | (0x2 << 62)        # the RFC 4122/9562 variant
-    return "{" + str(uuid.UUID(int=n)) + "}"
+    return guid_from_digest(h.digest())
 
 
 def write_system_fmu(system: ResolvedSystem, out: str | Path, *,
