@@ -6,7 +6,8 @@ in the group `fxsmc.laws`; every command runs in a fresh interpreter with that d
 its path, as an installed package would be. Checked: the CLI lists it, its FMU builds and
 validates (ours and fmpy's), `fxsmc run` runs it in process and through the FMU with the
 same torques, and the workflow's config check accepts its name and refuses a bad parameter.
-Not checked here: a whole workflow run and its report.
+And the whole workflow on a config of the user's (slow: .ci/run): FMUs, runs, Table 4, the
+figures and the report with the law in them, nothing left to do after, the checkout unchanged.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import os
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -52,6 +54,11 @@ def test_an_installed_law_goes_through_the_cli_the_fmu_and_a_run(site, tmp_path)
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(fmu)) == []
+    # the generated C names where the law comes from: the plug-in's own module
+    with zipfile.ZipFile(fmu) as z:
+        header = z.read("sources/ToyPD.c").decode()[:600]
+    assert "toy_pd_law.build, toy_pd_law.ToyPDParams" in header, header
+    assert "controllers/" not in header, header
     runs = {}
     for via in ("python", "fmu"):
         extra = ["--fmu", str(fmu)] if via == "fmu" else []
@@ -89,3 +96,88 @@ def test_the_workflow_config_accepts_its_name_and_checks_its_parameters(site, tm
     got = json.loads(r.stdout.splitlines()[-1])
     assert got["runs"] == ["CTC/paper/paper/s0.2", "ToyPD/paper-Kp300/paper/s0.2"]
     assert any("ToyPD.Kp = -1" in p for p in got["problems"]), got["problems"]
+
+
+PLUGIN_CONFIG = """\
+# two short runs of the plug-in law beside one of a paper law
+results: results/plugin
+figures: {dpi: 50, clip_s: 0.5}
+defaults: {duration_s: 1.5, step_s: 0.001, substeps: 10, plant: pybullet, via: fmu}
+gains: {ToyPD: {Kd: 50.0}}
+studies:
+  paper_case: {laws: [ToyPD, FxNTSMC], params: [paper], ics: [paper], scales: [0.2]}
+  uncertainty: {laws: [ToyPD], params: [paper], ics: [paper], scales: [0.4]}
+"""
+
+STYLE_PROBE = r'''
+import json
+from reports import figures as F
+print(json.dumps({law: F.COLORS[law] for law in ("ToyPD", "FxNTSMC", "NFTSMC1", "NFTSMC2",
+                                                   "CTC")}))
+'''
+
+
+def _tracked_state() -> str:
+    return subprocess.run(["git", "status", "--porcelain"], cwd=REPO, capture_output=True,
+                          text=True, check=True).stdout
+
+
+@pytest.mark.slow  # a whole workflow (four FMU builds, three runs, figures, report): .ci/run
+def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, tmp_path):
+    """The README's workflow on a config of the user's, with the plug-in installed and the
+    repository untouched: FMUs built and validated, runs recorded, Table 4 with the law's
+    row, the figures and the report naming it in its own colour; a second run does nothing."""
+    before = _tracked_state()
+    cfg = tmp_path / "mine.yaml"
+    cfg.write_text(PLUGIN_CONFIG)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(REPO)]))
+    smk = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
+           "--directory", str(tmp_path), "--configfile", str(cfg)]
+    r = subprocess.run([*smk, "--cores", "2"], capture_output=True, text=True, cwd=tmp_path,
+                       env=env, timeout=1800)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
+    res = tmp_path / "results/plugin"
+    for version in ("", "fmi3/"):
+        assert "clean: no problems found" in (
+            res / f"fmus/{version}ToyPD.validation.txt").read_text()
+    runs = {"ToyPD/paper-Kd50/paper/s0.2", "ToyPD/paper-Kd50/paper/s0.4",
+            "FxNTSMC/paper/paper/s0.2"}
+    for key in runs:
+        assert (res / f"runs/{key}/run.mcap").stat().st_size > 0
+        m = json.loads((res / f"runs/{key}/metrics.json").read_text())
+        assert m["status"] == "completed" and m["law"] == key.split("/")[0]
+    import pandas as pd
+
+    table = pd.read_csv(res / "tables/table4.csv")
+    contract = ["law", "params", "ic", "scale", "rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1",
+                "rmse_e2", "rmse_e3"]
+    assert list(table.columns[:len(contract)]) == contract
+    assert {f"{r.law}/{r.params}/{r.ic}/s{r.scale:g}" for r in table.itertuples()} == runs
+    toy = table[table.law == "ToyPD"]
+    assert len(toy) == 2 and set(toy.params) == {"paper-Kd50"}
+    assert toy.rmse_e1.notna().all() and (toy.peak_tau_1 > 0).all()
+    # the recorded metrics are the table's (the same run, read back)
+    m = json.loads((res / "runs/ToyPD/paper-Kd50/paper/s0.2/metrics.json").read_text())
+    row = toy[toy.scale == 0.2].iloc[0]
+    assert (row.rmse_e1, row.peak_tau_1) == (m["rmse_e1"], m["peak_tau"][0])
+    md = (res / "tables/table4.md").read_text()
+    assert "| ToyPD | paper: not in the paper |" in md and "| ToyPD | ours (paper-Kd50) |" in md
+    for name in ("fig5", "fig6", "fig7", "fig8", "rmse_vs_scale"):
+        for ext in ("png", "svg"):
+            assert (res / f"figures/{name}.{ext}").stat().st_size > 0
+    assert "ToyPD" in (res / "figures/fig7.svg").read_text()  # in the legend
+    html = (res / "report/report.html").read_text()
+    for source in ("not in the paper", "ours, paper-Kd50"):  # its rows of Table 4
+        assert f'<td class="l">ToyPD</td><td class="l">{source}</td>' in html
+    # its own colour, as the registry derives it in a fresh interpreter with the plug-in
+    probe = subprocess.run([sys.executable, "-c", STYLE_PROBE], capture_output=True,
+                           text=True, env=env, cwd=tmp_path)
+    colors = json.loads(probe.stdout)
+    assert colors["ToyPD"] not in {v for k, v in colors.items() if k != "ToyPD"}
+    assert f"color: {colors['ToyPD']}; font-weight: 600\">━ ToyPD" in html
+    # a second invocation has nothing to do
+    again = subprocess.run([*smk, "-n"], capture_output=True, text=True, cwd=tmp_path,
+                           env=env)
+    assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr, (
+        again.stdout[-3000:])
+    assert _tracked_state() == before
