@@ -301,6 +301,14 @@ def stage_fmu(spec: FMUSpec, casadi_text: str, body: str, *, origin: str,
     return StagedFMU(ident, root, root / "binaries" / plat / f"{ident}{ext}", compiler, tmp)
 
 
+def law_origin(law: str) -> str:
+    """Where a law's FMU comes from, for its C header: the module whose build() gives its
+    functions and its parameter class, as registered (a plug-in's own module, not ours)."""
+    cls = PARAM_CLASSES[law]
+    return (f"the law's CasADi functions and its parameter dataclass "
+            f"({cls.module}.build, {cls.__module__}.{cls.__qualname__})")
+
+
 def stage_law_fmu(law: str, urdf_text: str, *, params: str | LawParams = "paper",
                   gravity_mps2: float = GRAVITY_MPS2, cc: str | None = None,
                   fmi_version: int = 2) -> StagedFMU:
@@ -308,8 +316,7 @@ def stage_law_fmu(law: str, urdf_text: str, *, params: str | LawParams = "paper"
     _check_version(fmi_version)
     functions, spec = build_spec(law, urdf_text, params, gravity_mps2=gravity_mps2)
     casadi_text = casadi_source(functions, f"{spec.model_identifier}_casadi.c")
-    origin = (f"the law's CasADi functions and its parameter dataclass "
-              f"(controllers/{law.lower()}.py, controllers/params.py)")
+    origin = law_origin(law)
     return stage_fmu(spec, casadi_text, law_body(spec, functions), origin=origin, cc=cc,
                      fmi_version=fmi_version)
 
