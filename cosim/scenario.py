@@ -15,7 +15,8 @@ import re
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
-from controllers.params import LAWS, PARAM_SETS
+import controllers  # controllers.LAWS: the registry, read at each check
+from controllers.params import PARAM_SETS
 from plant.robot import MAX_VELOCITY_RPS
 from plant.trajectory import PAPER_DURATION_S, PAPER_INITIAL_STATE_RAD, PAPER_STEP_S
 
@@ -179,7 +180,7 @@ def _problems(s: Scenario) -> list[str]:
         if v not in options:
             p.append(f"{name}: {v!r} is not one of {', '.join(options)}")
 
-    choice("law", LAWS)
+    choice("law", controllers.LAWS)
     choice("params", PARAM_SETS)
     choice("ic", ICS)
     choice("plant", PLANTS)

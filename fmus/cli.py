@@ -16,7 +16,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from controllers.params import LAWS, PARAM_SETS
+import controllers  # controllers.LAWS: the registry, read when the parser is built
+from controllers.params import PARAM_SETS
 
 COMPONENTS = {"plant": "Plant", "reference": "Reference"}  # --component -> file stem
 EXIT_OK = 0
@@ -45,7 +46,7 @@ def register(sub) -> None:
                     "platform plus "
                     "sources/ for `fmpy compile` elsewhere).")
     what = b.add_mutually_exclusive_group(required=True)
-    what.add_argument("--law", choices=LAWS)
+    what.add_argument("--law", choices=controllers.LAWS)
     what.add_argument("--component", choices=tuple(COMPONENTS))
     b.add_argument("--params", default=None, choices=PARAM_SETS,
                    help="a law's parameter set for the start values (default: paper = "

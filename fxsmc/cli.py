@@ -12,7 +12,8 @@ import os
 import sys
 from pathlib import Path
 
-from controllers.params import LAWS, PARAM_SETS
+import controllers  # controllers.LAWS: the registry, read when the parser is built
+from controllers.params import PARAM_SETS
 from cosim.scenario import IK_BRANCHES, PLANTS, VIAS, Scenario
 from fxsmc import run_options
 from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
@@ -105,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "record every signal to an MCAP file. Defaults: the paper's scenario.")
     # Every default is Scenario's own (one source: tests/test_architecture.py checks it).
     d = _SCENARIO_DEFAULTS
-    p.add_argument("--law", default=d["law"], choices=LAWS)
+    p.add_argument("--law", default=d["law"], choices=controllers.LAWS)
     p.add_argument("--params", default=d["params"], choices=PARAM_SETS,
                    help="named parameter set (default: %(default)s; paper = Table 3, "
                         "beta = 2.5)")

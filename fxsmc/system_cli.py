@@ -31,7 +31,8 @@ _Usage = UsageError
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    from cosim.scenario import IK_BRANCHES, LAWS, PARAM_SETS
+    import controllers
+    from cosim.scenario import IK_BRANCHES, PARAM_SETS
     from cosim.system_run import DEFAULT_SCHEDULE, SCHEDULES
 
     p = subparsers.add_parser(
@@ -48,7 +49,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description="Write the scenario's system: DIR/<LAW>.ssp (SSP 1.0, FMUs under "
                     "resources/, the parameter set as .ssv, 0..T s with step h) and "
                     "DIR/<LAW>-system.fmu (the same system as one FMU).")
-    b.add_argument("--law", required=True, choices=LAWS)
+    b.add_argument("--law", required=True, choices=controllers.LAWS)
     b.add_argument("--params", default="paper", choices=PARAM_SETS)
     b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override one parameter of the set (repeatable)")

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from controllers.params import PAPER_LAWS  # the laws the claims compare (Table 4's)
 from reports.tables import fmt_number, joint_indices
 
 HOLDS, PARTLY, FAILS, UNKNOWN = "holds", "partly", "does not hold", "not tested"
@@ -207,7 +208,7 @@ def claim_chattering(df: pd.DataFrame) -> Verdict:
     claim = "The observer-based law significantly reduces chattering."
     vals = {}
     for pset in ("paper", "equal-gain"):
-        rows = {law: _row(df, law, pset) for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")}
+        rows = {law: _row(df, law, pset) for law in PAPER_LAWS}
         if any(v is None or v["status"] != "completed" for v in rows.values()):
             continue
         vals[pset] = {law: _sum(v, "chattering_") for law, v in rows.items()}
@@ -280,7 +281,7 @@ def claim_accuracy(df: pd.DataFrame) -> Verdict:
              "(Table 4).")
     out = {}
     for pset in ("paper", "equal-gain"):
-        rows = {law: _row(df, law, pset) for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2")}
+        rows = {law: _row(df, law, pset) for law in PAPER_LAWS}
         if all(v is not None and v["status"] == "completed" for v in rows.values()):
             out[pset] = {law: _joint_norm(v) for law, v in rows.items()}
     if "paper" not in out:

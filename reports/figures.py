@@ -18,7 +18,7 @@ for another, e.g. 300 for print; the SVGs are vector graphics either way.
 from __future__ import annotations
 
 import io
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -27,26 +27,44 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from controllers.params import LAWS  # noqa: E402
+import controllers  # noqa: E402  (controllers.LAWS: the registry, read at each use)
 from filerules import atomic_write_bytes  # noqa: E402
 from reports.numbers import fmt_number  # noqa: E402
 
 
 class _LawStyle(dict):
-    """Fixed entries for the known laws; any other registered law (controllers.params.LAWS)
-    gets one derived from its place in the registry, so a new law needs no edit here."""
+    """Fixed entries for the known laws; any other registered law (controllers.LAWS, read
+    at each lookup: also a law registered after this module was imported) gets one derived
+    from its place in the registry, so a new law needs no edit here."""
 
     def __init__(self, fixed: dict, derive):
         super().__init__(fixed)
         self._derive = derive
 
     def __missing__(self, law: str):
-        if law not in LAWS:
+        laws = controllers.LAWS
+        if law not in laws:
             raise KeyError(law)
-        return self._derive(LAWS.index(law))
+        return self._derive(laws.index(law))
 
     def get(self, law, default=None):
-        return self[law] if law in self or law in LAWS else default
+        return self[law] if law in self or law in controllers.LAWS else default
+
+
+class _DrawOrder(Sequence):
+    """The laws in drawing order, the proposed law last (on top), any law of the registry
+    that has no fixed place first; computed from the registry at each use."""
+
+    LAST = ("CTC", "NFTSMC1", "NFTSMC2", "FxNTSMC")
+
+    def _laws(self) -> tuple[str, ...]:
+        return (*(law for law in controllers.LAWS if law not in self.LAST), *self.LAST)
+
+    def __getitem__(self, i):
+        return self._laws()[i]
+
+    def __len__(self) -> int:
+        return len(self._laws())
 
 
 _PALETTE = ("#d68910", "#17a589", "#884ea0", "#7f8c8d", "#a04000", "#1f618d")
@@ -59,8 +77,7 @@ LINESTYLES = _LawStyle({"FxNTSMC": "-", "NFTSMC1": "-", "NFTSMC2": (0, (5, 2.5))
 MARKERS = _LawStyle({"FxNTSMC": "o", "NFTSMC1": "s", "NFTSMC2": "^", "CTC": "D"},
                     lambda i: "vP*Xph"[i % 6])
 # the proposed law on top; any other registered law below the known ones
-DRAW_ORDER = (*(law for law in LAWS if law not in ("CTC", "NFTSMC1", "NFTSMC2", "FxNTSMC")),
-              "CTC", "NFTSMC1", "NFTSMC2", "FxNTSMC")
+DRAW_ORDER = _DrawOrder()
 # Line width multipliers: NFTSMC1, drawn first among the baselines, is wide and translucent
 # so that NFTSMC2's dashes on top of it leave it visible where the two coincide (paths, the
 # animation).

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from controllers.params import LAWS
+import controllers  # controllers.LAWS: the registry, read at each figure
 from reports.figures import COLORS, MARKERS, legend_below, plt, save, style
 from reports.tables import in_study, joint_indices
 
@@ -24,7 +24,7 @@ def rmse_vs_scale(table: pd.DataFrame, stem) -> list[Path]:
     d = in_study(table, "uncertainty")
     d = d[d["status"] == "completed"].copy()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
-    for law in LAWS:
+    for law in controllers.LAWS:
         r = d[d["law"] == law].sort_values("scale")
         if r.empty:
             continue
@@ -54,7 +54,7 @@ def settle_vs_initial_error(table: pd.DataFrame, stem) -> list[Path]:
     settle_cols = [c for c in table.columns if c.startswith("settle_s_")]
     set_col = "param_set" if "param_set" in table else "params"
     series = []
-    for law in LAWS:
+    for law in controllers.LAWS:
         for pset, ls in (("paper", None), ("equal-gain", ":")):
             r = table[(table["law"] == law) & (table[set_col] == pset)
                       & table["initial_error_norm"].notna()]

@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from pathlib import Path
 
 import pandas as pd
 
-from controllers.params import LAWS
+import controllers  # controllers.LAWS: the registry, read at each use
+from controllers.params import PAPER_LAWS
 from filerules import atomic_write_text
 from reports.numbers import (  # noqa: F401  (re-exported: the tables' format)
     _finite,
@@ -29,9 +31,28 @@ from reports.numbers import (  # noqa: F401  (re-exported: the tables' format)
 from reports.paper_values import TABLE4, TABLE4_COLUMNS
 
 KEY_COLUMNS = ["law", "params", "ic", "scale"]
-# the paper's order (baselines, then the proposed law), then every other registered law
-LAW_ORDER = {law: i for i, law in enumerate(
-    ("NFTSMC1", "NFTSMC2", "FxNTSMC", *(k for k in LAWS if k not in TABLE4)))}
+
+
+class _LawOrder(Mapping):
+    """law -> its row's rank: the paper's laws in Table 4's order (the baselines, then the
+    proposed law), then every other registered law; from the registry at each use, so a law
+    registered after this module was imported has its place."""
+
+    def _ranks(self) -> dict[str, int]:
+        laws = (*TABLE4, *(k for k in controllers.LAWS if k not in PAPER_LAWS))
+        return {law: i for i, law in enumerate(laws)}
+
+    def __getitem__(self, law: str) -> int:
+        return self._ranks()[law]
+
+    def __iter__(self):
+        return iter(self._ranks())
+
+    def __len__(self) -> int:
+        return len(self._ranks())
+
+
+LAW_ORDER = _LawOrder()
 NOT_IN_PAPER = "not in the paper"
 
 

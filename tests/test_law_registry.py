@@ -94,3 +94,83 @@ def test_the_schema_file_names_no_law():
     text = (REPO / "workflows/config.schema.yaml").read_text()
     for law in ("FxNTSMC", "NFTSMC1", "NFTSMC2", "CTC"):
         assert law not in text, law
+
+
+# The same law registered at run time after every module that lists the laws is imported
+# (a user's script that imports fxsmc first): each reads the registry when used, not a copy
+# made at import.
+LATE = r'''
+import contextlib, io, json, sys
+from dataclasses import dataclass
+from typing import ClassVar
+
+import pandas as pd
+
+import cosim.config_schema, cosim.scenario, fmus.cli, fxsmc.cli, fxsmc.monte_carlo_cli
+import fxsmc.system_cli, reports.animation, reports.monte_carlo_figures, reports.report
+from controllers import params as P
+from reports import figures as F, sweep_figures as S, tables as T
+
+
+@dataclass(frozen=True)
+class ToyParams(P.CTCParams):
+    law: ClassVar[str] = "ToyPD"
+
+
+P.register_law(ToyParams)
+
+helps = {}
+for argv in (["run", "--help"], ["fmu", "build", "--help"], ["system", "build", "--help"],
+             ["monte-carlo", "--help"]):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.suppress(SystemExit):
+        fxsmc.cli.main(argv)
+    helps[" ".join(argv[:-1])] = out.getvalue()
+try:
+    cosim.scenario.Scenario(law="ToyPD")
+    scenario = "accepted"
+except cosim.scenario.ScenarioError as exc:
+    scenario = str(exc)
+rows = pd.DataFrame({"law": ["ToyPD", "FxNTSMC"], "scale": [0.2, 0.2],
+                     "status": ["completed"] * 2, "studies": ["uncertainty"] * 2,
+                     **{c: [0.1, 0.2] for c in ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1",
+                                                "rmse_e2", "rmse_e3")}})
+S.rmse_vs_scale(rows, sys.argv[1] + "/rmse")
+print(json.dumps({
+    "helps": helps,
+    "scenario": scenario,
+    "enum": cosim.config_schema.load_schema(sys.argv[2])["$defs"]["law"]["enum"],
+    "color": F.style("ToyPD")["color"],
+    "draw": list(F.DRAW_ORDER),
+    "order": sorted(T.LAW_ORDER, key=T.LAW_ORDER.get),
+    "svg": open(sys.argv[1] + "/rmse.svg").read().count("ToyPD"),
+}))
+'''
+
+
+def test_a_law_registered_after_the_imports_appears_everywhere(tmp_path):
+    r = subprocess.run([sys.executable, "-c", LATE, str(tmp_path),
+                        str(REPO / "workflows/config.schema.yaml")],
+                       capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.splitlines()[-1])
+    for command, text in got["helps"].items():
+        assert "ToyPD" in text, command
+    assert got["scenario"] == "accepted"
+    assert got["enum"][-1] == "ToyPD"
+    assert got["color"] != "k" and "ToyPD" in got["draw"] and got["draw"][-1] == "FxNTSMC"
+    assert got["order"] == ["NFTSMC1", "NFTSMC2", "FxNTSMC", "CTC", "ToyPD"]
+    assert got["svg"] >= 1  # the sweep figure draws it (its legend)
+
+
+def test_the_papers_laws_are_one_list_and_table4_is_of_them():
+    """controllers.params.PAPER_LAWS names the paper's laws; the paper's Table 4 has values
+    for exactly these, and every module that means "the paper's laws" uses it."""
+    from controllers.params import PAPER_LAWS
+    from reports.paper_values import TABLE4
+
+    assert set(TABLE4) == set(PAPER_LAWS)
+    for path in sorted((REPO / "reports").glob("*.py")) + sorted((REPO / "cosim").glob("*.py")):
+        text = path.read_text()
+        for spelled in ('("FxNTSMC", "NFTSMC1", "NFTSMC2")', '("NFTSMC1", "NFTSMC2", "FxNTSMC")'):
+            assert spelled not in text, (path.name, spelled)
