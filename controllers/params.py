@@ -254,9 +254,11 @@ PAPER_LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")  # the laws of the paper (Table 4
 
 
 def register_law(cls: type[LawParams]) -> None:
-    """Add a law to the registry (its parameter class names the law and its module). Modules
-    that copied LAWS at import (`from controllers.params import LAWS`) see it only if they
-    are imported after this call; `controllers.LAWS` is read at each use."""
+    """Add a law to the registry (its parameter class names the law and its module), at any
+    time: no module of the project copies LAWS at import (they read `controllers.LAWS` or
+    this module's LAWS when they use it; tests/test_law_registry.py), so a law registered
+    after they were imported is listed too. A parser built before the call keeps its
+    choices (fxsmc.cli builds its parser at each main())."""
     global LAWS
     PARAM_CLASSES[cls.law] = cls
     LAWS = tuple(PARAM_CLASSES)

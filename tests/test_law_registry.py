@@ -174,3 +174,18 @@ def test_the_papers_laws_are_one_list_and_table4_is_of_them():
         text = path.read_text()
         for spelled in ('("FxNTSMC", "NFTSMC1", "NFTSMC2")', '("NFTSMC1", "NFTSMC2", "FxNTSMC")'):
             assert spelled not in text, (path.name, spelled)
+
+
+def test_no_module_copies_the_laws_at_import():
+    """A module-level `from controllers... import LAWS` would freeze the list at import and
+    miss a law registered later; inside a function it reads the registry when called."""
+    import ast
+
+    found = []
+    for pkg in ("filerules", "plant", "controllers", "fmus", "cosim", "reports", "fxsmc"):
+        for path in sorted((REPO / pkg).rglob("*.py")):
+            for node in ast.parse(path.read_text()).body:
+                if isinstance(node, ast.ImportFrom) and any(a.name == "LAWS"
+                                                            for a in node.names):
+                    found.append(str(path.relative_to(REPO)))
+    assert found == []
