@@ -78,6 +78,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from controllers.nominal import NominalModelError
     from controllers.params import ParameterError
     from fmus.build import FMUBuildError, build_component_fmu, build_fmu
+    from fmus.spec import FMUSpecError
 
     out_dir = Path(args.out)
     stem = args.law or COMPONENTS[args.component]
@@ -117,7 +118,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
         return _fail("build", f"--urdf {origin}: {exc}")
     except ParameterError as exc:
         return _fail("build", f"--params {params}: {exc}")
-    except FMUBuildError as exc:
+    except (FMUBuildError, FMUSpecError) as exc:
         return _fail("build", str(exc))
     except OSError as exc:
         return _fail("build", f"--out {out_dir}: {exc}")

@@ -26,7 +26,7 @@ import casadi as cs
 
 from controllers.common import STEP_INPUTS, LawFunctions
 from controllers.params import LawParams
-from fmus.units import UNIT_DEFINITIONS  # noqa: F401 (fmus.spec.UNIT_DEFINITIONS)
+from fmus.units import UNIT_DEFINITIONS  # also fmus.spec.UNIT_DEFINITIONS
 from plant.trajectory import PAPER_DURATION_S, PAPER_STEP_S
 
 # Bumped whenever the generated C, the glue or the model description changes meaning;
@@ -174,7 +174,8 @@ def make_spec(functions: LawFunctions, params: LawParams, robot_name: str) -> FM
     for name in out_names:
         base = name.partition("[")[0]
         if base not in OUTPUT_UNITS:
-            raise FMUSpecError(f"{functions.law}: no unit/description for output {name}")
+            raise FMUSpecError(f"{functions.law}: no unit/description for output {name} (the "
+                               f"FMUs know the diagnostics {', '.join(OUTPUT_UNITS)})")
         add(name=name, causality="output",
             variability="discrete" if base in DISCRETE_OUTPUTS else "continuous",
             unit=OUTPUT_UNITS[base], initial="calculated", base=base,
@@ -182,6 +183,12 @@ def make_spec(functions: LawFunctions, params: LawParams, robot_name: str) -> FM
     signal_bases = {b for b, _, _ in INPUT_SIGNALS} | set(OUTPUT_UNITS)
     cls = type(params)
     per_joint = set(cls.per_joint)
+    unknown = {f: u for f, u in cls.units.items() if u is not None and u not in UNIT_DEFINITIONS}
+    if unknown:  # a law from outside the project: its units must be ours (fmus/units.py)
+        raise FMUSpecError(
+            f"{functions.law}: " + ", ".join(f"parameter {f} has unit {u!r}"
+                                              for f, u in unknown.items())
+            + f", not one of the FMUs' units ({', '.join(UNIT_DEFINITIONS)})")
     for py_name, value in zip(params.names(), params.to_vector(), strict=True):
         fld = py_name.partition("[")[0]
         base = PARAMETER_RENAMES.get(fld, fld)

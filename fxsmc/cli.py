@@ -306,8 +306,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if scenario.via != "fmu":
             raise UsageError("--fmu: only with --via fmu")
         _check_fmu(args.fmu, scenario)
-    result = run_scenario(scenario, out, progress=False if args.no_progress else None,
-                          fmu_path=args.fmu, encoding=args.encoding)
+    from fmus.spec import FMUSpecError
+
+    try:
+        result = run_scenario(scenario, out, progress=False if args.no_progress else None,
+                              fmu_path=args.fmu, encoding=args.encoding)
+    except FMUSpecError as exc:  # a law the FMUs cannot describe (a plug-in's unit, output)
+        raise UsageError(f"--via fmu: {exc}") from None
     rate = scenario.duration_s / result.wall_s if result.wall_s > 0 else float("inf")
     what = ", ".join([scenario.params, *(f"{k}={v:g}" for k, v in
                                          scenario.param_overrides.items())])

@@ -181,3 +181,50 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr, (
         again.stdout[-3000:])
     assert _tracked_state() == before
+
+
+CONTRACT_PROBE = r'''
+import sys
+from dataclasses import dataclass, replace
+from typing import ClassVar
+
+import toy_pd_law
+from controllers import params as P
+
+
+@dataclass(frozen=True)
+class Odd(toy_pd_law.ToyPDParams):
+    units: ClassVar[dict[str, str]] = {"Kp": "N.m/rad", "Kd": "N.m.s"}
+
+
+if sys.argv[1] == "diag":
+    Odd.units = toy_pd_law.ToyPDParams.units
+    build = toy_pd_law.build
+    def renamed(nominal):  # a diagnostic the FMUs have no unit and description for
+        f = build(nominal)
+        return replace(f, diag_names=("gain[1]", *f.diag_names[1:]))
+    toy_pd_law.build = renamed
+P.register_law(Odd)
+from fxsmc.cli import main
+out = sys.argv[2]
+raise SystemExit(main(["fmu", "build", "--law", "ToyPD", "--out", out] if sys.argv[3] == "build"
+                      else ["run", "--law", "ToyPD", "--via", "fmu", "--duration", "0.1",
+                            "--no-progress", "--out", out + "/run.mcap"]))
+'''
+
+
+@pytest.mark.parametrize("command", ["build", "run"])
+@pytest.mark.parametrize("broken, named", [("unit", "'N.m/rad'"), ("diag", "gain[1]")])
+def test_a_law_outside_the_fmus_contract_is_refused_in_one_line(tmp_path, broken, named,
+                                                                 command):
+    """A unit fmus/units.py does not define, or a diagnostic fmus/spec.py has no unit for:
+    `fxsmc fmu build` and `fxsmc run --via fmu` say which, in one line, exit 2, and write
+    nothing."""
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    shutil.copy(REPO / "tests/plugin_law/toy_pd_law.py", plain / "toy_pd_law.py")
+    r = _py(plain, "-c", CONTRACT_PROBE, broken, str(tmp_path / "out"), command, cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0] and "ToyPD" in lines[0], r.stderr
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
