@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -43,14 +44,28 @@ def _py(site: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
                           env=env, timeout=600)
 
 
+# The commands of ARCHITECTURE.md's "Adding a control law", step 3, as the tests run them
+# (`fxsmc` is the installed entry point; here the same main() in a fresh interpreter).
+GUIDE_CLI = [
+    "fxsmc run --help",
+    "fxsmc fmu build --law ToyPD --out fmu",
+    "fxsmc fmu validate fmu/ToyPD.fmu",
+    "fxsmc run --law ToyPD --duration 0.5 --via python --out python.mcap",
+    "fxsmc run --law ToyPD --duration 0.5 --via fmu --fmu fmu/ToyPD.fmu --out fmu.mcap",
+    "fxsmc metrics --window 0.1,0.5 python.mcap",
+    "fxsmc metrics --window 0.1,0.5 fmu.mcap",
+]
+
+
 def test_an_installed_law_goes_through_the_cli_the_fmu_and_a_run(site, tmp_path):
-    r = _py(site, "-c", CLI, "run", "--help", cwd=tmp_path)
-    assert r.returncode == 0 and "ToyPD" in r.stdout, r.stderr
-    r = _py(site, "-c", CLI, "fmu", "build", "--law", "ToyPD", "--out", "fmu", cwd=tmp_path)
-    assert r.returncode == 0, r.stderr
+    out = {}
+    for line in GUIDE_CLI:
+        r = _py(site, "-c", CLI, *shlex.split(line)[1:], cwd=tmp_path)
+        assert r.returncode == 0, (line, r.stdout + r.stderr)
+        out[line] = r.stdout
+    help_text, _build, validation, _py_run, _fmu_run, *metrics = out.values()
+    assert "ToyPD" in help_text and "clean: no problems found" in validation
     fmu = tmp_path / "fmu/ToyPD.fmu"
-    r = _py(site, "-c", CLI, "fmu", "validate", str(fmu), cwd=tmp_path)
-    assert r.returncode == 0 and "clean: no problems found" in r.stdout, r.stdout + r.stderr
     from fmpy.validation import validate_fmu
 
     assert validate_fmu(str(fmu)) == []
@@ -59,18 +74,10 @@ def test_an_installed_law_goes_through_the_cli_the_fmu_and_a_run(site, tmp_path)
         header = z.read("sources/ToyPD.c").decode()[:600]
     assert "toy_pd_law.build, toy_pd_law.ToyPDParams" in header, header
     assert "controllers/" not in header, header
-    runs = {}
-    for via in ("python", "fmu"):
-        extra = ["--fmu", str(fmu)] if via == "fmu" else []
-        r = _py(site, "-c", CLI, "run", "--law", "ToyPD", "--duration", "0.5", "--via", via,
-                *extra, "--no-progress", "--out", f"{via}.mcap", cwd=tmp_path)
-        assert r.returncode == 0, r.stderr
-        r = _py(site, "-c", CLI, "metrics", "--window", "0.1,0.5", f"{via}.mcap", cwd=tmp_path)
-        assert r.returncode == 0, r.stderr
-        runs[via] = json.loads(r.stdout)
-    assert runs["python"]["law"] == "ToyPD" and runs["python"]["status"] == "completed"
-    assert runs["fmu"]["peak_tau"] == runs["python"]["peak_tau"]
-    assert runs["fmu"]["rmse_e1"] == runs["python"]["rmse_e1"]
+    python, via_fmu = (json.loads(m) for m in metrics)
+    assert python["law"] == "ToyPD" and python["status"] == "completed"
+    assert via_fmu["peak_tau"] == python["peak_tau"]
+    assert via_fmu["rmse_e1"] == python["rmse_e1"]
 
 
 PROBE = r'''
@@ -109,6 +116,13 @@ studies:
   uncertainty: {laws: [ToyPD], params: [paper], ics: [paper], scales: [0.4]}
 """
 
+# Step 5 of the guide: the workflow of the checkout ($FXSMC) on the user's config, in the
+# user's folder (the working directory), then a dry run.
+GUIDE_WORKFLOW = [
+    "snakemake --snakefile $FXSMC/Snakefile --directory . --configfile mine.yaml --cores 2",
+    "snakemake --snakefile $FXSMC/Snakefile --directory . --configfile mine.yaml -n",
+]
+
 STYLE_PROBE = r'''
 import json
 from reports import figures as F
@@ -128,13 +142,16 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     repository untouched: FMUs built and validated, runs recorded, Table 4 with the law's
     row, the figures and the report naming it in its own colour; a second run does nothing."""
     before = _tracked_state()
-    cfg = tmp_path / "mine.yaml"
-    cfg.write_text(PLUGIN_CONFIG)
+    (tmp_path / "mine.yaml").write_text(PLUGIN_CONFIG)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(site), str(REPO)]))
-    smk = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--directory", str(tmp_path), "--configfile", str(cfg)]
-    r = subprocess.run([*smk, "--cores", "2"], capture_output=True, text=True, cwd=tmp_path,
-                       env=env, timeout=1800)
+
+    def snakemake(line: str) -> subprocess.CompletedProcess:
+        args = shlex.split(line.replace("$FXSMC", str(REPO)))[1:]
+        return subprocess.run([sys.executable, "-m", "snakemake", *args], capture_output=True,
+                              text=True, cwd=tmp_path, env=env, timeout=1800)
+
+    run, dry = GUIDE_WORKFLOW
+    r = snakemake(run)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-4000:]
     res = tmp_path / "results/plugin"
     for version in ("", "fmi3/"):
@@ -176,8 +193,7 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     assert colors["ToyPD"] not in {v for k, v in colors.items() if k != "ToyPD"}
     assert f"color: {colors['ToyPD']}; font-weight: 600\">━ ToyPD" in html
     # a second invocation has nothing to do
-    again = subprocess.run([*smk, "-n"], capture_output=True, text=True, cwd=tmp_path,
-                           env=env)
+    again = snakemake(dry)
     assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr, (
         again.stdout[-3000:])
     assert _tracked_state() == before
@@ -228,3 +244,41 @@ def test_a_law_outside_the_fmus_contract_is_refused_in_one_line(tmp_path, broken
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and named in lines[0] and "ToyPD" in lines[0], r.stderr
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def _guide() -> str:
+    doc = (REPO / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    return doc[doc.index("## Adding a control law"):doc.index("## Where a change goes")]
+
+
+def _blocks(text: str, lang: str) -> list[str]:
+    """The fenced blocks of one language, unindented."""
+    import re
+    import textwrap
+
+    return [textwrap.dedent(b) for b in re.findall(rf"^ *```{lang}\n(.*?)^ *```", text,
+                                                     flags=re.M | re.S)]
+
+
+def test_the_guide_is_what_these_tests_do(site):
+    """ARCHITECTURE.md's steps are this file's: the same entry point as the installed
+    metadata, the same commands in the same order, the same config."""
+    import yaml
+
+    guide = _guide()
+    (toml,) = _blocks(guide, "toml")
+    installed = (site / "toy_pd_law-0.1.dist-info/entry_points.txt").read_text()
+    group, entry = (line for line in installed.splitlines() if line)
+    assert toml.splitlines() == [f'[project.entry-points."{group[1:-1]}"]',
+                                 entry.replace("= ", '= "') + '"']
+    cli, workflow = _blocks(guide, "sh")
+    assert cli.splitlines() == GUIDE_CLI
+    assert workflow.splitlines() == GUIDE_WORKFLOW
+    (config,) = _blocks(guide, "yaml")
+    assert config == PLUGIN_CONFIG
+    assert yaml.safe_load(config) == yaml.safe_load(PLUGIN_CONFIG)
+    # the module it points at is the one the tests install
+    assert "`tests/plugin_law/toy_pd_law.py`" in guide
+    from controllers.params import ENTRY_POINT_GROUP
+
+    assert group == f"[{ENTRY_POINT_GROUP}]"
