@@ -7,7 +7,8 @@ its path, as an installed package would be. Checked: the CLI lists it, its FMU b
 validates (ours and fmpy's), `fxsmc run` runs it in process and through the FMU with the
 same torques, and the workflow's config check accepts its name and refuses a bad parameter.
 And the whole workflow on a config of the user's (slow: .ci/run): FMUs, runs, Table 4, the
-figures and the report with the law in them, nothing left to do after, the checkout unchanged.
+figures and the report with the law in them, nothing left to do after, an edit of the law
+redoing its own jobs only, the checkout unchanged.
 """
 
 from __future__ import annotations
@@ -196,7 +197,30 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     again = snakemake(dry)
     assert again.returncode == 0 and "Nothing to be done" in again.stdout + again.stderr, (
         again.stdout[-3000:])
+    # the user edits the law: its FMUs and runs are planned again, the paper law's are not
+    # (an edit of the text: Snakemake takes a newer file with the recorded checksum as unchanged)
+    law_file = site / "toy_pd_law.py"
+    law_file.write_text(law_file.read_text() + "# tuned\n")
+    plan = _planned_outputs(snakemake(dry).stdout)
+    assert {"fmu", "fmu_fmi3", "simulate"} <= set(plan), plan
+    assert sorted(plan["fmu"] + plan["fmu_fmi3"]) == [
+        "results/plugin/fmus/ToyPD.fmu", "results/plugin/fmus/fmi3/ToyPD.fmu"]
+    assert sorted(o.split("/")[3] + "/" + o.split("/")[6] for o in plan["simulate"]) == [
+        "ToyPD/s0.2", "ToyPD/s0.4"], plan["simulate"]
     assert _tracked_state() == before
+
+
+def _planned_outputs(out: str) -> dict[str, list[str]]:
+    """A dry run's jobs: rule -> the first output of each of its jobs."""
+    plan, rule = {}, None
+    for line in out.splitlines():
+        head = line.strip()
+        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
+            rule = head.split()[1][:-1]
+        elif rule and head.startswith("output:"):
+            plan.setdefault(rule, []).append(head[len("output:"):].split(",")[0].strip())
+            rule = None
+    return plan
 
 
 CONTRACT_PROBE = r'''

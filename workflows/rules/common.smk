@@ -57,9 +57,28 @@ def run_key(wc):
     return f"{wc.law}/{wc.params}/{wc.ic}/s{wc.scale}"
 
 
+def law_code(law):
+    """The files of a law registered from outside the project (a plug-in: the module of its
+    build() and of its parameter class), so that editing it reruns the jobs that build or
+    run that law only; none for the project's laws, whose code code_of() already holds."""
+    import importlib.util
+
+    from controllers.params import PARAM_CLASSES
+
+    cls = PARAM_CLASSES.get(law)
+    files = set()
+    for module in (cls.module, cls.__module__) if cls else ():
+        spec = importlib.util.find_spec(module)
+        origin = os.path.abspath(spec.origin) if spec and spec.origin else ""
+        if origin.endswith(".py") and not origin.startswith(ROOT + os.sep):
+            files.add(_shown(origin))
+    return sorted(files)
+
+
 def simulate_inputs(wc):
     """A run needs the robot, the code, and for `via: fmu` its law's validated FMU."""
-    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": code_of("simulate")}
+    inputs = {"urdf": f"{RES}/robot/arm3.urdf",
+              "code": code_of("simulate") + law_code(wc.law)}
     if RUNS[run_key(wc)].scenario.via == "fmu":
         inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
         inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"

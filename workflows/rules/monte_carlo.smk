@@ -33,7 +33,7 @@ def mc_sample_files():
 
 def mc_fmu_inputs(wc):
     """For `via: fmu`, the law's validated FMU (built from the nominal URDF)."""
-    inputs = {}
+    inputs = {"law_code": law_code(wc.law)}  # a plug-in law's own files (common.smk)
     if MC_STUDY.defaults.get("via", "fmu") == "fmu":
         inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
         inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"

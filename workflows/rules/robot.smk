@@ -26,7 +26,7 @@ rule urdf:
 rule fmu:
     input:
         urdf=f"{RES}/robot/arm3.urdf",
-        code=code_of("fmu_build"),
+        code=lambda wc: code_of("fmu_build") + law_code(wc.law),
     output:
         f"{RES}/fmus/{{law}}.fmu",
     conda:
@@ -42,7 +42,7 @@ rule fmu:
 rule fmu_fmi3:
     input:
         urdf=f"{RES}/robot/arm3.urdf",
-        code=code_of("fmu_build"),
+        code=lambda wc: code_of("fmu_build") + law_code(wc.law),
     output:
         f"{RES}/fmus/fmi3/{{law}}.fmu",
     params:
