@@ -23,6 +23,7 @@ Named sets: `paper` (Table 3, beta = 2.5 since the paper only says beta > 2) and
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
@@ -260,6 +261,10 @@ def register_law(cls: type[LawParams]) -> None:
     after they were imported is listed too. A parser built before the call keeps its
     choices (fxsmc.cli builds its parser at each main())."""
     global LAWS
+    if not (isinstance(cls.law, str) and re.fullmatch(r"[A-Za-z][A-Za-z0-9]*", cls.law)):
+        # it names files, the FMU's model identifier and the workflow's {law} wildcard
+        raise ParameterError(f"{cls.__module__}.{cls.__qualname__}: law name {cls.law!r} is "
+                             f"not letters and digits starting with a letter (e.g. 'MyPD')")
     PARAM_CLASSES[cls.law] = cls
     LAWS = tuple(PARAM_CLASSES)
 

@@ -189,3 +189,28 @@ def test_no_module_copies_the_laws_at_import():
                                                             for a in node.names):
                     found.append(str(path.relative_to(REPO)))
     assert found == []
+
+
+def test_a_law_name_must_be_a_word_of_letters_and_digits():
+    """A law's name names files (results/fmus/<Law>.fmu), the FMU's model identifier and
+    the workflow's wildcards (letters and digits): anything else is refused when the law is
+    registered, in one line naming it."""
+    import dataclasses
+
+    import pytest
+
+    from controllers import params as P
+
+    before = dict(P.PARAM_CLASSES)
+    try:
+        for bad in ("Toy_PD", "toy-pd", "9PD", "", "PD law"):
+            cls = dataclasses.make_dataclass("Bad", [], bases=(P.CTCParams,), frozen=True)
+            cls.law = bad
+            with pytest.raises(P.ParameterError, match="law name") as info:
+                P.register_law(cls)
+            assert repr(bad) in str(info.value) and "\n" not in str(info.value)
+            assert P.PARAM_CLASSES == before
+    finally:  # this process's registry as it was, whatever happened
+        P.PARAM_CLASSES.clear()
+        P.PARAM_CLASSES.update(before)
+        P.LAWS = tuple(before)
