@@ -275,17 +275,27 @@ ENTRY_POINT_GROUP = "fxsmc.laws"  # a user's law: an installed package's entry p
 def _register_installed_laws() -> None:
     """Register every law an installed package declares in the entry-point group
     `fxsmc.laws` (name = the law, value = its LawParams subclass, e.g.
-    `PD = "my_pkg.params:PDParams"`); the class's `module` names its build(nominal)."""
+    `PD = "my_pkg.params:PDParams"`); the class's `module` names its build(nominal).
+    An entry point that gives no law (its module missing, not a LawParams subclass, another
+    name) is left out with one warning line naming it: the other laws, and every command,
+    still work, and a config or `--law` naming it is refused as an unknown law."""
+    import warnings
     from importlib.metadata import entry_points
 
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in PARAM_CLASSES:
             continue  # a built-in law keeps its own class
-        cls = ep.load()
-        if not (isinstance(cls, type) and issubclass(cls, LawParams)) or cls.law != ep.name:
-            raise ParameterError(f"entry point {ep.name} = {ep.value} in {ENTRY_POINT_GROUP}: "
-                                 f"not a LawParams subclass whose law is {ep.name!r}")
-        register_law(cls)
+        try:
+            cls = ep.load()
+            if not (isinstance(cls, type) and issubclass(cls, LawParams)) or cls.law != ep.name:
+                raise ParameterError(f"not a LawParams subclass whose law is {ep.name!r}")
+            register_law(cls)
+        except Exception as exc:  # noqa: BLE001 - whatever the user's package raises
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            why = text if isinstance(exc, ParameterError) else f"{type(exc).__name__}: {text}"
+            # filename: the group, not a file, so that the warning is this one line
+            warnings.warn_explicit(f"entry point {ep.name} = {ep.value}: {why}; left out of "
+                                   f"the laws", ParameterWarning, ENTRY_POINT_GROUP, 1)
 
 
 def named_params(law: str, name: str = "paper", n_dof: int = 3, **overrides) -> LawParams:
