@@ -277,16 +277,21 @@ def _register_installed_laws() -> None:
     `fxsmc.laws` (name = the law, value = its LawParams subclass, e.g.
     `PD = "my_pkg.params:PDParams"`); the class's `module` names its build(nominal).
     An entry point that gives no law (its module missing, not a LawParams subclass, another
-    name) is left out with one warning line naming it: the other laws, and every command,
-    still work, and a config or `--law` naming it is refused as an unknown law."""
+    name, a name already registered) is left out with one warning line naming it: the other
+    laws, and every command, still work; a config or `--law` naming it is refused as an
+    unknown law, or gets the law registered first (the project's own)."""
     import warnings
     from importlib.metadata import entry_points
 
     for ep in entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name in PARAM_CLASSES:
-            continue  # a built-in law keeps its own class
         try:
             cls = ep.load()
+            if PARAM_CLASSES.get(ep.name) is cls:
+                continue  # the same package seen twice
+            if ep.name in PARAM_CLASSES:  # the project's law (or another's) keeps the name
+                old = PARAM_CLASSES[ep.name]
+                raise ParameterError(f"a law of that name is registered already "
+                                     f"({old.__module__}.{old.__qualname__})")
             if not (isinstance(cls, type) and issubclass(cls, LawParams)) or cls.law != ep.name:
                 raise ParameterError(f"not a LawParams subclass whose law is {ep.name!r}")
             register_law(cls)

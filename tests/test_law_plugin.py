@@ -308,25 +308,33 @@ def test_the_guide_is_what_these_tests_do(site):
     assert group == f"[{ENTRY_POINT_GROUP}]"
 
 
-@pytest.mark.parametrize("value, named", [
-    ("no_such_module:Params", "no_such_module"),      # a typo, or the package not installed
-    ("toy_pd_law:build", "not a LawParams subclass"),  # the wrong object
+@pytest.mark.parametrize("name, value, named", [
+    ("Broken", "no_such_module:Params", "no_such_module"),  # a typo, or not installed
+    ("Broken", "toy_pd_law:build", "not a LawParams subclass"),  # the wrong object
+    ("CTC", "toy_pd_law:ToyPDParams", "registered already"),  # a name the project uses
 ])
-def test_a_broken_entry_point_is_named_and_the_rest_still_works(tmp_path, value, named):
+def test_a_broken_entry_point_is_named_and_the_rest_still_works(tmp_path, name, value, named):
     """An installed entry point that cannot give a law: every command still works, says so
-    in one warning line naming it, and the name is refused where a law is chosen (exit 2)."""
+    in one warning line naming it, and the name is refused where a law is chosen (exit 2),
+    or stays the project's law."""
     root = tmp_path / "site"
     root.mkdir()
     shutil.copy(REPO / "tests/plugin_law/toy_pd_law.py", root / "toy_pd_law.py")
     info = root / "broken-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: broken\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text(f"[fxsmc.laws]\nBroken = {value}\n"
+    (info / "entry_points.txt").write_text(f"[fxsmc.laws]\n{name} = {value}\n"
                                            "ToyPD = toy_pd_law:ToyPDParams\n")
     r = _py(root, "-c", CLI, "run", "--help", cwd=tmp_path)
     assert r.returncode == 0 and "ToyPD" in r.stdout, r.stderr
     warned = [line for line in r.stderr.splitlines() if line.strip()]
-    assert len(warned) == 1 and "Broken" in warned[0] and named in warned[0], r.stderr
-    r = _py(root, "-c", CLI, "run", "--law", "Broken", "--out", "x.mcap", cwd=tmp_path)
-    assert r.returncode == 2 and "invalid choice: 'Broken'" in r.stderr, r.stderr
+    assert len(warned) == 1 and f"{name} = {value}" in warned[0] and named in warned[0], (
+        r.stderr)
+    if name == "CTC":  # still the project's computed-torque control
+        r = _py(root, "-c", "from controllers.params import PARAM_CLASSES as P; "
+                "print(P['CTC'].__module__, P['ToyPD'].__module__)", cwd=tmp_path)
+        assert r.stdout.split() == ["controllers.params", "toy_pd_law"], r.stderr
+        return
+    r = _py(root, "-c", CLI, "run", "--law", name, "--out", "x.mcap", cwd=tmp_path)
+    assert r.returncode == 2 and f"invalid choice: '{name}'" in r.stderr, r.stderr
     assert not (tmp_path / "x.mcap").exists()
