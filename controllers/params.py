@@ -23,6 +23,7 @@ Named sets: `paper` (Table 3, beta = 2.5 since the paper only says beta > 2) and
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
@@ -254,10 +255,16 @@ PAPER_LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")  # the laws of the paper (Table 4
 
 
 def register_law(cls: type[LawParams]) -> None:
-    """Add a law to the registry (its parameter class names the law and its module). Modules
-    that copied LAWS at import (`from controllers.params import LAWS`) see it only if they
-    are imported after this call; `controllers.LAWS` is read at each use."""
+    """Add a law to the registry (its parameter class names the law and its module), at any
+    time: no module of the project copies LAWS at import (they read `controllers.LAWS` or
+    this module's LAWS when they use it; tests/test_law_registry.py), so a law registered
+    after they were imported is listed too. A parser built before the call keeps its
+    choices (fxsmc.cli builds its parser at each main())."""
     global LAWS
+    if not (isinstance(cls.law, str) and re.fullmatch(r"[A-Za-z][A-Za-z0-9]*", cls.law)):
+        # it names files, the FMU's model identifier and the workflow's {law} wildcard
+        raise ParameterError(f"{cls.__module__}.{cls.__qualname__}: law name {cls.law!r} is "
+                             f"not letters and digits starting with a letter (e.g. 'MyPD')")
     PARAM_CLASSES[cls.law] = cls
     LAWS = tuple(PARAM_CLASSES)
 
@@ -268,17 +275,32 @@ ENTRY_POINT_GROUP = "fxsmc.laws"  # a user's law: an installed package's entry p
 def _register_installed_laws() -> None:
     """Register every law an installed package declares in the entry-point group
     `fxsmc.laws` (name = the law, value = its LawParams subclass, e.g.
-    `PD = "my_pkg.params:PDParams"`); the class's `module` names its build(nominal)."""
+    `PD = "my_pkg.params:PDParams"`); the class's `module` names its build(nominal).
+    An entry point that gives no law (its module missing, not a LawParams subclass, another
+    name, a name already registered) is left out with one warning line naming it: the other
+    laws, and every command, still work; a config or `--law` naming it is refused as an
+    unknown law, or gets the law registered first (the project's own)."""
+    import warnings
     from importlib.metadata import entry_points
 
     for ep in entry_points(group=ENTRY_POINT_GROUP):
-        if ep.name in PARAM_CLASSES:
-            continue  # a built-in law keeps its own class
-        cls = ep.load()
-        if not (isinstance(cls, type) and issubclass(cls, LawParams)) or cls.law != ep.name:
-            raise ParameterError(f"entry point {ep.name} = {ep.value} in {ENTRY_POINT_GROUP}: "
-                                 f"not a LawParams subclass whose law is {ep.name!r}")
-        register_law(cls)
+        try:
+            cls = ep.load()
+            if PARAM_CLASSES.get(ep.name) is cls:
+                continue  # the same package seen twice
+            if ep.name in PARAM_CLASSES:  # the project's law (or another's) keeps the name
+                old = PARAM_CLASSES[ep.name]
+                raise ParameterError(f"a law of that name is registered already "
+                                     f"({old.__module__}.{old.__qualname__})")
+            if not (isinstance(cls, type) and issubclass(cls, LawParams)) or cls.law != ep.name:
+                raise ParameterError(f"not a LawParams subclass whose law is {ep.name!r}")
+            register_law(cls)
+        except Exception as exc:  # noqa: BLE001 - whatever the user's package raises
+            text = str(exc).splitlines()[0] if str(exc) else ""
+            why = text if isinstance(exc, ParameterError) else f"{type(exc).__name__}: {text}"
+            # filename: the group, not a file, so that the warning is this one line
+            warnings.warn_explicit(f"entry point {ep.name} = {ep.value}: {why}; left out of "
+                                   f"the laws", ParameterWarning, ENTRY_POINT_GROUP, 1)
 
 
 def named_params(law: str, name: str = "paper", n_dof: int = 3, **overrides) -> LawParams:
