@@ -6,6 +6,8 @@ A config (workflows/config.yaml, schema workflows/config.schema.yaml) has
     initial_conditions:   named ICs besides the built-in `paper` and `on-path`:
                           NAME: {offset_rad: [..]}, q0 = p_d(0) + offset
     studies:              NAME: {laws, params, ics, scales, overrides?, ik_branch?}
+                          (`implementation`: also axes, substep_s, params_by_law: one
+                          effect at a time around the centre, cosim/implementation.py)
                           (but `monte_carlo`: samples of uncertain robots, not runs:
                           cosim.monte_carlo, checked here with the rest)
                           overrides: a list of parameter dicts, one variant each
@@ -32,6 +34,7 @@ from cosim.config_schema import (  # noqa: F401 (schema_problems, load_schema: u
     schema_problems,
     typed,
 )
+from cosim.implementation import axis_points, study_laws, study_sets
 from cosim.labels import effective_overrides, set_label
 from cosim.monte_carlo import MONTE_CARLO_STUDY, study_problems
 from cosim.scenario import Scenario, ScenarioError
@@ -55,6 +58,9 @@ class RunSpec:
     scale: float
     scenario: Scenario
     studies: tuple[str, ...] = field(default=())
+    # (study, axis, value) of each axis point the run is (cosim.implementation): the
+    # centre of a study with axes is on every axis
+    axes: tuple[tuple[str, str, Any], ...] = field(default=())
 
     @property
     def key(self) -> str:
@@ -100,64 +106,74 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
         if study == MONTE_CARLO_STUDY:
             continue
         variants = spec.get("overrides") or [{}]
-        for law in spec["laws"]:
-            for param_set in spec["params"]:
+        points = axis_points(spec, defaults)
+        for law in study_laws(spec):
+            for param_set in study_sets(spec, law):
                 for variant_i, variant in enumerate(variants):
                     overrides = effective_overrides(law, param_set,
                                                     {**(gains.get(law) or {}), **variant})
-                    for ic in spec["ics"]:
-                        for scale in spec["scales"]:
-                            where = (f"studies.{study}" + (f".overrides[{variant_i}]"
-                                     if spec.get("overrides") else ""))
-                            kw = dict(defaults, law=law, params=param_set,
-                                      param_overrides=overrides,
-                                      uncertainty_scale=float(scale))
-                            branch = spec.get("ik_branch", "nearest")
+                    for ic, scale, point in ((i, s, p) for i in spec["ics"]
+                                             for s in spec["scales"] for p in points):
+                        where = (f"studies.{study}" + (f".overrides[{variant_i}]"
+                                 if spec.get("overrides") else "")
+                                 + (f".axes.{point.axis}" if point.axis else ""))
+                        kw = dict(defaults, law=law, params=param_set,
+                                  param_overrides=overrides, uncertainty_scale=float(scale))
+                        if "substep_s" in point.fields:
+                            kw.pop("substeps", None)  # the held substep gives the count
+                        kw.update(point.fields)
+                        branch = spec.get("ik_branch", "nearest")
+                        if branch != "nearest":
+                            kw["ik_branch"] = branch
+                        if ic in BUILTIN_ICS:
+                            kw["ic"] = ic
+                        elif ic in ics:
+                            if q_ref is None:
+                                q_ref = _reference_q0(defaults)
                             if branch != "nearest":
-                                kw["ik_branch"] = branch
-                            if ic in BUILTIN_ICS:
-                                kw["ic"] = ic
-                            elif ic in ics:
-                                if q_ref is None:
-                                    q_ref = _reference_q0(defaults)
-                                if branch != "nearest":
-                                    problems.append(f"{where}.ics: offsets ({ic!r}) are "
-                                                    "defined on the nearest branch only")
-                                    continue
-                                off = ics[ic]["offset_rad"]
-                                if len(off) != len(q_ref):
-                                    problems.append(f"initial_conditions.{ic}.offset_rad: "
-                                                    f"needs {len(q_ref)} entries")
-                                    continue
-                                kw["ic"] = "custom"
-                                kw["q0_rad"] = tuple(float(a) + float(b)
-                                                     for a, b in zip(q_ref, off, strict=True))
-                            else:
-                                problems.append(f"{where}.ics: unknown initial condition "
-                                                f"{ic!r} (define it under initial_conditions)")
+                                problems.append(f"{where}.ics: offsets ({ic!r}) are "
+                                                "defined on the nearest branch only")
                                 continue
-                            try:
-                                scenario = Scenario.from_dict(kw, where=where)
-                                _check_params(scenario)
-                            except ScenarioError as exc:
-                                problems += exc.problems
+                            off = ics[ic]["offset_rad"]
+                            if len(off) != len(q_ref):
+                                problems.append(f"initial_conditions.{ic}.offset_rad: "
+                                                f"needs {len(q_ref)} entries")
                                 continue
-                            except ValueError as exc:
-                                problems.append(f"{where}: {exc}")
-                                continue
-                            label = set_label(param_set, overrides)
-                            ic_label = ic if branch == "nearest" else f"{ic}-{branch}"
-                            rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,))
-                            old = runs.get(rs.key)
-                            if old is None:
-                                runs[rs.key] = rs
-                            elif old.scenario != scenario:
-                                problems.append(f"{where}: run {rs.key} is also defined by "
-                                                f"{', '.join(old.studies)} with another scenario")
-                            else:
-                                runs[rs.key] = RunSpec(old.law, old.run_label, old.ic,
-                                                       old.scale, old.scenario,
-                                                       old.studies + (study,))
+                            kw["ic"] = "custom"
+                            kw["q0_rad"] = tuple(float(a) + float(b)
+                                                 for a, b in zip(q_ref, off, strict=True))
+                        else:
+                            problems.append(f"{where}.ics: unknown initial condition "
+                                            f"{ic!r} (define it under initial_conditions)")
+                            continue
+                        try:
+                            scenario = Scenario.from_dict(kw, where=where)
+                            _check_params(scenario)
+                        except ScenarioError as exc:
+                            problems += exc.problems
+                            continue
+                        except ValueError as exc:
+                            problems.append(f"{where}: {exc}")
+                            continue
+                        label = set_label(param_set, overrides)
+                        ic_label = "-".join(x for x in (
+                            ic, branch if branch != "nearest" else "", point.suffix) if x)
+                        axes = ((study, point.axis, point.value),) if point.axis else ()
+                        rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,),
+                                     axes)
+                        old = runs.get(rs.key)
+                        if old is None:
+                            runs[rs.key] = rs
+                        elif old.scenario != scenario:
+                            problems.append(f"{where}: run {rs.key} is also defined by "
+                                            f"{', '.join(old.studies)} with another scenario")
+                        else:
+                            runs[rs.key] = RunSpec(
+                                old.law, old.run_label, old.ic, old.scale, old.scenario,
+                                # an axis centre is one run of its study, not one per axis
+                                old.studies + ((study,) if not (axes and study in old.studies)
+                                               else ()),
+                                old.axes + axes)
     problems += study_problems(config)
     if problems:
         raise SweepError(sorted(set(problems), key=problems.index))

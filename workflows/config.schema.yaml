@@ -54,6 +54,59 @@ $defs:
         type: string
         enum: [nearest, front-up, front-down, back-up, back-down]
         description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
+      params_by_law:
+        type: object
+        description: "law -> its own list of sets in place of `params` (e.g. FxNTSMC: [paper, equal-gain])"
+        propertyNames: {$ref: "#/$defs/law"}
+        additionalProperties:
+          type: array
+          items: {$ref: "#/$defs/param_set"}
+          minItems: 1
+          uniqueItems: true
+      substep_s:
+        type: number
+        exclusiveMinimum: 0
+        description: >-
+          the plant's substep (s) held on the step_s axis: each h runs h / substep_s plant
+          steps (an integer, or the run's check names both values)
+      axes:
+        type: object
+        additionalProperties: false
+        minProperties: 1
+        description: >-
+          one effect at a time around the study's centre (cosim/implementation.py); a value
+          that sets nothing (d = 0, no noise, no encoder, the defaults' h) is the centre,
+          one run shared by every axis; each other value gets its own folder,
+          <ic>-h0.5ms, <ic>-d1, <ic>-nq1e-05-ndq0.001, <ic>-enc4096
+        properties:
+          step_s:
+            type: array
+            description: "the controller period h (s)"
+            items: {type: number, exclusiveMinimum: 0}
+            minItems: 1
+            uniqueItems: true
+          delay_steps:
+            type: array
+            description: "measurement-to-torque delay d (controller steps)"
+            items: {type: integer, minimum: 0}
+            minItems: 1
+            uniqueItems: true
+          noise:
+            type: array
+            description: "[sigma_q rad, sigma_dq rad/s] of the white noise on the measured q, dq"
+            items:
+              type: array
+              items: {type: number, minimum: 0}
+              minItems: 2
+              maxItems: 2
+            minItems: 1
+            uniqueItems: true
+          encoder_counts:
+            type: array
+            description: "encoder counts per revolution N (null: no encoder, exact q and dq)"
+            items: {type: [integer, "null"], minimum: 2}
+            minItems: 1
+            uniqueItems: true
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
   figures:

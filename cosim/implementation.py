@@ -1,0 +1,133 @@
+"""The `implementation` study: one axis at a time around the paper case (issue 23).
+
+A study with `axes` (workflows/config.yaml, `studies.implementation`) varies one effect of a
+real controller at a time, every other field at the study's centre (`defaults` + the study's
+law, set, initial condition and scale):
+
+    axes:
+      step_s: [0.0005, 0.001, 0.002, 0.005]     # the controller period h (s), the plant's
+                                                # substep held at the study's `substep_s`
+      delay_steps: [0, 1, 2, 5]                 # measurement-to-torque delay d (steps)
+      noise: [[0, 0], [1.0e-5, 1.0e-3], ...]    # (sigma_q rad, sigma_dq rad/s)
+      encoder_counts: [null, 1048576, ...]      # counts per revolution N (null: no encoder)
+
+    axis_points(spec, defaults) -> [AxisPoint(axis, value, fields, suffix), ...]
+
+A point's `fields` are the scenario fields it sets; `suffix` is appended to the run's IC
+label (`paper-h0.5ms`, `paper-d1`, `paper-nq1e-05-ndq0.001`, `paper-enc4096`), so its
+recording lands in results/runs/<law>/<params>/<ic>-<suffix>/s<scale>/. A point that sets
+nothing the centre does not already have (d = 0, no noise, no encoder, and the h of
+`defaults` whose substep already is the held one) is the centre itself: no fields, no
+suffix, the same run (and path) as the paper case, so the centre is simulated once, not
+once per axis. A study without `axes` has one point, the centre.
+
+`params_by_law: {Law: [sets]}` gives a law its own list of sets in place of `params` (the
+study runs the baselines with `paper` only: their `equal-gain` set is their paper set).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+IMPLEMENTATION_STUDY = "implementation"
+# The axes in the report's order: name -> (the scenario fields of a value, the x label)
+AXES = ("step_s", "delay_steps", "noise", "encoder_counts")
+REL_TOL = 1e-9  # h a multiple of the substep (the scenario's own rule, EFFECTS_SPEC)
+
+
+@dataclass(frozen=True)
+class AxisPoint:
+    """One value of one axis: `value` is the axis' x (h in s, d, sigma_q in rad, N; None
+    for "no encoder"), `fields` the scenario fields it sets (empty: the centre)."""
+
+    axis: str
+    value: float | None
+    fields: dict[str, Any] = field(default_factory=dict)
+    suffix: str = ""
+
+    @property
+    def is_centre(self) -> bool:
+        return not self.fields
+
+
+def _g(x: float) -> str:
+    return f"{float(x):g}"
+
+
+def effects_suffix(fields: dict[str, Any]) -> str:
+    """The IC label's suffix of the effect fields a point sets ('' for none), in a fixed
+    order: h<ms>ms, d<steps>, nq<sigma_q>-ndq<sigma_dq>, seed<k>, enc<N>."""
+    parts = []
+    if "step_s" in fields:
+        parts.append(f"h{_g(1e3 * float(fields['step_s']))}ms")
+    if fields.get("delay_steps"):
+        parts.append(f"d{int(fields['delay_steps'])}")
+    if fields.get("noise_q") or fields.get("noise_dq"):
+        parts.append(f"nq{_g(fields.get('noise_q', 0.0))}-ndq{_g(fields.get('noise_dq', 0.0))}")
+        if fields.get("noise_seed"):
+            parts.append(f"seed{int(fields['noise_seed'])}")
+    if fields.get("encoder_counts") is not None:
+        parts.append(f"enc{int(fields['encoder_counts'])}")
+    return "-".join(parts)
+
+
+def _step_point(h: float, spec: dict, defaults: dict) -> AxisPoint:
+    from plant.trajectory import PAPER_STEP_S
+
+    h = float(h)
+    sub = spec.get("substep_s")
+    d_step = float(defaults.get("step_s", PAPER_STEP_S))
+    d_sub = d_step / int(defaults.get("substeps", 10))
+    same_h = math.isclose(h, d_step, rel_tol=REL_TOL, abs_tol=0.0)
+    if same_h and (sub is None or math.isclose(float(sub), d_sub, rel_tol=REL_TOL)):
+        return AxisPoint("step_s", h)
+    fields: dict[str, Any] = {"step_s": h}
+    if sub is not None:
+        fields["substep_s"] = float(sub)
+    return AxisPoint("step_s", h, fields, effects_suffix(fields))
+
+
+def _noise_point(value, defaults: dict) -> AxisPoint:
+    sq, sdq = (float(v) for v in value)
+    fields = {k: v for k, v in (("noise_q", sq), ("noise_dq", sdq)) if v != 0.0}
+    return AxisPoint("noise", sq, fields, effects_suffix({**fields, **{
+        k: defaults[k] for k in ("noise_seed",) if k in defaults and fields}}))
+
+
+def axis_points(spec: dict[str, Any], defaults: dict[str, Any]) -> list[AxisPoint]:
+    """The study's points, axis by axis in `AXES` order then the config's value order;
+    one centre point for a study without `axes`. Values are not checked here: the
+    scenario built from a point names a bad one (with its key path)."""
+    axes = spec.get("axes") or {}
+    if not axes:
+        return [AxisPoint("", None)]
+    out = []
+    for axis in [a for a in AXES if a in axes] + [a for a in axes if a not in AXES]:
+        for value in axes[axis]:
+            if axis == "step_s":
+                out.append(_step_point(value, spec, defaults))
+            elif axis == "noise":
+                out.append(_noise_point(value, defaults))
+            elif axis == "delay_steps":
+                fields = {"delay_steps": value} if value != 0 else {}
+                out.append(AxisPoint(axis, value, fields, effects_suffix(fields)))
+            elif axis == "encoder_counts":
+                fields = {"encoder_counts": value} if value is not None else {}
+                out.append(AxisPoint(axis, value, fields, effects_suffix(fields)))
+            else:  # the schema names it; kept so that the scenario check sees the key
+                out.append(AxisPoint(axis, value, {axis: value}, f"{axis}{value}"))
+    return out
+
+
+def study_sets(spec: dict[str, Any], law: str) -> list[str]:
+    """The parameter sets a study runs for `law`: `params_by_law[law]` when given, else
+    `params`."""
+    return list((spec.get("params_by_law") or {}).get(law) or spec["params"])
+
+
+def study_laws(spec: dict[str, Any]) -> list[str]:
+    """The study's laws: `laws`, then any law only `params_by_law` names."""
+    laws = list(spec["laws"])
+    return laws + [law for law in (spec.get("params_by_law") or {}) if law not in laws]

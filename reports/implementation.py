@@ -1,0 +1,257 @@
+"""The `implementation` study read back: its table and its verdicts (issue 23).
+
+    rows = [{"metrics": ".../metrics.json", "law": "FxNTSMC", "set": "paper",
+             "params": "paper", "axis": "delay_steps", "value": 1}, ...]
+    df = implementation_frame(rows)        # one row per (run, axis): the centre run is on
+                                           # every axis
+    verdicts = implementation_verdicts(df) # per law and set and axis: robustness, chattering
+    delay = delay_frame(rows)              # d = 1 against d = 0, every `fxsmc metrics` value
+
+The frame's columns: law, param_set, params (the run's label), case ("FxNTSMC, paper"),
+axis, value (h in s, d in steps, sigma_q in rad, N; NaN for "no encoder"), noise_dq (rad/s,
+the noise axis' sigma_dq), status, reason, rmse_worst (rad: the largest joint RMSE over
+Table 4's window), rmse_worst_joint, chattering (N m/s: the total variation of tau per
+second over the window, summed over the joints, as the paper case's chattering verdict),
+peak_tau (N m, the largest joint's), path (the metrics file).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+
+from reports.claims import FAILS, HOLDS, PARTLY, UNKNOWN
+from reports.numbers import fmt_number
+from reports.tables import LAW_ORDER, joint_indices
+
+STUDY = "implementation"
+PROPOSED = "FxNTSMC"
+BASELINES = ("NFTSMC1", "NFTSMC2")
+# axis -> (title, x label, how a value reads, the effect it stands for)
+AXES = {
+    "step_s": ("controller period h", "controller period h (ms), plant substep 0.1 ms",
+               "sampling"),
+    "delay_steps": ("measurement-to-torque delay d", "delay d (controller steps of 1 ms)",
+                    "delay"),
+    "noise": ("sensor noise", "σ_q (rad); σ_dq = 100 σ_q (rad/s)", "noise"),
+    "encoder_counts": ("encoder", "encoder counts per revolution N (q in steps of 2π/N, "
+                       "dq from its difference)", "encoder"),
+}
+RMSE_BAND_RAD = 1e-3  # the settling band of the convergence verdict (|e| <= 1e-3 rad)
+GROWTH_HOLDS, GROWTH_PARTLY = 2.0, 10.0
+
+ROBUSTNESS_RULE = (
+    "per law and set and axis, over the axis' values (the centre included): holds if every "
+    f"run completes with its worst-joint RMSE over [2, 20] s at most {fmt_number(RMSE_BAND_RAD)} "
+    "rad (the settling band of the convergence verdict); partly if every run completes but "
+    "some exceed it; does not hold if a run diverges or fails; not tested without runs")
+CHATTERING_RULE = (
+    "FxNTSMC (each set): at every value of the axis, its chattering index (total variation "
+    "of τ per second over [2, 20] s, summed over the joints) over the better baseline's at "
+    "the same value (the baselines with the paper's gains; a diverged baseline counts as "
+    "infinite): holds if below 0.1 at every value (the paper-case chattering rule, at each "
+    "point), partly if below 1 at every value, does not hold otherwise or if an FxNTSMC run "
+    "diverged. A baseline (the paper claims nothing of its chattering): its own index over "
+    f"its centre value, holds if at most {GROWTH_HOLDS:g}× at every value, partly if at "
+    f"most {GROWTH_PARTLY:g}×, does not hold beyond or if a run diverged")
+
+
+def case_label(law: str, pset: str) -> str:
+    return f"{law}, {pset}"
+
+
+def _worst(m: dict, key: str):
+    vals = m.get(key)
+    if not isinstance(vals, list) or any(v is None for v in vals):
+        return None
+    return max(vals)
+
+
+def _row(spec: dict, m: dict) -> dict:
+    n = len(joint_indices(m.keys()))
+    rmse = [m.get(f"rmse_e{i + 1}") for i in range(n)]
+    done = m.get("status") == "completed" and all(v is not None for v in rmse)
+    chat = m.get("chattering")
+    value = spec.get("value")
+    noise_dq = math.nan
+    if spec["axis"] == "noise" and isinstance(value, list | tuple):
+        value, noise_dq = value
+    return {
+        "law": spec["law"], "param_set": spec["set"], "params": spec.get("params", spec["set"]),
+        "case": case_label(spec["law"], spec["set"]), "axis": spec["axis"],
+        "value": math.nan if value is None else float(value), "noise_dq": float(noise_dq),
+        "status": m.get("status", "unknown"), "reason": m.get("reason", ""),
+        "rmse_worst": max(rmse) if done else math.nan,
+        "rmse_worst_joint": (1 + rmse.index(max(rmse))) if done else math.nan,
+        "chattering": float(sum(chat)) if done and isinstance(chat, list) else math.nan,
+        "peak_tau": _worst(m, "peak_tau") if done else math.nan,
+        "path": str(spec["metrics"]),
+    }
+
+
+def implementation_frame(rows: list[dict]) -> pd.DataFrame:
+    """One row per entry of `rows` (the study's runs with their axis and value; a run on
+    several axes, the centre, once per axis), read from each run's metrics.json."""
+    out = [_row(spec, json.loads(Path(spec["metrics"]).read_text(encoding="utf-8")))
+           for spec in rows]
+    df = pd.DataFrame(out, columns=list(_row({"law": "", "set": "", "axis": "",
+                                               "metrics": ""}, {}).keys()))
+    if df.empty:
+        return df
+    df["_l"] = df["law"].map(lambda law: LAW_ORDER.get(law, len(LAW_ORDER)))
+    df["_a"] = df["axis"].map(lambda a: list(AXES).index(a) if a in AXES else len(AXES))
+    # the encoder's "none" first (no quantisation), then N from fine to coarse
+    df["_s"] = df["param_set"].map(lambda p: {"paper": 0, "equal-gain": 1}.get(p, 2))
+    df["_v"] = [(-math.inf if math.isnan(v) else -v) if a == "encoder_counts" else v
+                for a, v in zip(df["axis"], df["value"], strict=True)]
+    df = df.sort_values(["_a", "_s", "_l", "param_set", "_v"], kind="stable")
+    return df.drop(columns=["_l", "_a", "_s", "_v"]).reset_index(drop=True)
+
+
+def cases(df: pd.DataFrame) -> list[tuple[str, str]]:
+    """(law, set) pairs in the table's order."""
+    return list(dict.fromkeys(zip(df["law"], df["param_set"], strict=True)))
+
+
+@dataclass(frozen=True)
+class EffectVerdict:
+    law: str
+    param_set: str
+    axis: str
+    robustness: str
+    robustness_evidence: str
+    chattering: str
+    chattering_evidence: str
+
+
+def _robustness(runs: pd.DataFrame) -> tuple[str, str]:
+    if runs.empty:
+        return UNKNOWN, "no runs"
+    bad = runs[runs["status"] != "completed"]
+    worst = runs["rmse_worst"].max()
+    at = runs.loc[runs["rmse_worst"].idxmax(), "value"] if runs["rmse_worst"].notna().any() \
+        else math.nan
+    if not bad.empty:
+        vals = ", ".join(_value_text(r["axis"], r["value"]) for _, r in bad.iterrows())
+        return FAILS, f"{len(bad)} of {len(runs)} runs stopped ({vals})"
+    ev = (f"all {len(runs)} runs complete; worst-joint RMSE up to {fmt_number(worst)} rad "
+          f"(at {_value_text(runs.iloc[0]['axis'], at)})")
+    return (HOLDS if worst <= RMSE_BAND_RAD else PARTLY), ev
+
+
+def _value_text(axis: str, value) -> str:
+    """An axis value as the table writes it: 'h = 0.5 ms', 'd = 1', 'σ_q = 1e-5 rad', 'N = 4096'."""
+    v = float(value)
+    if axis == "step_s":
+        return f"h = {fmt_number(1e3 * v)} ms"
+    if axis == "delay_steps":
+        return f"d = {int(v)}"
+    if axis == "noise":
+        return "no noise" if v == 0 else f"σ_q = {fmt_number(v)} rad"
+    if axis == "encoder_counts":
+        return "no encoder" if math.isnan(v) else f"N = 2^{math.log2(v):g}"
+    return f"{axis} = {fmt_number(v)}"
+
+
+def _chattering_proposed(df_axis: pd.DataFrame, law: str, pset: str) -> tuple[str, str]:
+    mine = df_axis[(df_axis["law"] == law) & (df_axis["param_set"] == pset)]
+    base = df_axis[df_axis["law"].isin(BASELINES) & (df_axis["param_set"] == "paper")]
+    if mine.empty or base.empty:
+        return UNKNOWN, "no baseline runs on this axis" if not mine.empty else "no runs"
+    ratios = []
+    for _, r in mine.iterrows():
+        b = base[base["value"].fillna(-1.0) == (-1.0 if math.isnan(r["value"]) else r["value"])]
+        if r["status"] != "completed":
+            return FAILS, f"FxNTSMC stopped at {_value_text(r['axis'], r['value'])}"
+        best = min((c if s == "completed" else math.inf for c, s in
+                    zip(b["chattering"], b["status"], strict=True)), default=math.nan)
+        if math.isnan(best):
+            continue
+        ratios.append((r["chattering"] / best, r["value"]))
+    if not ratios:
+        return UNKNOWN, "no baseline run at the same values"
+    worst, at = max(ratios, key=lambda p: p[0])
+    ev = (f"FxNTSMC / best baseline up to {fmt_number(worst)} (at "
+          f"{_value_text(mine.iloc[0]['axis'], at)}; {len(ratios)} values)")
+    return (HOLDS if worst < 0.1 else PARTLY if worst < 1.0 else FAILS), ev
+
+
+def _centre_value(axis: str, runs: pd.DataFrame):
+    """The row of the centre (d = 0, no noise, no encoder, h = 1 ms) among `runs`."""
+    if axis == "step_s":
+        hit = runs[(runs["value"] - 1e-3).abs() < 1e-12]
+    elif axis == "encoder_counts":
+        hit = runs[runs["value"].isna()]
+    else:
+        hit = runs[runs["value"] == 0]
+    return None if hit.empty else hit.iloc[0]
+
+
+def _chattering_growth(runs: pd.DataFrame) -> tuple[str, str]:
+    if runs.empty:
+        return UNKNOWN, "no runs"
+    centre = _centre_value(runs.iloc[0]["axis"], runs)
+    if centre is None or centre["status"] != "completed":
+        return UNKNOWN, "the centre run is missing or stopped"
+    if (runs["status"] != "completed").any():
+        r = runs[runs["status"] != "completed"].iloc[0]
+        return FAILS, f"stopped at {_value_text(r['axis'], r['value'])}"
+    growth = runs["chattering"] / float(centre["chattering"])
+    i = growth.idxmax()
+    ev = (f"chattering index up to {fmt_number(growth[i])}× its centre value "
+          f"{fmt_number(centre['chattering'])} N m/s (at "
+          f"{_value_text(runs.loc[i, 'axis'], runs.loc[i, 'value'])})")
+    g = float(growth[i])
+    return (HOLDS if g <= GROWTH_HOLDS else PARTLY if g <= GROWTH_PARTLY else FAILS), ev
+
+
+def implementation_verdicts(df: pd.DataFrame) -> list[EffectVerdict]:
+    """Per (law, set) and axis in the table's order: the robustness and chattering verdicts
+    (ROBUSTNESS_RULE, CHATTERING_RULE), each with its evidence."""
+    out = []
+    if df.empty:
+        return out
+    for axis in [a for a in AXES if a in set(df["axis"])]:
+        d = df[df["axis"] == axis]
+        for law, pset in cases(d):
+            runs = d[(d["law"] == law) & (d["param_set"] == pset)]
+            rob, rob_ev = _robustness(runs)
+            if law == PROPOSED:
+                ch, ch_ev = _chattering_proposed(d, law, pset)
+            else:
+                ch, ch_ev = _chattering_growth(runs)
+            out.append(EffectVerdict(law, pset, axis, rob, rob_ev, ch, ch_ev))
+    return out
+
+
+def implementation_markdown(df: pd.DataFrame) -> str:
+    """The study's table (one block per axis) and its verdicts, for implementation.md."""
+    lines = ["# Beyond the paper: sampling, delay, noise and encoder", "",
+             "One effect at a time around the paper case (s = 0.2, p(0) of the paper, 20 s, "
+             "h = 1 ms, plant substep 0.1 ms); worst-joint RMSE over [2, 20] s (rad), "
+             "chattering index summed over the joints (N m/s).", ""]
+    for axis, (title, _, _) in AXES.items():
+        d = df[df["axis"] == axis] if not df.empty else df
+        if d.empty:
+            continue
+        lines += [f"## {title}", "", "| law, set | value | status | worst-joint RMSE (rad) "
+                  "| chattering (N m/s) |", "|---|---|---|---|---|"]
+        for _, r in d.iterrows():
+            lines.append(f"| {r['case']} | {_value_text(axis, r['value'])} | {r['status']} | "
+                         f"{fmt_number(r['rmse_worst'])} | {fmt_number(r['chattering'])} |")
+        lines.append("")
+    verdicts = implementation_verdicts(df)
+    if verdicts:
+        lines += ["## Verdicts", "", "| law, set | effect | robustness | chattering |",
+                  "|---|---|---|---|"]
+        for v in verdicts:
+            lines.append(f"| {case_label(v.law, v.param_set)} | {AXES[v.axis][2]} | "
+                         f"{v.robustness}: {v.robustness_evidence} | {v.chattering}: "
+                         f"{v.chattering_evidence} |")
+        lines += ["", f"Robustness rule: {ROBUSTNESS_RULE}.", "",
+                  f"Chattering rule: {CHATTERING_RULE}.", ""]
+    return "\n".join(lines)
