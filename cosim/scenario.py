@@ -37,6 +37,13 @@ DISTURBANCE_VECTORS = ("friction_coulomb_nm", "friction_viscous_nms", "tau_ext_m
                        "tau_ext_cubic_nm")
 DISTURBANCE_SCALARS = ("tau_ext_omega_rps", "tau_ext_phase_rad")
 CIRCLE_FIELDS = ("circle_center_m", "circle_radius_m", "circle_omega_rps", "circle_drift_mps")
+# The implementation effects (issue 23, cosim.sensor) and their defaults, which are "off":
+# a field at its default is left out of `to_dict`, so today's recordings read as before
+EFFECT_DEFAULTS: dict[str, Any] = {"substep_s": None, "delay_steps": 0, "noise_q": 0.0,
+                                   "noise_dq": 0.0, "noise_seed": 0, "encoder_counts": None}
+NOISE_SEED_LIMIT = 1 << 63
+# step_s / substep_s must be an integer to this relative tolerance
+SUBSTEP_REL_TOL = 1e-9
 
 
 class ScenarioError(ValueError):
@@ -98,6 +105,18 @@ class Scenario:
     circle_radius_m: float | None = None         # 0.2 m
     circle_omega_rps: float | None = None        # 0.5 rad/s (tool speed r omega = 0.1 m/s)
     circle_drift_mps: float | None = None        # dX/dt of the centre: -0.01 m/s
+    # What a real controller meets (cosim.sensor; all off by default). substep_s: the
+    # plant's substep (s) held at it, then substeps = step_s / substep_s (an integer);
+    # delay_steps: the torque applied over [t_k, t_k+1] is the one computed from the
+    # measurement of t_{k-d}; noise_q, noise_dq: sigma of white Gaussian noise on the
+    # measured q (rad) and dq (rad/s), drawn from noise_seed; encoder_counts: q quantised
+    # to 2 pi / N rad and dq the backward difference of the quantised q (no dq sensor).
+    substep_s: float | None = None
+    delay_steps: int = 0
+    noise_q: float = 0.0
+    noise_dq: float = 0.0
+    noise_seed: int = 0
+    encoder_counts: int | None = None
 
     def __post_init__(self) -> None:
         problems = _problems(self)
@@ -114,6 +133,18 @@ class Scenario:
         for name in ("tau_ext_phase_offset_rad", *DISTURBANCE_SCALARS, *CIRCLE_FIELDS[1:]):
             if getattr(self, name) is not None:
                 object.__setattr__(self, name, float(getattr(self, name)))
+        for name in ("noise_q", "noise_dq"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        if self.substep_s is not None:
+            object.__setattr__(self, "substep_s", float(self.substep_s))
+            object.__setattr__(self, "substeps", round(self.step_s / self.substep_s))
+
+    @property
+    def effects_on(self) -> bool:
+        """A measurement effect or a delay is on (cosim.sensor): the loop measures through
+        the chain and records what the law stepped on."""
+        return bool(self.delay_steps or self.noise_q or self.noise_dq
+                    or self.encoder_counts is not None)
 
     @property
     def n_steps(self) -> int:
@@ -137,6 +168,9 @@ class Scenario:
                 d[k] = list(d[k])
         for k in OPTIONAL_FIELDS:
             if d[k] is None:
+                del d[k]
+        for k, default in EFFECT_DEFAULTS.items():
+            if d[k] == default and type(d[k]) is type(default):
                 del d[k]
         return d
 
@@ -236,6 +270,7 @@ def _problems(s: Scenario) -> list[str]:
     if v is not None and not _is_number(v):
         p.append(f"tau_ext_phase_offset_rad: must be a finite number, got {v!r}")
     p += _disturbance_and_circle_problems(s)
+    p += _effect_problems(s)
     if s.ic == "custom" and s.q0_rad is None:
         p.append("q0_rad: required when ic is 'custom'")
     if s.ic != "custom" and s.q0_rad is not None:
@@ -273,4 +308,41 @@ def _disturbance_and_circle_problems(s: Scenario) -> list[str]:
     if given and s.reference != "circle":
         p.append(f"{given[0]}: a property of the circle reference; the {s.reference!r} "
                  f"reference has none")
+    return p
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
+def _effect_problems(s: Scenario) -> list[str]:
+    """The implementation effects' rules (cosim.sensor), one line per problem."""
+    p: list[str] = []
+    if not _is_int(s.delay_steps) or s.delay_steps < 0:
+        p.append(f"delay_steps: must be an integer >= 0 (controller steps), got "
+                 f"{s.delay_steps!r}")
+    for name, unit in (("noise_q", "rad"), ("noise_dq", "rad/s")):
+        v = getattr(s, name)
+        if not _is_number(v) or v < 0:
+            p.append(f"{name}: must be a finite number >= 0 ({unit}), got {v!r}")
+    if not _is_int(s.noise_seed) or not 0 <= s.noise_seed < NOISE_SEED_LIMIT:
+        p.append(f"noise_seed: must be an integer in [0, 2^63), got {s.noise_seed!r}")
+    n = s.encoder_counts
+    if n is not None and (not _is_int(n) or n < 2):
+        p.append(f"encoder_counts: must be an integer >= 2 (counts per revolution), got {n!r}")
+    sub = s.substep_s
+    if sub is None:
+        return p
+    if not _is_number(sub) or sub <= 0:
+        p.append(f"substep_s: must be a finite number > 0 (s), got {sub!r}")
+    elif _is_number(s.step_s) and s.step_s > 0:
+        ratio = s.step_s / sub
+        whole = round(ratio)
+        if whole < 1 or abs(ratio - whole) > SUBSTEP_REL_TOL * ratio:
+            p.append(f"substep_s: {sub!r} does not divide step_s {s.step_s!r} into a whole "
+                     f"number of substeps (step_s / substep_s = {ratio:.12g})")
+        elif (_is_int(s.substeps) and s.substeps != Scenario.substeps
+              and s.substeps != whole):
+            p.append(f"substeps: {s.substeps!r} disagrees with step_s / substep_s = {whole} "
+                     f"({s.step_s!r} / {sub!r}); give one of them")
     return p

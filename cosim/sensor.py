@@ -1,0 +1,162 @@
+"""What a real controller meets between the plant and the law: sensor noise, an encoder and a
+measurement-to-torque delay (issue 23). Pure functions of (seed, step, channel), so every
+loop that steps the law (in process, through the law's FMU, the Sensor FMU of the FMI
+system) gives the same numbers.
+
+    normal(seed, k, c)                 one N(0, 1) draw; c = 0..2: q of joints 1..3, 3..5: dq
+    chain = MeasurementChain(n, h, noise_q=1e-4, noise_dq=1e-2, seed=0, encoder_counts=None)
+    q_m, dq_m = chain.measure(k, q, dq)        # true (n,) rad, rad/s -> measured, at t_k = k h
+    delay = TorqueDelay(d)
+    tau_applied = delay.push(tau_k)            # tau_{k-d}; zeros for k < d (below)
+
+**The noise generator** is counter-based: value = f(seed, k, c), no state. On unsigned
+64-bit integers (Python ints masked to 64 bits; `uint64_t` in C):
+
+    splitmix64(x) = mix(x + 0x9E3779B97F4A7C15)     (one output of Vigna's SplitMix64)
+    key(seed, k, c) = splitmix64(splitmix64(splitmix64(seed) ^ k) ^ c)
+    u1 = ((key(seed, k, 2c) >> 11) + 1) 2^-53 in (0, 1],  u2 = (key(seed, k, 2c+1) >> 11) 2^-53
+    n = sqrt(-2 log u1) cos(2 pi u2)                (Box-Muller, its cosine branch)
+
+The floats are made with the `math` module's scalar libm calls (the C library the Sensor
+FMU's C calls), not numpy's vector log/cos, which may differ in the last bit.
+
+**The chain at step k** (joint j = 0 .. n-1; channels beyond 5 continue the pattern: q of
+joint j is channel j, dq of joint j is channel n + j):
+1. noise: q' = q_k + sigma_q n(seed, k, j), dq' = dq_k + sigma_dq n(seed, k, n + j). A sigma
+   of 0 adds nothing (the value is passed on as it is, so -0.0 stays -0.0, and nothing is
+   drawn);
+2. encoder of N counts per revolution (if set): Delta = (2.0 pi) / N in double precision,
+   count c_k = floor(q'/Delta + 0.5), q_m = c_k Delta; dq_m = (q_m,k - q_m,k-1) / h for
+   k >= 1 and dq_m,0 = 0 (no previous count: the paper's arm starts at rest); the dq sensor
+   (and its noise) is not used. Without an encoder q_m = q', dq_m = dq'.
+
+**The delay of d steps**: the plant integrates [t_k, t_k+1] with tau_{k-d}, the law's torque
+from the measurement of t_{k-d}. For k < d no measurement has reached the actuator yet, and
+the torque is **0.0** on every joint: what a Jacobi co-simulation master gives the plant
+before the law's first output. fmpy 0.3.32's `simulate_ssp` (the `--schedule jacobi` run of
+`cosim.system_run.run_ssp`) initialises every connector to 0.0 and applies no connection
+before the first `fmi2DoStep`, so Plant.fmu's first step, [t_0, t_1], is taken with tau =
+0.0; from then on the plant steps with the law's output read after the law's previous step.
+That is d = 1 here, up to two differences of that schedule that no choice of the k < d
+torque removes (tests/test_effects_jacobi.py measures them): the law's own inputs are 0.0 at
+its first step (its output at t_1 is the law evaluated at q = dq = q_d = 0, where ours is
+tau_0 from the measurement of t_0), and the output it reads after a step holds the law's
+state advanced by that step (g(x_k+1, u_k) where ours is g(x_k, u_k); the same for a law
+without state). libcosim's fixed-step master (fmus/README.md) instead applies the
+connections once at initialization: its first torque is tau_0, with no delay at k = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+MASK64 = (1 << 64) - 1
+GOLDEN = 0x9E3779B97F4A7C15
+_M1, _M2 = 0xBF58476D1CE4E5B9, 0x94D049BB133111EB
+TWO_POW_M53 = 2.0 ** -53
+TWO_PI = 2.0 * math.pi
+SEED_LIMIT = 1 << 63          # a seed is an int in [0, 2^63)
+
+
+def splitmix64(x: int) -> int:
+    """The 64-bit mix of SplitMix64 applied to x + golden gamma (all mod 2^64)."""
+    x = (x + GOLDEN) & MASK64
+    z = ((x ^ (x >> 30)) * _M1) & MASK64
+    z = ((z ^ (z >> 27)) * _M2) & MASK64
+    return z ^ (z >> 31)
+
+
+def key(seed: int, k: int, c: int) -> int:
+    """The 64-bit key of (seed, step k, counter c): three chained splitmix64 calls."""
+    return splitmix64(splitmix64(splitmix64(seed) ^ k) ^ c)
+
+
+def uniforms(seed: int, k: int, c: int) -> tuple[float, float]:
+    """(u1 in (0, 1], u2 in [0, 1)): the top 53 bits of the keys of counters 2c and 2c + 1."""
+    return (((key(seed, k, 2 * c) >> 11) + 1) * TWO_POW_M53,
+            (key(seed, k, 2 * c + 1) >> 11) * TWO_POW_M53)
+
+
+def normal(seed: int, k: int, c: int) -> float:
+    """One standard normal draw n(seed, k, c) (Box-Muller on `uniforms`)."""
+    u1, u2 = uniforms(seed, k, c)
+    return math.sqrt(-2.0 * math.log(u1)) * math.cos(TWO_PI * u2)
+
+
+def encoder_delta(counts: int) -> float:
+    """The encoder's resolution Delta = (2.0 pi) / N in rad, N counts per revolution."""
+    return TWO_PI / counts
+
+
+def quantise(q: float, delta: float) -> int:
+    """The encoder's count of angle q (rad): floor(q / delta + 0.5), the nearest count."""
+    return math.floor(q / delta + 0.5)
+
+
+class MeasurementChain:
+    """True (q_k, dq_k) -> measured (q_m, dq_m) at step k (module docstring).
+
+    n               joints; q of joint j is noise channel j, dq of joint j channel n + j
+    step_s          the controller period h (s), for the encoder's backward difference
+    noise_q         sigma_q (rad) >= 0;  noise_dq: sigma_dq (rad/s) >= 0
+    seed            the generator's seed, an int in [0, 2^63)
+    encoder_counts  N >= 2 counts per revolution, or None (no encoder)
+
+    State: the encoder's previous count (None before the first measurement, or after
+    `reset`). `measure` is called once per step, k = 0, 1, ... in order.
+    """
+
+    def __init__(self, n: int, step_s: float, *, noise_q: float = 0.0, noise_dq: float = 0.0,
+                 seed: int = 0, encoder_counts: int | None = None) -> None:
+        self.n, self.h = int(n), float(step_s)
+        self.noise_q, self.noise_dq = float(noise_q), float(noise_dq)
+        self.seed = int(seed)
+        if not 0 <= self.seed < SEED_LIMIT:
+            raise ValueError(f"seed {seed!r} is not in [0, 2^63)")
+        self.encoder_counts = encoder_counts
+        self.delta = None if encoder_counts is None else encoder_delta(int(encoder_counts))
+        self._previous: int | None = None
+
+    def reset(self) -> None:
+        self._previous = None
+
+    def measure(self, k: int, q, dq) -> tuple[np.ndarray, np.ndarray]:
+        """(q_m, dq_m), each a new (n,) float64 array, from the true q, dq (n,) at step k."""
+        n, seed = self.n, self.seed
+        qs = [float(v) for v in q]
+        if self.noise_q != 0.0:
+            sq = self.noise_q
+            qs = [qs[j] + sq * normal(seed, k, j) for j in range(n)]
+        if self.delta is None:
+            dqs = [float(v) for v in dq]
+            if self.noise_dq != 0.0:
+                sd = self.noise_dq
+                dqs = [dqs[j] + sd * normal(seed, k, n + j) for j in range(n)]
+            return np.array(qs), np.array(dqs)
+        delta, h = self.delta, self.h
+        counts = [quantise(v, delta) for v in qs]
+        q_m = [c * delta for c in counts]
+        prev = self._previous
+        dq_m = [0.0] * n if prev is None else [(q_m[j] - prev[j] * delta) / h for j in range(n)]
+        self._previous = counts
+        return np.array(q_m), np.array(dq_m)
+
+
+class TorqueDelay:
+    """The torque the plant holds over [t_k, t_k+1]: tau_{k-d}, zeros for k < d.
+
+    `push(tau_k)` is called once per step with the law's torque (n,) and returns the one to
+    apply, a float64 array (the same object as tau_k when d = 0)."""
+
+    def __init__(self, steps: int, n: int) -> None:
+        self.d = int(steps)
+        self._queue: deque = deque(np.zeros(n) for _ in range(self.d))
+
+    def push(self, tau: np.ndarray) -> np.ndarray:
+        if self.d == 0:
+            return tau
+        self._queue.append(np.array(tau, dtype=np.float64))
+        return self._queue.popleft()
