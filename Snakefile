@@ -9,6 +9,7 @@ include: "workflows/rules/monte_carlo.smk"
 include: "workflows/rules/robot.smk"
 include: "workflows/rules/simulate.smk"
 include: "workflows/rules/system.smk"
+include: "workflows/rules/implementation.smk"
 # after the Monte Carlo study's jobs (monte_carlo.smk: mc_sample_files()), before the report
 include: "workflows/rules/monte_carlo_report.smk"
 include: "workflows/rules/report.smk"

@@ -39,8 +39,9 @@ REL_TOL = 1e-9  # h a multiple of the substep (the scenario's own rule, EFFECTS_
 
 @dataclass(frozen=True)
 class AxisPoint:
-    """One value of one axis: `value` is the axis' x (h in s, d, sigma_q in rad, N; None
-    for "no encoder"), `fields` the scenario fields it sets (empty: the centre)."""
+    """One value of one axis: `value` is the axis' x (h in s, d, (sigma_q rad, sigma_dq
+    rad/s), N; None for "no encoder"), `fields` the scenario fields it sets (empty: the
+    centre)."""
 
     axis: str
     value: float | None
@@ -92,7 +93,7 @@ def _step_point(h: float, spec: dict, defaults: dict) -> AxisPoint:
 def _noise_point(value, defaults: dict) -> AxisPoint:
     sq, sdq = (float(v) for v in value)
     fields = {k: v for k, v in (("noise_q", sq), ("noise_dq", sdq)) if v != 0.0}
-    return AxisPoint("noise", sq, fields, effects_suffix({**fields, **{
+    return AxisPoint("noise", (sq, sdq), fields, effects_suffix({**fields, **{
         k: defaults[k] for k in ("noise_seed",) if k in defaults and fields}}))
 
 
@@ -131,3 +132,18 @@ def study_laws(spec: dict[str, Any]) -> list[str]:
     """The study's laws: `laws`, then any law only `params_by_law` names."""
     laws = list(spec["laws"])
     return laws + [law for law in (spec.get("params_by_law") or {}) if law not in laws]
+
+
+def study_rows(runs: dict, results: str, study: str = IMPLEMENTATION_STUDY) -> list[dict]:
+    """The study's runs for its table step, one entry per (run, axis) (the centre once per
+    axis): {"metrics": <results>/runs/<key>/metrics.json, "law", "set" (the named set),
+    "params" (the run's label), "axis", "value"}. `runs`: `cosim.sweep.expand`'s RunSpecs."""
+    out = []
+    for r in runs.values():
+        for name, axis, value in r.axes:
+            if name == study:
+                out.append({"metrics": str(r.path(results).with_name("metrics.json")),
+                            "law": r.law, "set": r.scenario.params, "params": r.run_label,
+                            "axis": axis, "value": list(value) if isinstance(value, tuple)
+                            else value})
+    return out

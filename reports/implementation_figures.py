@@ -24,8 +24,11 @@ import pandas as pd
 from reports.figures import COLORS, MARKERS, legend_below, plt, save, style
 from reports.implementation import AXES, cases
 
-FIGURE_STEMS = {"step_s": "implementation_step", "delay_steps": "implementation_delay",
-                "noise": "implementation_noise", "encoder_counts": "implementation_encoder"}
+
+
+def figure_stem(axis: str) -> str:
+    """The file stem of an axis' figure (the workflow's rule names the same files)."""
+    return f"implementation_{axis}"
 
 
 def spans_decades(values) -> bool:
@@ -120,9 +123,9 @@ def axis_figure(df: pd.DataFrame, axis: str, stem) -> list[Path]:
 
 
 def all_figures(df: pd.DataFrame, outdir: str | Path) -> list[Path]:
-    """One figure per axis the frame has, `<outdir>/<FIGURE_STEMS[axis]>.{png,svg}`."""
+    """One figure per axis the frame has, `<outdir>/implementation_<axis>.{png,svg}`."""
     out = []
-    for axis, name in FIGURE_STEMS.items():
+    for axis in AXES:
         if not df.empty and (df["axis"] == axis).any():
-            out += axis_figure(df, axis, Path(outdir) / name)
+            out += axis_figure(df, axis, Path(outdir) / figure_stem(axis))
     return out

@@ -95,6 +95,26 @@ studies:
     ics: [paper]
     scales: [0.2]
     overrides: [{beta: 2.2}, {beta: 2.5}, {beta: 3.0}]
+  # What a real controller meets, one effect at a time around the paper case
+  # (cosim/implementation.py; the report's "Beyond the paper: sampling, delay, noise and
+  # encoder"): the controller period h with the plant's substep held at 0.1 ms, a
+  # measurement-to-torque delay of d steps, white noise (sigma_q rad, sigma_dq rad/s) on the
+  # measured q and dq, an encoder of N counts per revolution (q quantised, dq from its
+  # difference). The centre (h = 1 ms, no effect) is the paper case's run, shared by every
+  # axis; each other value runs in results/runs/<law>/<set>/paper-<effect>/s0.2/, e.g.
+  # paper-h0.5ms, paper-d1, paper-nq1e-05-ndq0.001, paper-enc4096.
+  implementation:
+    laws: [FxNTSMC, NFTSMC1, NFTSMC2]
+    params: [paper]
+    params_by_law: {FxNTSMC: [paper, equal-gain]}
+    ics: [paper]
+    scales: [0.2]
+    substep_s: 1.0e-4
+    axes:
+      step_s: [0.0005, 0.001, 0.002, 0.005]
+      delay_steps: [0, 1, 2, 5]
+      noise: [[0.0, 0.0], [1.0e-5, 1.0e-3], [1.0e-4, 1.0e-2], [1.0e-3, 1.0e-1]]
+      encoder_counts: [null, 1048576, 65536, 4096]   # none, 2^20, 2^16, 2^12
   # The paper case as a standard FMI system, run by fmpy instead of our master: the .ssp and
   # the system FMU of each law and set land in results/system/<law>/<set>/ (artifacts), and
   # the report compares their metrics with our master on the same plant model.

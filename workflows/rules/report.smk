@@ -101,6 +101,7 @@ rule report:
         system=SYSTEM_TABLE,
         fmus=list(FMU_VALIDATIONS.values()),  # listed in the provenance (robot.smk)
         monte_carlo=mc_report_inputs(),
+        implementation=IMPL_OUTPUTS,  # workflows/rules/implementation.smk
         code=code_of("report"),
     output:
         report(f"{RES}/report/report.html", caption="../report/report.rst",
