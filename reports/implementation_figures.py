@@ -25,7 +25,6 @@ from reports.figures import COLORS, MARKERS, legend_below, plt, save, style
 from reports.implementation import AXES, cases
 
 
-
 def figure_stem(axis: str) -> str:
     """The file stem of an axis' figure (the workflow's rule names the same files)."""
     return f"implementation_{axis}"
