@@ -126,4 +126,34 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
      "1424 N m, which both reach at t = 0; ω = 8.07 exactly, rounded).",
      "A stated rule instead of a hand-tuned gain: one set as fast as the baselines, one with "
      "the same peak effort."),
+    ("Implementation effects (the `implementation` study)",
+     "An ideal loop: exact q and dq, no latency, h = 1 ms; nothing on sampling, delay, noise "
+     "or encoders.",
+     "One effect at a time around the paper case, for the three laws with the paper's set "
+     "and FxNTSMC with the equal-gain set (the baselines' equal-gain set is their paper "
+     "set): h ∈ {0.5, 1, 2, 5} ms with the plant's substep held at 0.1 ms; a measurement-to-"
+     "torque delay d ∈ {0, 1, 2, 5} steps (zero torque until the first measurement reaches "
+     "the plant); white Gaussian noise (σ_q, σ_dq) ∈ {0, (1e-5, 1e-3), (1e-4, 1e-2), "
+     "(1e-3, 1e-1)} rad, rad/s from seed 0; an encoder of N ∈ {none, 2^20, 2^16, 2^12} "
+     "counts per revolution, dq from the backward difference of the quantised q. The "
+     "centre (h = 1 ms, no effect) is the paper case's own run, shared by every axis, not "
+     "a run per axis.",
+     "Not in the paper. The values span what an industrial arm's controller meets (1–5 ms "
+     "loops, a few steps of bus latency, encoders of 12 to 20 bits); the noise levels are "
+     "decades around a good encoder's resolution (2π/2^20 ≈ 6e-6 rad). One axis at a time "
+     "shows each effect alone; their combinations are left out (4 × 13 runs instead of "
+     "4 × 256)."),
+    ("Verdicts under implementation effects",
+     "Robustness and reduced chattering are claimed for the ideal loop only.",
+     "Per law, set and effect, two verdicts with stated rules (reports/implementation.py): "
+     "robustness holds if every run on the axis completes with a worst-joint RMSE ≤ 1e-3 rad "
+     "(the convergence verdict's settling band), partly if all complete, not if one stops; "
+     "chattering, for FxNTSMC, the paper-case rule (below 10 % of the better baseline's "
+     "index) at every value of the axis, partly below 100 %; for a baseline, whose chattering "
+     "the paper does not claim to reduce, the growth of its own index over its centre value "
+     "(holds ≤ 2×, partly ≤ 10×).",
+     "The paper states no rule; these reuse the rules of the paper-case verdicts where one "
+     "exists. The chattering index (total variation of τ per second) is measured at each "
+     "run's own h: a switching torque flips at most once per step, so a longer h lowers "
+     "its ceiling; that is part of the effect, not corrected."),
 )

@@ -17,6 +17,7 @@ import pandas as pd
 from filerules import atomic_write_text
 from reports.claims import all_verdicts
 from reports.deviations import DEVIATIONS
+from reports.implementation_report import implementation_section
 from reports.monte_carlo_report import monte_carlo_section
 from reports.paper_values import TABLE4, TABLE4_COLUMNS, TABLE4_UNITS
 from reports.system_report import system_section
@@ -243,5 +244,6 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         provenance=provenance, fmus=fmus, config=config, bounds=_paper_case_bounds(df),
         animations=_animations(animations),
         system=system_section(config, df), monte_carlo=monte_carlo,
+        implementation=implementation_section(config, table_csv, figures_dir),
     )
     return atomic_write_text(out_html, text)
