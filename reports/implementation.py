@@ -143,15 +143,25 @@ def _robustness(runs: pd.DataFrame) -> tuple[str, str]:
     return (HOLDS if worst <= RMSE_BAND_RAD else PARTLY), ev
 
 
+def _short(v: float) -> str:
+    """A configured value as written: 0.5, 2, 1e-5 (not the tables' 3-digit format)."""
+    text = f"{v:.3g}"
+    if "e" in text:
+        mantissa, exp = text.split("e")
+        text = f"{mantissa}e{int(exp)}"
+    return text
+
+
 def _value_text(axis: str, value) -> str:
-    """An axis value as the table writes it: 'h = 0.5 ms', 'd = 1', 'σ_q = 1e-5 rad', 'N = 4096'."""
+    """An axis value as the table writes it: 'h = 0.5 ms', 'd = 1', 'σ_q = 1e-5 rad',
+    'N = 2^12'."""
     v = float(value)
     if axis == "step_s":
-        return f"h = {fmt_number(1e3 * v)} ms"
+        return f"h = {_short(1e3 * v)} ms"
     if axis == "delay_steps":
         return f"d = {int(v)}"
     if axis == "noise":
-        return "no noise" if v == 0 else f"σ_q = {fmt_number(v)} rad"
+        return "no noise" if v == 0 else f"σ_q = {_short(v)} rad"
     if axis == "encoder_counts":
         return "no encoder" if math.isnan(v) else f"N = 2^{math.log2(v):g}"
     return f"{axis} = {fmt_number(v)}"
@@ -210,15 +220,20 @@ def _chattering_growth(runs: pd.DataFrame) -> tuple[str, str]:
 
 
 def implementation_verdicts(df: pd.DataFrame) -> list[EffectVerdict]:
-    """Per (law, set) and axis in the table's order: the robustness and chattering verdicts
+    """Per (law, set), FxNTSMC first, and axis: the robustness and chattering verdicts
     (ROBUSTNESS_RULE, CHATTERING_RULE), each with its evidence."""
     out = []
     if df.empty:
         return out
-    for axis in [a for a in AXES if a in set(df["axis"])]:
-        d = df[df["axis"] == axis]
-        for law, pset in cases(d):
+    # the proposed law first (the claims are its), then the baselines; effects in AXES order
+    order = sorted(cases(df), key=lambda c: (c[0] != PROPOSED, LAW_ORDER.get(c[0], 99),
+                                            c[1] != "paper", c[1]))
+    for law, pset in order:
+        for axis in [a for a in AXES if a in set(df["axis"])]:
+            d = df[df["axis"] == axis]
             runs = d[(d["law"] == law) & (d["param_set"] == pset)]
+            if runs.empty:
+                continue
             rob, rob_ev = _robustness(runs)
             if law == PROPOSED:
                 ch, ch_ev = _chattering_proposed(d, law, pset)

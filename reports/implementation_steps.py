@@ -44,12 +44,16 @@ def delay_frame(rows: list[dict]) -> pd.DataFrame:
     return pd.DataFrame(out, columns=DELAY_COLUMNS)
 
 
-def implementation_step(rows: list[dict], csv: str, md: str, delay_csv: str, outdir: str,
-                        log: str, config: dict | None = None) -> None:
+def implementation_step(rows: list[dict] | str, csv: str, md: str, delay_csv: str,
+                        outdir: str, log: str, config: dict | None = None) -> None:
+    """rows: cosim.implementation.study_rows (or that list as JSON text, as the rule
+    passes it); config: the workflow's, for its `figures: {dpi: N}`."""
     from reports.figures import configure
     from reports.implementation_figures import all_figures
 
     configure(config)
+    if isinstance(rows, str):
+        rows = json.loads(rows)
     df = implementation_frame(rows)
     atomic_write_text(csv, df.to_csv(index=False))
     atomic_write_text(md, implementation_markdown(df))

@@ -1,0 +1,222 @@
+"""The implementation study read back from synthetic metrics files: its frame against the
+numbers computed here, its verdict rules on both sides of each threshold, one figure per
+axis with the stopped runs marked, and its report section."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from reports.claims import FAILS, HOLDS, PARTLY
+from reports.implementation import implementation_frame, implementation_verdicts
+from reports.implementation_figures import positions, spans_decades
+from reports.implementation_steps import delay_frame, implementation_step
+
+AXES = {"step_s": [0.0005, 0.001, 0.002, 0.005], "delay_steps": [0, 1, 2, 5],
+        "noise": [[0.0, 0.0], [1e-5, 1e-3], [1e-4, 1e-2], [1e-3, 1e-1]],
+        "encoder_counts": [None, 2 ** 20, 2 ** 16, 2 ** 12]}
+CASES = (("FxNTSMC", "paper"), ("NFTSMC1", "paper"), ("NFTSMC2", "paper"),
+         ("FxNTSMC", "equal-gain"))
+
+
+def _metrics(law, pset, rmse, chat, status="completed"):
+    done = status == "completed"
+    m = {"law": law, "params": pset, "ic": "paper", "scale": 0.2, "status": status,
+         "reason": "" if done else "|dq| = 60 rad/s exceeds max_velocity_rps",
+         "rmse_ex": 1e-5 if done else None, "rmse_ey": 1e-5 if done else None,
+         "rmse_ez": 1e-5 if done else None, "window_s": [2.0, 20.0] if done else None}
+    for i, f in enumerate((1.0, 3.0, 2.0)):  # joint 2 the worst
+        m[f"rmse_e{i + 1}"] = rmse * f if done else None
+    for key, v in (("settle_s", [1.0, 1.2, 0.9]), ("peak_tau", [300.0, 120.0, 40.0]),
+                   ("chattering", [chat * 0.5, chat * 0.3, chat * 0.2]),
+                   ("observer_rmse", [0.04] * 3 if law == "FxNTSMC" else None)):
+        m[key] = v if done else None
+    return m
+
+
+def write_study(root: Path, value=None) -> list[dict]:
+    """The study's metrics files; value(law, pset, axis, i) -> (rmse, chattering, status)."""
+    value = value or (lambda law, pset, axis, i: (
+        (1e-8 if law == "FxNTSMC" else 1e-5) * 10 ** i,
+        (20.0 if law == "FxNTSMC" else 3000.0) * (1 + i), "completed"))
+    rows = []
+    for axis, values in AXES.items():
+        for i, v in enumerate(values):
+            for law, pset in CASES:
+                rmse, chat, status = value(law, pset, axis, i)
+                label = "paper" if i == 0 else f"paper-{axis}{i}"
+                path = root / "runs" / law / pset / label / "s0.2" / "metrics.json"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(json.dumps(_metrics(law, pset, rmse, chat, status)))
+                rows.append({"metrics": str(path), "law": law, "set": pset, "params": pset,
+                             "axis": axis, "value": v})
+    return rows
+
+
+def test_the_frame_is_the_worst_joint_and_the_summed_chattering(tmp_path):
+    rows = write_study(tmp_path)
+    df = implementation_frame(rows)
+    assert len(df) == len(rows) == 4 * 4 * 4
+    for _, r in df.iterrows():
+        m = json.loads(Path(r["path"]).read_text())
+        assert r["rmse_worst"] == max(m["rmse_e1"], m["rmse_e2"], m["rmse_e3"])
+        assert r["rmse_worst_joint"] == 2
+        assert r["chattering"] == pytest.approx(math.fsum(m["chattering"]), rel=1e-15)
+    noise = df[df["axis"] == "noise"]
+    assert sorted(set(noise["value"])) == [0.0, 1e-5, 1e-4, 1e-3]
+    assert sorted(set(noise["noise_dq"])) == [0.0, 1e-3, 1e-2, 1e-1]
+    enc = df[(df["axis"] == "encoder_counts") & (df["case"] == "FxNTSMC, paper")]
+    # no encoder first, then from fine to coarse: the effect grows down the table
+    assert math.isnan(enc["value"].iloc[0]) and list(enc["value"].iloc[1:]) == [
+        2 ** 20, 2 ** 16, 2 ** 12]
+
+
+def _verdict(df, law, pset, axis):
+    return next(v for v in implementation_verdicts(df)
+                if (v.law, v.param_set, v.axis) == (law, pset, axis))
+
+
+@pytest.mark.parametrize("worst_rmse, status, expected", [
+    (9.9e-4, "completed", HOLDS), (1.1e-3, "completed", PARTLY), (1e-6, "diverged", FAILS)])
+def test_the_robustness_rule(tmp_path, worst_rmse, status, expected):
+    """The worst joint (3x joint 1 here) against the 1e-3 rad band, at the largest d."""
+    def value(law, pset, axis, i):
+        if axis == "delay_steps" and i == 3:
+            return worst_rmse / 3.0, 100.0, status
+        return 1e-7, 100.0, "completed"
+
+    df = implementation_frame(write_study(tmp_path, value))
+    assert _verdict(df, "NFTSMC1", "paper", "delay_steps").robustness == expected
+    assert _verdict(df, "NFTSMC1", "paper", "noise").robustness == HOLDS
+
+
+@pytest.mark.parametrize("ratio, expected", [(0.099, HOLDS), (0.101, PARTLY), (0.99, PARTLY),
+                                             (1.01, FAILS)])
+def test_fxntsmc_chattering_against_the_better_baseline_at_each_value(tmp_path, ratio,
+                                                                        expected):
+    def value(law, pset, axis, i):
+        base = {"NFTSMC1": 1000.0 * (1 + i), "NFTSMC2": 800.0 * (1 + i)}
+        if law == "FxNTSMC":
+            # the ratio only at the coarsest encoder, far below elsewhere
+            r = ratio if (axis == "encoder_counts" and i == 3) else 0.01
+            return 1e-8, r * 800.0 * (1 + i), "completed"
+        return 1e-5, base[law], "completed"
+
+    df = implementation_frame(write_study(tmp_path, value))
+    assert _verdict(df, "FxNTSMC", "paper", "encoder_counts").chattering == expected
+    assert _verdict(df, "FxNTSMC", "paper", "delay_steps").chattering == HOLDS
+
+
+def test_a_diverged_baseline_counts_as_infinite_chattering(tmp_path):
+    def value(law, pset, axis, i):
+        if law != "FxNTSMC" and axis == "step_s" and i == 3:
+            return math.nan, math.nan, "diverged"
+        return 1e-6, (10.0 if law == "FxNTSMC" else 1000.0), "completed"
+
+    df = implementation_frame(write_study(tmp_path, value))
+    v = _verdict(df, "FxNTSMC", "equal-gain", "step_s")
+    assert v.chattering == HOLDS and "4 values" in v.chattering_evidence
+    assert _verdict(df, "NFTSMC2", "paper", "step_s").robustness == FAILS
+    assert _verdict(df, "NFTSMC2", "paper", "step_s").chattering == FAILS
+
+
+@pytest.mark.parametrize("growth, expected", [(2.0, HOLDS), (2.01, PARTLY), (10.0, PARTLY),
+                                              (10.5, FAILS)])
+def test_a_baselines_chattering_against_its_own_centre(tmp_path, growth, expected):
+    def value(law, pset, axis, i):
+        return 1e-5, 500.0 * (growth if (axis == "noise" and i == 2) else 1.0), "completed"
+
+    df = implementation_frame(write_study(tmp_path, value))
+    assert _verdict(df, "NFTSMC2", "paper", "noise").chattering == expected
+
+
+def test_axes_log_where_values_span_decades():
+    assert spans_decades([0.5, 1, 2, 5]) and not spans_decades([1, 2, 5])
+    x, spec = positions("step_s", [0.0005, 0.001, 0.002, 0.005])
+    assert spec["scale"] == "log" and list(x) == pytest.approx([0.5, 1, 2, 5])
+    x, spec = positions("delay_steps", [0, 1, 2, 5])
+    assert spec["scale"] == "linear"
+    x, spec = positions("noise", [0.0, 1e-5, 1e-4, 1e-3])
+    # no noise: one decade left of the smallest sigma, labelled 0
+    assert spec["scale"] == "log" and x[0] == pytest.approx(1e-6) and spec["labels"][0] == "0"
+    x, spec = positions("encoder_counts", [math.nan, 2 ** 20, 2 ** 16, 2 ** 12])
+    assert list(x) == [24, 20, 16, 12] and spec["labels"][0] == "none" and spec["invert"]
+
+
+def test_one_figure_per_axis_with_the_stopped_runs_marked(tmp_path, monkeypatch):
+    def value(law, pset, axis, i):
+        stop = law == "NFTSMC1" and axis == "delay_steps" and i >= 2
+        return 1e-6 * (1 + i), 100.0 * (1 + i), "diverged" if stop else "completed"
+
+    rows = write_study(tmp_path / "m", value)
+    import reports.implementation_figures as F
+
+    drawn = {}
+    real_save = F.save
+
+    def spy(fig, stem):
+        drawn[Path(stem).name] = [
+            [(ln.get_xdata()[0], ln.get_color()) for ln in ax.get_lines()
+             if ln.get_marker() == "x" and len(ln.get_xdata())] for ax in fig.axes]
+        return real_save(fig, stem)
+
+    monkeypatch.setattr(F, "save", spy)
+    out = tmp_path / "tables"
+    implementation_step(rows, out / "implementation.csv", out / "implementation.md",
+                        out / "implementation_delay.csv", tmp_path / "figures",
+                        tmp_path / "log.txt")
+    for axis in AXES:
+        for ext in ("png", "svg"):
+            assert (tmp_path / "figures" / f"implementation_{axis}.{ext}").stat().st_size > 0
+    from reports.figures import COLORS
+
+    # d = 2 and d = 5 of NFTSMC1 did not complete: a cross in its colour in both panels
+    assert drawn["implementation_delay_steps"] == [[(2, COLORS["NFTSMC1"]),
+                                                    (5, COLORS["NFTSMC1"])]] * 2
+    assert drawn["implementation_noise"] == [[], []]
+    md = (out / "implementation.md").read_text()
+    assert "| NFTSMC1, paper | d = 5 | diverged |" in md
+
+
+def test_the_delay_table_is_d1_against_d0_on_every_metric(tmp_path):
+    def value(law, pset, axis, i):
+        return 1e-6 * (1 + i), 100.0 * (1 + 3 * i), "completed"
+
+    d = delay_frame(write_study(tmp_path, value))
+    r = d[(d["law"] == "NFTSMC2") & (d["metric"] == "chattering[1]")].iloc[0]
+    assert (r["d0"], r["d1"]) == (50.0, 200.0) and r["rel_diff"] == pytest.approx(3.0)
+    assert set(zip(d["law"], d["params"], strict=True)) == set(CASES)
+    fx = d[(d["law"] == "FxNTSMC") & (d["params"] == "paper")]
+    assert {"rmse_e2", "settle_s[3]", "peak_tau[1]", "observer_rmse[2]"} <= set(fx["metric"])
+
+
+def test_the_report_section(tmp_path):
+    from reports.implementation_report import implementation_section
+
+    rows = write_study(tmp_path / "results", lambda law, pset, axis, i: (
+        1e-6, 50.0 if law == "FxNTSMC" else 1000.0,
+        "diverged" if (law, axis, i) == ("NFTSMC2", "noise", 3) else "completed"))
+    tables = tmp_path / "results" / "tables"
+    implementation_step(rows, tables / "implementation.csv", tables / "implementation.md",
+                        tables / "implementation_delay.csv", tmp_path / "results" / "figures",
+                        tmp_path / "log.txt")
+    system = tmp_path / "results" / "system"
+    system.mkdir()
+    pd.DataFrame([{"law": "NFTSMC1", "params": "paper", "via": "ssp-jacobi",
+                   "status": "completed", "rel_diff": 2.32, "rel_diff_key": "rmse_ez"}]
+                 ).to_csv(system / "system.csv", index=False)
+    config = {"results": str(tmp_path / "results"),
+              "studies": {"implementation": {"laws": ["FxNTSMC"]}, "fmi_system": {}}}
+    s = implementation_section(config, tables / "table4.csv", tmp_path / "results" / "figures")
+    assert s["present"] and len(s["figures"]) == 4 and len(s["verdicts"]) == 16
+    assert [b["axis"] for b in s["tables"]] == list(AXES)
+    bad = [r for b in s["tables"] for r in b["rows"] if r["cls"] == "bad"]
+    assert len(bad) == 1 and bad[0]["status"].startswith("diverged: |dq|")
+    jac = next(r for r in s["delay"] if r["case"] == "NFTSMC1, paper")
+    assert (jac["jacobi_key"], jac["jacobi"], jac["d1_same"]) == ("rmse_ez", "232 %", "0 %")
+    assert implementation_section({"studies": {}}, tables / "table4.csv", tmp_path)[
+        "configured"] is False
