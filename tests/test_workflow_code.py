@@ -140,9 +140,11 @@ def test_every_file_a_job_used_is_a_code_input_of_its_rule(smoke_copy):
     # the fmi_system study's steps are not in the smoke config (they build three more FMUs
     # and run four masters); their derived inputs are checked by test_derived_inputs_*. A
     # run's metrics are written by its simulate job: scripts/metrics.py serves the system's
-    # nor is the Monte Carlo study (test_derived_inputs_* and tests/test_monte_carlo.py)
+    # nor is the Monte Carlo study (test_derived_inputs_* and tests/test_monte_carlo.py),
+    # nor the implementation study (tests/test_implementation_workflow.py)
     system_only = {"system_build", "system_run", "system_table", "metrics",
-                   "monte_carlo_sample", "mc_table", "mc_summary", "mc_figures"}
+                   "monte_carlo_sample", "mc_table", "mc_summary", "mc_figures",
+                   "implementation"}
     assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")} - system_only
 
 

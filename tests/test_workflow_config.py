@@ -104,7 +104,9 @@ def test_nested_config_without_configfile_keeps_the_default_studies(tmp_path):
     r = _smk("--config", 'recording={"encoding": "ros1"}', 'defaults={"substeps": "5"}',
              cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    default_runs = expand(load_config(DEFAULT))
+    # the default studies with 5 substeps (the implementation study's h = 1 ms, whose
+    # substep it holds at 0.1 ms, is then a run of its own beside the centre)
+    default_runs = expand(deep_merge(load_config(DEFAULT), {"defaults": {"substeps": 5}}))
     assert _simulate_jobs(r) == len(default_runs) > 2
 
 
