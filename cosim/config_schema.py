@@ -78,6 +78,11 @@ def typed(value: Any, node: dict[str, Any], schema: dict[str, Any]) -> Any:
     it is, for the schema check to name."""
     node = _resolve(node, schema)
     kind = node.get("type")
+    if isinstance(kind, list):  # e.g. [integer, "null"]: an encoder's counts or none
+        if isinstance(value, str) and value.strip().lower() in _NULL and "null" in kind:
+            return None
+        kind = next((k for k in kind if k != "null"), None)
+        node = {**node, "type": kind}
     if isinstance(value, dict):
         props, extra = node.get("properties", {}), node.get("additionalProperties")
         return {k: typed(v, props.get(k, extra if isinstance(extra, dict) else {}), schema)

@@ -165,3 +165,20 @@ def test_a_bad_axis_value_is_one_line_naming_it(config, axes, where):
         check_config(cfg, SCHEMA)
     assert len(exc.value.problems) == 1, exc.value.problems
     assert exc.value.problems[0].startswith(where), exc.value.problems
+
+
+def test_axes_from_the_command_line_are_typed():
+    """--config 'studies={"implementation": {"axes": {...}}}' arrives as strings (null too)."""
+    from cosim.sweep import workflow_config
+
+    over = {"only_studies": "implementation", "studies": {STUDY: {"axes": {
+        "delay_steps": ["0", "3"], "encoder_counts": ["null", "4096"],
+        "noise": [["0", "0"], ["1e-4", "1e-2"]]}}}}
+    cfg = workflow_config(CONFIG, [], over, SCHEMA)
+    axes = cfg["studies"][STUDY]["axes"]
+    assert {k: axes[k] for k in over["studies"][STUDY]["axes"]} == {
+        "delay_steps": [0, 3], "encoder_counts": [None, 4096], "noise": [[0, 0], [1e-4, 1e-2]]}
+    assert len(axes["step_s"]) == 4  # a mapping merges key by key: the h axis stays
+    keys = set(check_config(cfg, SCHEMA))
+    assert {"NFTSMC1/paper/paper-d3/s0.2", "FxNTSMC/equal-gain/paper-enc4096/s0.2",
+            "NFTSMC2/paper/paper/s0.2"} <= keys and len(keys) == 4 * (1 + 3 + 1 + 1 + 1)
