@@ -138,7 +138,8 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
      "counts per revolution, dq from the backward difference of the quantised q. The "
      "centre (h = 1 ms, no effect) is the paper case's own run, shared by every axis, not "
      "a run per axis.",
-     "Not in the paper. The values span what an industrial arm's controller meets (1–5 ms "
+     "Not in the paper; the values are the project's choice (its issue 23), not tuned to "
+     "any result. They span what an industrial arm's controller meets (1–5 ms "
      "loops, a few steps of bus latency, encoders of 12 to 20 bits); the noise levels are "
      "decades around a good encoder's resolution (2π/2^20 ≈ 6e-6 rad). One axis at a time "
      "shows each effect alone; their combinations are left out (4 × 13 runs instead of "
