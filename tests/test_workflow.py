@@ -72,6 +72,10 @@ def test_default_sweep_covers_the_issue(tmp_path):
     for beta in ("2.2", "3"):
         assert f"FxNTSMC/paper-beta{beta}/paper/s0.2" in keys
     for r in runs.values():
+        if r.studies == ("implementation",):  # its h axis varies h (tests/test_implementation_*)
+            assert r.scenario.duration_s == 20 and r.scenario.step_s / r.scenario.substeps == (
+                pytest.approx(1e-4, rel=1e-12))
+            continue
         assert (r.scenario.duration_s, r.scenario.step_s, r.scenario.substeps) == (20, 1e-3, 10)
 
 
