@@ -5,6 +5,7 @@ sample's folder, their rows in the tables and the figures' titles.
     set_label("paper", {"K2": 6.0})                 -> "paper-K26"
     set_label("paper", {})                          -> "paper"       (the set's own name)
     overrides_text({"K2": 6.0, "beta": 3.0})        -> "K2 = 6, beta = 3"
+    effects_label({"delay_steps": 2, "noise_q": 1e-05})  -> "-delay_steps2-noise_q1e-05"
 
 A label is the set's name followed by `-<name><value>` for each override that changes the
 set, in name order (values as `%g`). The paper's sets without overrides keep their own names,
@@ -43,6 +44,15 @@ def effective_overrides(law: str, param_set: str, overrides: dict) -> dict:
 def set_label(param_set: str, overrides: dict) -> str:
     """`param_set`, then `<name><value>` per override in name order, joined by '-'."""
     return "-".join([param_set, *(f"{k}{_value_label(overrides[k])}" for k in sorted(overrides))])
+
+
+def effects_label(effects: dict) -> str:
+    """The implementation effects that are on (cosim.scenario.EFFECT_DEFAULTS; and a
+    study's own step_s), in the order given, as `-<field><value>` each: appended to a run's
+    label so that every effect has a folder of its own; "" when none is on (today's paths).
+    Integers are written whole (a seed of 2^63 - 1 keeps its digits), floats as `%g`."""
+    return "".join(f"-{k}{v if isinstance(v, int) else _value_label(v)}"
+                   for k, v in effects.items())
 
 
 def overrides_text(overrides: dict) -> str:

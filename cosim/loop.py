@@ -4,6 +4,13 @@ One communication step k (t_k = k h):
     1. measure q_k, dq_k from the plant; reference q_d, dq_d, ddq_d at t_k
     2. the controller gives tau_k (held over [t_k, t_k + h]) and its diagnostics
     3. the plant integrates h in `substeps` internal steps with tau_k - (f_r + tau_d)
+With an implementation effect on (`Scenario.effects_on`, cosim/sensor.py) the controller
+steps on the measured (q_m, dq_m) of `cosim.sensor.MeasurementChain` instead of the true
+state (also at `reset`: its initial state is formed from the measurement of t_0), and the
+plant holds tau_{k-d} (zeros for k < d; `cosim.sensor.TorqueDelay`); the recording's
+`tau` is the torque the plant held, with the law's diagnostics of that torque (s, a_cmd,
+the observer's), and a channel `/measured` holds (q_m, dq_m). Every
+effect off: none of this runs, and the run is the one it was before they existed.
     4. record: the state and reference at t_k, tau_k, s_k, the observer estimate used for
        tau_k, the true lumped uncertainty delta_k = ddq_k - (Z u + A)_k with ddq_k the
        plant's true acceleration at t_k (pin.aba on the applied torque), the tool position.
@@ -78,7 +85,7 @@ class RunResult:
         s = self.signals
         n = s["q"].shape[1]
         out = {}
-        for ch in channels_for(n, "v2_hat" in s):
+        for ch in channels_for(n, "v2_hat" in s, "q_m" in s):
             cols: dict[str, np.ndarray] = {"t": np.array(self.t, dtype=np.float64)}
             for name in ch.fields:
                 block = np.asarray(s[name], dtype=np.float64)
@@ -91,7 +98,7 @@ class RunResult:
         return out
 
 
-def channels_for(n: int, has_observer: bool):
+def channels_for(n: int, has_observer: bool, has_measured: bool = False):
     from cosim.recording import Channel
 
     chans = [
@@ -112,6 +119,10 @@ def channels_for(n: int, has_observer: bool):
         chans.insert(3, Channel("/observer", {"v2_hat": n, "delta_hat": n},
                                 "FxDO estimates used for the torque at t",
                                 {"v2_hat": "rad/s", "delta_hat": "rad/s^2"}))
+    if has_measured:  # an implementation effect on (cosim.sensor): only then
+        chans.append(Channel("/measured", {"q_m": n, "dq_m": n},
+                             "the joint state the law stepped on (noise, encoder)",
+                             {"q_m": "rad", "dq_m": "rad/s"}))
     return chans
 
 
@@ -175,6 +186,15 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
         controller.close()
         raise ValueError(f"the controller is for {controller.n} joints; the arm has {n}")
     has_observer = scenario.law == "FxNTSMC"
+    chain = delay = None
+    if scenario.effects_on:
+        from cosim.sensor import MeasurementChain, TorqueDelay
+
+        chain = MeasurementChain(n, h, noise_q=scenario.noise_q, noise_dq=scenario.noise_dq,
+                                 seed=scenario.noise_seed,
+                                 encoder_counts=scenario.encoder_counts)
+        delay = TorqueDelay(scenario.delay_steps, n, len(controller.diag_names))
+        q_ms, dq_ms = [], []
 
     # q_k, dq_k are the plant's copies (fresh each step): kept as they are and stacked at
     # the end; what the controller returns may be its own buffer: copied row by row
@@ -191,7 +211,11 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                            robot.gravity_mps2)
         try:
             plant.reset(q0, dq0)
-            controller.reset(q0, dq0)
+            if chain is None:
+                controller.reset(q0, dq0)
+            else:  # from its first measurement; the chain starts again for step 0
+                controller.reset(*chain.measure(0, plant.q, plant.dq))
+                chain.reset()
             k_done = 0
             isfinite = np.isfinite  # the ufunc's own .all(): np.all's wrapper costs more here
             finite = math.isfinite
@@ -201,8 +225,12 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
             for k, t_k, qd_k, dqd_k, ddqd_k in zip(range(K), t_list, q_d, dq_d, ddq_d,
                                                    strict=True):
                 q, dq = q_next, dq_next
+                if chain is None:
+                    q_in, dq_in = q, dq
+                else:
+                    q_in, dq_in = chain.measure(k, q, dq)
                 try:
-                    tau, diag = controller.step(t_k, q, dq, qd_k, dqd_k, ddqd_k)
+                    tau, diag = controller.step(t_k, q_in, dq_in, qd_k, dqd_k, ddqd_k)
                 except StepRefused as exc:  # an FMU's fmi2Discard / fmi2Error mid-run
                     status, reason = STATUS_DIVERGED, f"controller refused the step {exc}"
                     break
@@ -213,6 +241,10 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                     status, reason = STATUS_DIVERGED, (
                         f"non-finite torque {tau.tolist()} at t = {t_k:.6g} s")
                     break
+                if chain is not None:
+                    tau, diag = delay.push(tau, diag)
+                    q_ms.append(q_in)
+                    dq_ms.append(dq_in)
                 try:
                     plant.step(tau, h, substeps, accelerations="first")
                 except (PlantInputError, FloatingPointError) as exc:
@@ -265,6 +297,8 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     if has_observer:
         signals["v2_hat"] = diag_block("v2_hat")
         signals["delta_hat"] = diag_block("delta_hat")
+    if chain is not None:
+        signals["q_m"], signals["dq_m"] = _rows(q_ms, n)[sl], _rows(dq_ms, n)[sl]
     return RunResult(scenario, status, reason, t[sl], signals, wall)
 
 
@@ -300,7 +334,7 @@ def run_metadata(scenario: Scenario, repo_dir: Path | None = None) -> dict[str, 
 RECORDED_GROUPS: dict[str, tuple[str, ...]] = {
     "/joint_state": ("q", "dq"), "/reference": ("q_d", "dq_d", "ddq_d"),
     "/control": ("tau", "s", "a_cmd"), "/uncertainty": ("delta", "ddq"),
-    "/ee": ("x", "x_d"), "/observer": ("v2_hat", "delta_hat"),
+    "/ee": ("x", "x_d"), "/observer": ("v2_hat", "delta_hat"), "/measured": ("q_m", "dq_m"),
 }
 
 
@@ -316,14 +350,15 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
 
     s = result.signals
     n = s["q"].shape[1]
-    has_observer = "v2_hat" in s
+    has_observer, has_measured = "v2_hat" in s, "q_m" in s
     meta = run_metadata(result.scenario)
     meta["status"] = result.status_record()
     groups = {topic: names for topic, names in RECORDED_GROUPS.items()
-              if has_observer or topic != "/observer"}
+              if (has_observer or topic != "/observer")
+              and (has_measured or topic != "/measured")}
     # the robot for Foxglove's 3-D panel: its URDF and link frames (cosim.frames)
     urdf_text = arm_for(result.scenario).urdf_text
-    with RunRecorder(path, channels_for(n, has_observer), meta, host=host,
+    with RunRecorder(path, channels_for(n, has_observer, has_measured), meta, host=host,
                      encoding=encoding, **recorder_extras(urdf_text, encoding)) as rec:
         rec.write_rows(result.t, {topic: {nm: s[nm] for nm in names}
                                   for topic, names in groups.items()})

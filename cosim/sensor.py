@@ -6,8 +6,8 @@ system) gives the same numbers.
     normal(seed, k, c)                 one N(0, 1) draw; c = 0..2: q of joints 1..3, 3..5: dq
     chain = MeasurementChain(n, h, noise_q=1e-4, noise_dq=1e-2, seed=0, encoder_counts=None)
     q_m, dq_m = chain.measure(k, q, dq)        # true (n,) rad, rad/s -> measured, at t_k = k h
-    delay = TorqueDelay(d)
-    tau_applied = delay.push(tau_k)            # tau_{k-d}; zeros for k < d (below)
+    delay = TorqueDelay(d, n, m)
+    tau, diag = delay.push(tau_k, diag_k)      # the law's output of step k-d; zeros for k < d
 
 **The noise generator** is counter-based: value = f(seed, k, c), no state. On unsigned
 64-bit integers (Python ints masked to 64 bits; `uint64_t` in C):
@@ -31,8 +31,11 @@ joint j is channel j, dq of joint j is channel n + j):
    (and its noise) is not used. Without an encoder q_m = q', dq_m = dq'.
 
 **The delay of d steps**: the plant integrates [t_k, t_k+1] with tau_{k-d}, the law's torque
-from the measurement of t_{k-d}. For k < d no measurement has reached the actuator yet, and
-the torque is **0.0** on every joint: what a Jacobi co-simulation master gives the plant
+from the measurement of t_{k-d}, and the law's diagnostics travel with it (the recording's
+s, a_cmd and observer estimates at t_k are those of the torque held, so that delta = ddq -
+a_cmd pairs the plant's acceleration with the command that caused it, as a Jacobi master's
+rows do). For k < d no measurement has reached the actuator yet, and the torque (and every
+diagnostic) is **0.0**: what a Jacobi co-simulation master gives the plant
 before the law's first output. fmpy 0.3.32's `simulate_ssp` (the `--schedule jacobi` run of
 `cosim.system_run.run_ssp`) initialises every connector to 0.0 and applies no connection
 before the first `fmi2DoStep`, so Plant.fmu's first step, [t_0, t_1], is taken with tau =
@@ -146,17 +149,19 @@ class MeasurementChain:
 
 
 class TorqueDelay:
-    """The torque the plant holds over [t_k, t_k+1]: tau_{k-d}, zeros for k < d.
+    """The law's output as the plant side sees it over [t_k, t_k+1]: the torque (n,) and the
+    diagnostics row (m,) the law gave at step k - d, zeros for k < d (nothing has arrived:
+    a Jacobi master's connectors before the law's first output).
 
-    `push(tau_k)` is called once per step with the law's torque (n,) and returns the one to
-    apply, a float64 array (the same object as tau_k when d = 0)."""
+    `push(tau_k, diag_k)` is called once per step with the law's output and returns the pair
+    to apply and record, float64 arrays (the same objects when d = 0)."""
 
-    def __init__(self, steps: int, n: int) -> None:
+    def __init__(self, steps: int, n: int, m: int) -> None:
         self.d = int(steps)
-        self._queue: deque = deque(np.zeros(n) for _ in range(self.d))
+        self._queue: deque = deque((np.zeros(n), np.zeros(m)) for _ in range(self.d))
 
-    def push(self, tau: np.ndarray) -> np.ndarray:
+    def push(self, tau: np.ndarray, diag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.d == 0:
-            return tau
-        self._queue.append(np.array(tau, dtype=np.float64))
+            return tau, diag
+        self._queue.append((np.array(tau, dtype=np.float64), np.array(diag, dtype=np.float64)))
         return self._queue.popleft()

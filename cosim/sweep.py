@@ -5,12 +5,18 @@ A config (workflows/config.yaml, schema workflows/config.schema.yaml) has
     gains:                per-law parameter overrides applied to every run of that law
     initial_conditions:   named ICs besides the built-in `paper` and `on-path`:
                           NAME: {offset_rad: [..]}, q0 = p_d(0) + offset
-    studies:              NAME: {laws, params, ics, scales, overrides?, ik_branch?}
+    studies:              NAME: {laws, params, ics, scales, overrides?, ik_branch?,
+                                 step_s?, and the implementation effects?}
                           (but `monte_carlo`: samples of uncertain robots, not runs:
                           cosim.monte_carlo, checked here with the rest)
                           overrides: a list of parameter dicts, one variant each
                           ik_branch: the circle's IK branch (default: nearest p(0));
                           a named branch suffixes the IC label, e.g. `paper-front-up`
+                          step_s, substep_s, delay_steps, noise_q, noise_dq, noise_seed,
+                          encoder_counts: scenario keys of the study's runs (over
+                          `defaults`; cosim/sensor.py). Each effect that is on, and a
+                          study's step_s that is not the defaults', suffixes the run label
+                          (`cosim.labels.effects_label`): `paper-delay_steps2`
 Each run is identified by its path results/runs/<law>/<params>/<ic>/s<scale>/run.mcap;
 <params> is the run label (`RunSpec.run_label`): the parameter set's name (`param_set`),
 followed by `-name<value>` for each override that differs from the set (e.g. `paper-beta3`).
@@ -32,11 +38,13 @@ from cosim.config_schema import (  # noqa: F401 (schema_problems, load_schema: u
     schema_problems,
     typed,
 )
-from cosim.labels import effective_overrides, set_label
+from cosim.labels import effective_overrides, effects_label, set_label
 from cosim.monte_carlo import MONTE_CARLO_STUDY, study_problems
-from cosim.scenario import Scenario, ScenarioError
+from cosim.scenario import EFFECT_DEFAULTS, Scenario, ScenarioError
 
 BUILTIN_ICS = ("paper", "on-path")
+# scenario keys a study may set for its own runs (over `defaults`)
+STUDY_SCENARIO_KEYS = ("step_s", *EFFECT_DEFAULTS)
 
 
 class SweepError(ConfigProblems):
@@ -112,6 +120,7 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                             kw = dict(defaults, law=law, params=param_set,
                                       param_overrides=overrides,
                                       uncertainty_scale=float(scale))
+                            kw.update({k: spec[k] for k in STUDY_SCENARIO_KEYS if k in spec})
                             branch = spec.get("ik_branch", "nearest")
                             if branch != "nearest":
                                 kw["ik_branch"] = branch
@@ -145,7 +154,8 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                             except ValueError as exc:
                                 problems.append(f"{where}: {exc}")
                                 continue
-                            label = set_label(param_set, overrides)
+                            label = set_label(param_set, overrides) + _effects_label(
+                                scenario, spec, defaults)
                             ic_label = ic if branch == "nearest" else f"{ic}-{branch}"
                             rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,))
                             old = runs.get(rs.key)
@@ -162,6 +172,19 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
     if problems:
         raise SweepError(sorted(set(problems), key=problems.index))
     return runs
+
+
+def _effects_label(scenario: Scenario, spec: dict, defaults: dict) -> str:
+    """The run label's suffix of the effects that are on: a study's step_s that differs
+    from the defaults' (so a study at the defaults' h shares their runs), then each effect
+    field away from its default (EFFECT_DEFAULTS order)."""
+    on = {}
+    if "step_s" in spec and scenario.step_s != defaults.get("step_s", Scenario.step_s):
+        on["step_s"] = scenario.step_s
+    for k, default in EFFECT_DEFAULTS.items():
+        if getattr(scenario, k) != default:
+            on[k] = getattr(scenario, k)
+    return effects_label(on)
 
 
 def _gain_problems(gains: dict[str, Any]) -> tuple[list[str], dict[str, dict]]:

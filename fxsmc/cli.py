@@ -14,7 +14,7 @@ from pathlib import Path
 
 from controllers.params import LAWS, PARAM_SETS
 from cosim.scenario import IK_BRANCHES, PLANTS, VIAS, Scenario
-from fxsmc import run_options
+from fxsmc import effect_options, run_options
 from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
     UsageError,
     _floats,
@@ -153,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(JSON-schema channels)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     run_options.add_arguments(p)
+    effect_options.add_arguments(p)
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser(
@@ -277,6 +278,7 @@ def _scenario_from_args(args: argparse.Namespace):
     if args.dq0 is not None:
         kw.update(dq0_rps=tuple(_floats("--dq0", args.dq0, n)))
     kw.update(run_options.scenario_fields(args, n))
+    kw.update(effect_options.scenario_fields(args))
     try:
         scenario = Scenario(**kw)
     except ScenarioError as exc:

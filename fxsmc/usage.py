@@ -56,7 +56,11 @@ SCENARIO_FLAGS = {"uncertainty_scale": "--scale", "disturbance_scale": "--distur
                   "tau_ext_cubic_nm": "--tau-ext-cubic", "tau_ext_omega_rps": "--tau-ext-omega",
                   "tau_ext_phase_rad": "--tau-ext-phase", "circle_center_m": "--circle-center",
                   "circle_radius_m": "--circle-radius", "circle_omega_rps": "--circle-omega",
-                  "circle_drift_mps": "--circle-drift"}
+                  "circle_drift_mps": "--circle-drift",
+                  # fxsmc/effect_options.py: the implementation effects
+                  "substep_s": "--substep", "delay_steps": "--delay-steps",
+                  "noise_q": "--noise-q", "noise_dq": "--noise-dq", "noise_seed": "--noise-seed",
+                  "encoder_counts": "--encoder-counts"}
 
 
 def scenario_usage_error(exc) -> UsageError:

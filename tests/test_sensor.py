@@ -186,12 +186,23 @@ def test_noise_then_encoder_and_the_channels_each_joint_uses():
 
 
 def test_torque_delay():
-    d = sensor.TorqueDelay(2, 3)
+    d = sensor.TorqueDelay(2, 3, 2)
     taus = [np.full(3, float(k + 1)) for k in range(5)]
-    out = [d.push(t).tolist() for t in taus]
-    assert out == [[0.0] * 3, [0.0] * 3, [1.0] * 3, [2.0] * 3, [3.0] * 3]
-    same = sensor.TorqueDelay(0, 3)
-    assert same.push(taus[0]) is taus[0]
+    diags = [np.full(2, -float(k + 1)) for k in range(5)]
+    out = [d.push(t, g) for t, g in zip(taus, diags, strict=True)]
+    assert [t.tolist() for t, _ in out] == [[0.0] * 3, [0.0] * 3, [1.0] * 3, [2.0] * 3,
+                                            [3.0] * 3]
+    assert [g.tolist() for _, g in out] == [[0.0] * 2, [0.0] * 2, [-1.0] * 2, [-2.0] * 2,
+                                            [-3.0] * 2]
+    # the queue holds copies: a controller that reuses its buffer cannot change the past
+    buf = np.ones(3)
+    d1 = sensor.TorqueDelay(1, 3, 0)
+    d1.push(buf, np.zeros(0))
+    buf[:] = 7.0
+    assert d1.push(buf, np.zeros(0))[0].tolist() == [1.0] * 3
+    same = sensor.TorqueDelay(0, 3, 2)
+    got = same.push(taus[0], diags[0])
+    assert got[0] is taus[0] and got[1] is diags[0]
 
 
 def test_effect_fields_default_off_and_absent_from_todays_scenarios():

@@ -54,6 +54,35 @@ $defs:
         type: string
         enum: [nearest, front-up, front-down, back-up, back-down]
         description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
+      # the study's own controller period and implementation effects (over `defaults`;
+      # each that is on suffixes the run label, cosim.sweep)
+      step_s: {type: number, exclusiveMinimum: 0}
+      substep_s: {$ref: "#/$defs/substep_s"}
+      delay_steps: {$ref: "#/$defs/delay_steps"}
+      noise_q: {$ref: "#/$defs/noise_q"}
+      noise_dq: {$ref: "#/$defs/noise_dq"}
+      noise_seed: {$ref: "#/$defs/noise_seed"}
+      encoder_counts: {$ref: "#/$defs/encoder_counts"}
+  # The implementation effects (cosim.scenario, cosim/sensor.py); absent = off
+  substep_s:
+    type: number
+    exclusiveMinimum: 0
+    description: "the plant's substep in s, held while step_s varies: substeps = step_s / substep_s (an integer)"
+  delay_steps:
+    type: integer
+    minimum: 0
+    description: "measurement-to-torque delay d in controller steps (0: none)"
+  noise_q: {type: number, minimum: 0, description: "sigma of white Gaussian noise on the measured q, rad"}
+  noise_dq: {type: number, minimum: 0, description: "sigma of white Gaussian noise on the measured dq, rad/s"}
+  noise_seed:
+    type: integer
+    minimum: 0
+    maximum: 9223372036854775807
+    description: "the noise generator's seed, 0 <= K < 2^63"
+  encoder_counts:
+    type: integer
+    minimum: 2
+    description: "an encoder of N counts per revolution: q quantised to 2 pi / N rad, dq its backward difference over h"
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
   figures:
@@ -101,6 +130,12 @@ properties:
       via: {type: string, enum: [python, fmu]}
       disturbance_scale: {type: number, minimum: 0}
       max_velocity_rps: {type: number, exclusiveMinimum: 0}
+      substep_s: {$ref: "#/$defs/substep_s"}
+      delay_steps: {$ref: "#/$defs/delay_steps"}
+      noise_q: {$ref: "#/$defs/noise_q"}
+      noise_dq: {$ref: "#/$defs/noise_dq"}
+      noise_seed: {$ref: "#/$defs/noise_seed"}
+      encoder_counts: {$ref: "#/$defs/encoder_counts"}
       # deprecated: nothing in a run is random; only 0 (the old default) is accepted
       seed: {type: integer}
       # f_r + tau_d and the circle (cosim.scenario.Scenario; absent = the paper's values)
