@@ -11,15 +11,18 @@ law, set, initial condition and scale):
       noise: [[0, 0], [1.0e-5, 1.0e-3], ...]    # (sigma_q rad, sigma_dq rad/s)
       encoder_counts: [null, 1048576, ...]      # counts per revolution N (null: no encoder)
 
-    axis_points(spec, defaults) -> [AxisPoint(axis, value, fields, suffix), ...]
+    axis_points(spec, defaults) -> [AxisPoint(axis, value, fields), ...]
 
-A point's `fields` are the scenario fields it sets; `suffix` is appended to the run's IC
-label (`paper-h0.5ms`, `paper-d1`, `paper-nq1e-05-ndq0.001`, `paper-enc4096`), so its
-recording lands in results/runs/<law>/<params>/<ic>-<suffix>/s<scale>/. A point that sets
-nothing the centre does not already have (d = 0, no noise, no encoder, and the h of
-`defaults` whose substep already is the held one) is the centre itself: no fields, no
-suffix, the same run (and path) as the paper case, so the centre is simulated once, not
-once per axis. A study without `axes` has one point, the centre.
+A point's `fields` are the scenario fields it sets; the sweep names its run as any run with
+effects on (`cosim.sweep`, `cosim.labels.effects_label`: the set's label followed by each
+effect, `paper-step_s0.0005-substep_s0.0001`, `paper-delay_steps1`,
+`paper-noise_q1e-05-noise_dq0.001`, `paper-encoder_counts4096`), so its recording lands in
+results/runs/<law>/<set>-<effects>/<ic>/s<scale>/. A point that sets nothing the centre
+does not already have (d = 0, no noise, no encoder, and the h of `defaults` whose substep
+already is the held one) is the centre itself: no fields, the same run (and path) as the
+paper case, so the centre is simulated once, not once per axis. A study without `axes`
+has one point, the centre. The study's `substep_s` is the substep held on the step_s axis
+(not set on its other runs, so that their centre stays the defaults' run).
 
 `params_by_law: {Law: [sets]}` gives a law its own list of sets in place of `params` (the
 study runs the baselines with `paper` only: their `equal-gain` set is their paper set).
@@ -46,32 +49,10 @@ class AxisPoint:
     axis: str
     value: float | None
     fields: dict[str, Any] = field(default_factory=dict)
-    suffix: str = ""
 
     @property
     def is_centre(self) -> bool:
         return not self.fields
-
-
-def _g(x: float) -> str:
-    return f"{float(x):g}"
-
-
-def effects_suffix(fields: dict[str, Any]) -> str:
-    """The IC label's suffix of the effect fields a point sets ('' for none), in a fixed
-    order: h<ms>ms, d<steps>, nq<sigma_q>-ndq<sigma_dq>, seed<k>, enc<N>."""
-    parts = []
-    if "step_s" in fields:
-        parts.append(f"h{_g(1e3 * float(fields['step_s']))}ms")
-    if fields.get("delay_steps"):
-        parts.append(f"d{int(fields['delay_steps'])}")
-    if fields.get("noise_q") or fields.get("noise_dq"):
-        parts.append(f"nq{_g(fields.get('noise_q', 0.0))}-ndq{_g(fields.get('noise_dq', 0.0))}")
-        if fields.get("noise_seed"):
-            parts.append(f"seed{int(fields['noise_seed'])}")
-    if fields.get("encoder_counts") is not None:
-        parts.append(f"enc{int(fields['encoder_counts'])}")
-    return "-".join(parts)
 
 
 def _step_point(h: float, spec: dict, defaults: dict) -> AxisPoint:
@@ -87,14 +68,13 @@ def _step_point(h: float, spec: dict, defaults: dict) -> AxisPoint:
     fields: dict[str, Any] = {"step_s": h}
     if sub is not None:
         fields["substep_s"] = float(sub)
-    return AxisPoint("step_s", h, fields, effects_suffix(fields))
+    return AxisPoint("step_s", h, fields)
 
 
-def _noise_point(value, defaults: dict) -> AxisPoint:
+def _noise_point(value) -> AxisPoint:
     sq, sdq = (float(v) for v in value)
     fields = {k: v for k, v in (("noise_q", sq), ("noise_dq", sdq)) if v != 0.0}
-    return AxisPoint("noise", (sq, sdq), fields, effects_suffix({**fields, **{
-        k: defaults[k] for k in ("noise_seed",) if k in defaults and fields}}))
+    return AxisPoint("noise", (sq, sdq), fields)
 
 
 def axis_points(spec: dict[str, Any], defaults: dict[str, Any]) -> list[AxisPoint]:
@@ -110,15 +90,14 @@ def axis_points(spec: dict[str, Any], defaults: dict[str, Any]) -> list[AxisPoin
             if axis == "step_s":
                 out.append(_step_point(value, spec, defaults))
             elif axis == "noise":
-                out.append(_noise_point(value, defaults))
+                out.append(_noise_point(value))
             elif axis == "delay_steps":
-                fields = {"delay_steps": value} if value != 0 else {}
-                out.append(AxisPoint(axis, value, fields, effects_suffix(fields)))
+                out.append(AxisPoint(axis, value, {"delay_steps": value} if value else {}))
             elif axis == "encoder_counts":
-                fields = {"encoder_counts": value} if value is not None else {}
-                out.append(AxisPoint(axis, value, fields, effects_suffix(fields)))
+                out.append(AxisPoint(axis, value, {} if value is None else
+                                     {"encoder_counts": value}))
             else:  # the schema names it; kept so that the scenario check sees the key
-                out.append(AxisPoint(axis, value, {axis: value}, f"{axis}{value}"))
+                out.append(AxisPoint(axis, value, {axis: value}))
     return out
 
 

@@ -94,7 +94,7 @@ def test_each_run_changes_only_its_axis(runs):
         if len(r.axes) != 1:
             continue
         (_, axis, value), = r.axes
-        centre = study[f"{r.law}/{r.run_label}/paper/s0.2"]
+        centre = study[f"{r.law}/{r.scenario.params}/paper/s0.2"]
         changed = _changed(r, centre)
         if axis == "step_s":
             # h, with the plant's substep held at 0.1 ms: h / 0.1 ms plant steps
@@ -116,13 +116,17 @@ def test_each_run_changes_only_its_axis(runs):
 
 def test_paths_name_the_effect(runs):
     keys = set(_study(runs))
-    for key in ("FxNTSMC/paper/paper-h0.5ms/s0.2", "NFTSMC2/paper/paper-h5ms/s0.2",
-                "NFTSMC1/paper/paper-d1/s0.2", "FxNTSMC/equal-gain/paper-d5/s0.2",
-                "FxNTSMC/paper/paper-nq1e-05-ndq0.001/s0.2",
-                "NFTSMC1/paper/paper-nq0.001-ndq0.1/s0.2", "FxNTSMC/paper/paper-enc4096/s0.2",
-                "NFTSMC2/paper/paper-enc1048576/s0.2"):
+    for key in ("FxNTSMC/paper-step_s0.0005-substep_s0.0001/paper/s0.2",
+                "NFTSMC2/paper-step_s0.005-substep_s0.0001/paper/s0.2",
+                "NFTSMC1/paper-delay_steps1/paper/s0.2",
+                "FxNTSMC/equal-gain-delay_steps5/paper/s0.2",
+                "FxNTSMC/paper-noise_q1e-05-noise_dq0.001/paper/s0.2",
+                "NFTSMC1/paper-noise_q0.001-noise_dq0.1/paper/s0.2",
+                "FxNTSMC/paper-encoder_counts4096/paper/s0.2",
+                "NFTSMC2/paper-encoder_counts1048576/paper/s0.2"):
         assert key in keys
-    assert not any("NFTSMC1/equal-gain" in k or k.startswith("CTC/") for k in keys)
+    assert not any(k.startswith(("NFTSMC1/equal-gain", "NFTSMC2/equal-gain", "CTC/"))
+                   for k in keys)
 
 
 def test_study_rows_put_the_centre_on_every_axis(runs):
@@ -142,11 +146,12 @@ def test_the_substep_is_held_whatever_the_defaults_substeps(config):
     spec = {**config["studies"][STUDY]}
     pts = axis_points(spec, {"step_s": 0.001, "substeps": 20})
     h1 = [p for p in pts if p.axis == "step_s" and p.value == 0.001][0]
-    assert h1.fields == {"step_s": 0.001, "substep_s": 1e-4} and h1.suffix == "h1ms"
+    assert h1.fields == {"step_s": 0.001, "substep_s": 1e-4}
     cfg = copy.deepcopy(config)
     cfg["defaults"]["substeps"] = 20
     cfg["studies"] = {STUDY: cfg["studies"][STUDY]}
-    r = check_config(cfg, SCHEMA)["FxNTSMC/paper/paper-h1ms/s0.2"]
+    # the defaults' h is not in the label (cosim.sweep._effects_label), the substep is
+    r = check_config(cfg, SCHEMA)["FxNTSMC/paper-substep_s0.0001/paper/s0.2"]
     assert (r.scenario.substeps, r.scenario.substep_s) == (10, 1e-4)
 
 
@@ -180,5 +185,6 @@ def test_axes_from_the_command_line_are_typed():
         "delay_steps": [0, 3], "encoder_counts": [None, 4096], "noise": [[0, 0], [1e-4, 1e-2]]}
     assert len(axes["step_s"]) == 4  # a mapping merges key by key: the h axis stays
     keys = set(check_config(cfg, SCHEMA))
-    assert {"NFTSMC1/paper/paper-d3/s0.2", "FxNTSMC/equal-gain/paper-enc4096/s0.2",
+    assert {"NFTSMC1/paper-delay_steps3/paper/s0.2",
+            "FxNTSMC/equal-gain-encoder_counts4096/paper/s0.2",
             "NFTSMC2/paper/paper/s0.2"} <= keys and len(keys) == 4 * (1 + 3 + 1 + 1 + 1)

@@ -72,8 +72,9 @@ def test_a_short_study_end_to_end(tmp_path):
     df = pd.read_csv(res / "tables/implementation.csv")
     # 2 laws x 4 axes x (centre + 1 value)
     assert len(df) == 16 and set(df["axis"]) == set(SHORT["studies"]["implementation"]["axes"])
-    for folder in ("paper", "paper-h2ms", "paper-d1", "paper-nq0.0001-ndq0.01", "paper-enc4096"):
-        run = res / "runs/NFTSMC2/paper" / folder / "s0.2"
+    for label in ("paper", "paper-step_s0.002-substep_s0.0001", "paper-delay_steps1",
+                  "paper-noise_q0.0001-noise_dq0.01", "paper-encoder_counts4096"):
+        run = res / "runs/NFTSMC2" / label / "paper/s0.2"
         assert (run / "run.mcap").stat().st_size > 0
         m = json.loads((run / "metrics.json").read_text())
         assert m["status"] in ("completed", "diverged")
@@ -83,5 +84,6 @@ def test_a_short_study_end_to_end(tmp_path):
     delay = pd.read_csv(res / "tables/implementation_delay.csv")
     assert set(delay["law"]) == {"FxNTSMC", "NFTSMC2"}
     # the h = 2 ms run holds the 0.1 ms substep: 20 plant steps per controller step
-    log = (res / "logs/simulate/FxNTSMC/paper/paper-h2ms/s0.2.log").read_text()
+    log = (res / "logs/simulate/FxNTSMC/paper-step_s0.002-substep_s0.0001/paper/s0.2.log"
+           ).read_text()
     assert '"substeps": 20' in log and '"substep_s": 0.0001' in log

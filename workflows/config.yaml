@@ -101,8 +101,9 @@ studies:
   # measurement-to-torque delay of d steps, white noise (sigma_q rad, sigma_dq rad/s) on the
   # measured q and dq, an encoder of N counts per revolution (q quantised, dq from its
   # difference). The centre (h = 1 ms, no effect) is the paper case's run, shared by every
-  # axis; each other value runs in results/runs/<law>/<set>/paper-<effect>/s0.2/, e.g.
-  # paper-h0.5ms, paper-d1, paper-nq1e-05-ndq0.001, paper-enc4096.
+  # axis; each other value runs in results/runs/<law>/<set>-<effects>/paper/s0.2/, e.g.
+  # paper-delay_steps1, paper-step_s0.0005-substep_s0.0001, paper-encoder_counts4096.
+  # (substep_s here is held on the step_s axis only; the other axes run the defaults')
   implementation:
     laws: [FxNTSMC, NFTSMC1, NFTSMC2]
     params: [paper]
