@@ -89,7 +89,8 @@ def paper_case_mcaps():
 
 wildcard_constraints:
     law="[A-Za-z0-9]+",
-    params="[A-Za-z0-9.+-]+",
+    # a run label with effects on has underscores (cosim.labels.effects_label: paper-delay_steps1)
+    params="[A-Za-z0-9._+-]+",
     ic="[A-Za-z0-9.+-]+",
     scale="[0-9.e+-]+",
 
