@@ -5,12 +5,20 @@ A config (workflows/config.yaml, schema workflows/config.schema.yaml) has
     gains:                per-law parameter overrides applied to every run of that law
     initial_conditions:   named ICs besides the built-in `paper` and `on-path`:
                           NAME: {offset_rad: [..]}, q0 = p_d(0) + offset
-    studies:              NAME: {laws, params, ics, scales, overrides?, ik_branch?}
+    studies:              NAME: {laws, params, ics, scales, overrides?, ik_branch?,
+                                 step_s?, and the implementation effects?}
+                          (`implementation`: also axes, params_by_law: one effect at a
+                          time around the centre, cosim/implementation.py)
                           (but `monte_carlo`: samples of uncertain robots, not runs:
                           cosim.monte_carlo, checked here with the rest)
                           overrides: a list of parameter dicts, one variant each
                           ik_branch: the circle's IK branch (default: nearest p(0));
                           a named branch suffixes the IC label, e.g. `paper-front-up`
+                          step_s, substep_s, delay_steps, noise_q, noise_dq, noise_seed,
+                          encoder_counts: scenario keys of the study's runs (over
+                          `defaults`; cosim/sensor.py). Each effect that is on, and a
+                          study's step_s that is not the defaults', suffixes the run label
+                          (`cosim.labels.effects_label`): `paper-delay_steps2`
 Each run is identified by its path results/runs/<law>/<params>/<ic>/s<scale>/run.mcap;
 <params> is the run label (`RunSpec.run_label`): the parameter set's name (`param_set`),
 followed by `-name<value>` for each override that differs from the set (e.g. `paper-beta3`).
@@ -32,11 +40,14 @@ from cosim.config_schema import (  # noqa: F401 (schema_problems, load_schema: u
     schema_problems,
     typed,
 )
-from cosim.labels import effective_overrides, set_label
+from cosim.implementation import axis_points, study_laws, study_sets
+from cosim.labels import effective_overrides, effects_label, set_label
 from cosim.monte_carlo import MONTE_CARLO_STUDY, study_problems
-from cosim.scenario import Scenario, ScenarioError
+from cosim.scenario import EFFECT_DEFAULTS, Scenario, ScenarioError
 
 BUILTIN_ICS = ("paper", "on-path")
+# scenario keys a study may set for its own runs (over `defaults`)
+STUDY_SCENARIO_KEYS = ("step_s", *EFFECT_DEFAULTS)
 
 
 class SweepError(ConfigProblems):
@@ -55,6 +66,9 @@ class RunSpec:
     scale: float
     scenario: Scenario
     studies: tuple[str, ...] = field(default=())
+    # (study, axis, value) of each axis point the run is (cosim.implementation): the
+    # centre of a study with axes is on every axis
+    axes: tuple[tuple[str, str, Any], ...] = field(default=())
 
     @property
     def key(self) -> str:
@@ -100,68 +114,96 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
         if study == MONTE_CARLO_STUDY:
             continue
         variants = spec.get("overrides") or [{}]
-        for law in spec["laws"]:
-            for param_set in spec["params"]:
+        points = axis_points(spec, defaults)
+        for law in study_laws(spec):
+            for param_set in study_sets(spec, law):
                 for variant_i, variant in enumerate(variants):
                     overrides = effective_overrides(law, param_set,
                                                     {**(gains.get(law) or {}), **variant})
-                    for ic in spec["ics"]:
-                        for scale in spec["scales"]:
-                            where = (f"studies.{study}" + (f".overrides[{variant_i}]"
-                                     if spec.get("overrides") else ""))
-                            kw = dict(defaults, law=law, params=param_set,
-                                      param_overrides=overrides,
-                                      uncertainty_scale=float(scale))
-                            branch = spec.get("ik_branch", "nearest")
+                    for ic, scale, point in ((i, s, p) for i in spec["ics"]
+                                             for s in spec["scales"] for p in points):
+                        where = (f"studies.{study}" + (f".overrides[{variant_i}]"
+                                 if spec.get("overrides") else "")
+                                 + (f".axes.{point.axis}" if point.axis else ""))
+                        kw = dict(defaults, law=law, params=param_set,
+                                  param_overrides=overrides, uncertainty_scale=float(scale))
+                        # a study with axes holds its substep_s on the step_s axis only
+                        # (its points carry it), so that its centre is the defaults' run
+                        held = "step_s" in (spec.get("axes") or {})
+                        kw.update({k: spec[k] for k in STUDY_SCENARIO_KEYS if k in spec
+                                   and not (k == "substep_s" and held)})
+                        if "substep_s" in point.fields:
+                            kw.pop("substeps", None)  # the held substep gives the count
+                        kw.update(point.fields)
+                        branch = spec.get("ik_branch", "nearest")
+                        if branch != "nearest":
+                            kw["ik_branch"] = branch
+                        if ic in BUILTIN_ICS:
+                            kw["ic"] = ic
+                        elif ic in ics:
+                            if q_ref is None:
+                                q_ref = _reference_q0(defaults)
                             if branch != "nearest":
-                                kw["ik_branch"] = branch
-                            if ic in BUILTIN_ICS:
-                                kw["ic"] = ic
-                            elif ic in ics:
-                                if q_ref is None:
-                                    q_ref = _reference_q0(defaults)
-                                if branch != "nearest":
-                                    problems.append(f"{where}.ics: offsets ({ic!r}) are "
-                                                    "defined on the nearest branch only")
-                                    continue
-                                off = ics[ic]["offset_rad"]
-                                if len(off) != len(q_ref):
-                                    problems.append(f"initial_conditions.{ic}.offset_rad: "
-                                                    f"needs {len(q_ref)} entries")
-                                    continue
-                                kw["ic"] = "custom"
-                                kw["q0_rad"] = tuple(float(a) + float(b)
-                                                     for a, b in zip(q_ref, off, strict=True))
-                            else:
-                                problems.append(f"{where}.ics: unknown initial condition "
-                                                f"{ic!r} (define it under initial_conditions)")
+                                problems.append(f"{where}.ics: offsets ({ic!r}) are "
+                                                "defined on the nearest branch only")
                                 continue
-                            try:
-                                scenario = Scenario.from_dict(kw, where=where)
-                                _check_params(scenario)
-                            except ScenarioError as exc:
-                                problems += exc.problems
+                            off = ics[ic]["offset_rad"]
+                            if len(off) != len(q_ref):
+                                problems.append(f"initial_conditions.{ic}.offset_rad: "
+                                                f"needs {len(q_ref)} entries")
                                 continue
-                            except ValueError as exc:
-                                problems.append(f"{where}: {exc}")
-                                continue
-                            label = set_label(param_set, overrides)
-                            ic_label = ic if branch == "nearest" else f"{ic}-{branch}"
-                            rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,))
-                            old = runs.get(rs.key)
-                            if old is None:
-                                runs[rs.key] = rs
-                            elif old.scenario != scenario:
-                                problems.append(f"{where}: run {rs.key} is also defined by "
-                                                f"{', '.join(old.studies)} with another scenario")
-                            else:
-                                runs[rs.key] = RunSpec(old.law, old.run_label, old.ic,
-                                                       old.scale, old.scenario,
-                                                       old.studies + (study,))
+                            kw["ic"] = "custom"
+                            kw["q0_rad"] = tuple(float(a) + float(b)
+                                                 for a, b in zip(q_ref, off, strict=True))
+                        else:
+                            problems.append(f"{where}.ics: unknown initial condition "
+                                            f"{ic!r} (define it under initial_conditions)")
+                            continue
+                        try:
+                            scenario = Scenario.from_dict(kw, where=where)
+                            _check_params(scenario)
+                        except ScenarioError as exc:
+                            problems += exc.problems
+                            continue
+                        except ValueError as exc:
+                            problems.append(f"{where}: {exc}")
+                            continue
+                        label = set_label(param_set, overrides) + _effects_label(
+                            scenario, {**spec, **point.fields}, defaults)
+                        ic_label = ic if branch == "nearest" else f"{ic}-{branch}"
+                        axes = ((study, point.axis, point.value),) if point.axis else ()
+                        rs = RunSpec(law, label, ic_label, float(scale), scenario, (study,),
+                                     axes)
+                        old = runs.get(rs.key)
+                        if old is None:
+                            runs[rs.key] = rs
+                        elif old.scenario != scenario:
+                            problems.append(f"{where}: run {rs.key} is also defined by "
+                                            f"{', '.join(old.studies)} with another scenario")
+                        else:
+                            runs[rs.key] = RunSpec(
+                                old.law, old.run_label, old.ic, old.scale, old.scenario,
+                                # an axis centre is one run of its study, not one per axis
+                                old.studies + ((study,) if not (axes and study in old.studies)
+                                               else ()),
+                                old.axes + axes)
     problems += study_problems(config)
     if problems:
         raise SweepError(sorted(set(problems), key=problems.index))
     return runs
+
+
+def _effects_label(scenario: Scenario, spec: dict, defaults: dict) -> str:
+    """The run label's suffix of the effects that are on: a study's step_s that differs
+    from the defaults' (so a study at the defaults' h shares their runs), then each effect
+    field away from its default (EFFECT_DEFAULTS order)."""
+    on = {}
+    if "step_s" in spec and scenario.step_s != defaults.get("step_s", Scenario.step_s):
+        on["step_s"] = scenario.step_s
+    for k, default in EFFECT_DEFAULTS.items():
+        if getattr(scenario, k) != default:
+            on[k] = getattr(scenario, k)
+    return effects_label(on)
 
 
 def _gain_problems(gains: dict[str, Any]) -> tuple[list[str], dict[str, dict]]:

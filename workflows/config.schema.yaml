@@ -54,6 +54,83 @@ $defs:
         type: string
         enum: [nearest, front-up, front-down, back-up, back-down]
         description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
+      # the study's own controller period and implementation effects (over `defaults`;
+      # each that is on suffixes the run label, cosim.sweep)
+      step_s: {type: number, exclusiveMinimum: 0}
+      # (in a study with a step_s axis: the substep held on that axis only)
+      substep_s: {$ref: "#/$defs/substep_s"}
+      delay_steps: {$ref: "#/$defs/delay_steps"}
+      noise_q: {$ref: "#/$defs/noise_q"}
+      noise_dq: {$ref: "#/$defs/noise_dq"}
+      noise_seed: {$ref: "#/$defs/noise_seed"}
+      encoder_counts: {$ref: "#/$defs/encoder_counts"}
+      params_by_law:
+        type: object
+        description: "law -> its own list of sets in place of `params` (e.g. FxNTSMC: [paper, equal-gain])"
+        propertyNames: {$ref: "#/$defs/law"}
+        additionalProperties:
+          type: array
+          items: {$ref: "#/$defs/param_set"}
+          minItems: 1
+          uniqueItems: true
+      axes:
+        type: object
+        additionalProperties: false
+        minProperties: 1
+        description: >-
+          one effect at a time around the study's centre (cosim/implementation.py); a value
+          that sets nothing (d = 0, no noise, no encoder, the defaults' h) is the centre,
+          one run shared by every axis; each other value gets its own folder, the effects
+          in the run label as for a study's own effect keys (<set>-delay_steps1, ...)
+        properties:
+          step_s:
+            type: array
+            description: "the controller period h (s)"
+            items: {type: number, exclusiveMinimum: 0}
+            minItems: 1
+            uniqueItems: true
+          delay_steps:
+            type: array
+            description: "measurement-to-torque delay d (controller steps)"
+            items: {type: integer, minimum: 0}
+            minItems: 1
+            uniqueItems: true
+          noise:
+            type: array
+            description: "[sigma_q rad, sigma_dq rad/s] of the white noise on the measured q, dq"
+            items:
+              type: array
+              items: {type: number, minimum: 0}
+              minItems: 2
+              maxItems: 2
+            minItems: 1
+            uniqueItems: true
+          encoder_counts:
+            type: array
+            description: "encoder counts per revolution N (null: no encoder, exact q and dq)"
+            items: {type: [integer, "null"], minimum: 2}
+            minItems: 1
+            uniqueItems: true
+  # The implementation effects (cosim.scenario, cosim/sensor.py); absent = off
+  substep_s:
+    type: number
+    exclusiveMinimum: 0
+    description: "the plant's substep in s, held while step_s varies: substeps = step_s / substep_s (an integer)"
+  delay_steps:
+    type: integer
+    minimum: 0
+    description: "measurement-to-torque delay d in controller steps (0: none)"
+  noise_q: {type: number, minimum: 0, description: "sigma of white Gaussian noise on the measured q, rad"}
+  noise_dq: {type: number, minimum: 0, description: "sigma of white Gaussian noise on the measured dq, rad/s"}
+  noise_seed:
+    type: integer
+    minimum: 0
+    maximum: 9223372036854775807
+    description: "the noise generator's seed, 0 <= K < 2^63"
+  encoder_counts:
+    type: integer
+    minimum: 2
+    description: "an encoder of N counts per revolution: q quantised to 2 pi / N rad, dq its backward difference over h"
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
   figures:
@@ -101,6 +178,12 @@ properties:
       via: {type: string, enum: [python, fmu]}
       disturbance_scale: {type: number, minimum: 0}
       max_velocity_rps: {type: number, exclusiveMinimum: 0}
+      substep_s: {$ref: "#/$defs/substep_s"}
+      delay_steps: {$ref: "#/$defs/delay_steps"}
+      noise_q: {$ref: "#/$defs/noise_q"}
+      noise_dq: {$ref: "#/$defs/noise_dq"}
+      noise_seed: {$ref: "#/$defs/noise_seed"}
+      encoder_counts: {$ref: "#/$defs/encoder_counts"}
       # deprecated: nothing in a run is random; only 0 (the old default) is accepted
       seed: {type: integer}
       # f_r + tau_d and the circle (cosim.scenario.Scenario; absent = the paper's values)
