@@ -175,20 +175,29 @@ def _check_version(fmi_version) -> None:
                             f"(FMI 3.0)")
 
 
-COMPONENTS = ("plant", "reference")
+COMPONENTS = ("plant", "reference", "sensor")
 
 
 def build_component_fmu(component: str, urdf_text: str, out: str | Path, *,
-                        cc: str | None = None, fmi_version: int = 2) -> Path:
-    """Build `out` (a .fmu) of the plant or the reference for the arm of `urdf_text`.
+                        cc: str | None = None, fmi_version: int = 2,
+                        delay_capacity: int | None = None) -> Path:
+    """Build `out` (a .fmu) of the plant, the reference or the sensor for the arm of
+    `urdf_text`.
 
     Raises NominalModelError for a URDF that is not a serial arm, FMUBuildError when
-    compiling fails; `out` is then untouched. fmi_version: 2 or 3, as for build_fmu.
+    compiling fails; `out` is then untouched. fmi_version: 2 or 3, as for build_fmu;
+    delay_capacity: the sensor's room for delayed torques (fmus.sensor_fmu).
     """
     _check_version(fmi_version)
     out = Path(out)
     if out.suffix != ".fmu":
         raise FMUBuildError(f"{out}: an FMU file name must end in .fmu")
+    if component == "sensor":
+        from fmus.sensor_fmu import DEFAULT_DELAY_CAPACITY, sensor_component
+
+        spec, body = sensor_component(urdf_text, delay_capacity or DEFAULT_DELAY_CAPACITY)
+        return package_fmu(spec, None, body, out, cc=cc, fmi_version=fmi_version,
+                           origin="the measurement chain and delay line of fmus/sensor_fmu.py")
     if component == "plant":
         from fmus.plant_fmu import plant_component as make
         origin = "the arm's dynamics (adam) and plant/disturbance.py's friction and torque"
@@ -213,7 +222,7 @@ def _describe(spec: FMUSpec, token: str, sources: list[str], fmi_version: int, t
     return model_description_xml(spec, token, sources, generation_tool=tool, version=version)
 
 
-def package_fmu(spec: FMUSpec, casadi_text: str, body: str, out: Path, *, origin: str,
+def package_fmu(spec: FMUSpec, casadi_text: str | None, body: str, out: Path, *, origin: str,
                 cc: str | None = None, fmi_version: int = 2) -> Path:
     """Sources, modelDescription.xml, documentation and the compiled binary of `spec`,
     zipped into `out` through a temporary file (a failed build leaves `out` untouched).
@@ -266,7 +275,7 @@ class StagedFMU:
         self.close()
 
 
-def stage_fmu(spec: FMUSpec, casadi_text: str, body: str, *, origin: str,
+def stage_fmu(spec: FMUSpec, casadi_text: str | None, body: str, *, origin: str,
               cc: str | None = None, fmi_version: int = 2) -> StagedFMU:
     """The files of `spec`'s FMU but its binary, written into a temporary folder."""
     import fmpy
@@ -279,7 +288,7 @@ def stage_fmu(spec: FMUSpec, casadi_text: str, body: str, *, origin: str,
     tool = generation_tool()
     version = _package_version()
     probe = _describe(spec, "{GUID}", [f"{ident}.c"], fmi_version, tool, version)
-    guid = _guid(probe, casadi_text, body, glue_fingerprint())
+    guid = _guid(probe, casadi_text or "", body, glue_fingerprint())
     tmp = tempfile.TemporaryDirectory(prefix=f"fxsmc-fmu-{ident}-")
     try:
         root = Path(tmp.name) / "fmu"

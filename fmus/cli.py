@@ -2,7 +2,7 @@
 
     fxsmc fmu build --law FxNTSMC [--params paper] [--urdf arm.urdf] [--fmi-version 2|3]
                     --out DIR
-    fxsmc fmu build --component plant|reference [--urdf arm.urdf] --out DIR
+    fxsmc fmu build --component plant|reference|sensor [--urdf arm.urdf] --out DIR
     fxsmc fmu validate DIR/FxNTSMC.fmu
 
 Exit codes as for the other commands: 0 success (validate: no problem found), 2 rejected
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from controllers.params import LAWS, PARAM_SETS
 
-COMPONENTS = {"plant": "Plant", "reference": "Reference"}  # --component -> file stem
+COMPONENTS = {"plant": "Plant", "reference": "Reference", "sensor": "Sensor"}  # -> file stem
 EXIT_OK = 0
 EXIT_FAIL = 2
 
