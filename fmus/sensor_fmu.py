@@ -187,7 +187,9 @@ def _body(spec: FMUSpec, b: SpecBuilder, capacity: int) -> str:
 
 static uint64_t fx_seed(const double* p) {{
     /* both parts are checked integers: hi in [0, 2^31), lo a signed 32-bit value */
-    return ((uint64_t)(long)p[FX_P_SEED_HI] << 32) | (uint64_t)(uint32_t)(int32_t)(long)p[FX_P_SEED_LO];
+    uint64_t hi = (uint64_t)(long)p[FX_P_SEED_HI];
+    uint64_t lo = (uint64_t)(uint32_t)(int32_t)(long)p[FX_P_SEED_LO];
+    return (hi << 32) | lo;
 }}
 
 /* x0: step 0, no previous measurement, no torque yet (0 until the law's first output has
