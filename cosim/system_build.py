@@ -35,7 +35,7 @@ from fmus.system.model import Component, SystemSpec, SystemSpecError, array_conn
 
 FORMAT = "fxsmc.system/1"
 WORK_PREFIX = ".fxsmc-system-"     # the build's working folder in the out folder
-PLANT_FMU, REFERENCE_FMU = "Plant.fmu", "Reference.fmu"
+PLANT_FMU, REFERENCE_FMU, SENSOR_FMU = "Plant.fmu", "Reference.fmu", "Sensor.fmu"
 SYSTEM_FMI_VERSIONS = (2,)
 
 # Why a system is built of FMI 2.0 components only (checked against fmpy 0.3.32): SSP 1.0
@@ -110,7 +110,23 @@ def _disturbance_and_circle(scenario, n: int, ref_vars) -> dict[str, float]:
     return out
 
 
-def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
+def sensor_parameters(scenario) -> dict[str, float | int] | None:
+    """The Sensor FMU's parameters {name: value} for the scenario's measurement chain and
+    delay (cosim.sensor), or None when every effect is off (`Scenario.effects_on`): then
+    the system has no sensor and is the one it was before the effects existed."""
+    from fmus.sensor_fmu import seed_parts
+
+    if not scenario.effects_on:
+        return None
+    hi, lo = seed_parts(int(scenario.noise_seed))
+    return {"noise_q": float(scenario.noise_q), "noise_dq": float(scenario.noise_dq),
+            "noise_seed_hi": hi, "noise_seed_lo": lo,
+            "encoder_counts": int(scenario.encoder_counts or 0),
+            "delay_steps": int(scenario.delay_steps)}
+
+
+def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu,
+                  sensor_fmu=None) -> SystemSpec:
     from fmpy import read_model_description
 
     from cosim.parts import reference_for, robot_for
@@ -132,12 +148,28 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
     law_vars = set(variables("law", law_fmu))
     plant_vars = variables("plant", plant_fmu)
     ref_vars = variables("reference", reference_fmu)
+    sensor = sensor_parameters(scenario)
+    if sensor is not None and sensor_fmu is None:
+        raise SystemSpecError("the scenario has measurement or delay effects: the system "
+                              "needs a Sensor.fmu")
+    if sensor is not None:
+        variables("sensor", sensor_fmu)
     connections = []
     for base in ("q_d", "dq_d", "ddq_d"):
         connections += array_connections("reference", base, "law", base, n)
-    for base in ("q", "dq"):
-        connections += array_connections("plant", base, "law", base, n)
-    connections += array_connections("law", "tau", "plant", "tau", n)
+    if sensor is None:
+        for base in ("q", "dq"):
+            connections += array_connections("plant", base, "law", base, n)
+        connections += array_connections("law", "tau", "plant", "tau", n)
+    else:
+        # plant -> sensor -> law -> sensor -> plant, in the order the schedule needs: the
+        # measurement of t_k before the law's torque of t_k, that before the delayed one
+        for base in ("q", "dq"):
+            connections += array_connections("plant", base, "sensor", base, n)
+        for base in ("q", "dq"):
+            connections += array_connections("sensor", f"{base}_m", "law", base, n)
+        connections += array_connections("law", "tau", "sensor", "tau_in", n)
+        connections += array_connections("sensor", "tau_out", "plant", "tau", n)
     outputs = [f"plant.ddq[{i}]" for i in range(1, n + 1)]
     outputs += [f"plant.x[{i}]" for i in (1, 2, 3)] + [f"reference.x_d[{i}]" for i in (1, 2, 3)]
     for base in ("s", "a_cmd", "v2_hat", "delta_hat"):
@@ -164,14 +196,19 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
         # its number (an Enumeration or Integer variable): bound as ssv:Integer, the one
         # form every SSP host applies (fmus.system.ssp.BINDING_TYPES)
         params["reference.ik_branch"] = IK_BRANCHES.index(scenario.ik_branch)
+    components = [Component("reference", reference_fmu), Component("law", law_fmu),
+                  Component("plant", plant_fmu)]
+    if sensor is not None:
+        params.update({f"sensor.{k}": v for k, v in sensor.items()})
+        components.insert(2, Component("sensor", sensor_fmu))
     return SystemSpec(
         name=scenario.law,
-        components=[Component("reference", reference_fmu), Component("law", law_fmu),
-                    Component("plant", plant_fmu)],
+        components=components,
         connections=connections, parameters=params, outputs=outputs,
         start_time_s=0.0, stop_time_s=float(scenario.duration_s), step_s=float(scenario.step_s),
         description=f"{scenario.law} ({scenario.params}, s = {scenario.uncertainty_scale:g}) "
-                    f"closed loop: reference -> law <-> plant (fxsmc)")
+                    f"closed loop: reference -> law <-> "
+                    f"{'plant' if sensor is None else 'sensor <-> plant'} (fxsmc)")
 
 
 def component_fmu(kind: str, out_dir: Path) -> Path:
@@ -196,6 +233,25 @@ def component_fmu(kind: str, out_dir: Path) -> Path:
         raise SystemSpecError(f"{path.name}: `fxsmc fmu build --component {kind}` failed"
                               + (f": {msg[-1]}" if msg else ""))
     return path
+
+
+def sensor_component_fmu(scenario, out_dir: Path) -> Path:
+    """DIR/Sensor.fmu for the scenario's arm, with room for its delay (at least the default
+    capacity, so that every d up to it shares one FMU)."""
+    from cosim.parts import arm_for
+    from fmus.build import FMUBuildError, build_component_fmu
+    from fmus.sensor_fmu import DEFAULT_DELAY_CAPACITY, MAX_DELAY_CAPACITY
+
+    d = int(scenario.delay_steps)
+    if d > MAX_DELAY_CAPACITY:
+        raise SystemSpecError(f"--delay-steps {d}: the FMI system's Sensor.fmu holds at most "
+                              f"{MAX_DELAY_CAPACITY} steps of torque")
+    try:
+        return build_component_fmu("sensor", arm_for(scenario).urdf_text,
+                                   out_dir / SENSOR_FMU,
+                                   delay_capacity=max(d, DEFAULT_DELAY_CAPACITY))
+    except FMUBuildError as exc:
+        raise SystemSpecError(f"{SENSOR_FMU}: {exc}") from None
 
 
 def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
@@ -247,7 +303,10 @@ def _build(scenario, out_dir: Path, law_fmu, plant_fmu, reference_fmu,
         plant_fmu = Path(plant_fmu) if plant_fmu else component_fmu("plant", work)
         reference_fmu = (Path(reference_fmu) if reference_fmu
                          else component_fmu("reference", work))
-        system = resolve(scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu))
+        sensor_fmu = (sensor_component_fmu(scenario, work)
+                      if sensor_parameters(scenario) is not None else None)
+        system = resolve(scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu,
+                                       sensor_fmu))
         meta = {"format": FORMAT, "scenario": scenario.to_dict(),
                 "n_dof": sum(1 for p in system.spec.connections if p[1].startswith("law.q[")),
                 "components": {c.name: c.fmu.name for c in system.components}}
