@@ -164,3 +164,27 @@ def test_c_measurement_equals_python(lib, counts, sq, sdq):
         assert qm.tobytes() == wq.tobytes() and dqm.tobytes() == wdq.tobytes()
         if sq == sdq == 0.0 and counts == 0:
             assert qm.tobytes() == q.tobytes() and dqm.tobytes() == dq.tobytes()
+
+
+def test_c_generator_equals_cosim_sensors_bit_for_bit(lib):
+    """The C generator against the loop's own (cosim.sensor, the effects' reference) over
+    the same (seed, k, c), and its chain against MeasurementChain on random states."""
+    from cosim.sensor import MeasurementChain, normal
+
+    t = triples()
+    ours = np.array([normal(*x) for x in t])
+    assert c_noise(lib, t).tobytes() == ours.tobytes()
+    rng = np.random.default_rng(5)
+    n, h = 3, 2e-3
+    for counts in (None, 2 ** 12):
+        chain = MeasurementChain(n, h, noise_q=1e-3, noise_dq=1e-1, seed=2 ** 63 - 1,
+                                 encoder_counts=counts)
+        prev = np.zeros(n)
+        for k in range(200):
+            q, dq = rng.uniform(-4, 4, n), rng.uniform(-9, 9, n)
+            qm, dqm = np.empty(n), np.empty(n)
+            lib.fx_measure_of(n, 2 ** 63 - 1, k, 1e-3, 1e-1, counts or 0, q, dq, prev, h, qm,
+                              dqm)
+            wq, wdq = chain.measure(k, q, dq)
+            assert qm.tobytes() == wq.tobytes() and dqm.tobytes() == wdq.tobytes(), k
+            prev = qm
