@@ -1,4 +1,5 @@
-"""The system of one Scenario: Reference.fmu -> law FMU <-> Plant.fmu, with its parameters.
+"""The system of one Scenario: Reference.fmu -> law FMU <-> Plant.fmu (<-> Sensor.fmu between
+law and plant when an effect is on), with its parameters.
 
     spec = scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu)
     ssp, fmu = build_system(scenario, "out/")      # out/<Law>.ssp, out/<Law>-system.fmu
@@ -10,6 +11,18 @@ inputs before its outputs are read):
     reference.q_d[i], dq_d[i], ddq_d[i] -> law.q_d[i], dq_d[i], ddq_d[i]
     plant.q[i], dq[i]                   -> law.q[i], dq[i]
     law.tau[i]                          -> plant.tau[i]
+
+With an implementation effect on (`Scenario.effects_on`: a delay, noise or an encoder,
+cosim.sensor), a fourth component "sensor" (fmus/sensor_fmu.py) sits in the loop, and the
+plant -> law and law -> plant connections become, in this order:
+
+    plant.q[i], dq[i]                   -> sensor.q[i], dq[i]
+    sensor.q_m[i], dq_m[i]              -> law.q[i], dq[i]
+    law.tau[i]                          -> sensor.tau_in[i]
+    sensor.tau_out[i]                   -> plant.tau[i]
+
+with the sensor's parameters bound (sensor_parameters). With every effect off the system is
+the three-component one, byte for byte as before the effects existed.
 
 Exposed unconnected outputs (recorded): plant.ddq[i], plant.x[1..3], reference.x_d[1..3],
 law.s[i], law.a_cmd[i], and law.v2_hat[i], law.delta_hat[i] where the law has them.

@@ -2,6 +2,8 @@
 
     fxsmc system build --law FxNTSMC [--params paper] [--set beta=3] [--scale 0.2]
                        [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest]
+                       [--delay-steps N] [--noise-q SIGMA] [--noise-dq SIGMA]
+                       [--noise-seed K] [--encoder-counts N] [--substep SECONDS]
                        [--fmi-version 2] --out DIR
     fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
     fxsmc system run DIR/FxNTSMC.ssp --schedule jacobi --out RUN.mcap   # fmpy's loop
@@ -10,8 +12,9 @@
     main(args)                  # runs the parsed command; returns the exit code
 
 Exit codes as for the other commands: 0 success; 2 rejected input (one line on stderr naming
-the element: an unknown law or set, a bad --set, an .ssp with a missing FMU or a dangling
-connection, --fmi-version 3 or an FMI 3.0 component FMU, with the reason) and nothing
+the element: an unknown law or set, a bad --set, an effect flag out of its range (the
+scenario's rules, naming the flag), an .ssp with a missing FMU or a dangling connection,
+--fmi-version 3 or an FMI 3.0 component FMU, with the reason) and nothing
 written; 3 a run that failed or diverged under fmpy.
 """
 
@@ -47,7 +50,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "build", help="write DIR/<LAW>.ssp and DIR/<LAW>-system.fmu",
         description="Write the scenario's system: DIR/<LAW>.ssp (SSP 1.0, FMUs under "
                     "resources/, the parameter set as .ssv, 0..T s with step h) and "
-                    "DIR/<LAW>-system.fmu (the same system as one FMU).")
+                    "DIR/<LAW>-system.fmu (the same system as one FMU). With a delay, "
+                    "noise or an encoder, Sensor.fmu sits between plant and law.")
     b.add_argument("--law", required=True, choices=LAWS)
     b.add_argument("--params", default="paper", choices=PARAM_SETS)
     b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
