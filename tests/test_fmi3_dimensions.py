@@ -30,7 +30,7 @@ from fmus.build import build_component_fmu, build_fmu
 from fmus.session import FMUSession
 from tests.fmu_host import support
 
-WHICH = (*LAWS, "plant", "reference")  # every registered law, CTC included
+WHICH = (*LAWS, "plant", "reference", "sensor")  # every registered law, CTC included
 OK, ERROR = 0, 3
 
 

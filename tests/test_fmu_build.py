@@ -400,6 +400,7 @@ def test_cli_validate_reports_problems_with_exit_2(tmp_path, fmus, capsys):
 @pytest.mark.parametrize("component, stem, counts", [
     ("plant", "Plant", "3 inputs, 12 outputs, 25 parameters"),
     ("reference", "Reference", "0 inputs, 12 outputs, 11 parameters"),
+    ("sensor", "Sensor", "9 inputs, 9 outputs, 6 parameters"),
 ])
 def test_cli_builds_the_plant_and_the_reference(tmp_path, capsys, component, stem, counts):
     out = tmp_path / "fmus"
