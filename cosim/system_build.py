@@ -127,10 +127,13 @@ def sensor_parameters(scenario) -> dict[str, float | int] | None:
     """The Sensor FMU's parameters {name: value} for the scenario's measurement chain and
     delay (cosim.sensor), or None when every effect is off (`Scenario.effects_on`): then
     the system has no sensor and is the one it was before the effects existed."""
-    from fmus.sensor_fmu import seed_parts
+    from fmus.sensor_fmu import MAX_DELAY_CAPACITY, seed_parts
 
     if not scenario.effects_on:
         return None
+    if scenario.delay_steps > MAX_DELAY_CAPACITY:
+        raise SystemSpecError(f"--delay-steps {scenario.delay_steps}: the FMI system's "
+                              f"Sensor.fmu holds at most {MAX_DELAY_CAPACITY} steps of torque")
     hi, lo = seed_parts(int(scenario.noise_seed))
     return {"noise_q": float(scenario.noise_q), "noise_dq": float(scenario.noise_dq),
             "noise_seed_hi": hi, "noise_seed_lo": lo,
@@ -253,12 +256,9 @@ def sensor_component_fmu(scenario, out_dir: Path) -> Path:
     capacity, so that every d up to it shares one FMU)."""
     from cosim.parts import arm_for
     from fmus.build import FMUBuildError, build_component_fmu
-    from fmus.sensor_fmu import DEFAULT_DELAY_CAPACITY, MAX_DELAY_CAPACITY
+    from fmus.sensor_fmu import DEFAULT_DELAY_CAPACITY
 
     d = int(scenario.delay_steps)
-    if d > MAX_DELAY_CAPACITY:
-        raise SystemSpecError(f"--delay-steps {d}: the FMI system's Sensor.fmu holds at most "
-                              f"{MAX_DELAY_CAPACITY} steps of torque")
     try:
         return build_component_fmu("sensor", arm_for(scenario).urdf_text,
                                    out_dir / SENSOR_FMU,
@@ -281,6 +281,7 @@ def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
     the components' FMI version; only 2 (FMI3_SYSTEM_REASON says why), anything else is a
     SystemSpecError before anything is written."""
     check_fmi_version(fmi_version)
+    sensor_parameters(scenario)     # a delay the sensor cannot hold: before any work
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SystemSpecError(f"--out {out_dir}: is a file, not a directory")
