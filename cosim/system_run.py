@@ -58,6 +58,11 @@ CHANNELS: dict[str, tuple[str, str, str | int]] = {
     "v2_hat": ("law", "v2_hat", "n"), "delta_hat": ("law", "delta_hat", "n"),
 }
 OPTIONAL = ("v2_hat", "delta_hat")    # the observer's: FxNTSMC only
+# With Sensor.fmu (an effect on) recorded as cosim.loop.simulate does: tau the plant's (the
+# sensor's tau_out), the law's diagnostics of that torque (d steps late), /measured
+SENSOR_CHANNELS = {"tau": ("sensor", "tau_out", "n"), "q_m": ("sensor", "q_m", "n"),
+                   "dq_m": ("sensor", "dq_m", "n")}
+DELAYED = ("s", "a_cmd", "v2_hat", "delta_hat")
 
 
 class SystemRunError(RuntimeError):
@@ -355,11 +360,16 @@ def run_system_fmu(path: str | Path, *, check_parameters: bool = True) -> System
 
 
 def standard_signals(run: SystemRun, n: int, *,
-                     channels: dict[str, tuple[str, str, str | int]] | None = None
-                     ) -> dict[str, np.ndarray]:
+                     channels: dict[str, tuple[str, str, str | int]] | None = None,
+                     delay_steps: int = 0) -> dict[str, np.ndarray]:
     """The recording's signals {name: (K, width)} from the run's series, by `channels`
-    (default CHANNELS); the observer's are left out if the law has none."""
+    (default CHANNELS, with SENSOR_CHANNELS when the system has a sensor); the observer's
+    are left out if the law has none. With a sensor, the law's diagnostics (DELAYED) are
+    shifted by `delay_steps` rows (zeros first), to be those of the torque applied."""
+    sensor = channels is None and "sensor.q_m[1]" in run.values
     channels = CHANNELS if channels is None else channels
+    if sensor:
+        channels = {**channels, **SENSOR_CHANNELS}
     out: dict[str, np.ndarray] = {}
     for sig, (comp, base, width) in channels.items():
         w = n if width == "n" else int(width)
@@ -371,6 +381,10 @@ def standard_signals(run: SystemRun, n: int, *,
             raise SystemRunError(f"{run.path.name}: signal {sig!r} needs {missing[0]}, which "
                                  f"the system does not expose")
         out[sig] = np.column_stack([run.values[x] for x in names])
+    for sig in [x for x in DELAYED if x in out] if sensor and delay_steps else ():
+        late = np.zeros_like(out[sig])     # zeros until the law's first output arrives
+        late[delay_steps:] = out[sig][:max(out[sig].shape[0] - delay_steps, 0)]
+        out[sig] = late
     out["delta"] = out["ddq"] - out["a_cmd"]
     return out
 
@@ -379,7 +393,7 @@ def run_result(run: SystemRun, scenario, n: int):
     """A cosim.loop.RunResult of the run (completed if every value is finite)."""
     from cosim.loop import STATUS_COMPLETED, STATUS_DIVERGED, RunResult
 
-    signals = standard_signals(run, n)
+    signals = standard_signals(run, n, delay_steps=int(scenario.delay_steps))
     bad = [k for k, v in signals.items() if not np.isfinite(v).all()]
     status = STATUS_DIVERGED if bad else STATUS_COMPLETED
     reason = f"non-finite {bad[0]}" if bad else ""

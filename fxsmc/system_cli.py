@@ -24,6 +24,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from fxsmc import effect_options
 from fxsmc.usage import UsageError, _floats, parse_overrides, scenario_usage_error
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
@@ -65,7 +66,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     b.add_argument("--duration", type=float, default=20.0, metavar="T")
     b.add_argument("--step", type=float, default=1e-3, metavar="H")
     b.add_argument("--substeps", type=int, default=10, metavar="N")
-    add_effect_flags(b)
+    # the implementation effects, as `fxsmc run` takes them: with a delay, noise or an
+    # encoder on, the system gets a Sensor.fmu between plant and law
+    effect_options.add_arguments(b)
     b.add_argument("--plant-fmu", metavar="Plant.fmu",
                    help="use this plant FMU (default: `fxsmc fmu build --component plant`)")
     b.add_argument("--reference-fmu", metavar="Reference.fmu",
@@ -93,48 +96,6 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-# the effects of issue 23 (cosim.sensor): Scenario field -> flag of `fxsmc system build`,
-# the same flags as `fxsmc run`'s
-EFFECT_FLAGS = {"substep_s": "--substep", "delay_steps": "--delay-steps",
-                "noise_q": "--noise-q", "noise_dq": "--noise-dq", "noise_seed": "--noise-seed",
-                "encoder_counts": "--encoder-counts"}
-
-
-def add_effect_flags(b: argparse.ArgumentParser) -> None:
-    """--substep, --delay-steps, --noise-q, --noise-dq, --noise-seed, --encoder-counts (all
-    off by default; with any of delay, noise or encoder on, the system gets a Sensor.fmu
-    between plant and law)."""
-    b.add_argument("--substep", type=float, default=None, metavar="SECONDS",
-                   help="hold the plant's substep at this (s): substeps = step / substep")
-    b.add_argument("--delay-steps", type=int, default=0, metavar="N",
-                   help="the plant gets the torque of N controller steps earlier (default 0)")
-    b.add_argument("--noise-q", type=float, default=0.0, metavar="SIGMA",
-                   help="sigma of Gaussian noise on the measured q in rad (default 0)")
-    b.add_argument("--noise-dq", type=float, default=0.0, metavar="SIGMA",
-                   help="sigma of Gaussian noise on the measured dq in rad/s (default 0)")
-    b.add_argument("--noise-seed", type=int, default=0, metavar="K",
-                   help="the noise generator's seed, in [0, 2^63) (default 0)")
-    b.add_argument("--encoder-counts", type=int, default=None, metavar="N",
-                   help="an encoder of N counts per revolution: q rounded to 2 pi / N, dq "
-                        "its backward difference (default: none)")
-
-
-def effect_kwargs(args: argparse.Namespace) -> dict:
-    """The Scenario fields of the effect flags."""
-    return {"substep_s": args.substep, "delay_steps": args.delay_steps,
-            "noise_q": args.noise_q, "noise_dq": args.noise_dq, "noise_seed": args.noise_seed,
-            "encoder_counts": args.encoder_counts}
-
-
-def _scenario_error(exc) -> UsageError:
-    """scenario_usage_error with the effect flags' names ("--delay-steps: ...")."""
-    err = scenario_usage_error(exc)
-    text = str(err)
-    for name, flag in EFFECT_FLAGS.items():
-        text = text.replace(f"--{name}:", f"{flag}:")
-    return UsageError(text)
-
-
 def scenario_from_args(args: argparse.Namespace):
     from controllers import ParameterError
     from cosim.parts import law_params, robot_for
@@ -145,13 +106,13 @@ def scenario_from_args(args: argparse.Namespace):
               ik_branch=args.ik_branch, uncertainty_scale=args.scale,
               disturbance_scale=args.disturbance_scale, duration_s=args.duration,
               step_s=args.step, substeps=args.substeps, plant="reference", via="fmu",
-              **effect_kwargs(args))
+              **effect_options.scenario_fields(args))
     if args.q0 is not None:
         kw.update(ic="custom", q0_rad=tuple(_floats("--q0", args.q0, 3)))
     try:
         scenario = Scenario(**kw)
     except ScenarioError as exc:
-        raise _scenario_error(exc) from None
+        raise scenario_usage_error(exc) from None
     try:
         law_params(scenario, robot_for(scenario).n_dof)
     except ParameterError as exc:

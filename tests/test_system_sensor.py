@@ -77,7 +77,7 @@ def test_with_every_effect_off_the_system_files_are_todays(tmp_path, parts):  # 
 @pytest.mark.parametrize("args,message", [
     (["--delay-steps", "-1"], "--delay-steps: must be an integer >= 0"),
     (["--noise-q=-1e-3"], "--noise-q: must be a finite number >= 0"),
-    (["--noise-dq", "nan"], "--noise-dq: must be a finite number >= 0"),
+    (["--noise-dq", "nan"], "--noise-dq 'nan': must be finite"),
     (["--encoder-counts", "1"], "--encoder-counts: must be an integer >= 2"),
     (["--noise-seed", str(2 ** 63)], "--noise-seed: must be an integer in [0, 2^63)"),
     (["--substep", "3e-4"], "--substep: 0.0003 does not divide step_s 0.001"),
@@ -147,9 +147,9 @@ def test_the_law_receives_cosim_sensors_measurement_and_the_plant_the_delayed_to
     assert np.array([w[0] for w in want]).tobytes() == series(run, "sensor.q_m").tobytes()
     assert np.array([w[1] for w in want]).tobytes() == series(run, "sensor.dq_m").tobytes()
     assert not np.array_equal(series(run, "sensor.q_m"), q)     # the effects are on
-    delay = TorqueDelay(sc.delay_steps, N)
+    delay = TorqueDelay(sc.delay_steps, N, 0)
     tau = series(run, "law.tau")
-    applied = np.array([delay.push(t) for t in tau])
+    applied = np.array([delay.push(t, np.zeros(0))[0] for t in tau])
     assert applied.tobytes() == series(run, "sensor.tau_out").tobytes()
     assert not applied[:sc.delay_steps].any() and applied[sc.delay_steps:].any()
 
@@ -167,3 +167,18 @@ def test_effects_system_metrics_within_2_percent_of_our_master(effect_runs):
                                       encoder_counts=None), progress=False),
                      tmp / "plain.mcap", (0.5, 2.0))
     assert worst_difference(master, plain)[1] > TOL
+
+
+def test_the_system_follows_our_master_step_for_step_until_switching_amplifies(effect_runs):
+    """0.5 s: what the law stepped on (q_m, dq_m), the torque the plant held and the law's
+    diagnostics of it, as `fxsmc system run` records them, against our master's recording
+    of the same scenario: within 1e-9 (the plant FMU and the reference plant agree to about
+    1e-12; the noise is the same numbers in both)."""
+    sc, _, runs, _ = effect_runs
+    k = 500
+    master = simulate(replace(sc, duration_s=k * sc.step_s), progress=False).signals
+    for name, run in runs.items():
+        got = run_result(run, sc, N).signals
+        for sig in ("q_m", "dq_m", "tau", "s", "a_cmd", "v2_hat", "delta_hat", "q"):
+            worst = np.max(np.abs(got[sig][:k] - master[sig][:k]))
+            assert worst <= 1e-9, f"{name} {sig}: {worst:g}"
