@@ -182,3 +182,21 @@ def test_the_system_follows_our_master_step_for_step_until_switching_amplifies(e
         for sig in ("q_m", "dq_m", "tau", "s", "a_cmd", "v2_hat", "delta_hat", "q"):
             worst = np.max(np.abs(got[sig][:k] - master[sig][:k]))
             assert worst <= 1e-9, f"{name} {sig}: {worst:g}"
+
+
+@pytest.mark.slow
+def test_noise_and_delay_20s_table4_metrics_within_2_percent_of_our_master(tmp_path,
+                                                                          parts):  # noqa: F811
+    """The paper case over 20 s with d = 2 and noise on q and dq (measured: within 5e-5).
+    Not with the encoder: there the two plants' ~1e-14 difference, amplified by the
+    switching, first puts a count on the other side of a step after about 5.5 s, and the
+    runs part (fmus/README.md); the 2 s cases above hold it."""
+    from reports.metrics import TABLE4_WINDOW_S
+
+    sc = effects_scenario(False, duration_s=20.0)
+    _, fmu = build_system(sc, tmp_path / "system", **parts)
+    master = _metrics(simulate(sc, progress=False), tmp_path / "master.mcap", TABLE4_WINDOW_S)
+    got = _metrics(run_result(run_system_fmu(fmu), sc, N), tmp_path / "fmu.mcap",
+                   TABLE4_WINDOW_S)
+    worst, diff = worst_difference(master, got)
+    assert diff <= TOL, f"{worst} differs by {diff:.2%}"
