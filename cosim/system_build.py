@@ -1,4 +1,5 @@
-"""The system of one Scenario: Reference.fmu -> law FMU <-> Plant.fmu, with its parameters.
+"""The system of one Scenario: Reference.fmu -> law FMU <-> Plant.fmu (<-> Sensor.fmu between
+law and plant when an effect is on), with its parameters.
 
     spec = scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu)
     ssp, fmu = build_system(scenario, "out/")      # out/<Law>.ssp, out/<Law>-system.fmu
@@ -10,6 +11,18 @@ inputs before its outputs are read):
     reference.q_d[i], dq_d[i], ddq_d[i] -> law.q_d[i], dq_d[i], ddq_d[i]
     plant.q[i], dq[i]                   -> law.q[i], dq[i]
     law.tau[i]                          -> plant.tau[i]
+
+With an implementation effect on (`Scenario.effects_on`: a delay, noise or an encoder,
+cosim.sensor), a fourth component "sensor" (fmus/sensor_fmu.py) sits in the loop, and the
+plant -> law and law -> plant connections become, in this order:
+
+    plant.q[i], dq[i]                   -> sensor.q[i], dq[i]
+    sensor.q_m[i], dq_m[i]              -> law.q[i], dq[i]
+    law.tau[i]                          -> sensor.tau_in[i]
+    sensor.tau_out[i]                   -> plant.tau[i]
+
+with the sensor's parameters bound (sensor_parameters). With every effect off the system is
+the three-component one, byte for byte as before the effects existed.
 
 Exposed unconnected outputs (recorded): plant.ddq[i], plant.x[1..3], reference.x_d[1..3],
 law.s[i], law.a_cmd[i], and law.v2_hat[i], law.delta_hat[i] where the law has them.
@@ -35,7 +48,7 @@ from fmus.system.model import Component, SystemSpec, SystemSpecError, array_conn
 
 FORMAT = "fxsmc.system/1"
 WORK_PREFIX = ".fxsmc-system-"     # the build's working folder in the out folder
-PLANT_FMU, REFERENCE_FMU = "Plant.fmu", "Reference.fmu"
+PLANT_FMU, REFERENCE_FMU, SENSOR_FMU = "Plant.fmu", "Reference.fmu", "Sensor.fmu"
 SYSTEM_FMI_VERSIONS = (2,)
 
 # Why a system is built of FMI 2.0 components only (checked against fmpy 0.3.32): SSP 1.0
@@ -110,7 +123,26 @@ def _disturbance_and_circle(scenario, n: int, ref_vars) -> dict[str, float]:
     return out
 
 
-def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
+def sensor_parameters(scenario) -> dict[str, float | int] | None:
+    """The Sensor FMU's parameters {name: value} for the scenario's measurement chain and
+    delay (cosim.sensor), or None when every effect is off (`Scenario.effects_on`): then
+    the system has no sensor and is the one it was before the effects existed."""
+    from fmus.sensor_fmu import MAX_DELAY_CAPACITY, seed_parts
+
+    if not scenario.effects_on:
+        return None
+    if scenario.delay_steps > MAX_DELAY_CAPACITY:
+        raise SystemSpecError(f"--delay-steps {scenario.delay_steps}: the FMI system's "
+                              f"Sensor.fmu holds at most {MAX_DELAY_CAPACITY} steps of torque")
+    hi, lo = seed_parts(int(scenario.noise_seed))
+    return {"noise_q": float(scenario.noise_q), "noise_dq": float(scenario.noise_dq),
+            "noise_seed_hi": hi, "noise_seed_lo": lo,
+            "encoder_counts": int(scenario.encoder_counts or 0),
+            "delay_steps": int(scenario.delay_steps)}
+
+
+def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu,
+                  sensor_fmu=None) -> SystemSpec:
     from fmpy import read_model_description
 
     from cosim.parts import reference_for, robot_for
@@ -132,12 +164,28 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
     law_vars = set(variables("law", law_fmu))
     plant_vars = variables("plant", plant_fmu)
     ref_vars = variables("reference", reference_fmu)
+    sensor = sensor_parameters(scenario)
+    if sensor is not None and sensor_fmu is None:
+        raise SystemSpecError("the scenario has measurement or delay effects: the system "
+                              "needs a Sensor.fmu")
+    if sensor is not None:
+        variables("sensor", sensor_fmu)
     connections = []
     for base in ("q_d", "dq_d", "ddq_d"):
         connections += array_connections("reference", base, "law", base, n)
-    for base in ("q", "dq"):
-        connections += array_connections("plant", base, "law", base, n)
-    connections += array_connections("law", "tau", "plant", "tau", n)
+    if sensor is None:
+        for base in ("q", "dq"):
+            connections += array_connections("plant", base, "law", base, n)
+        connections += array_connections("law", "tau", "plant", "tau", n)
+    else:
+        # plant -> sensor -> law -> sensor -> plant, in the order the schedule needs: the
+        # measurement of t_k before the law's torque of t_k, that before the delayed one
+        for base in ("q", "dq"):
+            connections += array_connections("plant", base, "sensor", base, n)
+        for base in ("q", "dq"):
+            connections += array_connections("sensor", f"{base}_m", "law", base, n)
+        connections += array_connections("law", "tau", "sensor", "tau_in", n)
+        connections += array_connections("sensor", "tau_out", "plant", "tau", n)
     outputs = [f"plant.ddq[{i}]" for i in range(1, n + 1)]
     outputs += [f"plant.x[{i}]" for i in (1, 2, 3)] + [f"reference.x_d[{i}]" for i in (1, 2, 3)]
     for base in ("s", "a_cmd", "v2_hat", "delta_hat"):
@@ -164,14 +212,19 @@ def scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu) -> SystemSpec:
         # its number (an Enumeration or Integer variable): bound as ssv:Integer, the one
         # form every SSP host applies (fmus.system.ssp.BINDING_TYPES)
         params["reference.ik_branch"] = IK_BRANCHES.index(scenario.ik_branch)
+    components = [Component("reference", reference_fmu), Component("law", law_fmu),
+                  Component("plant", plant_fmu)]
+    if sensor is not None:
+        params.update({f"sensor.{k}": v for k, v in sensor.items()})
+        components.insert(2, Component("sensor", sensor_fmu))
     return SystemSpec(
         name=scenario.law,
-        components=[Component("reference", reference_fmu), Component("law", law_fmu),
-                    Component("plant", plant_fmu)],
+        components=components,
         connections=connections, parameters=params, outputs=outputs,
         start_time_s=0.0, stop_time_s=float(scenario.duration_s), step_s=float(scenario.step_s),
         description=f"{scenario.law} ({scenario.params}, s = {scenario.uncertainty_scale:g}) "
-                    f"closed loop: reference -> law <-> plant (fxsmc)")
+                    f"closed loop: reference -> law <-> "
+                    f"{'plant' if sensor is None else 'sensor <-> plant'} (fxsmc)")
 
 
 def component_fmu(kind: str, out_dir: Path) -> Path:
@@ -198,6 +251,22 @@ def component_fmu(kind: str, out_dir: Path) -> Path:
     return path
 
 
+def sensor_component_fmu(scenario, out_dir: Path) -> Path:
+    """DIR/Sensor.fmu for the scenario's arm, with room for its delay (at least the default
+    capacity, so that every d up to it shares one FMU)."""
+    from cosim.parts import arm_for
+    from fmus.build import FMUBuildError, build_component_fmu
+    from fmus.sensor_fmu import DEFAULT_DELAY_CAPACITY
+
+    d = int(scenario.delay_steps)
+    try:
+        return build_component_fmu("sensor", arm_for(scenario).urdf_text,
+                                   out_dir / SENSOR_FMU,
+                                   delay_capacity=max(d, DEFAULT_DELAY_CAPACITY))
+    except FMUBuildError as exc:
+        raise SystemSpecError(f"{SENSOR_FMU}: {exc}") from None
+
+
 def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
                  reference_fmu=None, check_steps: int = 20,
                  fmi_version: int = 2) -> tuple[Path, Path]:
@@ -212,6 +281,7 @@ def build_system(scenario, out_dir: str | Path, *, law_fmu=None, plant_fmu=None,
     the components' FMI version; only 2 (FMI3_SYSTEM_REASON says why), anything else is a
     SystemSpecError before anything is written."""
     check_fmi_version(fmi_version)
+    sensor_parameters(scenario)     # a delay the sensor cannot hold: before any work
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SystemSpecError(f"--out {out_dir}: is a file, not a directory")
@@ -247,7 +317,10 @@ def _build(scenario, out_dir: Path, law_fmu, plant_fmu, reference_fmu,
         plant_fmu = Path(plant_fmu) if plant_fmu else component_fmu("plant", work)
         reference_fmu = (Path(reference_fmu) if reference_fmu
                          else component_fmu("reference", work))
-        system = resolve(scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu))
+        sensor_fmu = (sensor_component_fmu(scenario, work)
+                      if sensor_parameters(scenario) is not None else None)
+        system = resolve(scenario_spec(scenario, law_fmu, plant_fmu, reference_fmu,
+                                       sensor_fmu))
         meta = {"format": FORMAT, "scenario": scenario.to_dict(),
                 "n_dof": sum(1 for p in system.spec.connections if p[1].startswith("law.q[")),
                 "components": {c.name: c.fmu.name for c in system.components}}

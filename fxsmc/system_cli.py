@@ -2,6 +2,8 @@
 
     fxsmc system build --law FxNTSMC [--params paper] [--set beta=3] [--scale 0.2]
                        [--ic paper|on-path | --q0 A,B,C] [--ik-branch nearest]
+                       [--delay-steps N] [--noise-q SIGMA] [--noise-dq SIGMA]
+                       [--noise-seed K] [--encoder-counts N] [--substep SECONDS]
                        [--fmi-version 2] --out DIR
     fxsmc system run DIR/FxNTSMC.ssp --out RUN.mcap       # or DIR/FxNTSMC-system.fmu
     fxsmc system run DIR/FxNTSMC.ssp --schedule jacobi --out RUN.mcap   # fmpy's loop
@@ -10,8 +12,9 @@
     main(args)                  # runs the parsed command; returns the exit code
 
 Exit codes as for the other commands: 0 success; 2 rejected input (one line on stderr naming
-the element: an unknown law or set, a bad --set, an .ssp with a missing FMU or a dangling
-connection, --fmi-version 3 or an FMI 3.0 component FMU, with the reason) and nothing
+the element: an unknown law or set, a bad --set, an effect flag out of its range (the
+scenario's rules, naming the flag), an .ssp with a missing FMU or a dangling connection,
+--fmi-version 3 or an FMI 3.0 component FMU, with the reason) and nothing
 written; 3 a run that failed or diverged under fmpy.
 """
 
@@ -21,6 +24,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from fxsmc import effect_options
 from fxsmc.usage import UsageError, _floats, parse_overrides, scenario_usage_error
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
@@ -48,7 +52,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "build", help="write DIR/<LAW>.ssp and DIR/<LAW>-system.fmu",
         description="Write the scenario's system: DIR/<LAW>.ssp (SSP 1.0, FMUs under "
                     "resources/, the parameter set as .ssv, 0..T s with step h) and "
-                    "DIR/<LAW>-system.fmu (the same system as one FMU).")
+                    "DIR/<LAW>-system.fmu (the same system as one FMU). With a delay, "
+                    "noise or an encoder, Sensor.fmu sits between plant and law.")
     b.add_argument("--law", required=True, choices=controllers.LAWS)
     b.add_argument("--params", default="paper", choices=PARAM_SETS)
     b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
@@ -62,6 +67,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     b.add_argument("--duration", type=float, default=20.0, metavar="T")
     b.add_argument("--step", type=float, default=1e-3, metavar="H")
     b.add_argument("--substeps", type=int, default=10, metavar="N")
+    # the implementation effects, as `fxsmc run` takes them: with a delay, noise or an
+    # encoder on, the system gets a Sensor.fmu between plant and law
+    effect_options.add_arguments(b)
     b.add_argument("--plant-fmu", metavar="Plant.fmu",
                    help="use this plant FMU (default: `fxsmc fmu build --component plant`)")
     b.add_argument("--reference-fmu", metavar="Reference.fmu",
@@ -98,7 +106,8 @@ def scenario_from_args(args: argparse.Namespace):
     kw = dict(law=args.law, params=args.params, param_overrides=overrides, ic=args.ic,
               ik_branch=args.ik_branch, uncertainty_scale=args.scale,
               disturbance_scale=args.disturbance_scale, duration_s=args.duration,
-              step_s=args.step, substeps=args.substeps, plant="reference", via="fmu")
+              step_s=args.step, substeps=args.substeps, plant="reference", via="fmu",
+              **effect_options.scenario_fields(args))
     if args.q0 is not None:
         kw.update(ic="custom", q0_rad=tuple(_floats("--q0", args.q0, 3)))
     try:
