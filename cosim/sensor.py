@@ -45,8 +45,16 @@ torque removes (tests/test_effects_jacobi.py measures them): the law's own input
 its first step (its output at t_1 is the law evaluated at q = dq = q_d = 0, where ours is
 tau_0 from the measurement of t_0), and the output it reads after a step holds the law's
 state advanced by that step (g(x_k+1, u_k) where ours is g(x_k, u_k); the same for a law
-without state). libcosim's fixed-step master (fmus/README.md) instead applies the
-connections once at initialization: its first torque is tau_0, with no delay at k = 0.
+without state). With both out of the way (a stateless law whose first step is fed zeros)
+our d = 1 loop is fmpy's run step for step: the torque to 1e-9 N m, q to 1e-12 rad over
+0.5 s. The plain d = 1 run gives fmpy's Table 4 metrics (20 s) to 1.4 % for NFTSMC1, 2.3 %
+for NFTSMC2 and 0.02 % for CTC, where d = 0 is 98 %, 97 % and 0.06 % away; for FxNTSMC both
+are within 0.8 % in tracking, and fmpy's observer estimates are those of d = 0 (it reads
+the state after the step). libcosim's fixed-step master (fmus/README.md) instead applies
+the connections once at initialization: its first torque is tau_0, no delay at k = 0.
+
+The law's initial state (its `reset`, e.g. the observer's x_0 = init(q, dq)) is formed
+from the measurement of t_0, as a system whose law reads the sensor at initialization does.
 """
 
 from __future__ import annotations
