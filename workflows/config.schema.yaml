@@ -66,7 +66,7 @@ $defs:
       encoder_counts: {$ref: "#/$defs/encoder_counts"}
       params_by_law:
         type: object
-        description: "law -> its own list of sets in place of `params` (e.g. FxNTSMC: [paper, equal-gain])"
+        description: "law -> its own list of sets in place of `params` (a mapping law: [set, ...], e.g. one law with [paper, equal-gain])"
         propertyNames: {$ref: "#/$defs/law"}
         additionalProperties:
           type: array
