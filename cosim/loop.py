@@ -334,8 +334,10 @@ def run_metadata(scenario: Scenario, repo_dir: Path | None = None) -> dict[str, 
 RECORDED_GROUPS: dict[str, tuple[str, ...]] = {
     "/joint_state": ("q", "dq"), "/reference": ("q_d", "dq_d", "ddq_d"),
     "/control": ("tau", "s", "a_cmd"), "/uncertainty": ("delta", "ddq"),
-    "/ee": ("x", "x_d"), "/observer": ("v2_hat", "delta_hat"), "/measured": ("q_m", "dq_m"),
+    "/ee": ("x", "x_d"), "/observer": ("v2_hat", "delta_hat"),
 }
+# ... and with an implementation effect on (cosim.sensor), what the law stepped on
+MEASURED_GROUP: dict[str, tuple[str, ...]] = {"/measured": ("q_m", "dq_m")}
 
 
 def write_run(result: RunResult, path: str | Path, *, host=None,
@@ -354,8 +356,9 @@ def write_run(result: RunResult, path: str | Path, *, host=None,
     meta = run_metadata(result.scenario)
     meta["status"] = result.status_record()
     groups = {topic: names for topic, names in RECORDED_GROUPS.items()
-              if (has_observer or topic != "/observer")
-              and (has_measured or topic != "/measured")}
+              if has_observer or topic != "/observer"}
+    if has_measured:
+        groups.update(MEASURED_GROUP)
     # the robot for Foxglove's 3-D panel: its URDF and link frames (cosim.frames)
     urdf_text = arm_for(result.scenario).urdf_text
     with RunRecorder(path, channels_for(n, has_observer, has_measured), meta, host=host,
