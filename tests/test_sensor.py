@@ -81,6 +81,13 @@ def test_channels_steps_and_seeds_are_uncorrelated(draws):
     assert abs(np.corrcoef(other[:, 0], draws[:4000, 0])[0, 1]) <= Z / math.sqrt(4000)
 
 
+def test_step_normals_are_the_draws_one_by_one():
+    for seed in (0, 5, 2 ** 63 - 1):
+        for k in (0, 3, 10 ** 6):
+            assert sensor.step_normals(sensor.splitmix64(seed), k, range(6)) == [
+                sensor.normal(seed, k, c) for c in range(6)]
+
+
 def test_extreme_seeds_and_large_steps_are_valid_draws():
     for seed in (0, 1, 2 ** 63 - 1):
         x = np.array([sensor.normal(seed, k, c) for k in range(10 ** 6 - 500, 10 ** 6 + 500)
