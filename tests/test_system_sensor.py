@@ -200,3 +200,18 @@ def test_noise_and_delay_20s_table4_metrics_within_2_percent_of_our_master(tmp_p
                    TABLE4_WINDOW_S)
     worst, diff = worst_difference(master, got)
     assert diff <= TOL, f"{worst} differs by {diff:.2%}"
+
+
+def test_under_a_jacobi_master_the_sensor_adds_a_step_each_way(tmp_path, parts):  # noqa: F811
+    """fmpy's simulate_ssp makes every connection one step late: with d = 0 the sensor's
+    tau_out is the law's tau of one row earlier (then one more step to the plant), so the
+    plant holds the law's torque of two steps earlier, one more than without the sensor
+    (fmus/README.md)."""
+    from cosim.system_run import run_ssp
+
+    sc = effects_scenario(False, delay_steps=0, duration_s=0.05)
+    ssp, _ = build_system(sc, tmp_path / "system", **parts)
+    run = run_ssp(ssp)
+    law, out = series(run, "law.tau"), series(run, "sensor.tau_out")
+    assert law[:-1].any() and out[1:].tobytes() == law[:-1].tobytes()
+    assert not np.array_equal(out, law)
