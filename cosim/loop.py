@@ -14,6 +14,10 @@ effect off: none of this runs, and the run is the one it was before they existed
     4. record: the state and reference at t_k, tau_k, s_k, the observer estimate used for
        tau_k, the true lumped uncertainty delta_k = ddq_k - (Z u + A)_k with ddq_k the
        plant's true acceleration at t_k (pin.aba on the applied torque), the tool position.
+       With an effect on, (Z u + A) is the law's command from the measured state of d steps
+       earlier, so delta also holds the measurement's error and the delay: what the
+       observer had to estimate, not the plant's uncertainty alone (the channel's
+       description is kept, so that the recordings of runs without effects stay the same).
 A run stops early, with status "diverged" and a reason, when the torque or the state becomes
 non-finite, |dq| exceeds the scenario's bound, or the controller refuses a step
 (`cosim.parts.StepRefused`: an FMU's fmi2Discard or fmi2Error, e.g. the glue refusing a

@@ -22,7 +22,8 @@ plant -> law and law -> plant connections become, in this order:
     sensor.tau_out[i]                   -> plant.tau[i]
 
 with the sensor's parameters bound (sensor_parameters). With every effect off the system is
-the three-component one, byte for byte as before the effects existed.
+the three-component one: the same SSD and parameter set as before the effects existed
+(the FMUs inside change only where their own code changed).
 
 Exposed unconnected outputs (recorded): plant.ddq[i], plant.x[1..3], reference.x_d[1..3],
 law.s[i], law.a_cmd[i], and law.v2_hat[i], law.delta_hat[i] where the law has them.
@@ -126,7 +127,7 @@ def _disturbance_and_circle(scenario, n: int, ref_vars) -> dict[str, float]:
 def sensor_parameters(scenario) -> dict[str, float | int] | None:
     """The Sensor FMU's parameters {name: value} for the scenario's measurement chain and
     delay (cosim.sensor), or None when every effect is off (`Scenario.effects_on`): then
-    the system has no sensor and is the one it was before the effects existed."""
+    the system has no sensor: the same SSD and parameter set as before the effects existed."""
     from fmus.sensor_fmu import MAX_DELAY_CAPACITY, seed_parts
 
     if not scenario.effects_on:
@@ -134,6 +135,11 @@ def sensor_parameters(scenario) -> dict[str, float | int] | None:
     if scenario.delay_steps > MAX_DELAY_CAPACITY:
         raise SystemSpecError(f"--delay-steps {scenario.delay_steps}: the FMI system's "
                               f"Sensor.fmu holds at most {MAX_DELAY_CAPACITY} steps of torque")
+    # an FMI 2.0 Integer is 32-bit signed: the sensor's counts parameter cannot hold more
+    if scenario.encoder_counts is not None and scenario.encoder_counts > 2**31 - 1:
+        raise SystemSpecError(f"--encoder-counts {scenario.encoder_counts}: the FMI system's "
+                              f"Sensor.fmu takes at most 2147483647 counts per revolution "
+                              f"(an FMI Integer); fxsmc run takes any")
     hi, lo = seed_parts(int(scenario.noise_seed))
     return {"noise_q": float(scenario.noise_q), "noise_dq": float(scenario.noise_dq),
             "noise_seed_hi": hi, "noise_seed_lo": lo,

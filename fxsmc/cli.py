@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -39,6 +40,17 @@ class _Parser(argparse.ArgumentParser):
     report them under the top-level usage (`fxsmc run --parms paper` -> "usage: fxsmc
     COMMAND ..."). Here every parser refuses them itself, with its own usage and the
     nearest option it does know."""
+
+    # argparse takes a value for an option only if it looks like a negative number to it:
+    # "-20" and "-0.5", not "-1e-3" nor "-2.2,-4.2,3.2" (those become "expected one
+    # argument" and a usage block). Numbers with exponents and comma lists of numbers are
+    # values here, so that a negative sigma or phase reaches the check that names it.
+    _NUMBER = r"(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+    _NEGATIVE = re.compile(rf"^-{_NUMBER}(?:,\s*[-+]?{_NUMBER})*$")
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self._NEGATIVE
 
     def parse_known_args(self, args=None, namespace=None):
         ns, extras = super().parse_known_args(args, namespace)

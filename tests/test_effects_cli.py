@@ -29,6 +29,11 @@ RUN = ["run", "--law", "NFTSMC1", "--via", "python", "--plant", "reference",
     (["--delay-steps", "1.5"], "--delay-steps '1.5': expected an integer"),
     (["--delay-steps", "two"], "--delay-steps 'two': expected an integer"),
     (["--noise-q", "-0.001"], "--noise-q: must be a finite number >= 0 (rad), got -0.001"),
+    # a negative value in exponent form is a value, not an option (argparse alone would
+    # print its usage block and "expected one argument")
+    (["--noise-q", "-1e-3"], "--noise-q: must be a finite number >= 0 (rad), got -0.001"),
+    (["--noise-dq", "-2E-2"], "--noise-dq: must be a finite number >= 0 (rad/s), got -0.02"),
+    (["--substep", "-1e-4"], "--substep: must be a finite number > 0 (s), got -0.0001"),
     (["--noise-q", "nan"], "--noise-q 'nan': must be finite"),
     (["--noise-dq", "inf"], "--noise-dq 'inf': must be finite"),
     (["--noise-dq", "1e-3x"], "--noise-dq '1e-3x': expected a number"),
@@ -170,3 +175,19 @@ def test_the_config_check_names_each_bad_effect_on_a_line_of_its_own():
     assert err.value.problems == [
         "studies.impl.substep_s: 0.0003 does not divide step_s 0.001 into a whole number of "
         "substeps (step_s / substep_s = 3.33333333333)"]
+
+
+def test_a_negative_list_in_exponent_form_is_a_value(tmp_path):
+    """`--tau-ext-cubic -2.2e0,-4.2,3.2` reaches the run (argparse alone refuses it)."""
+    out = tmp_path / "run.mcap"
+    assert main([*RUN, "--tau-ext-cubic", "-2.2e0,-4.2,3.2", "--out", str(out)]) == 0
+    assert read_metadata(out)["fxsmc.run"]["scenario"]["tau_ext_cubic_nm"] == [-2.2, -4.2, 3.2]
+
+
+def test_system_build_names_a_negative_sigma_in_exponent_form(tmp_path, capsys):
+    out = tmp_path / "sys"
+    assert main(["system", "build", "--law", "NFTSMC1", "--noise-q", "-1e-3", "--out",
+                 str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--noise-q" in err and "-0.001" in err, err
+    assert not out.exists()

@@ -83,6 +83,9 @@ def test_with_every_effect_off_the_system_files_are_todays(tmp_path, parts):  # 
     (["--substep", "3e-4"], "--substep: 0.0003 does not divide step_s 0.001"),
     (["--delay-steps", "1001"], "--delay-steps 1001: the FMI system's Sensor.fmu holds at "
                                 "most 1000 steps"),
+    # beyond an FMI Integer: refused before any FMU is built (was fmpy's traceback)
+    (["--encoder-counts", str(2 ** 31)], "--encoder-counts 2147483648: the FMI system's "
+                                         "Sensor.fmu takes at most 2147483647"),
 ])
 def test_bad_effect_flags_are_one_line_exit_2_nothing_written(tmp_path, args, message):
     out = tmp_path / "sys"
