@@ -17,9 +17,13 @@ Measured in one process and one sitting, each figure the median of `repeats` run
                        of its JSON one): reading the file back and the metrics
     run_python_s       the full run via the in-process CasADi step, recorded
     run_python_norec_s the same without recording
-    sweep_1core_s      the paper's studies of the default sweep (52 runs; or --sweep-studies
+    sweep_1core_s      the paper's studies of the default sweep (66 runs; or --sweep-studies
     sweep_2core_s      S,...) via Snakemake, FMU builds to report, --cores 1 and 2, in a
-                       scratch directory; results_mb: its results/ (other studies: own keys)
+                       scratch directory; results_mb: its results/ (other studies: own keys);
+                       sweep_runs: how many runs that is
+    full_2core_s       `snakemake --cores 2` of the whole default config (every study, Monte
+                       Carlo and FMI system included) from an empty directory, FMU builds
+                       included; full_results_mb: all it wrote under results/ (--no-full)
     peak_rss_mb        peak resident memory of one run as its simulate job does it (FMU,
                        recorded in the default encoding, metrics from memory; a fresh process)
     run_reference_s    the paper case (FxNTSMC) via the FMU on the RK4 reference plant in our
@@ -47,7 +51,13 @@ import time
 from pathlib import Path
 
 from fxsmc.bench_steps import bench_step_cost  # noqa: F401 (re-exported)
-from fxsmc.bench_sweep import check_studies, sweep_seconds, timed_sweep  # noqa: F401 (re-exported)
+from fxsmc.bench_sweep import (  # noqa: F401 (re-exported)
+    check_studies,
+    full_seconds,
+    sweep_runs,
+    sweep_seconds,
+    timed_sweep,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -237,7 +247,8 @@ def system_table(res: dict) -> list[str]:
 
 def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
               sweep_studies: list[str] | None = None, mc: bool = True,
-              mc_samples: int | None = None, duration_s: float = 20.0) -> dict:
+              mc_samples: int | None = None, duration_s: float = 20.0,
+              full: bool = True) -> dict:
     """Every figure of the module docstring. `log` gets a line when a stage starts, one
     when it ends (with its wall time), and during the sweeps one per finished job.
     `duration_s`: the simulated time of each single-run figure (20 s: the paper case; the
@@ -294,11 +305,15 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
                 out[f"sweep_{cores}core_s"], out["results_mb"] = sweep_seconds(
                     cores, sweep_studies, log=log)
         out["sweep_subset"] = what + " (workflows/config.yaml), FMU builds to report"
+        out["sweep_runs"] = sweep_runs(sweep_studies)
     if mc:  # the Monte Carlo study's samples per hour and disk per sample (fxsmc/bench_mc.py)
         from fxsmc.bench_mc import mc_bench
 
         with stage("the Monte Carlo study's samples on 1 and 2 cores"):
             out.update(mc_bench(mc_samples, log=log))
+    if full:
+        with stage("the whole default reproduction on 2 cores, from an empty directory"):
+            out["full_2core_s"], out["full_results_mb"] = full_seconds(2, log=log)
     return out
 
 
@@ -335,6 +350,13 @@ def table(res: dict) -> str:
     if "sweep_2core_s" in res:
         lines.append(f"sweep 2 cores / 1 core: {res['sweep_2core_s'] / res['sweep_1core_s']:.2f}"
                      f" ({res['sweep_subset']}; results/ {res['results_mb']:.0f} MB)")
+        if "sweep_runs" in res and "run_fmu_s" in res:
+            lines.append("sweep on 2 cores / its runs alone (sweep_runs x run_fmu_s / 2): "
+                         f"{res['sweep_2core_s'] / (res['sweep_runs'] * res['run_fmu_s'] / 2):.2f}"
+                         f" ({res['sweep_runs']} runs)")
+    if "full_2core_s" in res:
+        lines.append(f"the whole default reproduction on 2 cores: {res['full_2core_s']:.0f} s, "
+                     f"results/ {res['full_results_mb']:.0f} MB")
     lines.append(f"peak RSS of one run: {res['peak_rss_mb']:.0f} MB; FMU step "
                  f"{res['fmu_step_us']:.1f} us, python step {res['python_step_us']:.1f} us")
     lines += system_table(res)
@@ -346,9 +368,9 @@ def table(res: dict) -> str:
 
 def main_bench(json_path: str | None, repeats: int, sweep: bool,
                sweep_studies: list[str] | None = None, mc: bool = True,
-               mc_samples: int | None = None) -> int:
+               mc_samples: int | None = None, full: bool = True) -> int:
     res = run_bench(repeats=repeats, sweep=sweep, log=lambda m: print(m, file=sys.stderr),
-                    sweep_studies=sweep_studies, mc=mc, mc_samples=mc_samples)
+                    sweep_studies=sweep_studies, mc=mc, mc_samples=mc_samples, full=full)
     print(table(res))
     if json_path:
         from filerules import atomic_write_text

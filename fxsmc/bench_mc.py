@@ -7,8 +7,9 @@
                                 sample is one job (its own Python process, the simulation,
                                 the metrics from memory, the JSON file)
     mc_cpu_s_per_sample         CPU time (user + system, Snakemake's own included) per sample
-                                on 1 core: 3600 / it is what one idle core does per hour,
+    mc_cpu_per_sample_s         on 1 core: 3600 / it is what one idle core does per hour,
                                 whatever else the machine was doing while it was measured
+                                (one figure under two names; the second is issue 22's)
     mc_kb_per_sample            what a sample leaves on disk: its JSON and its log (kB)
     mc_samples_timed            how many samples were timed (per core count)
     mc_projection_10000         hours for 10,000 samples per law and set of the default
@@ -53,14 +54,17 @@ def _sample_bytes(results: Path) -> int:
     return sum(p.stat().st_size for p in paths if p.is_file())
 
 
-def mc_bench(samples: int | None = None, *, log=print) -> dict:
-    """The figures of the module docstring (`samples`: per law and set; default the study's)."""
+def mc_bench(samples: int | None = None, *, log=print, cfg: dict | None = None) -> dict:
+    """The figures of the module docstring (`samples`: per law and set; default the study's;
+    `cfg`: another config with a Monte Carlo study instead of the default one, for tests)."""
     import yaml
 
     from cosim.monte_carlo import study_from_config
     from filerules import atomic_write_text
 
-    cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
+    if cfg is None:
+        cfg = yaml.safe_load((REPO / "workflows/config.yaml").read_text())
+    cfg = dict(cfg)
     study_cfg = dict(cfg["studies"]["monte_carlo"])
     if samples is not None:
         study_cfg["samples"] = int(samples)
@@ -73,9 +77,11 @@ def mc_bench(samples: int | None = None, *, log=print) -> dict:
         work = Path(tmp)
         configfile = work / "mc.yaml"
         atomic_write_text(configfile, yaml.safe_dump(cfg))
-        fmus = [f"results/fmus/{law}.validation.txt" for law in study.laws]
-        log(f"  Monte Carlo: building {len(fmus)} FMU(s) (not timed)")
-        _snakemake(work, configfile, 2, *fmus)
+        fmus = ([f"results/fmus/{law}.validation.txt" for law in study.laws]
+                if study.defaults.get("via", "fmu") == "fmu" else [])
+        if fmus:
+            log(f"  Monte Carlo: building {len(fmus)} FMU(s) (not timed)")
+            _snakemake(work, configfile, 2, *fmus)
         for cores in (1, 2):
             for sub in ("monte_carlo", "logs/monte_carlo"):
                 shutil.rmtree(work / "results" / sub, ignore_errors=True)
@@ -84,7 +90,7 @@ def mc_bench(samples: int | None = None, *, log=print) -> dict:
             dt, cpu = time.perf_counter() - t0, _children_cpu_s() - cpu0
             out[f"mc_samples_per_hour_{cores}core"] = 3600.0 * n / dt
             if cores == 1:
-                out["mc_cpu_s_per_sample"] = cpu / n
+                out["mc_cpu_s_per_sample"] = out["mc_cpu_per_sample_s"] = cpu / n
             log(f"  Monte Carlo: {n} samples on {cores} core(s) in {dt:.0f} s")
         out["mc_kb_per_sample"] = _sample_bytes(work / "results") / n / 1e3
     per_study = 10_000 * len(study.laws) * len(study.params)

@@ -182,6 +182,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="skip the Monte Carlo samples-per-hour timings")
     p.add_argument("--mc-samples", type=int, metavar="N",
                    help="Monte Carlo samples per law and set to time (default: the study's)")
+    p.add_argument("--no-full", action="store_true",
+                   help="skip timing the whole default reproduction on 2 cores")
     p.set_defaults(func=_cmd_bench)
 
     import fmus.cli
@@ -217,7 +219,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.mc_samples is not None and (args.no_mc or args.mc_samples < 1):
         raise UsageError(f"--mc-samples {args.mc_samples}: must be >= 1 (and not with --no-mc)")
     return main_bench(args.json, args.repeats, not args.no_sweep, studies, not args.no_mc,
-                      args.mc_samples)
+                      args.mc_samples, full=not args.no_full)
 
 
 def _arm_from_args(args: argparse.Namespace) -> dict:

@@ -98,23 +98,24 @@ def test_results_mb_is_the_size_of_the_files_in_megabytes(tmp_path):
 
 
 def test_the_progress_patterns_match_the_pinned_snakemakes_output(tmp_path):
-    """timed_sweep counts finished runs and jobs from Snakemake's stderr under `--quiet
-    rules`: run the pinned Snakemake on three `simulate` jobs and one other, and count."""
+    """timed_sweep counts finished jobs from Snakemake's stderr under `--quiet rules`, and
+    finished runs by their metrics.json (a batch of runs is one job): run the pinned
+    Snakemake on one job of two runs, one of one run and one other, and count."""
     (tmp_path / "Snakefile").write_text(
         'rule all:\n    input: "done.txt"\n'
-        'rule simulate:\n    output: "run{i}.txt"\n    shell: "echo {wildcards.i} > {output}"\n'
-        'rule gather:\n    input: expand("run{i}.txt", i=range(3))\n    output: "done.txt"\n'
-        '    shell: "cat {input} > {output}"\n')
+        'rule batch:\n    output: "results/runs/a/metrics.json", "results/runs/b/metrics.json"\n'
+        '    shell: "touch {output}"\n'
+        'rule single:\n    output: "results/runs/c/metrics.json"\n    shell: "touch {output}"\n'
+        'rule gather:\n    input: rules.batch.output, rules.single.output\n'
+        '    output: "done.txt"\n    shell: "cat {input} > {output}"\n')
     r = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "1", "--quiet", "rules",
                         "--directory", str(tmp_path), "--snakefile",
                         str(tmp_path / "Snakefile")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    lines = r.stderr.splitlines()
-    runs = sum(1 for ln in lines if bench_sweep._RUN_DONE.match(ln))
-    jobs = [bench_sweep._JOBS_DONE.match(ln) for ln in lines]
+    assert bench_sweep._runs_done(tmp_path / "results") == 3
+    jobs = [bench_sweep._JOBS_DONE.match(ln) for ln in r.stderr.splitlines()]
     jobs = [(int(m[1]), int(m[2])) for m in jobs if m]
-    assert runs == 3, r.stderr
-    assert jobs and jobs[-1] == (5, 5), r.stderr  # 3 runs, gather, all
+    assert jobs and jobs[-1] == (4, 4), r.stderr  # batch, single, gather, all
 
 
 def test_the_sweep_times_only_the_papers_studies(monkeypatch):
@@ -132,3 +133,83 @@ def test_the_sweep_times_only_the_papers_studies(monkeypatch):
     assert set(bench_sweep.PAPER_STUDIES) <= set(default["studies"])
     bench_sweep.sweep_seconds(2, ["paper_case"])
     assert seen["studies"] == ["paper_case"]
+
+
+# Issue 22's keys: sweep_runs, full_2core_s / full_results_mb, mc_cpu_per_sample_s
+
+
+def _planned_run_files(cfg: dict, tmp_path) -> set[str]:
+    """The run.mcap files Snakemake itself plans for `cfg` (a dry run, every job forced)."""
+    import re
+
+    cfgfile = tmp_path / "cfg.yaml"
+    cfgfile.write_text(yaml.safe_dump(cfg))
+    r = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--forceall", "--cores", "1",
+                        "--snakefile", str(bench_sweep.REPO / "Snakefile"), "--directory",
+                        str(tmp_path), "--configfile", str(cfgfile)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return set(re.findall(r"[^\s,]+/run\.mcap", r.stdout))
+
+
+def test_sweep_runs_is_the_number_of_runs_snakemake_plans_for_the_timed_sweep(tmp_path):
+    n = bench_sweep.sweep_runs()
+    planned = _planned_run_files(bench_sweep.sweep_config(), tmp_path)
+    assert n == len(planned) and n > 40, (n, len(planned))
+    assert all("/runs/" in p for p in planned)
+    assert bench_sweep.sweep_runs(["paper_case"]) == 8  # four laws x two sets, one IC, one s
+
+
+def _tiny_config() -> dict:
+    cfg = yaml.safe_load((bench_sweep.REPO / "workflows/smoke.yaml").read_text())
+    cfg["defaults"].update(duration_s=0.05, via="python", plant="reference")
+    cfg["studies"]["paper_case"]["laws"] = ["NFTSMC1", "NFTSMC2"]
+    return cfg
+
+
+@pytest.mark.slow  # a whole (tiny) workflow from an empty directory: run by .ci/run
+def test_full_seconds_times_the_whole_workflow_and_measures_all_it_wrote(tmp_path):
+    from pathlib import Path
+
+    cfg = _tiny_config()
+    lines: list[str] = []
+    dt, mb = bench_sweep.full_seconds(2, log=lines.append, cfg=cfg, workdir=tmp_path)
+    results = tmp_path / cfg["results"]
+    files = [p for p in results.rglob("*") if p.is_file()]
+    # everything under results/: the report, the FMUs of the default target, the runs
+    assert (results / "report/report.html").is_file() and list(results.glob("fmus/*.fmu"))
+    assert mb == pytest.approx(sum(p.stat().st_size for p in files) / 1e6, rel=1e-12)
+    assert mb > sum(p.stat().st_size for p in results.glob("runs/**/run.mcap")) / 1e6
+    # the wall time holds every job: at least the longest FMU build it logged
+    built = [float(ln.split(" in ")[-1].split()[0])
+             for p in Path(results, "logs/fmu").glob("*.log")
+             for ln in p.read_text().splitlines() if ln.startswith("built ")]
+    assert built and dt > max(built)
+    assert lines and lines[-1].startswith("  full, 2 core(s): ")
+
+
+@pytest.mark.slow  # two Snakemake runs of one sample: run by .ci/run
+def test_mc_cpu_per_sample_is_the_cpu_of_a_sample_job_with_its_overhead():
+    """mc_cpu_per_sample_s (issue 22) is mc_cpu_s_per_sample: Snakemake's and the jobs'
+    CPU per sample on 1 core, so at least what simulating the same sample in this process
+    costs in CPU time."""
+    import time
+
+    import fxsmc.bench_mc as bench_mc
+    from cosim.monte_carlo import study_from_config
+    from fxsmc.monte_carlo_sample_step import run_sample
+
+    cfg = yaml.safe_load((bench_sweep.REPO / "workflows/config.yaml").read_text())
+    cfg["defaults"] = {**cfg["defaults"], "duration_s": 2.1, "via": "python"}
+    cfg["studies"] = {"monte_carlo": {**cfg["studies"]["monte_carlo"], "laws": ["NFTSMC2"]}}
+    res = bench_mc.mc_bench(2, log=lambda m: None, cfg=cfg)
+    assert res["mc_samples_timed"] == 2
+    assert res["mc_cpu_per_sample_s"] == res["mc_cpu_s_per_sample"]
+    study = study_from_config({**cfg, "studies": {"monte_carlo": {
+        **cfg["studies"]["monte_carlo"], "samples": 2}}})
+    run_sample(study.job_spec("NFTSMC2", "paper", 0))  # warm: imports, first calls
+    c0 = time.process_time()
+    for i in range(2):
+        run_sample(study.job_spec("NFTSMC2", "paper", i))
+    in_process = (time.process_time() - c0) / 2
+    assert in_process < res["mc_cpu_per_sample_s"] < 3600.0, (in_process, res)
