@@ -1,6 +1,7 @@
 """The Monte Carlo study's workflow step: one sample simulated, its metrics from memory.
 
     monte_carlo_sample_step(spec_json, out, log, fmu=...)
+    monte_carlo_batch_step(specs_json, outs, logs, fmu=...)   # several, in one process
 
 `spec_json` is `cosim.monte_carlo.MonteCarloStudy.job_spec` as JSON: the sample's scenario
 follows from it alone (`cosim.monte_carlo.sample_scenario`). Nothing is recorded: the run is
@@ -67,3 +68,15 @@ def monte_carlo_sample_step(spec_json: str, out: str | Path, log: str | Path,
     _log(log, f"status: {result.status} {result.reason}".rstrip())
     _log(log, f"steps: {result.t.shape[0]}, simulated in {result.wall_s:.2f} s, total "
               f"{time.perf_counter() - t0:.2f} s -> {out}")
+
+
+def monte_carlo_batch_step(specs_json: str, outs: list[str], logs: list[str],
+                           fmu: str | Path | None = None) -> None:
+    """Several samples of one law and set in one process, each file exactly as
+    `monte_carlo_sample_step` writes it alone (byte for byte), each with its own log:
+    `specs_json` a JSON list of job specs, `outs` and `logs` in the same order."""
+    specs = json.loads(specs_json)
+    if not len(specs) == len(outs) == len(logs):
+        raise ValueError(f"{len(specs)} samples, {len(outs)} outputs, {len(logs)} logs")
+    for spec, out, log in zip(specs, outs, logs, strict=True):
+        monte_carlo_sample_step(json.dumps(spec, sort_keys=True), out, log, fmu=fmu)

@@ -49,6 +49,22 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
         write_result_metrics(result, metrics, log, shown=_shown(metrics))
 
 
+def simulate_batch_step(runs_json: str, encoding: str = "ros1",
+                        fmus: dict[str, str] | None = None) -> None:
+    """Several runs in one process, one after the other, each exactly as `simulate_step`
+    makes it alone (the same recording and metrics.json, byte for byte; its own log).
+
+    `runs_json`: a JSON list of {"scenario": <Scenario.to_dict()>, "mcap", "metrics", "log"}
+    (paths); `fmus`: law -> its FMU, for the runs `via: fmu`. The process, the imports and
+    the first calls are paid once per batch instead of once per run."""
+    fmus = fmus or {}
+    for run in json.loads(runs_json):
+        scenario = run["scenario"]
+        simulate_step(json.dumps(scenario, sort_keys=True), run["mcap"], run["log"],
+                      fmu=fmus.get(scenario["law"]), encoding=encoding,
+                      metrics=run["metrics"])
+
+
 def urdf_step(out: str | Path, log: str | Path) -> None:
     from plant.robot import TABLE2_ARM
     from plant.urdf import write_urdf_file

@@ -61,6 +61,10 @@ CONFIG["defaults"]["duration_s"] = 8.0
 CONFIG["studies"]["paper_case"]["laws"] = ["FxNTSMC", "NFTSMC2"]
 CONFIG["studies"]["paper_case"]["scales"] = [0.1, 0.2]
 CONFIG["results"] = "results"  # the paths below (the smoke config's own is results/smoke)
+# One run per simulate job (the batch rules of workflows/rules/simulate.smk with batches of
+# one), so that a kill finds runs finished, one running and some not started yet; a batch
+# of several runs is one job like this one (tests/test_batches.py: what it writes).
+CONFIG["batch_runs"] = 1
 RUNS = [f"results/runs/{law}/paper/paper/s{s}/run.mcap"
         for law in ("FxNTSMC", "NFTSMC2") for s in ("0.1", "0.2")]
 MCAP_TMP_RE = re.compile(r"\.run\.mcap\.tmp-\w+")  # cosim.recording's temporary file
@@ -153,7 +157,9 @@ class Jobs:
     finished: set[int] = field(default_factory=set)
 
     def outputs(self, rule: str, *, finished: bool | None = None) -> set[str]:
-        return {o for j, (r, outs) in self.rules.items() if r == rule
+        """The outputs of the jobs of `rule`; "simulate": of every run's batch rule."""
+        return {o for j, (r, outs) in self.rules.items()
+                if (r.startswith("simulate_") if rule == "simulate" else r == rule)
                 and (finished is None or (j in self.finished) == finished) for o in outs}
 
     def runs(self, *, finished: bool | None = None) -> set[str]:
@@ -279,7 +285,7 @@ class Workflow:
             jobs = self.jobs()
             in_flight = self.in_flight(jobs, recording)
             on_disk = {o for o in jobs.running_outputs() if (self.cwd / o).exists()}
-            simulating = [p for p in _alive(self.sid) if ".simulate.py" in p[2]]
+            simulating = [p for p in _alive(self.sid) if ".simulate_batch.py" in p[2]]
             if in_flight and simulating and not on_disk and jobs.runs(finished=True):
                 return jobs, in_flight
             os.killpg(self.sid, signal.SIGCONT)  # a job between rename and exit: go on
@@ -411,7 +417,7 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
                     os.kill(pid, signal.SIGCONT)
             _wait("the job to finish its recording and exit",
                   lambda: (tmp_path / killed).exists() and not any(
-                      ".simulate.py" in cmd for _, _, cmd in _alive(wf.sid)), 60)
+                      ".simulate_batch.py" in cmd for _, _, cmd in _alive(wf.sid)), 60)
         wf.stop(signal.SIGKILL)
     finally:
         wf.close()
@@ -448,7 +454,7 @@ def test_killed_simulate_job_is_redone_alone(tmp_path, when):
     planned = _jobs(dry.stdout)
     stats = _job_stats(dry.stdout)
     assert planned.runs() == redo
-    assert stats["simulate"] == len(redo)
+    assert sum(n for rule, n in stats.items() if rule.startswith("simulate_")) == len(redo)
     no_metrics = {str(Path(x).with_name("metrics.json")) for x in RUNS
                   if not (tmp_path / x).with_name("metrics.json").exists()}
     # the metrics are the simulate job's second output: those of the redone runs only

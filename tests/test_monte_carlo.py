@@ -289,11 +289,23 @@ def test_samples_do_not_depend_on_cores_and_more_samples_run_only_the_new(tmp_pa
     work = tmp_path / "c1"
     r = _smk(work, work / "mc.yaml", "--cores", "1", "-n", "monte_carlo")
     assert _jobs(r.stdout, "monte_carlo_sample") == 0, r.stdout  # finished: nothing to do
+    # 13 samples: block 0 (samples 0-9, one job of ten) is now full, 10-12 are one job each:
+    # the three old samples of the block it fills are redone, into the same bytes
     _write_config(work / "mc.yaml", 13)
     r = _smk(work, work / "mc.yaml", "--cores", "1", "-n", "monte_carlo")
     assert r.returncode == 0, r.stderr[-3000:]
-    assert _jobs(r.stdout, "monte_carlo_sample") == 10 * 2 * 1, r.stdout
-    assert _jobs(r.stdout, "total") == 10 * 2 + 1, r.stdout  # + the target rule
+    assert _jobs(r.stdout, "monte_carlo_batch") == 1 * 2, r.stdout
+    assert _jobs(r.stdout, "monte_carlo_sample") == 3 * 2, r.stdout
+    assert _jobs(r.stdout, "total") == 1 * 2 + 3 * 2 + 1, r.stdout  # + the target rule
+    r = _smk(work, work / "mc.yaml", "--cores", "2", "monte_carlo")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert {rel: (work / rel).read_bytes() for rel in runs[1]} == runs[1]
+    assert len(list((work / "results/monte_carlo").rglob("*.json"))) == 13 * 2
+    # 20: block 1 fills; block 0 stays as it is
+    _write_config(work / "mc.yaml", 20)
+    r = _smk(work, work / "mc.yaml", "--cores", "1", "-n", "monte_carlo")
+    assert _jobs(r.stdout, "monte_carlo_batch") == 1 * 2 and "sample00009" not in r.stdout
+    assert _jobs(r.stdout, "monte_carlo_sample") == 0, r.stdout
 
 
 def test_a_bad_study_stops_the_workflow_before_any_job(tmp_path):
@@ -415,4 +427,4 @@ def test_a_variation_writes_beside_the_paper_and_reverting_reruns_nothing(tmp_pa
     assert list(zip(rows["params"], rows["param_set"], strict=True)) == [("paper-K26", "paper")]
     r = _smk(tmp_path, path, "--cores", "1", "-n", "monte_carlo", table)
     assert r.returncode == 0, r.stderr[-3000:]
-    assert _jobs(r.stdout, "monte_carlo_sample") == 0, r.stdout
+    assert _jobs(r.stdout, "monte_carlo_sample") == _jobs(r.stdout, "monte_carlo_batch") == 0

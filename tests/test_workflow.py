@@ -42,6 +42,19 @@ def _planned_jobs(out: str) -> dict[str, int]:
     return jobs
 
 
+def _simulate_jobs(jobs: dict[str, int]) -> int:
+    """The planned batch jobs of runs (rules simulate_<law>_<params>, workflows/rules/
+    simulate.smk)."""
+    return sum(n for rule, n in jobs.items() if rule.startswith("simulate_"))
+
+
+def _planned_runs(out: str) -> set[str]:
+    """The recordings among a dry run's planned outputs."""
+    import re
+
+    return set(re.findall(r"[^\s,]+/run\.mcap", out))
+
+
 def test_lint_is_clean(tmp_path):
     r = _smk("--lint", cwd=tmp_path, config=REPO / "workflows/smoke.yaml")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -53,8 +66,12 @@ def test_dry_runs(tmp_path, config, n_simulate):
     r = _smk("-n", cwd=tmp_path, config=REPO / "workflows" / config)
     assert r.returncode == 0, r.stderr
     jobs = _planned_jobs(r.stdout + r.stderr)
-    expected = len(expand(load_config(REPO / "workflows" / config)))
-    assert jobs["simulate"] == expected == (n_simulate or expected)
+    runs = expand(load_config(REPO / "workflows" / config))
+    expected = len(runs)
+    assert len(_planned_runs(r.stdout)) == expected == (n_simulate or expected)
+    # one batch job per folder results/runs/<law>/<params>/ (none holds more than 12 runs)
+    folders = {"/".join(k.split("/")[:2]) for k in runs}
+    assert _simulate_jobs(jobs) == len(folders) < expected or expected == len(folders) == 2
     # each run's metrics.json is an output of its simulate job: no job re-reads the recording
     assert "metrics" not in jobs and jobs["report"] == 1
 
@@ -79,7 +96,7 @@ def test_slurm_profile_dry_run(tmp_path):
     r = _smk("-n", "--profile", str(REPO / "workflows/profiles/slurm"), cwd=tmp_path,
              config=REPO / "workflows/smoke.yaml")
     assert r.returncode == 0, r.stdout + r.stderr
-    assert _planned_jobs(r.stdout + r.stderr)["simulate"] == 2
+    assert _simulate_jobs(_planned_jobs(r.stdout + r.stderr)) == 2
 
 
 def test_bad_config_is_rejected_before_any_job(tmp_path):
@@ -140,7 +157,8 @@ def test_smoke_end_to_end_then_nothing_then_only_the_changed_law(tmp_path):
     r = _smk("-n", cwd=tmp_path, config=cfg)
     out = r.stdout + r.stderr
     jobs = _planned_jobs(out)
-    assert jobs.get("simulate") == 1 and "metrics" not in jobs
+    assert _simulate_jobs(jobs) == jobs.get("simulate_NFTSMC2_paper_K26") == 1
+    assert "metrics" not in jobs
     assert "urdf" not in jobs
     assert "runs/NFTSMC2/paper-K26/paper/s0.2/run.mcap" in out  # the one simulate job
 

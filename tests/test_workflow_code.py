@@ -56,13 +56,15 @@ if "/.snakemake/scripts/" in os.path.abspath(sys.argv[0] if sys.argv else ""):
 '''
 
 # One file per kind, and the rules that run it (the spec; everything downstream follows).
+# The smoke config's runs are two batches (workflows/rules/simulate.smk), one per law.
+SIMULATE = {"simulate_FxNTSMC_paper", "simulate_NFTSMC2_paper"}
 TOUCHED = {
-    "plant/_native_plant.c": {"simulate"},
-    "cosim/recording/writer.py": {"simulate", "paper_figures", "report"},
+    "plant/_native_plant.c": SIMULATE,
+    "cosim/recording/writer.py": SIMULATE | {"paper_figures", "report"},
     "reports/paper_values.py": {"tables", "study_figures", "report"},
     "reports/templates/report.html.j2": {"report"},
     "controllers/nftsmc2.py": {"fmu", "validate_fmu", "fmu_fmi3", "validate_fmu_fmi3",
-                               "simulate", "paper_figures", "study_figures", "report", "urdf"},
+                               *SIMULATE, "paper_figures", "study_figures", "report", "urdf"},
 }
 
 
@@ -141,8 +143,11 @@ def test_every_file_a_job_used_is_a_code_input_of_its_rule(smoke_copy):
     # and run four masters); their derived inputs are checked by test_derived_inputs_*. A
     # run's metrics are written by its simulate job: scripts/metrics.py serves the system's
     # nor is the Monte Carlo study (test_derived_inputs_* and tests/test_monte_carlo.py)
-    system_only = {"system_build", "system_run", "system_table", "metrics",
-                   "monte_carlo_sample", "mc_table", "mc_summary", "mc_figures"}
+    # scripts/simulate.py runs the system's own master (system_master); the runs' batches
+    # run scripts/simulate_batch.py
+    system_only = {"system_build", "system_run", "system_table", "metrics", "simulate",
+                   "monte_carlo_sample", "monte_carlo_batch", "mc_table", "mc_summary",
+                   "mc_figures"}
     assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")} - system_only
 
 
@@ -153,6 +158,7 @@ def test_derived_inputs_are_not_everything():
     code = {p.stem: {str(Path(f).relative_to(REPO)) for f in
                      index.script_code(p)} for p in (REPO / "workflows/scripts").glob("*.py")}
     assert "plant/_native_plant.c" in code["simulate"]
+    assert code["simulate_batch"] >= code["simulate"]
     assert "fmus/c/fxsmc_fmi2.c" in code["fmu_build"] and "fmus/c/fxsmc_fp.h" in code["simulate"]
     assert "reports/templates/report.html.j2" in code["report"]
     for rule in ("metrics", "tables", "report", "paper_figures", "study_figures"):
@@ -165,6 +171,7 @@ def test_derived_inputs_are_not_everything():
     assert "reports/system_report.py" in code["system_table"]
     assert {"cosim/monte_carlo.py", "plant/perturbation.py", "fxsmc/monte_carlo_sample_step.py",
             "reports/metrics.py", "plant/_native_plant.c"} <= code["monte_carlo_sample"]
+    assert code["monte_carlo_batch"] == code["monte_carlo_sample"]
 
 
 def _rules_of_every_smk() -> list[tuple[str, str | None, str | None]]:
@@ -186,11 +193,13 @@ def test_every_rule_with_a_script_has_that_scripts_code_as_input():
     rules = _rules_of_every_smk()
     assert len(rules) >= 9
     for rule, script, code in rules:
-        if rule == "simulate":  # its inputs come from simulate_inputs (common.smk)
-            assert code is None and script == "simulate"
-            assert 'code_of("simulate")' in (REPO / "workflows/rules/common.smk").read_text()
-        elif script is not None:
+        if script is not None:
             assert code == script, (rule, script, code)
+    # the runs' batch rules (unnamed in the file, `name:` per batch): their inputs come from
+    # batch_inputs, which names the script they run
+    simulate = (REPO / "workflows/rules/simulate.smk").read_text()
+    assert simulate.count('"../scripts/simulate_batch.py"') == 1
+    assert 'code_of("simulate_batch")' in simulate.split("def batch_inputs")[1].split("\ndef ")[0]
 
 
 @pytest.mark.parametrize("rel", sorted(TOUCHED))

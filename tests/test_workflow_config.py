@@ -37,10 +37,11 @@ def _problem_lines(r: subprocess.CompletedProcess) -> list[str]:
 
 
 def _simulate_jobs(r: subprocess.CompletedProcess) -> int:
-    for line in (r.stdout + r.stderr).splitlines():
-        if line.split()[:1] == ["simulate"]:
-            return int(line.split()[1])
-    raise AssertionError(r.stdout + r.stderr)
+    """The runs a dry run plans (each run's recording is an output of its batch's job)."""
+    import re
+
+    assert "Job stats" in r.stdout + r.stderr, r.stdout + r.stderr
+    return len(set(re.findall(r"[^\s,]+/run\.mcap", r.stdout)))
 
 
 def test_deep_merge_merges_mappings_and_replaces_the_rest():
@@ -215,7 +216,7 @@ def test_only_some_studies_dry_run(tmp_path):
     r = _smk("--config", "only_studies=monte_carlo", cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]
     out = r.stdout + r.stderr
-    assert "monte_carlo_sample" in out and "rule simulate:" not in out
+    assert "monte_carlo_batch" in out and "rule simulate_" not in out
     assert "results/tables/monte_carlo_summary.csv" in out and "table4.csv" not in out
     r = _smk("--config", "only_studies=uncertainty", cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-3000:]

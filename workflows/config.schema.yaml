@@ -56,6 +56,11 @@ $defs:
         description: the circle's IK branch; nearest = nearest p(0) at t = 0 (the paper case)
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
+  batch_runs:
+    type: integer
+    minimum: 1
+    default: 12
+    description: "runs per simulate job, at most (workflows/rules/simulate.smk: the runs of one results/runs/<law>/<params>/ folder are one job, or several of this size)"
   figures:
     type: object
     additionalProperties: false

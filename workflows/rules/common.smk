@@ -57,19 +57,6 @@ def run_key(wc):
     return f"{wc.law}/{wc.params}/{wc.ic}/s{wc.scale}"
 
 
-def simulate_inputs(wc):
-    """A run needs the robot, the code, and for `via: fmu` its law's validated FMU."""
-    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": code_of("simulate")}
-    if RUNS[run_key(wc)].scenario.via == "fmu":
-        inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
-        inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
-    return inputs
-
-
-def scenario_json(wc):
-    return json.dumps(RUNS[run_key(wc)].scenario.to_dict(), sort_keys=True)
-
-
 def all_mcaps():
     return [str(r.path(RES)) for r in RUNS.values()]
 

@@ -23,12 +23,15 @@ rule urdf:
         "../scripts/urdf.py"
 
 
+# Priorities: the FMI 2.0 FMUs and their validation first (every run's batch waits for its
+# law's), the FMI 3.0 ones when a core is free (nothing but the report waits for them).
 rule fmu:
     input:
         urdf=f"{RES}/robot/arm3.urdf",
         code=code_of("fmu_build"),
     output:
         f"{RES}/fmus/{{law}}.fmu",
+    priority: 3
     conda:
         "../envs/fxsmc.yaml"
     params:
@@ -61,6 +64,7 @@ rule validate_fmu:
         code=code_of("fmu_validate"),
     output:
         f"{RES}/fmus/{{law}}.validation.txt",
+    priority: 3
     conda:
         "../envs/fxsmc.yaml"
     log:

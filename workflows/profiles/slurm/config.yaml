@@ -24,10 +24,14 @@ set-resources:
     mem_mb: 4000
   monte_carlo_sample:  # one sample: a 20 s run simulated in memory, seconds
     runtime: 2
+  monte_carlo_batch:   # ten samples in one process (workflows/rules/simulate.smk)
+    runtime: 15
 # Each cluster job starts its own Snakemake (a few seconds), so a law's FMU build and its
 # validation are one cluster job (per FMI version), and the tables, figures and report
-# (small, and each waiting for the one before) a last one. A run's metrics are written by its
-# simulate job.
+# (small, and each waiting for the one before) a last one. The runs are batched by the
+# workflow itself (a batch of up to `batch_runs` runs of one law and set is one job, its
+# rule simulate_<law>_<set>, its runtime asked for by the rule): each batch one cluster job.
+# A run's metrics are written by its batch job.
 groups:
   fmu: fmu
   validate_fmu: fmu
@@ -42,12 +46,15 @@ groups:
   study_figures: summary
   report: summary
   monte_carlo_sample: mc
-# The Monte Carlo study's samples (seconds each) are batched: up to 20 samples per cluster job
-# (20 independent jobs of the group `mc`; for 10,000 samples raise it, e.g. mc: 200). A group
-# asks Slurm for the sum of what its jobs run at once, and `cores` caps that: a batch runs
-# `cores` samples at a time (layers of them in series), asking for `cores` CPUs, `cores` x
-# mem_mb and the layers' runtimes added up (2 cores: 10 layers of 2 min, 20 min). `cores`
-# limits one cluster job, not the cluster: jobs (200) limits how many are queued at once.
+  monte_carlo_batch: mc
+# The Monte Carlo study's samples (seconds each) are ten per job (monte_carlo_batch; the
+# samples of a last, partial block of ten one job each), and those jobs are grouped: up to
+# 2 jobs of the group `mc` per cluster job, 20 samples (for 10,000 samples raise it, e.g.
+# mc: 20). A group asks Slurm for the sum of what its jobs run at once, and `cores` caps
+# that: a cluster job runs `cores` of its jobs at a time (layers of them in series), asking
+# for `cores` CPUs, `cores` x mem_mb and the layers' runtimes added up (2 cores: one layer
+# of two batches, 15 min). `cores` limits one cluster job, not the cluster: jobs (200) limits
+# how many are queued at once.
 group-components:
-  mc: 20
+  mc: 2
 cores: 2

@@ -1,0 +1,44 @@
+# The runs' batches (their rules: simulate.smk, which includes this file): which runs
+# share a job, and each batch job's inputs and parameters.
+import re
+
+BATCH_RUNS = int(config.get("batch_runs", 12))
+
+
+def run_batches():
+    """rule name -> the run keys ('<law>/<params>/<ic>/s<scale>') of one batch."""
+    folders = {}
+    for key in sorted(RUNS):
+        law, params = key.split("/")[:2]
+        folders.setdefault((law, params), []).append(key)
+    batches = {}
+    for (law, params), keys in folders.items():
+        chunks = [keys[i:i + BATCH_RUNS] for i in range(0, len(keys), BATCH_RUNS)]
+        for k, chunk in enumerate(chunks):
+            name = re.sub(r"[^A-Za-z0-9]", "_", f"simulate_{law}_{params}")
+            name += f"_{k}" if len(chunks) > 1 else ""
+            while name in batches:  # two labels that differ only in punctuation
+                name += "_"
+            batches[name] = chunk
+    return batches
+
+
+def batch_runs_json(keys):
+    """The batch job's params: each run's scenario and file paths (a changed scenario is a
+    changed parameter: the batch reruns)."""
+    runs = []
+    for key in keys:
+        path = RUNS[key].path(RES)
+        runs.append({"scenario": RUNS[key].scenario.to_dict(), "mcap": str(path),
+                     "metrics": str(path.with_name("metrics.json")),
+                     "log": f"{RES}/logs/simulate/{key}.log"})
+    return json.dumps(runs, sort_keys=True)
+
+
+def batch_inputs(keys):
+    """The robot, the code, and the validated FMU of every law the batch runs `via: fmu`."""
+    inputs = {"urdf": f"{RES}/robot/arm3.urdf", "code": code_of("simulate_batch")}
+    for law in sorted({RUNS[k].law for k in keys if RUNS[k].scenario.via == "fmu"}):
+        inputs[f"fmu_{law}"] = f"{RES}/fmus/{law}.fmu"
+        inputs[f"validation_{law}"] = f"{RES}/fmus/{law}.validation.txt"
+    return inputs
