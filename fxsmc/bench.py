@@ -24,8 +24,9 @@ Measured in one process and one sitting, each figure the median of `repeats` run
     full_2core_s       `snakemake --cores 2` of the whole default config (every study, Monte
                        Carlo and FMI system included) from an empty directory, FMU builds
                        included; full_results_mb: all it wrote under results/ (--no-full)
-    peak_rss_mb        peak resident memory of one run as its simulate job does it (FMU,
-                       recorded in the default encoding, metrics from memory; a fresh process)
+    peak_rss_mb        peak resident memory of one run as its batch job does it (the FMU
+                       file given, recorded in the default encoding, metrics from memory; a
+                       fresh process)
     run_reference_s    the paper case (FxNTSMC) via the FMU on the RK4 reference plant in our
                        master, not recorded: what the system runs are compared with
     system_fmu_s       the same closed loop as one system FMU under fmpy.simulate_fmu
@@ -192,15 +193,22 @@ def metrics_seconds(repeats: int, duration_s: float = 20.0) -> tuple[float, floa
 
 
 def peak_rss_mb(duration_s: float = 20.0) -> float:
-    code = ("import resource, tempfile, pathlib\n"
-            "from cosim.loop import simulate, write_run\n"
-            "from cosim.scenario import Scenario\n"
-            "from reports.metrics import write_result_metrics\n"
-            "d = pathlib.Path(tempfile.mkdtemp())\n"
-            f"r = simulate(Scenario(via='fmu', duration_s={float(duration_s)!r}), "
-            "progress=False)\n"
-            "write_run(r, d/'r.mcap')\n"
-            "write_result_metrics(r, d/'metrics.json', d/'log.txt')\n"
+    """Peak resident memory (MB) of a fresh process doing one run as its batch job does:
+    the law's FMU given as a file (built beforehand, as the workflow's FMU rule does; the
+    job never builds it, so it never imports the FMU generator), recorded in the default
+    encoding, its metrics from memory (fxsmc.workflow_steps.simulate_batch_step)."""
+    from cosim.master import fmu_for_scenario
+    from cosim.scenario import Scenario
+
+    scenario = Scenario(via="fmu", duration_s=float(duration_s))
+    fmu = str(fmu_for_scenario(scenario))
+    run = {"scenario": scenario.to_dict(), "mcap": "r.mcap", "metrics": "metrics.json",
+           "log": "log.txt"}
+    code = ("import json, os, resource, tempfile\n"
+            "from fxsmc.workflow_steps import simulate_batch_step\n"
+            "os.chdir(tempfile.mkdtemp())\n"
+            f"simulate_batch_step({json.dumps(json.dumps([run]))}, "
+            f"fmus={{{scenario.law!r}: {fmu!r}}})\n"
             "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                        env=dict(os.environ, PYTHONPATH=str(REPO)))
