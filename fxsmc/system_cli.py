@@ -261,6 +261,68 @@ def system_run_step(system: str | Path, schedule: str, out: str | Path, log: str
         raise RuntimeError(f"fxsmc system run {system}: rejected (exit 2); see the log")
 
 
+def same_series(a, b) -> str | None:
+    """None when two RunResults have the same status, times and signals bit for bit (NaN
+    equal to NaN), else the first difference in words."""
+    import numpy as np
+
+    if (a.status, a.reason) != (b.status, b.reason):
+        return f"status {a.status!r} ({a.reason}) against {b.status!r} ({b.reason})"
+    if a.t.shape != b.t.shape or not np.array_equal(a.t, b.t):
+        return f"the times differ ({a.t.shape[0]} and {b.t.shape[0]} rows)"
+    if sorted(a.signals) != sorted(b.signals):
+        return f"the signals differ: {sorted(a.signals)} and {sorted(b.signals)}"
+    for name in sorted(a.signals):
+        x, y = a.signals[name], b.signals[name]
+        if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes():
+            return f"{name} differs"
+    return None
+
+
+def system_runs_step(ssp: str | Path, system_fmu: str | Path, outs: dict, metrics: dict,
+                     same: str | Path, log: str | Path, encoding: str = "ros1") -> None:
+    """The case's three runs under fmpy in one process (workflows/rules/system.smk): the
+    .ssp in its connection order and in Jacobi fashion, each recorded (`outs`: schedule
+    kind -> .mcap, "ssp" and "ssp-jacobi"), and the system FMU; each run's metrics from
+    memory (`metrics`: "fmu", "ssp", "ssp-jacobi" -> JSON; the file `fxsmc metrics` of its
+    recording gives, bit for bit). The system FMU steps its components in the .ssp's
+    connection order, so its series equal ssp.mcap's: that is checked, and written to
+    `same` instead of a second recording of the same series (`fxsmc system run` of the
+    system FMU records it)."""
+    import time
+
+    from cosim.loop import write_run
+    from cosim.scenario import Scenario
+    from cosim.system_run import run_result, run_system
+    from filerules import append_log, atomic_write_text
+    from reports.metrics import write_result_metrics
+
+    results = {}
+    for via, path, schedule in (("ssp", ssp, "ordered"), ("ssp-jacobi", ssp, "jacobi"),
+                                ("fmu", system_fmu, "ordered")):
+        path = Path(path)
+        meta = system_metadata(path) or {}
+        t0 = time.perf_counter()
+        run = run_system(path, schedule=schedule)
+        result = run_result(run, Scenario.from_dict(meta["scenario"]), int(meta["n_dof"]))
+        if via in outs:
+            write_run(result, outs[via], encoding=encoding)
+        write_result_metrics(result, metrics[via], log)
+        append_log(log, f"{via}: {path.name} under fmpy, schedule {schedule}: "
+                        f"{result.status}, {run.t.shape[0]} rows in "
+                        f"{time.perf_counter() - t0:.2f} s"
+                        + (f" -> {outs[via]}" if via in outs else ""))
+        results[via] = result
+    diff = same_series(results["fmu"], results["ssp"])
+    text = (f"{Path(system_fmu).name} under fmpy.simulate_fmu and {Path(ssp).name} in its "
+            f"connection order: " + ("the same series, bit for bit (status, times and every "
+                                     "recorded signal); the recording is "
+                                     f"{Path(outs['ssp']).name}"
+                                     if diff is None else f"they differ: {diff}"))
+    atomic_write_text(same, text + "\n")
+    append_log(log, text)
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the parsed `system` command; errors are one line on stderr."""
     try:

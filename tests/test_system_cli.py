@@ -197,6 +197,51 @@ def test_system_run_of_an_ssp_defaults_to_the_experiments_schedule(tmp_path,
     assert "--schedule jacobi: for an .ssp only" in err and not out.exists()
 
 
+def test_the_workflows_system_runs_step_keeps_one_recording_of_the_two_equal_series(
+        tmp_path, parts):  # noqa: F811
+    """workflows/rules/system.smk's system_runs job: the .ssp's two schedules recorded, the
+    system FMU's series checked equal to ssp.mcap's and said so instead of recorded, each
+    run's metrics from memory equal to `metrics_step` of its recording, bit for bit (for
+    the FMU: of the recording `fxsmc system run` makes of it)."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from cosim.recording.reader import read_run
+    from cosim.scenario import Scenario
+    from cosim.system_build import build_system
+    from fxsmc.system_cli import same_series, system_runs_step
+    from reports.pipeline import metrics_step
+
+    sc = Scenario(law="NFTSMC1", params="paper", plant="reference", via="fmu", duration_s=0.1)
+    ssp, fmu = build_system(sc, tmp_path / "sys", **parts)
+    outs = {"ssp": tmp_path / "ssp.mcap", "ssp-jacobi": tmp_path / "ssp-jacobi.mcap"}
+    metrics = {via: tmp_path / f"{via}.metrics.json" for via in ("fmu", "ssp", "ssp-jacobi")}
+    system_runs_step(ssp, fmu, outs, metrics, tmp_path / "same.txt", tmp_path / "log")
+    assert "the same series, bit for bit" in (tmp_path / "same.txt").read_text()
+    assert not (tmp_path / "fmu.mcap").exists()
+    rc, _, err = _run_out(["system", "run", str(fmu), "--out", str(tmp_path / "fmu.mcap")])
+    assert rc == 0, err
+    outs["fmu"] = tmp_path / "fmu.mcap"
+    for via, mcap in outs.items():
+        metrics_step(str(mcap), str(tmp_path / f"{via}.check.json"), str(tmp_path / "log2"))
+        assert metrics[via].read_bytes() == (tmp_path / f"{via}.check.json").read_bytes(), via
+    assert metrics["fmu"].read_bytes() == metrics["ssp"].read_bytes()
+    a, b = read_run(outs["fmu"]), read_run(outs["ssp"])
+    assert set(a) == set(b) and all(a[k].equals(b[k]) for k in a)
+    assert metrics["ssp-jacobi"].read_bytes() != metrics["ssp"].read_bytes()
+    # the check sees a difference: one value of one signal, or the status
+    from cosim.loop import RunResult
+
+    q = a["/joint_state"][["q[1]", "q[2]", "q[3]"]].to_numpy()
+    r = RunResult(sc, "completed", "", a["/joint_state"]["t"].to_numpy(), {"q": q}, 0.0)
+    assert same_series(r, replace(r, signals={"q": q.copy()})) is None
+    bent = q.copy()
+    bent[-1, 0] = np.nextafter(bent[-1, 0], np.inf)  # one ulp of one value
+    assert same_series(r, replace(r, signals={"q": bent})) == "q differs"
+    assert same_series(r, replace(r, status="diverged")).startswith("status")
+
+
 def test_the_kind_of_a_run_is_the_workflows_name_for_it():
     """The workflow's via "ssp" is the ordered .ssp run and "ssp-jacobi" fmpy's loop
     (workflows/rules/system.smk); a SystemRun's kind never calls the Jacobi run "ssp"."""

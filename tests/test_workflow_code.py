@@ -145,7 +145,7 @@ def test_every_file_a_job_used_is_a_code_input_of_its_rule(smoke_copy):
     # nor is the Monte Carlo study (test_derived_inputs_* and tests/test_monte_carlo.py)
     # scripts/simulate.py runs the system's own master (system_master); the runs' batches
     # run scripts/simulate_batch.py
-    system_only = {"system_build", "system_run", "system_table", "metrics", "simulate",
+    system_only = {"system_build", "system_runs", "system_table", "simulate",
                    "monte_carlo_sample", "monte_carlo_batch", "mc_table", "mc_summary",
                    "mc_figures"}
     assert seen == {p.stem for p in (copy / "workflows/scripts").glob("*.py")} - system_only
@@ -161,13 +161,14 @@ def test_derived_inputs_are_not_everything():
     assert code["simulate_batch"] >= code["simulate"]
     assert "fmus/c/fxsmc_fmi2.c" in code["fmu_build"] and "fmus/c/fxsmc_fp.h" in code["simulate"]
     assert "reports/templates/report.html.j2" in code["report"]
-    for rule in ("metrics", "tables", "report", "paper_figures", "study_figures"):
+    for rule in ("tables", "report", "paper_figures", "study_figures"):
         assert not {f for f in code[rule] if f.startswith(("fmus/", "plant/_native"))}, rule
     assert not {f for f in code["urdf"] if f.startswith(("fmus/", "reports/", "cosim/loop"))}
-    assert "reports/paper_values.py" not in code["metrics"]
+    assert "reports/paper_values.py" not in code["simulate_batch"] | code["system_runs"]
     assert {"cosim/system_build.py", "fmus/system/ssp.py",
             "fmus/c/fxsmc_fmi2.c"} <= code["system_build"]
-    assert {"cosim/system_run.py", "fmus/system/ssp.py"} <= code["system_run"]
+    assert {"cosim/system_run.py", "fmus/system/ssp.py",
+            "reports/metrics.py"} <= code["system_runs"]
     assert "reports/system_report.py" in code["system_table"]
     assert {"cosim/monte_carlo.py", "plant/perturbation.py", "fxsmc/monte_carlo_sample_step.py",
             "reports/metrics.py", "plant/_native_plant.c"} <= code["monte_carlo_sample"]
@@ -196,10 +197,12 @@ def test_every_rule_with_a_script_has_that_scripts_code_as_input():
         if script is not None:
             assert code == script, (rule, script, code)
     # the runs' batch rules (unnamed in the file, `name:` per batch): their inputs come from
-    # batch_inputs, which names the script they run
+    # batch_inputs (batches.smk), which names the script they run
     simulate = (REPO / "workflows/rules/simulate.smk").read_text()
+    batches = (REPO / "workflows/rules/batches.smk").read_text()
     assert simulate.count('"../scripts/simulate_batch.py"') == 1
-    assert 'code_of("simulate_batch")' in simulate.split("def batch_inputs")[1].split("\ndef ")[0]
+    assert "**batch_inputs(_keys)" in simulate
+    assert 'code_of("simulate_batch")' in batches.split("def batch_inputs")[1].split("\ndef ")[0]
 
 
 @pytest.mark.parametrize("rel", sorted(TOUCHED))

@@ -1,7 +1,7 @@
 # The paper case as a standard FMI system (the fmi_system study): per law and set, the .ssp
-# and the system FMU (artifacts under results/system/<law>/<set>/), their runs under fmpy,
-# our master on the same plant model, the metrics of each, and results/system/system.csv
-# for the report (reports/system_report.py).
+# and the system FMU (artifacts under results/system/<law>/<set>/), their runs under fmpy
+# (one job) and our master on the same plant model (another), the metrics of each written
+# by its job, and results/system/system.csv for the report (reports/system_report.py).
 
 SYSTEM_STUDY = "fmi_system"
 SYSTEM_VIAS = ["master", "fmu", "ssp", "ssp-jacobi"]
@@ -12,10 +12,6 @@ SYSTEM_VIAS = ["master", "fmu", "ssp", "ssp-jacobi"]
 SYSTEM_CASES = {f"{r.law}/{r.run_label}": r for r in RUNS.values()
                 if SYSTEM_STUDY in r.studies}
 SYSTEM_TABLE = [f"{RES}/system/system.csv", f"{RES}/system/system.md"] if SYSTEM_CASES else []
-
-
-wildcard_constraints:
-    via="fmu|ssp|ssp-jacobi|master",
 
 
 if SYSTEM_CASES:
@@ -39,25 +35,29 @@ if SYSTEM_CASES:
         script:
             "../scripts/system_build.py"
 
-    rule system_run:
+    # the case's three fmpy runs in one job: the .ssp in its connection order (ssp.mcap) and
+    # in Jacobi fashion (ssp-jacobi.mcap), and the system FMU, whose series equal ssp.mcap's
+    # bit for bit: checked and stated in fmu-vs-ssp.txt instead of a second recording
+    # (fxsmc.system_cli.system_runs_step); each run's metrics from memory
+    rule system_runs:
         input:
-            system=lambda wc: (f"{RES}/system/{wc.law}/{wc.params}/{wc.law}-system.fmu"
-                               if wc.via == "fmu"
-                               else f"{RES}/system/{wc.law}/{wc.params}/{wc.law}.ssp"),
-            code=code_of("system_run"),
+            ssp=f"{RES}/system/{{law}}/{{params}}/{{law}}.ssp",
+            fmu=f"{RES}/system/{{law}}/{{params}}/{{law}}-system.fmu",
+            code=code_of("system_runs"),
         output:
-            mcap=f"{RES}/system/{{law}}/{{params}}/{{via}}.mcap",
-        wildcard_constraints:
-            via="fmu|ssp|ssp-jacobi",
+            ssp=f"{RES}/system/{{law}}/{{params}}/ssp.mcap",
+            jacobi=f"{RES}/system/{{law}}/{{params}}/ssp-jacobi.mcap",
+            same=f"{RES}/system/{{law}}/{{params}}/fmu-vs-ssp.txt",
+            metrics=[f"{RES}/system/{{law}}/{{params}}/{via}.metrics.json"
+                     for via in ("fmu", "ssp", "ssp-jacobi")],
         params:
-            schedule=lambda wc: "jacobi" if wc.via == "ssp-jacobi" else "ordered",
             encoding=config.get("recording", {}).get("encoding", "ros1"),
         conda:
             "../envs/fxsmc.yaml"
         log:
-            f"{RES}/logs/system/{{law}}/{{params}}/{{via}}.log",
+            f"{RES}/logs/system/{{law}}/{{params}}/runs.log",
         script:
-            "../scripts/system_run.py"
+            "../scripts/system_runs.py"
 
     # our master on the plant model the plant FMU repeats (the RK4 reference plant)
     rule system_master:
@@ -68,6 +68,7 @@ if SYSTEM_CASES:
             code=code_of("simulate"),
         output:
             mcap=f"{RES}/system/{{law}}/{{params}}/master.mcap",
+            json=f"{RES}/system/{{law}}/{{params}}/master.metrics.json",  # from memory
         params:
             scenario=lambda wc: json.dumps(
                 {**SYSTEM_CASES[f"{wc.law}/{wc.params}"].scenario.to_dict(),
@@ -79,19 +80,6 @@ if SYSTEM_CASES:
             f"{RES}/logs/system/{{law}}/{{params}}/master.log",
         script:
             "../scripts/simulate.py"
-
-    rule system_metrics:
-        input:
-            mcap=f"{RES}/system/{{law}}/{{params}}/{{via}}.mcap",
-            code=code_of("metrics"),
-        output:
-            json=f"{RES}/system/{{law}}/{{params}}/{{via}}.metrics.json",
-        conda:
-            "../envs/fxsmc.yaml"
-        log:
-            f"{RES}/logs/system/{{law}}/{{params}}/{{via}}.metrics.log",
-        script:
-            "../scripts/metrics.py"
 
     rule system_table:
         input:
