@@ -49,6 +49,22 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
         write_result_metrics(result, metrics, log, shown=_shown(metrics))
 
 
+def return_freed_memory() -> None:
+    """Large blocks straight from and back to the OS (glibc's mmap threshold fixed at 128
+    KiB). A batch runs one recorded run after the other; by default glibc raises the
+    threshold when a large block is freed, so the next run's arrays come from a heap that
+    never shrinks, and a batch's peak grew with its runs (3 runs of 20 s: 198 MB against
+    177 MB for one; with this, 181 MB). Allocation only: no value changes. No-op off glibc."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD (malloc.h)
+    except (OSError, AttributeError):
+        pass
+
+
 def simulate_batch_step(runs_json: str, encoding: str = "ros1",
                         fmus: dict[str, str] | None = None) -> None:
     """Several runs in one process, one after the other, each exactly as `simulate_step`
@@ -58,6 +74,7 @@ def simulate_batch_step(runs_json: str, encoding: str = "ros1",
     (paths); `fmus`: law -> its FMU, for the runs `via: fmu`. The process, the imports and
     the first calls are paid once per batch instead of once per run."""
     fmus = fmus or {}
+    return_freed_memory()
     for run in json.loads(runs_json):
         scenario = run["scenario"]
         simulate_step(json.dumps(scenario, sort_keys=True), run["mcap"], run["log"],
