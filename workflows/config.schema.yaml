@@ -133,6 +133,11 @@ $defs:
     description: "an encoder of N counts per revolution: q quantised to 2 pi / N rad, dq its backward difference over h"
 properties:
   results: {type: string, description: "output directory (relative to the working dir)"}
+  batch_runs:
+    type: integer
+    minimum: 1
+    default: 12
+    description: "runs per simulate job, at most (workflows/rules/simulate.smk: the runs of one results/runs/<law>/<params>/ folder are one job, or several of this size)"
   figures:
     type: object
     additionalProperties: false

@@ -75,20 +75,6 @@ def law_code(law):
     return sorted(files)
 
 
-def simulate_inputs(wc):
-    """A run needs the robot, the code, and for `via: fmu` its law's validated FMU."""
-    inputs = {"urdf": f"{RES}/robot/arm3.urdf",
-              "code": code_of("simulate") + law_code(wc.law)}
-    if RUNS[run_key(wc)].scenario.via == "fmu":
-        inputs["fmu"] = f"{RES}/fmus/{wc.law}.fmu"
-        inputs["validation"] = f"{RES}/fmus/{wc.law}.validation.txt"
-    return inputs
-
-
-def scenario_json(wc):
-    return json.dumps(RUNS[run_key(wc)].scenario.to_dict(), sort_keys=True)
-
-
 def all_mcaps():
     return [str(r.path(RES)) for r in RUNS.values()]
 
