@@ -140,6 +140,10 @@ def _robustness(runs: pd.DataFrame) -> tuple[str, str]:
         return FAILS, f"{len(bad)} of {len(runs)} runs stopped ({vals})"
     ev = (f"all {len(runs)} runs complete; worst-joint RMSE up to {fmt_number(worst)} rad "
           f"(at {_value_text(runs.iloc[0]['axis'], at)})")
+    centre = _centre_value(runs.iloc[0]["axis"], runs)
+    if centre is not None and centre["rmse_worst"] > 0:
+        ev += (f", {fmt_number(worst / centre['rmse_worst'])}× the centre's "
+               f"{fmt_number(centre['rmse_worst'])} rad")
     return (HOLDS if worst <= RMSE_BAND_RAD else PARTLY), ev
 
 
