@@ -220,3 +220,31 @@ def test_the_report_section(tmp_path):
     assert (jac["jacobi_key"], jac["jacobi"], jac["d1_same"]) == ("rmse_ez", "232 %", "0 %")
     assert implementation_section({"studies": {}}, tables / "table4.csv", tmp_path)[
         "configured"] is False
+
+
+def test_the_report_shows_the_section_or_says_it_was_not_run(tmp_path):
+    from reports.report import build_report
+    from tests.test_report import write_sweep
+
+    sweep = write_sweep(tmp_path)
+    rows = write_study(tmp_path / "study")
+    tables = sweep["csv"].parent
+    implementation_step(rows, tables / "implementation.csv", tables / "implementation.md",
+                        tables / "implementation_delay.csv", sweep["figures"],
+                        tmp_path / "log.txt")
+
+    def render(config):
+        out = tmp_path / "report.html"
+        build_report(table_csv=sweep["csv"], figures_dir=sweep["figures"],
+                     provenance={"git_commit": "abc", "versions": {}, "host": "h"},
+                     delta_rms={}, config=config, out_html=out)
+        return out.read_text()
+
+    html = render({"results": str(tmp_path / "results"),
+                   "studies": {"implementation": {"laws": ["FxNTSMC"]}}})
+    assert 'href="#implementation"' in html and '<h2 id="implementation">' in html
+    for axis in ("step-s", "delay-steps", "noise", "encoder-counts"):
+        assert f'<figure id="impl-{axis}">' in html
+    assert html.count("Robustness rule:") == 1 and "impl-absent" not in html
+    assert "only the d = 1 columns are filled" in html  # no fmi_system study
+    assert 'class="impl-absent"' in render({"studies": {"paper_case": {}}})
