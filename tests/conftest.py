@@ -67,3 +67,16 @@ def _native_cache(tmp_path_factory):
 def _fmu_cache(tmp_path_factory):
     """FMUs built by the tests go to a per-session cache, not into the repository."""
     yield from _private_dir("FXSMC_FMU_CACHE", _shared_cache(tmp_path_factory, "fmu_cache"))
+
+
+@pytest.fixture(scope="session")
+def run_cache(tmp_path_factory):
+    """The session's closed-loop runs (tests/run_cache.py), one directory for every worker;
+    FXSMC_TEST_RUN_CACHE names one shared by several sessions (keyed on the code)."""
+    given = os.environ.get("FXSMC_TEST_RUN_CACHE")
+    if given:
+        from pathlib import Path
+
+        Path(given).mkdir(parents=True, exist_ok=True)
+        return Path(given)
+    return _shared_cache(tmp_path_factory, "run_cache")

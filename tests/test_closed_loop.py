@@ -1,7 +1,9 @@
 """The paper's scenario in closed loop: every law x parameter set x plant, recorded and measured.
 
-The twelve 20-second runs are simulated once per session, two at a time, and written to
-MCAP; the metrics are computed from the files. The tests assert properties (finite,
+The twelve 20-second cases (eight distinct runs: a baseline's two sets are one) and four on
+the front/up branch are simulated once per session, two at a time, and recorded to MCAP
+(tests/run_cache.py, shared with the other test files); the metrics are computed from the
+files. The tests assert properties (finite,
 bounded torque, the two plants agree) and pin this reproduction's headline results
 (`HEADLINE`, `OBSERVER`), never the paper's numbers, each within the spread measured for it
 (`HEADLINE_TOL`, `OBSERVER_TOL`): a 30 % change of any of them fails.
@@ -16,11 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from controllers import named_params
 from cosim.loop import simulate, write_run
 from cosim.recording import read_metadata, read_run
 from cosim.scenario import Scenario, ScenarioError
 from reports.metrics import metrics_from_mcap
 from tests.metrics_numpy import compare, table4
+from tests.run_cache import cached_recording
 
 LAWS = ("FxNTSMC", "NFTSMC1", "NFTSMC2")
 PSETS = ("paper", "equal-gain")
@@ -28,28 +32,53 @@ PLANTS = ("pybullet", "reference")
 HOST = {"hostname": "test", "wall_clock_utc": "fixed"}
 
 
-def _run_one(args) -> str:
-    law, pset, plant, out = args
-    result = simulate(Scenario(law=law, params=pset, plant=plant), progress=False)
-    write_run(result, out, host=HOST)
-    return out
+def _record(args) -> str:
+    cache, scenario = args
+    return str(cached_recording(cache, scenario, HOST))
+
+
+def _record_all(cache, scenarios: list[Scenario]) -> list[str]:
+    """The recordings of `scenarios` (tests/run_cache.py: each simulated once per session
+    and code state, whichever test file or worker asks first), two at a time."""
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        return list(pool.map(_record, [(cache, sc) for sc in scenarios]))
+
+
+def _paper_scenario(law: str, pset: str, plant: str) -> Scenario:
+    # The baselines have one parameter set under both names (controllers.params: only
+    # FxNTSMC's B differs in equal-gain), so their equal-gain run is their paper run,
+    # simulated once: test_the_baselines_equal_gain_run_is_their_paper_run checks that.
+    if law != "FxNTSMC":
+        pset = "paper"
+    return Scenario(law=law, params=pset, plant=plant)
 
 
 @pytest.fixture(scope="session")
-def paper_runs(tmp_path_factory) -> dict[tuple[str, str, str], dict]:
-    root = tmp_path_factory.mktemp("paper_runs")
-    jobs = [(law, pset, plant, str(root / f"{law}_{pset}_{plant}.mcap"))
-            for law in LAWS for pset in PSETS for plant in PLANTS]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        paths = list(pool.map(_run_one, jobs))
-    out = {}
-    for (law, pset, plant, _), path in zip(jobs, paths, strict=True):
-        out[(law, pset, plant)] = {"path": path, "metrics": metrics_from_mcap(path)}
+def paper_runs(run_cache) -> dict[tuple[str, str, str], dict]:
+    keys = [(law, pset, plant) for law in LAWS for pset in PSETS for plant in PLANTS]
+    paths = dict(zip(keys, _record_all(run_cache, [_paper_scenario(*k) for k in keys]),
+                     strict=True))
+    metrics = {p: metrics_from_mcap(p) for p in set(paths.values())}
+    out = {k: {"path": p, "metrics": metrics[p]} for k, p in paths.items()}
     summary = {f"{k[0]}/{k[1]}/{k[2]}": {m: v["metrics"][m] for m in
                ("rmse_ex", "rmse_ey", "rmse_ez", "rmse_e1", "rmse_e2", "rmse_e3")}
                for k, v in out.items()}
     print(json.dumps(summary, indent=1))
     return out
+
+
+@pytest.mark.parametrize("law", ("NFTSMC1", "NFTSMC2"))
+def test_the_baselines_equal_gain_run_is_their_paper_run(law):
+    """What lets `paper_runs` simulate a baseline's equal-gain case as its paper case: the
+    two names give the same parameters, and the same closed loop bit for bit (through the
+    FMU, as the 20 s runs; 0.3 s: the loop is a deterministic function of the scenario's
+    values, and the label is not one of them)."""
+    assert named_params(law, "equal-gain") == named_params(law, "paper")
+    a, b = (simulate(Scenario(law=law, params=p, duration_s=0.3), progress=False)
+            for p in PSETS)
+    assert a.completed and sorted(a.signals) == sorted(b.signals)
+    for k in a.signals:
+        assert np.array_equal(a.signals[k], b.signals[k]), k
 
 
 @pytest.mark.parametrize("law", LAWS)
@@ -151,24 +180,15 @@ def _off_pin(got, pinned, tol: float) -> list[int]:
 
 
 @pytest.fixture(scope="module")
-def front_up_runs(tmp_path_factory) -> dict[tuple[str, str], dict]:
+def front_up_runs(run_cache) -> dict[tuple[str, str], dict]:
     """The paper case on the front/up IK branch (the `ik_branch` study): the four distinct
-    runs (the baselines' two sets are one set), PyBullet, simulated once per module."""
-    root = tmp_path_factory.mktemp("front_up")
+    runs (the baselines' two sets are one set), PyBullet, simulated once per session."""
     keys = [("FxNTSMC", "paper"), ("FxNTSMC", "equal-gain"), ("NFTSMC1", "paper"),
             ("NFTSMC2", "paper")]
-    jobs = [(law, pset, str(root / f"{law}_{pset}.mcap")) for law, pset in keys]
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        paths = list(pool.map(_run_front_up, jobs))
+    paths = _record_all(run_cache, [Scenario(law=law, params=pset, ik_branch="front-up")
+                                    for law, pset in keys])
     return {k: {"path": p, "metrics": metrics_from_mcap(p)}
             for k, p in zip(keys, paths, strict=True)}
-
-
-def _run_front_up(args) -> str:
-    law, pset, out = args
-    result = simulate(Scenario(law=law, params=pset, ik_branch="front-up"), progress=False)
-    write_run(result, out, host=HOST)
-    return out
 
 
 def _headline_key(law, pset):

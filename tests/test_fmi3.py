@@ -26,6 +26,7 @@ from cosim.scenario import Scenario
 from fmus.build import build_component_fmu, build_fmu
 from fmus.session import FMUSession
 from tests.fmu_host import support
+from tests.run_cache import cached_run
 
 FMPY_CLI = Path(sys.executable).parent / "fmpy"
 
@@ -100,13 +101,15 @@ def test_fmpy_simulate_without_project_python_and_no_libpython(fx3, tmp_path):
     assert "python" not in ldd.lower()
 
 
-def _three_paths(tmp_path_factory, law: str, pset: str, duration: float):
+def _three_paths(tmp_path_factory, run_cache, law: str, pset: str, duration: float):
     scenario = Scenario(law=law, params=pset, duration_s=duration, via="fmu")
     params = law_params(scenario, robot_for(scenario).n_dof)
     fmu3 = _fmi3(tmp_path_factory, law, pset)
     r3 = simulate(scenario, progress=False,
                   controller=FMUController(fmu3, params, scenario.step_s))
-    r2 = run_scenario(scenario, progress=False)  # the FMI 2.0 FMU (cached build)
+    # the FMI 2.0 FMU (cached build): `run_scenario(scenario)`, simulated once per session
+    # (tests/run_cache.py; tests/test_closed_loop.py records the same run)
+    r2 = cached_run(run_cache, scenario)
     rp = run_scenario(Scenario(law=law, params=pset, duration_s=duration, via="python"),
                       progress=False)
     return r3, r2, rp
@@ -120,15 +123,16 @@ def _assert_identical(r3, r2, rp, steps: int):
         assert np.array_equal(r3.signals[k], rp.signals[k]), k
 
 
-def test_paper_case_fmi3_bit_identical_to_fmi2_and_in_process(tmp_path_factory):
-    _assert_identical(*_three_paths(tmp_path_factory, "FxNTSMC", "paper", 20.0), 20000)
+def test_paper_case_fmi3_bit_identical_to_fmi2_and_in_process(tmp_path_factory, run_cache):
+    _assert_identical(*_three_paths(tmp_path_factory, run_cache, "FxNTSMC", "paper", 20.0),
+                      20000)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("law", support.LAWS)
 @pytest.mark.parametrize("pset", support.PSETS)
-def test_every_law_and_set_fmi3_bit_identical(tmp_path_factory, law, pset):
-    _assert_identical(*_three_paths(tmp_path_factory, law, pset, 20.0), 20000)
+def test_every_law_and_set_fmi3_bit_identical(tmp_path_factory, run_cache, law, pset):
+    _assert_identical(*_three_paths(tmp_path_factory, run_cache, law, pset, 20.0), 20000)
 
 
 def _session(path, **kw) -> FMUSession:
