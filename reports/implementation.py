@@ -41,23 +41,33 @@ AXES = {
     "encoder_counts": ("encoder", "encoder counts per revolution N (q in steps of 2π/N, "
                        "dq from its difference)", "encoder"),
 }
+# the metrics' window, as the rules and captions name it (reports.metrics: from 2 s to the
+# end of the run, at most 20 s)
+WINDOW_TEXT = "Table 4's window ([2, 20] s for 20 s runs)"
 RMSE_BAND_RAD = 1e-3  # the settling band of the convergence verdict (|e| <= 1e-3 rad)
 GROWTH_HOLDS, GROWTH_PARTLY = 2.0, 10.0
 
 ROBUSTNESS_RULE = (
     "per law and set and axis, over the axis' values (the centre included): holds if every "
-    f"run completes with its worst-joint RMSE over [2, 20] s at most {fmt_number(RMSE_BAND_RAD)} "
-    "rad (the settling band of the convergence verdict); partly if every run completes but "
-    "some exceed it; does not hold if a run diverges or fails; not tested without runs")
+    f"run completes with its worst-joint RMSE over {WINDOW_TEXT} at most "
+    f"{fmt_number(RMSE_BAND_RAD)} rad (the settling band of the convergence verdict); partly "
+    "if every run completes but some exceed it; does not hold if a run diverges or fails; "
+    "not tested without runs. Where the centre run alone (no effect) already gives the "
+    "verdict, the evidence says so: then the effect does not decide it, and the ratio to "
+    "the centre is what the effect does")
 CHATTERING_RULE = (
     "FxNTSMC (each set): at every value of the axis, its chattering index (total variation "
-    "of τ per second over [2, 20] s, summed over the joints) over the better baseline's at "
+    f"of τ per second over {WINDOW_TEXT}, summed over the joints) over the better baseline's at "
     "the same value (the baselines with the paper's gains; a diverged baseline counts as "
     "infinite): holds if below 0.1 at every value (the paper-case chattering rule, at each "
     "point), partly if below 1 at every value, does not hold otherwise or if an FxNTSMC run "
     "diverged. A baseline (the paper claims nothing of its chattering): its own index over "
     f"its centre value, holds if at most {GROWTH_HOLDS:g}× at every value, partly if at "
-    f"most {GROWTH_PARTLY:g}×, does not hold beyond or if a run diverged")
+    f"most {GROWTH_PARTLY:g}×, does not hold beyond or if a run diverged. As for robustness, "
+    "the evidence says when the centre alone already gives the verdict. On the h axis the "
+    "index falls with h by construction (τ changes at most once per controller step, so a "
+    "longer step means fewer changes per second): a lower index there is not less "
+    "chattering per switch")
 
 
 def case_label(law: str, pset: str) -> str:
@@ -144,6 +154,8 @@ def _robustness(runs: pd.DataFrame) -> tuple[str, str]:
     if centre is not None and centre["rmse_worst"] > 0:
         ev += (f", {fmt_number(worst / centre['rmse_worst'])}× the centre's "
                f"{fmt_number(centre['rmse_worst'])} rad")
+        if worst > RMSE_BAND_RAD and centre["rmse_worst"] > RMSE_BAND_RAD:
+            ev += "; the centre alone is already above the band: the effect does not decide this"
     return (HOLDS if worst <= RMSE_BAND_RAD else PARTLY), ev
 
 
@@ -189,9 +201,27 @@ def _chattering_proposed(df_axis: pd.DataFrame, law: str, pset: str) -> tuple[st
     if not ratios:
         return UNKNOWN, "no baseline run at the same values"
     worst, at = max(ratios, key=lambda p: p[0])
+    axis = mine.iloc[0]["axis"]
     ev = (f"FxNTSMC / best baseline up to {fmt_number(worst)} (at "
-          f"{_value_text(mine.iloc[0]['axis'], at)}; {len(ratios)} values)")
-    return (HOLDS if worst < 0.1 else PARTLY if worst < 1.0 else FAILS), ev
+          f"{_value_text(axis, at)}; {len(ratios)} values)")
+    verdict = _ratio_verdict(worst)
+    centre = _centre_value(axis, mine)
+    if centre is not None:
+        at_centre = [r for r, v in ratios if _same_value(axis, v, centre["value"])]
+        if at_centre and verdict != HOLDS and _ratio_verdict(at_centre[0]) == verdict:
+            ev += (f"; at the centre alone the ratio is already {fmt_number(at_centre[0])}: "
+                   "the effect does not decide this")
+    return verdict, ev
+
+
+def _ratio_verdict(ratio: float) -> str:
+    return HOLDS if ratio < 0.1 else PARTLY if ratio < 1.0 else FAILS
+
+
+def _same_value(axis: str, a: float, b: float) -> bool:
+    if axis == "encoder_counts":
+        return (math.isnan(a) and math.isnan(b)) or a == b
+    return abs(a - b) <= 1e-12 * max(1.0, abs(b))
 
 
 def _centre_value(axis: str, runs: pd.DataFrame):
@@ -208,12 +238,14 @@ def _centre_value(axis: str, runs: pd.DataFrame):
 def _chattering_growth(runs: pd.DataFrame) -> tuple[str, str]:
     if runs.empty:
         return UNKNOWN, "no runs"
-    centre = _centre_value(runs.iloc[0]["axis"], runs)
-    if centre is None or centre["status"] != "completed":
-        return UNKNOWN, "the centre run is missing or stopped"
+    # a stopped run decides first (the rule: "does not hold ... if a run diverged"), the
+    # centre's among them; only then is a missing centre "not tested"
     if (runs["status"] != "completed").any():
         r = runs[runs["status"] != "completed"].iloc[0]
         return FAILS, f"stopped at {_value_text(r['axis'], r['value'])}"
+    centre = _centre_value(runs.iloc[0]["axis"], runs)
+    if centre is None:
+        return UNKNOWN, "the centre run is missing"
     growth = runs["chattering"] / float(centre["chattering"])
     i = growth.idxmax()
     ev = (f"chattering index up to {fmt_number(growth[i])}× its centre value "
@@ -251,7 +283,7 @@ def implementation_markdown(df: pd.DataFrame) -> str:
     """The study's table (one block per axis) and its verdicts, for implementation.md."""
     lines = ["# Beyond the paper: sampling, delay, noise and encoder", "",
              "One effect at a time around the paper case (s = 0.2, p(0) of the paper, 20 s, "
-             "h = 1 ms, plant substep 0.1 ms); worst-joint RMSE over [2, 20] s (rad), "
+             f"h = 1 ms, plant substep 0.1 ms); worst-joint RMSE over {WINDOW_TEXT} (rad), "
              "chattering index summed over the joints (N m/s).", ""]
     for axis, (title, _, _) in AXES.items():
         d = df[df["axis"] == axis] if not df.empty else df

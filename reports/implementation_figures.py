@@ -83,7 +83,7 @@ def axis_figure(df: pd.DataFrame, axis: str, stem) -> list[Path]:
     x_all, spec = positions(axis, d["value"].to_numpy(dtype=float))
     d = d.assign(_x=x_all)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.9), layout="constrained")
-    panels = (("rmse_worst", "worst-joint RMSE over [2, 20] s (rad)"),
+    panels = (("rmse_worst", "worst-joint RMSE over Table 4's window (rad)"),
               ("chattering", "chattering index, Σ joints (N m/s)"))
     stopped = d[d["status"] != "completed"]
     for law, pset in cases(d):

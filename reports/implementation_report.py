@@ -44,8 +44,9 @@ CAPTIONS = {
     "backward difference of the quantised q over h, no dq sensor); \"none\" is the exact "
     "measurement of the centre, the encoder coarsening to the right.",
 }
-COMMON_CAPTION = ("Left: the worst joint's RMSE over [2, 20] s; right: the chattering "
-                  "index (total variation of τ per second over [2, 20] s, summed over the "
+COMMON_CAPTION = ("Left: the worst joint's RMSE over Table 4's window ([2, 20] s for 20 s "
+                  "runs); right: the chattering index (total variation of τ per second over "
+                  "the same window, summed over the "
                   "joints). A line per law and set (FxNTSMC's equal-gain set dotted, open "
                   "markers); a run that did not complete is a cross at the top of both "
                   "panels in its law's colour. Every other field is the paper case's.")
