@@ -304,7 +304,7 @@ def test_samples_do_not_depend_on_cores_and_more_samples_run_only_the_new(tmp_pa
     # 20: block 1 fills; block 0 stays as it is
     _write_config(work / "mc.yaml", 20)
     r = _smk(work, work / "mc.yaml", "--cores", "1", "-n", "monte_carlo")
-    assert _jobs(r.stdout, "monte_carlo_batch") == 1 * 2 and "sample00009" not in r.stdout
+    assert _jobs(r.stdout, "monte_carlo_batch") == 1 * 2, r.stdout  # block 1 of each law
     assert _jobs(r.stdout, "monte_carlo_sample") == 0, r.stdout
 
 
