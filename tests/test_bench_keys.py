@@ -25,7 +25,7 @@ SECONDS = ("floor_s", "plant_s", "record_s", "record_ros1_s", "record_json_write
            "run_fmu_json_s", "run_fmu_ros1_s", "run_python_s", "run_python_norec_s",
            "fmu_20s_s")
 MICROSECONDS = ("fmu_step_us", "python_step_us")
-STAGES = 12  # run_bench's stages without the sweeps and Monte Carlo
+STAGES = 12  # run_bench's stages without the sweeps, Monte Carlo and the full reproduction
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +37,7 @@ def short_bench():
     mp = pytest.MonkeyPatch()
     mp.setattr(bench, "system_seconds", lambda repeats, log=print: {"run_reference_s": 0.5})
     try:
-        res = bench.run_bench(repeats=1, sweep=False, mc=False, duration_s=0.2,
+        res = bench.run_bench(repeats=1, sweep=False, mc=False, full=False, duration_s=0.2,
                               log=lines.append)
     finally:
         mp.undo()
@@ -53,6 +53,7 @@ def test_every_single_run_key_is_a_finite_positive_duration(short_bench):
     assert res["duration_s"] == 0.2 and res["repeats"] == 1
     assert res["run_reference_s"] == 0.5  # the replaced stage, passed through untouched
     assert "sweep_1core_s" not in res and "mc_samples_timed" not in res
+    assert "full_2core_s" not in res and "sweep_runs" not in res
 
 
 def test_the_keys_that_are_one_figure_twice_are_equal(short_bench):
@@ -84,7 +85,7 @@ def test_main_bench_writes_what_run_bench_measured(short_bench, monkeypatch, tmp
     res, _ = short_bench
     monkeypatch.setattr(bench, "run_bench", lambda **kw: res)
     out = tmp_path / "bench.json"
-    assert bench.main_bench(str(out), 1, False, mc=False) == 0
+    assert bench.main_bench(str(out), 1, False, mc=False, full=False) == 0
     assert json.loads(out.read_text()) == res
     assert bench.table(res) in capsys.readouterr().out
 
