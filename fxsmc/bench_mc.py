@@ -3,9 +3,9 @@
     mc_samples_per_hour_1core   samples of the default study (workflows/config.yaml,
     mc_samples_per_hour_2core   `studies.monte_carlo`, `samples` per law and set) through
                                 Snakemake (`snakemake --cores C monte_carlo`) in a scratch
-                                directory, the FMUs built beforehand and not timed: every
-                                sample is one job (its own Python process, the simulation,
-                                the metrics from memory, the JSON file)
+                                directory, the FMUs built beforehand and not timed: ten
+                                samples are one job (one Python process; each sample its
+                                simulation, the metrics from memory, the JSON file)
     mc_cpu_s_per_sample         CPU time (user + system, Snakemake's own included) per sample
     mc_cpu_per_sample_s         on 1 core: 3600 / it is what one idle core does per hour,
                                 whatever else the machine was doing while it was measured
@@ -105,8 +105,8 @@ def mc_table(res: dict) -> list[str]:
     if "mc_samples_per_hour_1core" not in res:
         return []
     p = res["mc_projection_10000"]
-    return [f"Monte Carlo ({res['mc_samples_timed']} samples of the default study, one job "
-            f"each): {res['mc_samples_per_hour_1core']:.0f} samples/h on 1 core, "
+    return [f"Monte Carlo ({res['mc_samples_timed']} samples of the default study, ten per "
+            f"job): {res['mc_samples_per_hour_1core']:.0f} samples/h on 1 core, "
             f"{res['mc_samples_per_hour_2core']:.0f} on 2 cores; "
             f"{res['mc_kb_per_sample']:.1f} kB per sample; CPU "
             f"{res['mc_cpu_s_per_sample']:.1f} s per sample "
