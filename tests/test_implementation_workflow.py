@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -35,13 +36,26 @@ def _counts(out: str) -> dict[str, int]:
     return counts
 
 
+def _planned_recordings(dry_run: str) -> int:
+    """The run.mcap files among the outputs of the planned batch jobs (rules simulate_*)."""
+    rule, n = None, 0
+    for line in dry_run.splitlines():
+        m = re.match(r"^(?:local)?rule (\S+):", line)
+        if m:
+            rule = m.group(1)
+        elif rule and rule.startswith("simulate_") and line.strip().startswith("output:"):
+            n += line.count("/run.mcap")
+    return n
+
+
 def test_the_default_sweep_plans_the_study_before_the_report(tmp_path):
     r = _smk("-n", "--cores", "1", "--config", "only_studies=paper_case,implementation",
              cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     counts = _counts(r.stdout)
-    # the paper case's 8 runs and the study's 48 (its centre is the paper case's run)
-    assert counts["simulate"] == 8 + 48
+    # the paper case's 8 runs and the study's 48 (its centre is the paper case's run), in
+    # the runs' batch jobs (simulate_<law>_<params>: one recording per run among outputs)
+    assert _planned_recordings(r.stdout) == 8 + 48
     assert counts["implementation_figures"] == 1 and counts["report"] == 1
     r = _smk("-n", "--cores", "1", "--config", "only_studies=paper_case", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
