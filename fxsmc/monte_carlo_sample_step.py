@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from filerules import append_log as _log
+from fxsmc.memory import return_freed_memory
 
 
 def sample_document(spec: dict, result, sample) -> dict:
@@ -75,8 +76,6 @@ def monte_carlo_batch_step(specs_json: str, outs: list[str], logs: list[str],
     """Several samples of one law and set in one process, each file exactly as
     `monte_carlo_sample_step` writes it alone (byte for byte), each with its own log:
     `specs_json` a JSON list of job specs, `outs` and `logs` in the same order."""
-    from fxsmc.workflow_steps import return_freed_memory
-
     return_freed_memory()
     specs = json.loads(specs_json)
     if not len(specs) == len(outs) == len(logs):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from cosim.scenario import Scenario
 from filerules import append_log as _log
+from fxsmc.memory import return_freed_memory
 
 
 def _shown(path: str | Path | None) -> str:
@@ -47,22 +48,6 @@ def simulate_step(scenario_json: str, out: str | Path, log: str | Path,
         from reports.metrics import write_result_metrics
 
         write_result_metrics(result, metrics, log, shown=_shown(metrics))
-
-
-def return_freed_memory() -> None:
-    """Large blocks straight from and back to the OS (glibc's mmap threshold fixed at 128
-    KiB). A batch runs one recorded run after the other; by default glibc raises the
-    threshold when a large block is freed, so the next run's arrays come from a heap that
-    never shrinks, and a batch's peak grew with its runs (3 runs of 20 s: 198 MB against
-    177 MB for one; with this, 181 MB). Allocation only: no value changes. No-op off glibc."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        libc.mallopt(-3, 128 * 1024)  # M_MMAP_THRESHOLD (malloc.h)
-    except (OSError, AttributeError):
-        pass
 
 
 def simulate_batch_step(runs_json: str, encoding: str = "ros1",
