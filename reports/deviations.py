@@ -157,4 +157,15 @@ DEVIATIONS: tuple[tuple[str, str, str, str], ...] = (
      "exists. The chattering index (total variation of τ per second) is measured at each "
      "run's own h: a switching torque flips at most once per step, so a longer h lowers "
      "its ceiling; that is part of the effect, not corrected."),
+    ("The FMI system with an encoder over 20 s",
+     "Not in the paper (the issue asks the system FMU to reproduce our master to 2 % with "
+     "every effect on).",
+     "With noise and delay the system FMU equals our master to 5e-5 over 20 s; with a "
+     "2^16-count encoder it agrees to 0.1 % over 2 s but differs by up to 6.9 % (chattering, "
+     "joint 1) over 20 s. The tests hold 2 % over 2 s with every effect on and over 20 s "
+     "for noise and delay; the tolerance is not widened for the encoder.",
+     "The Plant FMU and our master's plant differ by about 1e-14 rad; the switching law "
+     "amplifies that until one encoder count falls on the other side of a step (step 5538), "
+     "and the runs part. Our own master started 1e-13 rad away moves by up to 9.4 %: the "
+     "sensitivity is the encoder's, not an error of the system (fmus/README.md)."),
 )
