@@ -8,8 +8,10 @@ directory for every pytest-xdist worker) and hands every caller the same result.
 A cached result can never outlive the code that produced it: the file's name holds a hash
 of the scenario and of every source file of the packages a run executes (filerules, plant,
 controllers, fmus, cosim: their .py, .c, .h) and of this file, so an edit of any of them
-names another file. The cache lives under the session's temporary root, or in the
-directory FXSMC_TEST_RUN_CACHE names (.ci/run: one for its pytest runs, so its slow step
+names another file; and of the environment (the versions of the libraries that simulate,
+Python's, the C compiler's), so a directory kept across an upgrade is not reused. The
+cache lives under the session's temporary root, or in the directory FXSMC_TEST_RUN_CACHE
+names (.ci/run: one for its pytest runs, so its slow step
 reuses the default suite's runs); the key is what makes that safe after an edit.
 `filerules.build_once` makes the workers that want one run wait for its one builder.
 """
@@ -31,10 +33,38 @@ RUN_PACKAGES = ("filerules", "plant", "controllers", "fmus", "cosim")
 SOURCE_SUFFIXES = (".py", ".c", ".h")
 
 
+# What else a run's numbers depend on: the libraries that simulate, generate or load the
+# law's C, the interpreter, and the compiler that builds the FMUs and the native loop.
+RUN_LIBRARIES = ("numpy", "casadi", "pybullet", "pin", "fmpy", "mcap", "scipy")
+
+
 @functools.cache
 def code_key() -> str:
-    """`sources_hash(REPO)`, once per process (the tests edit only copies of the code)."""
-    return sources_hash(REPO)
+    """`sources_hash(REPO)` with the environment's versions, once per process (the tests
+    edit only copies of the code): a cache directory kept across a `pip install -U` or a
+    compiler change names other files."""
+    return hashlib.sha256((sources_hash(REPO) + environment_text()).encode()).hexdigest()
+
+
+def environment_text() -> str:
+    """The installed versions of RUN_LIBRARIES, the Python version and machine, and the C
+    compiler's path and `--version` (the one the FMU builder uses), as one text."""
+    import platform
+    import subprocess
+    import sys
+
+    from cosim.recording.provenance import package_versions
+    from fmus.build import FMUBuildError, find_compiler
+
+    try:
+        cc = find_compiler()
+        cc_version = subprocess.run([cc, "--version"], capture_output=True, text=True,
+                                    check=False).stdout.splitlines()[:1]
+    except (FMUBuildError, OSError):
+        cc, cc_version = "", []
+    return json.dumps({"libraries": package_versions(RUN_LIBRARIES),
+                       "python": sys.version, "machine": platform.machine(),
+                       "cc": [cc, *cc_version]}, sort_keys=True)
 
 
 def sources_hash(root: Path) -> str:

@@ -202,23 +202,27 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     law_file = site / "toy_pd_law.py"
     law_file.write_text(law_file.read_text() + "# tuned\n")
     plan = _planned_outputs(snakemake(dry).stdout)
-    assert {"fmu", "fmu_fmi3", "simulate"} <= set(plan), plan
-    assert sorted(plan["fmu"] + plan["fmu_fmi3"]) == [
+    assert {"fmu", "fmu_fmi3"} <= set(plan), plan
+    assert sorted(o for o in plan["fmu"] + plan["fmu_fmi3"] if o.endswith(".fmu")) == [
         "results/plugin/fmus/ToyPD.fmu", "results/plugin/fmus/fmi3/ToyPD.fmu"]
-    assert sorted(o.split("/")[3] + "/" + o.split("/")[6] for o in plan["simulate"]) == [
-        "ToyPD/s0.2", "ToyPD/s0.4"], plan["simulate"]
+    # the runs are batched (rules simulate_<law>_<params>): every planned recording
+    runs = [o for rule, outs in plan.items() if rule.startswith("simulate_") for o in outs
+            if o.endswith("/run.mcap")]
+    assert sorted(o.split("/")[3] + "/" + o.split("/")[6] for o in runs) == [
+        "ToyPD/s0.2", "ToyPD/s0.4"], plan
     assert _tracked_state() == before
 
 
 def _planned_outputs(out: str) -> dict[str, list[str]]:
-    """A dry run's jobs: rule -> the first output of each of its jobs."""
+    """A dry run's jobs: rule -> every output of its jobs (a job's first output first)."""
     plan, rule = {}, None
     for line in out.splitlines():
         head = line.strip()
         if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
             rule = head.split()[1][:-1]
         elif rule and head.startswith("output:"):
-            plan.setdefault(rule, []).append(head[len("output:"):].split(",")[0].strip())
+            plan.setdefault(rule, []).extend(
+                o.strip() for o in head[len("output:"):].split(","))
             rule = None
     return plan
 

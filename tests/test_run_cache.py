@@ -28,10 +28,30 @@ def _copy(dest):
                                  "filerules/__init__.py", "tests/run_cache.py"])
 def test_an_edit_of_a_file_a_run_executes_changes_the_key(tmp_path, rel):
     copy = _copy(tmp_path / "copy")
-    assert sources_hash(copy) == code_key()
+    assert sources_hash(copy) == sources_hash(REPO)
     with open(copy / rel, "a") as fh:
         fh.write("\n")
-    assert sources_hash(copy) != code_key()
+    assert sources_hash(copy) != sources_hash(REPO)
+
+
+def test_another_library_version_or_compiler_changes_the_key(monkeypatch):
+    """A cache directory kept across `pip install -U` or a compiler change is not reused."""
+    import json
+
+    base = run_cache.environment_text()
+    env = json.loads(base)
+    assert env["libraries"]["casadi"] != "not installed" and env["cc"][0], env
+    key = code_key()
+    for change in ({"libraries": {**env["libraries"], "casadi": "0.0"}},
+                   {"cc": ["/usr/bin/clang", "clang 99"]}, {"python": "3.99"}):
+        monkeypatch.setattr(run_cache, "environment_text",
+                            lambda c=change: json.dumps({**env, **c}, sort_keys=True))
+        run_cache.code_key.cache_clear()
+        assert code_key() != key, change
+    monkeypatch.setattr(run_cache, "environment_text", lambda: base)
+    run_cache.code_key.cache_clear()
+    assert code_key() == key
+    run_cache.code_key.cache_clear()
 
 
 def test_the_cached_run_is_the_run_and_is_simulated_once(tmp_path, monkeypatch):

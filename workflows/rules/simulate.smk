@@ -6,8 +6,10 @@
 # the run makes alone (tests/test_batches.py). A batch is the runs of one folder
 # results/runs/<law>/<params>/ (one law, one parameter set with its overrides), at most
 # `batch_runs` of them (config, default 12) in the order of their keys (batches.smk); its
-# rule is simulate_<law>_<params> (and _<k> when a folder holds more). A changed, added or
-# missing run reruns its batch only.
+# rule is simulate_<law>_<params> (and _<k> when a folder holds more). A changed or missing
+# run reruns its batch only; a run added to (or removed from) a folder of more than
+# `batch_runs` runs shifts the chunks after it, whose runs then rerun too (same files);
+# changing `batch_runs` reruns every batch.
 # And the Monte Carlo samples (workflows/rules/monte_carlo.smk): ten per job, the sampled
 # robot simulated in memory, no recording.
 include: "batches.smk"
