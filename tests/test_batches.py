@@ -55,10 +55,10 @@ def _scenarios():
             Scenario(law="NFTSMC1", duration_s=0.3, via="python")]
 
 
-def test_a_batch_writes_each_run_byte_for_byte_as_the_run_alone(tmp_path):
+def _batch_against_alone(tmp_path: Path, scenarios) -> None:
+    """The scenarios as one batch job and each alone in its own process: the same files."""
     from cosim.master import fmu_for_scenario
 
-    scenarios = _scenarios()
     fmus = {s.law: str(fmu_for_scenario(s)) for s in scenarios if s.via == "fmu"}
     runs = [{"scenario": s.to_dict(), "mcap": f"results/runs/{i}/run.mcap",
              "metrics": f"results/runs/{i}/metrics.json", "log": f"results/logs/{i}.log"}
@@ -84,6 +84,34 @@ def test_a_batch_writes_each_run_byte_for_byte_as_the_run_alone(tmp_path):
         assert log.startswith("scenario: ") and "status: completed" in log  # its own log
     # the runs differ: the comparison is not of one file with itself
     assert len({(batch / r["mcap"]).read_bytes() for r in runs}) == len(runs)
+
+
+def test_a_batch_writes_each_run_byte_for_byte_as_the_run_alone(tmp_path):
+    _batch_against_alone(tmp_path, _scenarios())
+
+
+# a short implementation study: per law and set, its effect runs are one batch
+IMPLEMENTATION = {
+    "results": "results",
+    "defaults": {"duration_s": 0.3, "via": "fmu", "plant": "pybullet"},
+    "studies": {"implementation": {
+        "laws": ["NFTSMC2"], "params": ["paper"], "params_by_law": {"FxNTSMC": ["paper"]},
+        "ics": ["paper"], "scales": [0.2], "substep_s": 1e-4,
+        "axes": {"step_s": [0.001, 0.002], "delay_steps": [0, 1], "noise": [
+            [0.0, 0.0], [1e-4, 1e-2]], "encoder_counts": [None, 4096]}}},
+}
+
+
+def test_an_implementation_batch_writes_each_run_byte_for_byte_as_the_run_alone(tmp_path):
+    """The effect runs of one law and set (h, delay, noise, encoder: the noise generator,
+    the delay line and the encoder's last count are per run) in one process, the FxNTSMC
+    runs after the NFTSMC2 ones as its batch runs them."""
+    from cosim.sweep import expand
+
+    runs = expand(IMPLEMENTATION)
+    effects = [r.scenario for key, r in sorted(runs.items()) if r.run_label != "paper"]
+    assert len(effects) == 8 and {s.law for s in effects} == {"FxNTSMC", "NFTSMC2"}
+    _batch_against_alone(tmp_path, effects)
 
 
 def test_a_sample_batch_writes_each_sample_byte_for_byte_as_the_sample_alone(tmp_path):
@@ -181,3 +209,61 @@ def test_snakemake_schedules_only_the_batches_a_change_touches(tmp_path):
     plan = _planned(_smk(tmp_path, one, "-n", "--forceall", *_targets(cfg)).stdout)
     sims = {rule: outs for rule, outs in plan.items() if rule.startswith("simulate_")}
     assert len(sims) == 4 and all(len(outs) == 2 for outs in sims.values()), sims
+
+
+def test_the_implementation_studys_effect_runs_are_one_batch_per_law_and_set(tmp_path):
+    """The default study's 48 effect runs, each in a folder of its own (paper-delay_steps1,
+    ...), in one job per law and set (4), beside the centre's folder batch: not 48 jobs."""
+    cmd = [sys.executable, "-m", "snakemake", "-n", "--snakefile", str(REPO / "Snakefile"),
+           "--directory", str(tmp_path), "--cores", "2", "--config",
+           "only_studies=implementation"]
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path,
+                       env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    plan = {rule: outs for rule, outs in _planned(r.stdout).items()
+            if rule.startswith("simulate_")}
+    cases = ("FxNTSMC_paper", "FxNTSMC_equal_gain", "NFTSMC1_paper", "NFTSMC2_paper")
+    assert set(plan) == {f"simulate_{c}{s}" for c in cases for s in ("", "_effects")}, plan
+    for case in cases:
+        centre, effects = plan[f"simulate_{case}"], plan[f"simulate_{case}_effects"]
+        assert len(centre) == 2 and all("/runs/" in o for o in centre), centre
+        mcaps = sorted(o for o in effects if o.endswith("/run.mcap"))
+        # 4 axes x 3 values besides the centre, each at its own path, each with its metrics
+        assert len(mcaps) == 12 and len(effects) == 24, effects
+        assert len({Path(o).parts[-4] for o in mcaps}) == 12  # 12 folders <set>-<effects>
+        law, pset = case.split("_", 1)
+        label = pset.replace("_", "-")
+        assert all(Path(o).parts[-5] == law and Path(o).parts[-4].startswith(label + "-")
+                   for o in mcaps), mcaps
+
+
+@pytest.mark.slow  # three real workflow invocations: run by .ci/run
+def test_snakemake_reruns_only_the_effect_batch_a_change_touches(tmp_path):
+    """An implementation study of two laws: a missing effect run reruns its law's effect
+    batch only; a changed axis value reruns the effect batches, never the centres'."""
+    cfg = {"results": "results",
+           "defaults": {"duration_s": 0.05, "via": "python", "plant": "reference"},
+           "studies": {"implementation": {
+               "laws": ["NFTSMC1", "NFTSMC2"], "params": ["paper"], "ics": ["paper"],
+               "scales": [0.2], "axes": {"delay_steps": [0, 1, 2],
+                                         "encoder_counts": [None, 4096]}}}}
+    plan = _planned(_smk(tmp_path, cfg, "-n", *_targets(cfg)).stdout)
+    sims = {k: len(v) for k, v in plan.items() if k.startswith("simulate_")}
+    assert sims == {"simulate_NFTSMC1_paper": 2, "simulate_NFTSMC1_paper_effects": 6,
+                    "simulate_NFTSMC2_paper": 2, "simulate_NFTSMC2_paper_effects": 6}, plan
+    _smk(tmp_path, cfg, *_targets(cfg))
+    runs = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.glob("results/runs/**/run.mcap"))
+    assert len(runs) == 8
+    centres = {r: (tmp_path / r).stat().st_mtime_ns for r in runs if "/paper/paper/" in r}
+    (tmp_path / "results/runs/NFTSMC2/paper-delay_steps2/paper/s0.2/run.mcap").unlink()
+    plan = _planned(_smk(tmp_path, cfg, "-n", *_targets(cfg)).stdout)
+    assert {k for k in plan if k.startswith("simulate_")} == {
+        "simulate_NFTSMC2_paper_effects"}, plan
+    assert sorted(o for o in plan["simulate_NFTSMC2_paper_effects"]
+                  if o.endswith("run.mcap")) == [r for r in runs if "/NFTSMC2/paper-" in r]
+    cfg["studies"]["implementation"]["axes"]["delay_steps"] = [0, 1, 5]
+    plan = _planned(_smk(tmp_path, cfg, "-n", *_targets(cfg)).stdout)
+    assert {k for k in plan if k.startswith("simulate_")} == {
+        "simulate_NFTSMC1_paper_effects", "simulate_NFTSMC2_paper_effects"}, plan
+    _smk(tmp_path, cfg, *_targets(cfg))
+    assert {r: (tmp_path / r).stat().st_mtime_ns for r in centres} == centres

@@ -1,16 +1,31 @@
 # The runs' batches (their rules: simulate.smk, which includes this file): which runs
-# share a job, and each batch job's inputs and parameters.
+# share a job (the runs of one folder; the runs with implementation effects of one law and
+# set across their one-run folders), and each batch job's inputs and parameters.
 import re
 
+from cosim.labels import set_label
+
 BATCH_RUNS = int(config.get("batch_runs", 12))
+
+
+def batch_folder(key):
+    """The batch group of a run: (law, its folder's label), except for a run with effects
+    on (cosim.labels.effects_label: a label that is its set's label followed by '-<effect>
+    <value>...', the implementation study's one-run folders paper-delay_steps1, ...), which
+    joins the other effect runs of its law and set: (law, '<set label>-effects')."""
+    r = RUNS[key]
+    law, params = key.split("/")[:2]
+    base = set_label(r.scenario.params, r.scenario.param_overrides)
+    if params != base and params.startswith(f"{base}-"):
+        return law, f"{base}-effects"
+    return law, params
 
 
 def run_batches():
     """rule name -> the run keys ('<law>/<params>/<ic>/s<scale>') of one batch."""
     folders = {}
     for key in sorted(RUNS):
-        law, params = key.split("/")[:2]
-        folders.setdefault((law, params), []).append(key)
+        folders.setdefault(batch_folder(key), []).append(key)
     batches = {}
     for (law, params), keys in folders.items():
         chunks = [keys[i:i + BATCH_RUNS] for i in range(0, len(keys), BATCH_RUNS)]
