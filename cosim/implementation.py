@@ -31,6 +31,7 @@ study runs the baselines with `paper` only: their `equal-gain` set is their pape
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -124,5 +125,56 @@ def study_rows(runs: dict, results: str, study: str = IMPLEMENTATION_STUDY) -> l
                 out.append({"metrics": str(r.path(results).with_name("metrics.json")),
                             "law": r.law, "set": r.scenario.params, "params": r.run_label,
                             "axis": axis, "value": list(value) if isinstance(value, tuple)
-                            else value})
+                            else value, "plant": r.scenario.plant})
+    return out
+
+
+REFERENCE_PLANT = "reference"
+FMI_SYSTEM_STUDY = "fmi_system"
+
+
+def reference_delay_cases(runs: dict, results: str, study: str = IMPLEMENTATION_STUDY,
+                          system_study: str = FMI_SYSTEM_STUDY) -> dict[str, dict]:
+    """The study's d = 1 run beside the FMI system's Jacobi run on one plant (issue 23).
+
+    The Jacobi master (`ssp-jacobi`, results/system/<law>/<label>/) and our master on its
+    plant (`master`, the RK4 reference plant) run the paper case; the study's d = 0 and
+    d = 1 runs are on the study's plant (PyBullet by default). For each law and set whose
+    d = 0 run on the delay axis is also a case of `system_study`, with a d = 1 run beside
+    it: '<law>/<label>' -> {"law", "set", "d0", "d1", "jacobi": metrics files of the three
+    runs on the reference plant, "scenario": the d = 1 run's scenario on that plant (to
+    run, into "d1": results/system/<law>/<label>/master-delay_steps1.mcap), or None when
+    the study already runs on it (then d0 and d1 are its own runs: nothing runs twice)}.
+    `runs`: `cosim.sweep.expand`'s RunSpecs."""
+    import json
+    from dataclasses import replace
+
+    def key(law, scenario):  # a scenario holds a dict: not hashable itself
+        return law, json.dumps(scenario.to_dict(), sort_keys=True)
+
+    centres, delayed = {}, []
+    for r in runs.values():
+        for name, axis, value in r.axes:
+            if name == study and axis == "delay_steps" and value == 0 \
+                    and system_study in r.studies:
+                centres[key(r.law, r.scenario)] = r
+            elif name == study and axis == "delay_steps" and value == 1:
+                delayed.append(r)
+    out = {}
+    for r1 in delayed:
+        centre = centres.get(key(r1.law, replace(r1.scenario, delay_steps=0)))
+        if centre is None:
+            continue
+        case = f"{centre.law}/{centre.run_label}"
+        system = Path(results) / "system" / case
+        own = centre.scenario.plant == REFERENCE_PLANT
+        out[case] = {
+            "law": centre.law, "set": centre.scenario.params,
+            "d0": str(centre.path(results).with_name("metrics.json") if own
+                      else system / "master.metrics.json"),
+            "d1": str(r1.path(results).with_name("metrics.json") if own
+                      else system / "master-delay_steps1.metrics.json"),
+            "jacobi": str(system / "ssp-jacobi.metrics.json"),
+            "scenario": None if own else replace(r1.scenario,
+                                                 plant=REFERENCE_PLANT).to_dict()}
     return out

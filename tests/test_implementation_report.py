@@ -194,6 +194,80 @@ def test_the_delay_table_is_d1_against_d0_on_every_metric(tmp_path):
     assert {"rmse_e2", "settle_s[3]", "peak_tau[1]", "observer_rmse[2]"} <= set(fx["metric"])
 
 
+def _reference(root: Path, cases=CASES, jacobi=lambda law, d1: d1) -> dict:
+    """The same-plant runs of the Jacobi comparison, as reference_delay_cases gives them:
+    d = 0, d = 1 and the Jacobi run on the reference plant; jacobi(law, d1 metrics) ->
+    the Jacobi run's metrics."""
+    out = {}
+    for law, pset in cases:
+        files = {}
+        for name, m in (("d0", _metrics(law, pset, 1e-4, 1000.0)),
+                        ("d1", _metrics(law, pset, 2e-4, 700.0))):
+            files[name] = m
+        files["jacobi"] = jacobi(law, json.loads(json.dumps(files["d1"])))
+        case = root / "system" / law / pset
+        case.mkdir(parents=True, exist_ok=True)
+        out[f"{law}/{pset}"] = {"law": law, "set": pset}
+        for name, m in files.items():
+            (case / f"{name}.json").write_text(json.dumps(m))
+            out[f"{law}/{pset}"][name] = str(case / f"{name}.json")
+    return out
+
+
+def test_the_delay_table_compares_runs_on_one_plant(tmp_path):
+    """The Jacobi run (reference plant) is compared with the d = 1 and d = 0 runs of its
+    own plant, never with the study's PyBullet runs (issue 23's review)."""
+    def jacobi(law, m):
+        m["chattering"] = [c * 1.01 for c in m["chattering"]]  # 1 % from d = 1
+        return m
+
+    rows = write_study(tmp_path, lambda law, pset, axis, i: (
+        1e-6 * (1 + i), 100.0 * (1 + 3 * i), "completed"))
+    ref = _reference(tmp_path, jacobi=jacobi)
+    d = delay_frame(rows, json.dumps(ref))
+    assert set(d["plant"]) == {"pybullet", "reference"}
+    for (law, pset, plant), g in d.groupby(["law", "params", "plant"]):
+        assert len(g) == len(set(g["metric"]))  # one plant per comparison: no row twice
+    py = d[d["plant"] == "pybullet"]
+    assert py["jacobi"].isna().all() and py["jacobi_vs_d1"].isna().all()
+    r = d[(d["law"] == "NFTSMC2") & (d["plant"] == "reference")
+          & (d["metric"] == "chattering[1]")].iloc[0]
+    m = {k: json.loads(Path(ref["NFTSMC2/paper"][k]).read_text())["chattering"][0]
+         for k in ("d0", "d1", "jacobi")}
+    assert (r["d0"], r["d1"], r["jacobi"]) == (m["d0"], m["d1"], m["jacobi"])
+    assert r["jacobi_vs_d1"] == pytest.approx(abs(m["jacobi"] - m["d1"]) / m["d1"])
+    assert r["jacobi_vs_d1"] == pytest.approx(0.01)
+    assert r["jacobi_vs_d0"] == pytest.approx(abs(m["jacobi"] - m["d0"]) / m["d0"])
+    # the study's PyBullet d = 1 run is another number: mixing the plants would show it
+    pyd1 = py[(py["law"] == "NFTSMC2") & (py["metric"] == "chattering[1]")].iloc[0]["d1"]
+    assert abs(m["jacobi"] - pyd1) / pyd1 > 0.5
+
+
+def test_the_report_states_the_expected_agreement_and_the_measured_one(tmp_path):
+    from reports.implementation_report import delay_explanation
+
+    def jacobi(law, m):
+        if law == "FxNTSMC":  # the observer read after the step: its RMSE 5x, the rest d = 1
+            m["observer_rmse"] = [0.2] * 3
+        return m
+
+    rows = write_study(tmp_path, lambda law, pset, axis, i: (1e-6, 100.0, "completed"))
+    d = delay_frame(rows, _reference(tmp_path, jacobi=jacobi))
+    table, summaries = delay_explanation(d)
+    assert len(table) == 2 * len(CASES)
+    ref = [r for r in table if r["plant"] == "reference (RK4)"]
+    py = [r for r in table if r["plant"] == "PyBullet"]
+    assert len(ref) == len(py) == len(CASES) and all(r["jacobi_d1"] == "—" for r in py)
+    nft = next(r for r in ref if r["case"] == "NFTSMC1, paper")
+    assert nft["jacobi_d1"] == "0 %" and nft["jacobi_d0"] != "—"
+    nft = next(s for s in summaries if s.startswith("NFTSMC1, paper"))
+    assert "within 0 % of d = 1" in nft and "agree closely" in nft
+    fx = next(s for s in summaries if s.startswith("FxNTSMC, paper"))
+    assert "not the close agreement (within 5 %)" in fx
+    assert "observer_rmse[1]: Jacobi 0.200, d = 0 0.0400, d = 1 0.0400" in fx
+    assert "Every other metric agrees with d = 1 (within 0 %" in fx
+
+
 def test_the_report_section(tmp_path):
     from reports.implementation_report import implementation_section
 
@@ -203,12 +277,8 @@ def test_the_report_section(tmp_path):
     tables = tmp_path / "results" / "tables"
     implementation_step(rows, tables / "implementation.csv", tables / "implementation.md",
                         tables / "implementation_delay.csv", tmp_path / "results" / "figures",
-                        tmp_path / "log.txt")
-    system = tmp_path / "results" / "system"
-    system.mkdir()
-    pd.DataFrame([{"law": "NFTSMC1", "params": "paper", "via": "ssp-jacobi",
-                   "status": "completed", "rel_diff": 2.32, "rel_diff_key": "rmse_ez"}]
-                 ).to_csv(system / "system.csv", index=False)
+                        tmp_path / "log.txt",
+                        reference=_reference(tmp_path, cases=[("NFTSMC1", "paper")]))
     config = {"results": str(tmp_path / "results"),
               "studies": {"implementation": {"laws": ["FxNTSMC"]}, "fmi_system": {}}}
     s = implementation_section(config, tables / "table4.csv", tmp_path / "results" / "figures")
@@ -216,8 +286,10 @@ def test_the_report_section(tmp_path):
     assert [b["axis"] for b in s["tables"]] == list(AXES)
     bad = [r for b in s["tables"] for r in b["rows"] if r["cls"] == "bad"]
     assert len(bad) == 1 and bad[0]["status"].startswith("diverged: |dq|")
-    jac = next(r for r in s["delay"] if r["case"] == "NFTSMC1, paper")
-    assert (jac["jacobi_key"], jac["jacobi"], jac["d1_same"]) == ("rmse_ez", "232 %", "0 %")
+    jac = next(r for r in s["delay"] if r["case"] == "NFTSMC1, paper"
+               and r["plant"] == "reference (RK4)")
+    assert jac["jacobi_d1"] == "0 %" and s["system_present"]
+    assert len(s["delay_summaries"]) == 1
     assert implementation_section({"studies": {}}, tables / "table4.csv", tmp_path)[
         "configured"] is False
 
@@ -246,5 +318,58 @@ def test_the_report_shows_the_section_or_says_it_was_not_run(tmp_path):
     for axis in ("step-s", "delay-steps", "noise", "encoder-counts"):
         assert f'<figure id="impl-{axis}">' in html
     assert html.count("Robustness rule:") == 1 and "impl-absent" not in html
-    assert "only the d = 1 columns are filled" in html  # no fmi_system study
+    assert "there is no Jacobi run to compare" in html  # no fmi_system study
     assert 'class="impl-absent"' in render({"studies": {"paper_case": {}}})
+
+
+def test_the_intro_says_the_configs_own_axis_values(tmp_path):
+    """The section's introduction from the study's config: the default config's values,
+    and another config's, each read back from the rendered report."""
+    import yaml
+
+    from reports.report import build_report
+    from tests.test_report import write_sweep
+
+    sweep = write_sweep(tmp_path)
+    rows = write_study(tmp_path / "study")
+    tables = sweep["csv"].parent
+    implementation_step(rows, tables / "implementation.csv", tables / "implementation.md",
+                        tables / "implementation_delay.csv", sweep["figures"],
+                        tmp_path / "log.txt")
+
+    def render(config):
+        out = tmp_path / "report.html"
+        build_report(table_csv=sweep["csv"], figures_dir=sweep["figures"],
+                     provenance={"git_commit": "abc", "versions": {}, "host": "h"},
+                     delta_rms={}, config=config, out_html=out)
+        from html import unescape
+
+        text = out.read_text()
+        text = text[text.index('<h2 id="implementation">'):text.index('id="impl-verdicts"')]
+        return " ".join(unescape(text).split())  # the template's line breaks as spaces
+
+    default = yaml.safe_load((Path(__file__).resolve().parents[1] / "workflows/config.yaml")
+                             .read_text())
+    html = render(default)
+    for text in ("h ∈ {0.5, 1, 2, 5} ms with the plant's substep held at 0.1 ms",
+                 "d ∈ {0, 1, 2, 5}", "(σ_q, σ_dq) ∈ {0, (1e-5, 1e-3), (1e-4, 1e-2), (1e-3, "
+                 "1e-1)} rad, rad/s (seed 0)", "N ∈ {none, 2^20, 2^16, 2^12}",
+                 "FxNTSMC (paper, equal-gain), NFTSMC1 (paper) and NFTSMC2 (paper)",
+                 "s = 0.2, the paper's p(0)", "20 s", "h = 1 ms without any effect"):
+        assert text in html, text
+    other = {"defaults": {"duration_s": 5.0, "step_s": 0.002}, "studies": {"implementation": {
+        "laws": ["NFTSMC2"], "params": ["paper"], "ics": ["on-path"], "scales": [0.3],
+        "substep_s": 2e-4, "noise_seed": 7,
+        "axes": {"step_s": [0.001, 0.004], "delay_steps": [0, 3],
+                 "noise": [[0.0, 0.0], [2.5e-5, 3e-3]], "encoder_counts": [None, 1000]}}}}
+    html = render(other)
+    for text in ("h ∈ {1, 4} ms with the plant's substep held at 0.2 ms", "d ∈ {0, 3}",
+                 "(σ_q, σ_dq) ∈ {0, (2.5e-5, 3e-3)} rad, rad/s (seed 7)", "N ∈ {none, 1000}",
+                 "for NFTSMC2 (paper):", "s = 0.3, initial condition on-path, 5 s",
+                 "h = 2 ms without any effect"):
+        assert text in html, text
+    for text in ("{0.5, 1, 2, 5}", "{0, 1, 2, 5}", "2^20", "equal-gain", "20 s"):
+        assert text not in html, text
+    # an axis the config leaves out is not described
+    del other["studies"]["implementation"]["axes"]["encoder_counts"]
+    assert "encoder of N" not in render(other)

@@ -188,3 +188,48 @@ def test_axes_from_the_command_line_are_typed():
     assert {"NFTSMC1/paper-delay_steps3/paper/s0.2",
             "FxNTSMC/equal-gain-encoder_counts4096/paper/s0.2",
             "NFTSMC2/paper/paper/s0.2"} <= keys and len(keys) == 4 * (1 + 3 + 1 + 1 + 1)
+
+
+def test_the_jacobi_comparison_runs_d1_on_the_reference_plant_beside_the_system(runs):
+    """The FMI system's Jacobi run and our master's d = 0 run are on the reference plant
+    (results/system/<law>/<set>/, workflows/rules/system.smk): the study's d = 1 run is
+    run there once more, on that plant, and nothing else is (d = 0 is the system's)."""
+    from dataclasses import replace
+
+    from cosim.implementation import reference_delay_cases
+
+    cases = reference_delay_cases(runs, "results")
+    assert {tuple(c.split("/")) for c in cases} == CASES
+    for case, c in cases.items():
+        law, label = case.split("/")
+        assert c["d0"] == f"results/system/{case}/master.metrics.json"
+        assert c["jacobi"] == f"results/system/{case}/ssp-jacobi.metrics.json"
+        assert c["d1"] == f"results/system/{case}/master-delay_steps1.metrics.json"
+        sc = Scenario.from_dict(c["scenario"])
+        d1 = runs[f"{law}/{label}-delay_steps1/paper/s0.2"].scenario
+        centre = runs[f"{law}/{label}/paper/s0.2"].scenario
+        assert centre.plant == d1.plant == "pybullet" and "fmi_system" in runs[
+            f"{law}/{label}/paper/s0.2"].studies
+        # the study's d = 1 run with the plant of system_master's run (the centre on the
+        # reference plant): the same run but for the plant, and the same plant as the
+        # Jacobi run's d = 0 but for the delay
+        assert sc == replace(d1, plant="reference") and sc.delay_steps == 1
+        assert replace(sc, delay_steps=0) == replace(centre, plant="reference")
+        assert all(r.scenario != sc for r in runs.values())
+
+
+def test_without_the_fmi_system_or_on_the_reference_plant_nothing_more_runs(config):
+    from cosim.implementation import reference_delay_cases
+
+    alone = copy.deepcopy(config)
+    del alone["studies"]["fmi_system"]
+    assert reference_delay_cases(check_config(alone, SCHEMA), "results") == {}
+    ref = copy.deepcopy(config)
+    ref["defaults"]["plant"] = "reference"
+    runs = check_config(ref, SCHEMA)
+    cases = reference_delay_cases(runs, "results")
+    c = cases["NFTSMC2/paper"]
+    # the study's own runs are on the Jacobi run's plant: they are the comparison
+    assert c["scenario"] is None
+    assert c["d0"] == "results/runs/NFTSMC2/paper/paper/s0.2/metrics.json"
+    assert c["d1"] == "results/runs/NFTSMC2/paper-delay_steps1/paper/s0.2/metrics.json"

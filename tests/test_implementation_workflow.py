@@ -101,3 +101,19 @@ def test_a_short_study_end_to_end(tmp_path):
     log = (res / "logs/simulate/FxNTSMC/paper-step_s0.002-substep_s0.0001/paper/s0.2.log"
            ).read_text()
     assert '"substeps": 20' in log and '"substep_s": 0.0001' in log
+
+
+def test_the_jacobi_comparison_adds_the_d1_runs_on_the_reference_plant_only(tmp_path):
+    """With the fmi_system study: one job per law and set of the study runs its d = 1 case
+    on the reference plant beside the Jacobi run; d = 0 there is system_master's (8 jobs as
+    without the study), and the table job reads all three."""
+    r = _smk("-n", "--cores", "1", "--config", "only_studies=implementation,fmi_system",
+             cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    counts = _counts(r.stdout)
+    assert counts["implementation_reference_delay"] == 4 and counts["system_master"] == 8
+    made = set(re.findall(r"results/system/(\S+?)/master-delay_steps1\.mcap", r.stdout))
+    assert made == {"FxNTSMC/paper", "FxNTSMC/equal-gain", "NFTSMC1/paper", "NFTSMC2/paper"}
+    r = _smk("-n", "--cores", "1", "--config", "only_studies=implementation", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "implementation_reference_delay" not in _counts(r.stdout)

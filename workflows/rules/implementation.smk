@@ -3,10 +3,18 @@
 # (results/tables/implementation.csv, .md; the d = 1 run against the centre in
 # implementation_delay.csv) and one figure per axis, results/figures/implementation_<axis>;
 # the report reads them through IMPL_OUTPUTS.
+# With the fmi_system study (system.smk, included before this file), the Jacobi master's run
+# is on the reference plant: the study's d = 1 run is run there too, beside it
+# (results/system/<law>/<set>/master-delay_steps1.mcap, rule implementation_reference_delay),
+# so that implementation_delay.csv compares Jacobi, d = 1 and d = 0 (system_master's run)
+# on one plant (cosim.implementation.reference_delay_cases).
 
-from cosim.implementation import study_rows
+from cosim.implementation import reference_delay_cases, study_rows
 
 IMPL_ROWS = study_rows(RUNS, RES)
+IMPL_REFERENCE = reference_delay_cases(RUNS, RES, system_study=SYSTEM_STUDY)
+IMPL_REFERENCE_RUNS = {case: c["scenario"] for case, c in IMPL_REFERENCE.items()
+                       if c["scenario"] is not None}
 IMPL_AXES = list(dict.fromkeys(r["axis"] for r in IMPL_ROWS))
 IMPL_FIGURES = expand(f"{RES}/figures/implementation_{{axis}}.{{ext}}", axis=IMPL_AXES,
                       ext=["png", "svg"])
@@ -15,11 +23,38 @@ IMPL_TABLES = dict(csv=f"{RES}/tables/implementation.csv",
                    delay=f"{RES}/tables/implementation_delay.csv")
 IMPL_OUTPUTS = list(IMPL_TABLES.values()) + IMPL_FIGURES if IMPL_ROWS else []
 
+if IMPL_REFERENCE_RUNS:
+
+    # our master with d = 1 on the plant model of the Jacobi run (one job per case, as
+    # system_master: a 20 s run on the RK4 reference plant costs ~16 s)
+    rule implementation_reference_delay:
+        input:
+            urdf=f"{RES}/robot/arm3.urdf",
+            fmu=f"{RES}/fmus/{{law}}.fmu",
+            validation=f"{RES}/fmus/{{law}}.validation.txt",
+            code=code_of("simulate"),
+        output:
+            mcap=f"{RES}/system/{{law}}/{{params}}/master-delay_steps1.mcap",
+            json=f"{RES}/system/{{law}}/{{params}}/master-delay_steps1.metrics.json",
+        params:
+            scenario=lambda wc: json.dumps(IMPL_REFERENCE_RUNS[f"{wc.law}/{wc.params}"],
+                                           sort_keys=True),
+            encoding=config.get("recording", {}).get("encoding", "ros1"),
+        conda:
+            "../envs/fxsmc.yaml"
+        log:
+            f"{RES}/logs/system/{{law}}/{{params}}/master-delay_steps1.log",
+        script:
+            "../scripts/simulate.py"
+
+
 if IMPL_ROWS:
 
     rule implementation_figures:
         input:
             metrics=list(dict.fromkeys(r["metrics"] for r in IMPL_ROWS)),
+            # d = 0, d = 1 and the Jacobi run on the reference plant, per case
+            reference=[c[k] for c in IMPL_REFERENCE.values() for k in ("d0", "d1", "jacobi")],
             code=code_of("implementation"),
         output:
             **IMPL_TABLES,
@@ -27,6 +62,8 @@ if IMPL_ROWS:
                            category="Beyond the paper: sampling, delay, noise and encoder"),
         params:
             rows=json.dumps(IMPL_ROWS, sort_keys=True),
+            reference=json.dumps({case: {k: v for k, v in c.items() if k != "scenario"}
+                                  for case, c in IMPL_REFERENCE.items()}, sort_keys=True),
             outdir=f"{RES}/figures",
             figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
         conda:
