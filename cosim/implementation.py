@@ -31,8 +31,8 @@ study runs the baselines with `paper` only: their `equal-gain` set is their pape
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 IMPLEMENTATION_STUDY = "implementation"

@@ -205,6 +205,8 @@ def _jacobi_summary(case: str, d: pd.DataFrame) -> str:
         return f"{text}: they agree closely, as a one-step delay predicts."
     text += (f": not the close agreement (within {100 * JACOBI_AGREES:g} %) a one-step delay "
              "alone predicts.")
+    if v0 < v1:
+        text = f"{text[:-1]}; the Jacobi run is nearer d = 0 than d = 1."
     if not k1.startswith("observer_rmse"):
         return f"{text} What differs besides the delay is the schedule: {_SCHEDULE}."
     obs = d[d["metric"] == k1].iloc[0]
@@ -253,6 +255,9 @@ def delay_explanation(delay: pd.DataFrame | None) -> tuple[list[dict], list[str]
                        jacobi_d1=_pct(v1))
             summaries.append(_jacobi_summary(case, d))
         rows.append(row)
+    # a law and set's rows together, the plant with the Jacobi run first
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    rows.sort(key=lambda r: (cases.index(r["case"]), r["jacobi_d1"] == "—"))
     return rows, summaries
 
 

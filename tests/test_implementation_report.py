@@ -8,7 +8,6 @@ import json
 import math
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from reports.claims import FAILS, HOLDS, PARTLY
@@ -226,7 +225,7 @@ def test_the_delay_table_compares_runs_on_one_plant(tmp_path):
     ref = _reference(tmp_path, jacobi=jacobi)
     d = delay_frame(rows, json.dumps(ref))
     assert set(d["plant"]) == {"pybullet", "reference"}
-    for (law, pset, plant), g in d.groupby(["law", "params", "plant"]):
+    for _, g in d.groupby(["law", "params", "plant"]):
         assert len(g) == len(set(g["metric"]))  # one plant per comparison: no row twice
     py = d[d["plant"] == "pybullet"]
     assert py["jacobi"].isna().all() and py["jacobi_vs_d1"].isna().all()
@@ -318,7 +317,7 @@ def test_the_report_shows_the_section_or_says_it_was_not_run(tmp_path):
     for axis in ("step-s", "delay-steps", "noise", "encoder-counts"):
         assert f'<figure id="impl-{axis}">' in html
     assert html.count("Robustness rule:") == 1 and "impl-absent" not in html
-    assert "there is no Jacobi run to compare" in html  # no fmi_system study
+    assert "No Jacobi run to compare with this configuration" in html  # no fmi_system study
     assert 'class="impl-absent"' in render({"studies": {"paper_case": {}}})
 
 
