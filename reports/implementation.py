@@ -279,12 +279,15 @@ def implementation_verdicts(df: pd.DataFrame) -> list[EffectVerdict]:
     return out
 
 
-def implementation_markdown(df: pd.DataFrame) -> str:
-    """The study's table (one block per axis) and its verdicts, for implementation.md."""
+def implementation_markdown(df: pd.DataFrame, intro: dict | None = None) -> str:
+    """The study's table (one block per axis) and its verdicts, for implementation.md;
+    `intro`: reports.implementation_report.intro of the study's config (its centre and
+    axes), else the centre is not described."""
+    where = (f" ({intro['centre']}, {intro['step']}): " + "; ".join(intro["axes"])
+             if intro else "")
     lines = ["# Beyond the paper: sampling, delay, noise and encoder", "",
-             "One effect at a time around the paper case (s = 0.2, p(0) of the paper, 20 s, "
-             f"h = 1 ms, plant substep 0.1 ms); worst-joint RMSE over {WINDOW_TEXT} (rad), "
-             "chattering index summed over the joints (N m/s).", ""]
+             f"One effect at a time around the study's centre{where}. Worst-joint RMSE over "
+             f"{WINDOW_TEXT} (rad), chattering index summed over the joints (N m/s).", ""]
     for axis, (title, _, _) in AXES.items():
         d = df[df["axis"] == axis] if not df.empty else df
         if d.empty:

@@ -38,9 +38,9 @@ CAPTIONS = {
     "delay_steps": "A measurement-to-torque delay of d controller steps (the torque applied "
     "over [t_k, t_k+1] is the one computed from the measurement of t_{k−d}; 0 before the "
     "first one reaches the plant).",
-    "noise": "White Gaussian noise on the measured q and dq, σ_dq = 100 σ_q, the same "
-    "sequence (seed 0) for every law; \"0\" is the noise-free centre, drawn one decade "
-    "left of the smallest σ behind the break mark.",
+    "noise": "White Gaussian noise on the measured q and dq, at the (σ_q, σ_dq) pairs of "
+    "the introduction against σ_q, the same sequence (seed {seed}) for every law; \"0\" is "
+    "the noise-free centre, drawn one decade left of the smallest σ behind the break mark.",
     "encoder_counts": "An encoder of N counts per revolution (q quantised to 2π/N, dq the "
     "backward difference of the quantised q over h, no dq sensor); \"none\" is the exact "
     "measurement of the centre, the encoder coarsening to the right.",
@@ -124,13 +124,15 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
         example = "/".join(parts[parts.index("runs") + 1:]) + "/" if "runs" in parts else ""
     step_caption = (clauses["step_s"](axes["step_s"]) if "step_s" in axes else "")
     return {"centre": centre, "cases": cases_text, "step": f"h = {_short(1e3 * h0)} ms",
+            "seed": spec.get("noise_seed", defaults.get("noise_seed", 0)),
             "axes": [clauses[a](axes[a]) for a in AXES if a in axes and a in clauses],
             "n_axes": len(axes), "example": example,
             "step_caption": step_caption[:1].upper() + step_caption[1:]}
 
 
 def _caption(axis: str, intro: dict) -> str:
-    return CAPTIONS[axis].replace("{step_caption}", intro["step_caption"])
+    return CAPTIONS[axis].replace("{step_caption}", intro["step_caption"]).replace(
+        "{seed}", str(intro["seed"]))
 
 
 def implementation_configured(config: dict) -> bool:

@@ -85,7 +85,10 @@ def implementation_step(rows: list[dict] | str, csv: str, md: str, delay_csv: st
         rows = json.loads(rows)
     df = implementation_frame(rows)
     atomic_write_text(csv, df.to_csv(index=False))
-    atomic_write_text(md, implementation_markdown(df))
+    from reports.implementation_report import intro
+
+    described = config and ((config.get("studies") or {}).get("implementation"))
+    atomic_write_text(md, implementation_markdown(df, intro(config, df) if described else None))
     atomic_write_text(delay_csv, delay_frame(rows, reference).to_csv(index=False))
     written = all_figures(df, outdir)
     stopped = int((df["status"] != "completed").sum()) if len(df) else 0

@@ -372,3 +372,17 @@ def test_the_intro_says_the_configs_own_axis_values(tmp_path):
     # an axis the config leaves out is not described
     del other["studies"]["implementation"]["axes"]["encoder_counts"]
     assert "encoder of N" not in render(other)
+    # the figures' captions and implementation.md read from the same config
+    from reports.implementation_report import implementation_section
+
+    s = implementation_section(other, tables / "table4.csv", sweep["figures"])
+    step = next(f for f in s["figures"] if f["id"] == "impl-step-s")["caption"]
+    noise = next(f for f in s["figures"] if f["id"] == "impl-noise")["caption"]
+    assert step.startswith("The controller period h ∈ {1, 4} ms with the plant's substep "
+                           "held at 0.2 ms") and "(seed 7)" in noise
+    implementation_step(rows, tables / "implementation.csv", tables / "implementation.md",
+                        tables / "implementation_delay.csv", sweep["figures"],
+                        tmp_path / "log.txt", config=other)
+    md = (tables / "implementation.md").read_text()
+    assert "d ∈ {0, 3}" in md and "s = 0.3, initial condition on-path, 5 s, h = 2 ms" in md
+    assert "{0, 1, 2, 5}" not in md
