@@ -64,7 +64,7 @@ if IMPL_ROWS:
             rows=json.dumps(IMPL_ROWS, sort_keys=True),
             reference=json.dumps({case: {k: v for k, v in c.items() if k != "scenario"}
                                   for case, c in IMPL_REFERENCE.items()}, sort_keys=True),
-            outdir=f"{RES}/figures",
+            outdir=lambda wc, output: os.path.dirname(output.figures[0]),
             figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
         conda:
             "../envs/fxsmc.yaml"
