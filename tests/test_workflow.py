@@ -69,8 +69,16 @@ def test_dry_runs(tmp_path, config, n_simulate):
     runs = expand(load_config(REPO / "workflows" / config))
     expected = len(runs)
     assert len(_planned_runs(r.stdout)) == expected == (n_simulate or expected)
-    # one batch job per folder results/runs/<law>/<params>/ (none holds more than 12 runs)
-    folders = {"/".join(k.split("/")[:2]) for k in runs}
+    # one batch job per folder results/runs/<law>/<params>/, the one-run folders of the
+    # implementation effects of a law and set together (none holds more than 12 runs)
+    from cosim.labels import set_label
+
+    def group(key):
+        law, label = key.split("/")[:2]
+        base = set_label(runs[key].scenario.params, runs[key].scenario.param_overrides)
+        return (law, label) if label == base else (law, base, "effects")
+
+    folders = {group(k) for k in runs}
     assert _simulate_jobs(jobs) == len(folders) < expected or expected == len(folders) == 2
     # each run's metrics.json is an output of its simulate job: no job re-reads the recording
     assert "metrics" not in jobs and jobs["report"] == 1
