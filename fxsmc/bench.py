@@ -260,11 +260,12 @@ def system_table(res: dict) -> list[str]:
 def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
               sweep_studies: list[str] | None = None, mc: bool = True,
               mc_samples: int | None = None, duration_s: float = PAPER_DURATION_S,
-              full: bool = True) -> dict:
+              full: bool = True, full_dir: str | None = None) -> dict:
     """Every figure of the module docstring. `log` gets a line when a stage starts, one
     when it ends (with its wall time), and during the sweeps one per finished job.
     `duration_s`: the simulated time of each single-run figure (20 s: the paper case; the
-    tests time a short run); the keys keep their names."""
+    tests time a short run); the keys keep their names. `full_dir`: the whole reproduction
+    runs there and is kept (default: a scratch directory)."""
     from contextlib import contextmanager
 
     done = {"n": 0}
@@ -325,7 +326,8 @@ def run_bench(*, repeats: int = 3, sweep: bool = True, log=print,
             out.update(mc_bench(mc_samples, log=log))
     if full:
         with stage("the whole default reproduction on 2 cores, from an empty directory"):
-            out["full_2core_s"], out["full_results_mb"] = full_seconds(2, log=log)
+            out["full_2core_s"], out["full_results_mb"] = full_seconds(2, log=log,
+                                                                        workdir=full_dir)
     return out
 
 
@@ -380,9 +382,13 @@ def table(res: dict) -> str:
 
 def main_bench(json_path: str | None, repeats: int, sweep: bool,
                sweep_studies: list[str] | None = None, mc: bool = True,
-               mc_samples: int | None = None, full: bool = True) -> int:
+               mc_samples: int | None = None, full: bool = True,
+               full_dir: str | None = None) -> int:
+    if full_dir is not None:
+        Path(full_dir).mkdir(parents=True, exist_ok=True)
     res = run_bench(repeats=repeats, sweep=sweep, log=lambda m: print(m, file=sys.stderr),
-                    sweep_studies=sweep_studies, mc=mc, mc_samples=mc_samples, full=full)
+                    sweep_studies=sweep_studies, mc=mc, mc_samples=mc_samples, full=full,
+                    full_dir=full_dir)
     print(table(res))
     if json_path:
         from filerules import atomic_write_text

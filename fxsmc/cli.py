@@ -198,6 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Monte Carlo samples per law and set to time (default: the study's)")
     p.add_argument("--no-full", action="store_true",
                    help="skip timing the whole default reproduction on 2 cores")
+    p.add_argument("--full-dir", metavar="DIR",
+                   help="run the whole default reproduction in DIR (new or empty) and keep "
+                        "it: its results/report/report.html is the report of the timed run")
     p.set_defaults(func=_cmd_bench)
 
     import fmus.cli
@@ -232,8 +235,15 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise UsageError(f"--sweep-studies {args.sweep_studies}: {exc}") from None
     if args.mc_samples is not None and (args.no_mc or args.mc_samples < 1):
         raise UsageError(f"--mc-samples {args.mc_samples}: must be >= 1 (and not with --no-mc)")
+    if args.full_dir is not None:
+        d = Path(args.full_dir)
+        if args.no_full:
+            raise UsageError("--full-dir: not with --no-full")
+        if d.exists() and (not d.is_dir() or any(d.iterdir())):
+            raise UsageError(f"--full-dir {args.full_dir}: must be a new or empty directory "
+                             "(the timed run starts from nothing)")
     return main_bench(args.json, args.repeats, not args.no_sweep, studies, not args.no_mc,
-                      args.mc_samples, full=not args.no_full)
+                      args.mc_samples, full=not args.no_full, full_dir=args.full_dir)
 
 
 def _arm_from_args(args: argparse.Namespace) -> dict:

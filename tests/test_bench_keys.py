@@ -214,3 +214,48 @@ def test_mc_cpu_per_sample_is_the_cpu_of_a_sample_job_with_its_overhead():
         run_sample(study.job_spec("NFTSMC2", "paper", i))
     in_process = (time.process_time() - c0) / 2
     assert in_process < res["mc_cpu_per_sample_s"] < 3600.0, (in_process, res)
+
+
+# ------------------------------------------------------- --full-dir: keep the timed reproduction
+def test_full_dir_is_refused_when_it_holds_anything_or_with_no_full(tmp_path, capsys):
+    """The timed run starts from nothing: a folder with files in it (or a file) would be a
+    different, shorter run. One line naming the value, exit 2, nothing written."""
+    from fxsmc.cli import main
+
+    used = tmp_path / "used"
+    used.mkdir()
+    (used / "keep.txt").write_text("mine")
+    a_file = tmp_path / "f.txt"
+    a_file.write_text("x")
+    for argv, named in ((["bench", "--full-dir", str(used)], str(used)),
+                        (["bench", "--full-dir", str(a_file)], str(a_file)),
+                        (["bench", "--no-full", "--full-dir", str(tmp_path / "new")],
+                         "--no-full")):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert named in err and "Traceback" not in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt", "used"]
+    assert [p.name for p in used.iterdir()] == ["keep.txt"]
+
+
+def test_run_bench_runs_the_full_reproduction_in_full_dir(monkeypatch, tmp_path):
+    """`fxsmc bench --full-dir DIR` hands DIR to the timed run (full_seconds keeps a given
+    workdir: test_full_seconds_times_the_whole_workflow_and_measures_all_it_wrote)."""
+    seen = {}
+
+    def full_seconds(cores, *, log=None, cfg=None, workdir=None):
+        seen.update(cores=cores, workdir=workdir)
+        return 1.0, 2.0
+
+    monkeypatch.setattr(bench, "full_seconds", full_seconds)
+    for name in ("floor_seconds", "plant_seconds", "run_seconds", "peak_rss_mb"):
+        monkeypatch.setattr(bench, name, lambda *a, **k: 1.0)
+    monkeypatch.setattr(bench, "bench_step_cost", lambda *a, **k: {"fmu_calls": 1.0,
+                                                                   "python_step": 1.0})
+    monkeypatch.setattr(bench, "record_seconds", lambda *a, **k: (1.0, 1.0, 1.0))
+    monkeypatch.setattr(bench, "metrics_seconds", lambda *a, **k: (1.0, 1.0))
+    monkeypatch.setattr(bench, "system_seconds", lambda *a, **k: {})
+    res = bench.run_bench(repeats=1, sweep=False, mc=False, full=True,
+                          full_dir=str(tmp_path / "kept"), log=lambda m: None)
+    assert seen == {"cores": 2, "workdir": str(tmp_path / "kept")}
+    assert (res["full_2core_s"], res["full_results_mb"]) == (1.0, 2.0)
