@@ -137,9 +137,34 @@ def test_every_bound_parameter_of_a_non_default_scenario_takes_effect(tmp_path, 
 def test_paper_case_20s_table4_metrics_within_2_percent(law, params, tmp_path, parts):
     metrics, _ = compare_case(law, params, tmp_path, parts, duration=20.0, window=TABLE4_WINDOW_S,
                               jacobi=False)
+    every, rmse = readme_bounds()
     for name in ("fmu", "ordered"):
         worst, diff = worst_difference(metrics["master"], metrics[name])
         assert diff <= TOL, f"{law}/{params} {name}: {worst} by {diff:.2%}"
+        # the README's stated bounds, which a user reads instead of this test
+        assert diff <= every, f"{law}/{params} {name}: {worst} by {diff:.3%} > README's {every:.2%}"
+        def rmse_only(m):
+            return {k: v for k, v in m.items() if k.startswith("rmse_")}
+
+        worst, diff = worst_difference(rmse_only(metrics["master"]), rmse_only(metrics[name]))
+        assert diff <= rmse, f"{law}/{params} {name}: {worst} by {diff:.4%} > README's {rmse:.3%}"
+
+
+def readme_bounds() -> tuple[float, float]:
+    """The two bounds the README states for the system FMU against our master (fractions):
+    every metric of `fxsmc metrics`, and every Table 4 RMSE."""
+    import re
+
+    text = " ".join((Path(__file__).parents[1] / "README.md").read_text().split())
+    m = re.search(r"to within ([0-9.]+) % on every metric of `fxsmc metrics` and within "
+                  r"([0-9.]+) % on every Table 4 RMSE", text)
+    assert m, "README.md no longer states the system FMU's bounds in the form this test reads"
+    return float(m[1]) / 100, float(m[2]) / 100
+
+
+def test_the_readme_states_the_bounds_the_20s_test_holds():
+    every, rmse = readme_bounds()
+    assert 0 < rmse < every <= TOL
 
 
 def test_system_fmu_runs_in_fmpys_command_line_without_our_python_and_links_no_libpython(
