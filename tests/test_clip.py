@@ -52,3 +52,88 @@ def test_clip_covers_the_whole_run_unless_told(runs, tmp_path):
         part = im.n_frames
     assert whole >= round(0.6 * FPS) and part < whole
     assert abs(whole / part - 2.0) < 0.5
+
+
+def _reference_gif(data, path, fps):
+    """The clip as matplotlib's own animation writer makes it from the same figure: every
+    frame a whole draw (FuncAnimation, blit off) saved by PillowWriter."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from reports.clip import clip_figure
+
+    fig, ks, update, _moving, _over = clip_figure(data, "paper", None, fps)
+    movie = FuncAnimation(fig, lambda k: update(k), frames=ks, blit=False)
+    movie.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path.read_bytes()
+
+
+def test_clip_equals_matplotlibs_animation_writer_byte_for_byte(runs, tmp_path):
+    """Drawing only what moves onto a background rendered once gives the GIF that
+    FuncAnimation + PillowWriter give drawing each frame whole (which was the code)."""
+    import json
+
+    from reports.animation import arm_animation
+    from reports.clip import FPS
+
+    data = json.loads(arm_animation(runs[0], "paper")["json"])
+    ours = paper_clip(runs[0], tmp_path / "ours.gif").read_bytes()
+    assert ours == _reference_gif(data, tmp_path / "theirs.gif", FPS)
+
+
+def _legend_on_data_figure():
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(2, 2), dpi=50)
+    ax.plot([0, 1], [0, 1], color="#999", label="static")
+    moving, = ax.plot([], [], lw=6, alpha=0.6, label="moving")
+    ax.axis("off")  # as the clip's: no spines or ticks above the lines
+    legend = ax.legend(loc="center")  # on the data the moving line crosses
+    title = ax.set_title("")
+    xs = np.linspace(0, 1, 50)
+
+    def update(k):
+        moving.set_data(xs, (xs + 0.1 * k) % 1.0)
+        title.set_text(f"k = {k}")
+
+    return fig, update, [moving, title], [legend]
+
+
+def _whole_draws(fig, update, artists, frames):
+    import io
+
+    import numpy as np
+
+    for a in artists:
+        a.set_animated(False)
+    out = []
+    for k in frames:
+        update(k)
+        buf = io.BytesIO()
+        fig.savefig(buf, format="rgba", dpi=50)
+        w, h = fig.canvas.get_width_height()
+        out.append(np.frombuffer(buf.getvalue(), np.uint8).reshape(h, w, 4))
+    return out
+
+
+def test_frames_keep_a_whole_draws_order_where_the_legend_lies_on_the_data():
+    """A legend over the moving lines is drawn above them in a whole draw: the frames then
+    redraw it per frame and equal a whole draw's pixels (savefig, raw RGBA) each; left in
+    the background instead (over=()), they would not (the check can fail)."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from reports.clip import render_frames
+
+    frames = range(4)
+    fig, update, moving, over = _legend_on_data_figure()
+    got = list(render_frames(fig, frames, update, moving, over, dpi=50))
+    want = _whole_draws(fig, update, moving + over, frames)
+    plt.close(fig)
+    assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+    fig, update, moving, over = _legend_on_data_figure()
+    below = list(render_frames(fig, frames, update, moving, (), dpi=50))
+    plt.close(fig)
+    assert not all(np.array_equal(g, w) for g, w in zip(below, want, strict=True))
