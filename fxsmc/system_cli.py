@@ -273,7 +273,9 @@ def system_run_step(system: str | Path, schedule: str, out: str | Path, log: str
 
 def same_series(a, b) -> str | None:
     """None when two RunResults have the same status, times and signals bit for bit (NaN
-    equal to NaN), else the first difference in words."""
+    equal to NaN), else the first difference in words: for a signal, its first element
+    that differs (name[column], 1-based as the recordings name them; row and time) with
+    both values."""
     import numpy as np
 
     if (a.status, a.reason) != (b.status, b.reason):
@@ -284,8 +286,16 @@ def same_series(a, b) -> str | None:
         return f"the signals differ: {sorted(a.signals)} and {sorted(b.signals)}"
     for name in sorted(a.signals):
         x, y = a.signals[name], b.signals[name]
-        if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes():
-            return f"{name} differs"
+        if x.shape != y.shape or x.dtype != y.dtype:
+            return f"{name} differs: shape {x.shape} {x.dtype} against {y.shape} {y.dtype}"
+        if x.tobytes() != y.tobytes():
+            # bit for bit: NaN equal to NaN of the same bits, -0.0 unlike 0.0
+            u2, v2 = (np.ascontiguousarray(z.reshape(z.shape[0], -1)) for z in (x, y))
+            bits = (u2.view(np.uint8) != v2.view(np.uint8)).reshape(*u2.shape, -1)
+            row, col = np.argwhere(bits.any(axis=-1))[0]
+            where = f"{name}[{col + 1}]" if x.ndim > 1 else name
+            return (f"{where} differs first at row {row} (t = {a.t[row]:.6g} s): "
+                    f"{u2[row, col].item()!r} against {v2[row, col].item()!r}")
     return None
 
 
@@ -298,7 +308,9 @@ def system_runs_step(ssp: str | Path, system_fmu: str | Path, outs: dict, metric
     recording gives, bit for bit). The system FMU steps its components in the .ssp's
     connection order, so its series equal ssp.mcap's: that is checked, and written to
     `same` instead of a second recording of the same series (`fxsmc system run` of the
-    system FMU records it)."""
+    system FMU records it). When they differ, the step raises RuntimeError with the first
+    difference (also in the log) before writing any output: the job fails, rather than
+    leave a statement of a difference among its results, and a rerun redoes it."""
     import time
 
     from cosim.loop import write_run
@@ -314,21 +326,25 @@ def system_runs_step(ssp: str | Path, system_fmu: str | Path, outs: dict, metric
         meta = system_metadata(path) or {}
         t0 = time.perf_counter()
         run = run_system(path, schedule=schedule)
-        result = run_result(run, Scenario.from_dict(meta["scenario"]), int(meta["n_dof"]))
+        results[via] = run_result(run, Scenario.from_dict(meta["scenario"]), int(meta["n_dof"]))
+        append_log(log, f"{via}: {path.name} under fmpy, schedule {schedule}: "
+                        f"{results[via].status}, {run.t.shape[0]} rows in "
+                        f"{time.perf_counter() - t0:.2f} s")
+    diff = same_series(results["fmu"], results["ssp"])
+    if diff is not None:
+        message = (f"{system_fmu} under fmpy.simulate_fmu and {ssp} in its connection order "
+                   f"differ, which the system FMU's container must not: {diff} (nothing "
+                   f"written; `fxsmc system run` records each)")
+        append_log(log, f"FAILED: {message}")
+        raise RuntimeError(message)
+    for via, result in results.items():
         if via in outs:
             write_run(result, outs[via], encoding=encoding)
+            append_log(log, f"{via} -> {outs[via]}")
         write_result_metrics(result, metrics[via], log)
-        append_log(log, f"{via}: {path.name} under fmpy, schedule {schedule}: "
-                        f"{result.status}, {run.t.shape[0]} rows in "
-                        f"{time.perf_counter() - t0:.2f} s"
-                        + (f" -> {outs[via]}" if via in outs else ""))
-        results[via] = result
-    diff = same_series(results["fmu"], results["ssp"])
     text = (f"{Path(system_fmu).name} under fmpy.simulate_fmu and {Path(ssp).name} in its "
-            f"connection order: " + ("the same series, bit for bit (status, times and every "
-                                     "recorded signal); the recording is "
-                                     f"{Path(outs['ssp']).name}"
-                                     if diff is None else f"they differ: {diff}"))
+            f"connection order: the same series, bit for bit (status, times and every "
+            f"recorded signal); the recording is {Path(outs['ssp']).name}")
     atomic_write_text(same, text + "\n")
     append_log(log, text)
 

@@ -238,7 +238,8 @@ def test_the_workflows_system_runs_step_keeps_one_recording_of_the_two_equal_ser
     assert same_series(r, replace(r, signals={"q": q.copy()})) is None
     bent = q.copy()
     bent[-1, 0] = np.nextafter(bent[-1, 0], np.inf)  # one ulp of one value
-    assert same_series(r, replace(r, signals={"q": bent})) == "q differs"
+    assert same_series(r, replace(r, signals={"q": bent})).startswith(
+        "q[1] differs first at row")
     assert same_series(r, replace(r, status="diverged")).startswith("status")
 
 
@@ -252,3 +253,47 @@ def test_the_kind_of_a_run_is_the_workflows_name_for_it():
     assert set(system_run.SCHEDULE_OF_KIND) == {"ssp-ordered", "ssp-jacobi", "fmu"}
     assert system_run.SCHEDULE_OF_KIND["ssp-jacobi"].startswith("jacobi")
     assert 'SystemRun("ssp-jacobi"' in inspect.getsource(system_run.run_ssp)
+
+
+def test_the_system_runs_step_fails_when_the_system_fmus_series_differ(
+        tmp_path, parts, monkeypatch):  # noqa: F811
+    """The system FMU's series fed one ulp away from the .ssp's in one value: the job fails
+    with one message naming the case and the difference (where and by how much), says so in
+    its log, and leaves none of its outputs (Snakemake would remove them; outside it nothing
+    half-written): no fmu-vs-ssp.txt stating a difference as a result."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from cosim import system_run
+    from cosim.scenario import Scenario
+    from cosim.system_build import build_system
+    from fxsmc.system_cli import system_runs_step
+
+    sc = Scenario(law="NFTSMC1", params="paper", plant="reference", via="fmu", duration_s=0.1)
+    ssp, fmu = build_system(sc, tmp_path / "sys", **parts)
+    real = system_run.run_result
+    calls = []
+
+    def bent_for_the_fmu(run, scenario, n_dof):
+        result = real(run, scenario, n_dof)
+        calls.append(result)
+        if len(calls) == 3:  # the system FMU's run: one value, one ulp
+            q = result.signals["q"].copy()
+            q[5, 1] = np.nextafter(q[5, 1], np.inf)
+            result = replace(result, signals={**result.signals, "q": q})
+        return result
+
+    monkeypatch.setattr(system_run, "run_result", bent_for_the_fmu)
+    outs = {"ssp": tmp_path / "ssp.mcap", "ssp-jacobi": tmp_path / "ssp-jacobi.mcap"}
+    metrics = {via: tmp_path / f"{via}.metrics.json" for via in ("fmu", "ssp", "ssp-jacobi")}
+    same, log = tmp_path / "fmu-vs-ssp.txt", tmp_path / "log"
+    with pytest.raises(RuntimeError) as err:
+        system_runs_step(ssp, fmu, outs, metrics, same, log)
+    message = str(err.value)
+    assert len(calls) == 3 and len(message.splitlines()) == 1
+    assert f"{fmu.name}" in message and f"{ssp.name}" in message and "differ" in message
+    assert "q[2]" in message and "row 5" in message, message
+    assert message in log.read_text()
+    assert not same.exists()
+    assert not any(p.exists() for p in [*outs.values(), *metrics.values()])

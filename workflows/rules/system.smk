@@ -37,7 +37,8 @@ if SYSTEM_CASES:
 
     # the case's three fmpy runs in one job: the .ssp in its connection order (ssp.mcap) and
     # in Jacobi fashion (ssp-jacobi.mcap), and the system FMU, whose series equal ssp.mcap's
-    # bit for bit: checked and stated in fmu-vs-ssp.txt instead of a second recording
+    # bit for bit: checked and stated in fmu-vs-ssp.txt instead of a second recording (a
+    # difference fails the job, naming its first differing value, and writes nothing)
     # (fxsmc.system_cli.system_runs_step); each run's metrics from memory
     rule system_runs:
         input:
