@@ -57,6 +57,46 @@ def test_the_default_target_builds_and_validates_both_versions_of_every_law(tmp_
     assert "report" in jobs and "all" in jobs
 
 
+def _planned_jobs(out: str) -> list[tuple[str, list[str], list[str]]]:
+    """(rule, inputs, outputs) of every job of a dry run's 'rule X:' blocks."""
+    jobs, rule, inputs = [], None, []
+    for line in out.splitlines():
+        head = line.strip()
+        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
+            rule, inputs = head.split()[1][:-1], []
+        elif rule is not None and head.startswith("input:"):
+            inputs = [p.strip() for p in head[len("input:"):].split(",")]
+        elif rule is not None and head.startswith("output:"):
+            jobs.append((rule, inputs, [p.strip() for p in head[len("output:"):].split(",")]))
+            rule = None
+    return jobs
+
+
+def test_each_simulating_job_waits_for_its_own_laws_fmi2_build_only(tmp_path):
+    """The default DAG (issue 22, item 3): a run batch, a Monte Carlo batch and a system
+    job each take one law's FMU, their own law's FMI 2.0 one and its validation, never
+    another law's or an FMI 3.0 one; so every law's runs start as soon as its own FMU is
+    validated, and the FMI 3.0 builds are on no run's path (the system runs take the
+    system's files, built from the law's FMI 2.0 FMU)."""
+    path = REPO / "workflows" / "config.yaml"
+    res = load_config(path)["results"]
+    r = _smk(tmp_path, path, "-n")
+    assert r.returncode == 0, r.stderr
+    checked = set()
+    for rule, inputs, outputs in _planned_jobs(r.stdout + r.stderr):
+        top = outputs[0].removeprefix(f"{res}/").split("/")
+        if top[0] not in ("runs", "monte_carlo", "system") or rule == "system_table":
+            continue
+        law = top[1]
+        fmus = sorted(p for p in inputs if p.startswith(f"{res}/fmus/"))
+        own = [f"{res}/fmus/{law}.fmu", f"{res}/fmus/{law}.validation.txt"]
+        assert fmus == ([] if rule == "system_runs" else own), (rule, outputs[0], fmus)
+        checked.add(rule if not rule.startswith("simulate_") else f"simulate: {law}")
+    laws = {r.law for r in expand(load_config(path)).values()}
+    assert checked == {"monte_carlo_batch", "system_build", "system_master", "system_runs",
+                       *(f"simulate: {law}" for law in laws)}
+
+
 def test_the_report_needs_every_fmu_validation():
     """The report rule waits for both versions' validations (its provenance lists them)."""
     smk = (REPO / "workflows/rules/report.smk").read_text()

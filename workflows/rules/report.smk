@@ -19,6 +19,10 @@ rule tables:
 
 
 # Figures 3-8: one job per parameter set of the paper case, so that they render in parallel.
+# Priority 2, as the paper case's runs: they and the clip (together the longest jobs after
+# the runs) start as soon as those runs are done, beside the other runs, instead of after
+# every run and sample (they were the last jobs of the default reproduction, the clip alone
+# at the end on one core).
 if set_mcaps("paper"):
 
     rule paper_figures:
@@ -35,6 +39,7 @@ if set_mcaps("paper"):
             mcaps=set_mcaps("paper"),
             outdir=lambda wildcards, output: os.path.dirname(output[0]),
             figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
+        priority: 2
         conda:
             "../envs/fxsmc.yaml"
         log:
@@ -59,6 +64,7 @@ if set_mcaps("equal-gain"):
             mcaps=set_mcaps("equal-gain"),
             outdir=lambda wildcards, output: os.path.dirname(output[0]),
             figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
+        priority: 2
         conda:
             "../envs/fxsmc.yaml"
         log:
@@ -120,7 +126,8 @@ rule report:
         "../scripts/report.py"
 
 
-# A short clip of the paper case (the arms of every registered law, from the recordings' /tf frames).
+# A short clip of the paper case (the arms of every registered law, from the recordings' /tf
+# frames); priority 2 as the figures above.
 if set_mcaps("paper"):
 
     rule paper_clip:
@@ -132,6 +139,7 @@ if set_mcaps("paper"):
         params:
             mcaps=set_mcaps("paper"),
             figures=config.get("figures") or {},  # dpi, clip_s: a change redraws
+        priority: 2
         conda:
             "../envs/fxsmc.yaml"
         log:

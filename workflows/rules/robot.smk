@@ -23,8 +23,10 @@ rule urdf:
         "../scripts/urdf.py"
 
 
-# Priorities: the FMI 2.0 FMUs and their validation first (every run's batch waits for its
-# law's), the FMI 3.0 ones when a core is free (nothing but the report waits for them).
+# Priorities: the FMI 2.0 FMUs and their validation first (every run's batch, sample batch
+# and system job waits for its own law's, none for another law's or an FMI 3.0 one:
+# tests/test_workflow_fmus.py), the FMI 3.0 ones beside the runs (priority 1: nothing but
+# the report waits for them, and at 0 they could fall among the last jobs, just before it).
 rule fmu:
     input:
         urdf=f"{RES}/robot/arm3.urdf",
@@ -48,6 +50,7 @@ rule fmu_fmi3:
         code=lambda wc: code_of("fmu_build") + law_code(wc.law),
     output:
         f"{RES}/fmus/fmi3/{{law}}.fmu",
+    priority: 1
     params:
         fmi_version=3,
     conda:
@@ -79,6 +82,7 @@ rule validate_fmu_fmi3:
         code=code_of("fmu_validate"),
     output:
         f"{RES}/fmus/fmi3/{{law}}.validation.txt",
+    priority: 1
     conda:
         "../envs/fxsmc.yaml"
     log:
