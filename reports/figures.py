@@ -136,13 +136,29 @@ def title(fig, text: str, pset: str | None = None) -> None:
 
 
 def save(fig, stem: str | Path) -> list[Path]:
+    """`<stem>.png` and `<stem>.svg`, atomically; closes `fig`.
+
+    The PNG is matplotlib's `savefig(bbox_inches="tight")`: its layout (constrained, where
+    the figure asks for it) is solved at the PNG's resolution. The SVG then takes that
+    layout and that crop instead of solving both again at its own 72 dpi, which cost
+    about as much as the PNG and gave margins a few points off the PNG's (up to 13 pt in
+    width, Figure 3): the SVG is the PNG's figure, its size the PNG's in inches."""
     stem = Path(stem)
-    out = []
-    for ext in ("png", "svg"):
-        buf = io.BytesIO()
-        meta = {"Date": None} if ext == "svg" else {"Software": None}
-        fig.savefig(buf, format=ext, bbox_inches="tight", metadata=meta)
-        out.append(atomic_write_bytes(stem.with_suffix(f".{ext}"), buf.getvalue()))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight", metadata={"Software": None})
+    out = [atomic_write_bytes(stem.with_suffix(".png"), buf.getvalue())]
+    dpi = plt.rcParams["savefig.dpi"]
+    dpi, shown = (fig.dpi if dpi == "figure" else dpi), fig.dpi
+    fig.dpi = dpi  # the PNG's crop, measured as the PNG measured it
+    try:
+        crop = fig.get_tightbbox(fig.canvas.get_renderer()).padded(
+            plt.rcParams["savefig.pad_inches"])
+    finally:
+        fig.dpi = shown
+    fig.set_layout_engine("none")  # the axes stay where the PNG's solve put them
+    buf = io.BytesIO()
+    fig.savefig(buf, format="svg", bbox_inches=crop, metadata={"Date": None})
+    out.append(atomic_write_bytes(stem.with_suffix(".svg"), buf.getvalue()))
     plt.close(fig)
     return out
 

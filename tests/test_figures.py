@@ -277,3 +277,47 @@ def test_a_short_run_zooms_into_its_own_end(drawn):
     zoom = drawn[0].axes[1]
     assert all(len(ln.get_xdata()) > 50 for ln in zoom.get_lines())
     assert "zoom 2.4-2.5 s" in zoom.get_title()
+
+
+def _svg_size_pt(path) -> tuple[float, float]:
+    import re
+
+    head = path.read_text()[:2000]
+    w, h = re.search(r'<svg[^>]*width="([\d.]+)pt" height="([\d.]+)pt"', head).groups()
+    return float(w), float(h)
+
+
+@pytest.mark.parametrize("draw", ["fig3", "fig6", "fig8", "settle"])
+def test_the_png_is_matplotlibs_and_the_svg_has_its_layout(tmp_path, monkeypatch, draw):
+    """save(): the PNG byte for byte what savefig(bbox_inches="tight") writes of the same
+    figure; the SVG the PNG's figure, laid out and cropped once: its size in points is the
+    PNG's in pixels x 72 / dpi (within a pixel's rounding), which the SVG's own layout at
+    72 dpi missed by up to 13 pt."""
+    import io
+
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from reports import observer_figures as OF
+
+    # OF bound save at import, which may have been under another test's `drawn`
+    monkeypatch.setattr(OF, "save", F.save)
+    obs = _observer_frames()[0]
+    figure = {"fig3": lambda stem: OF.fig3_velocity(obs, stem),
+              "fig6": lambda stem: F.fig6_cartesian_errors(RUNS, stem),
+              "fig8": lambda stem: F.fig8_torques(RUNS, stem),
+              "settle": lambda stem: SF.settle_vs_initial_error(_ic_table(), stem)}[draw]
+    png, svg = figure(tmp_path / draw)
+    kept = []
+    for module in (F, OF, SF):
+        monkeypatch.setattr(module, "save", lambda fig, stem: kept.append(fig) or [])
+    figure(tmp_path / "again")
+    buf = io.BytesIO()
+    kept[0].savefig(buf, format="png", bbox_inches="tight", metadata={"Software": None})
+    plt.close(kept[0])
+    assert png.read_bytes() == buf.getvalue()
+    with Image.open(png) as im:
+        w_px, h_px = im.size
+    w_pt, h_pt = _svg_size_pt(svg)
+    px = 72 / plt.rcParams["savefig.dpi"]
+    assert abs(w_pt - w_px * px) <= px and abs(h_pt - h_px * px) <= px, (w_pt, w_px * px)
