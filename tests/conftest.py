@@ -11,6 +11,7 @@ import pytest
 from plant.robot import TABLE2_ARM, generic_arm
 from plant.trajectory import PAPER_INITIAL_STATE_RAD as PAPER_Q0  # noqa: F401  (for the tests)
 from plant.urdf import write_urdf, write_urdf_file
+from tests.file_modes import UMASK
 
 # A shell without job control starts background commands with SIGINT ignored, and children
 # inherit an ignored signal: the tests that interrupt a run with SIGINT would then see it
@@ -80,3 +81,13 @@ def run_cache(tmp_path_factory):
         Path(given).mkdir(parents=True, exist_ok=True)
         return Path(given)
     return _shared_cache(tmp_path_factory, "run_cache")
+
+
+@pytest.fixture
+def umask():
+    """The process's umask set to tests/file_modes.py's UMASK for one test, then restored."""
+    old = os.umask(UMASK)
+    try:
+        yield UMASK
+    finally:
+        os.umask(old)

@@ -8,7 +8,6 @@ and from a hard-coded 0644.
 from __future__ import annotations
 
 import os
-import stat
 from pathlib import Path
 
 import pytest
@@ -16,31 +15,8 @@ import pytest
 import filerules as files
 from plant.robot import TABLE2_ARM
 from plant.urdf import write_urdf, write_urdf_file
-
-UMASK = 0o027
-
-
-@pytest.fixture
-def umask():
-    old = os.umask(UMASK)
-    try:
-        yield UMASK
-    finally:
-        os.umask(old)
-
-
-def _mode(path: Path) -> int:
-    return stat.S_IMODE(path.stat().st_mode)
-
-
-def _plain_mode(directory: Path, executable: bool = False) -> int:
-    """The mode open() gives a new file here under the current umask (and, for an
-    executable, what a linker gives: 0o777 filtered)."""
-    probe = directory / "probe.txt"
-    probe.write_text("x")
-    mode = _mode(probe)
-    probe.unlink()
-    return (mode | 0o111) & ~UMASK if executable else mode
+from tests.file_modes import mode as _mode
+from tests.file_modes import plain_mode as _plain_mode
 
 
 def test_plain_open_gives_what_the_umask_says(tmp_path, umask):

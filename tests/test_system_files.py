@@ -2,8 +2,8 @@
 `fxsmc system build` writes the .ssp and the system FMU like every other output
 (reproducible bytes, the umask's mode, both files or neither).
 
-Modes are compared with what a plain open() gives under the same umask (0o027, as in
-tests/test_files.py: neither mkstemp's 0600 nor a hard-coded 0644).
+Modes are compared with what a plain open() gives under the same umask (tests/file_modes.py:
+0o027, neither mkstemp's 0600 nor a hard-coded 0644).
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ from cosim.system_build import build_system
 from fmus.system.archive import ZIP_DATE
 from fmus.system.model import SystemSpecError
 from fmus.system.ssp import SSD, check_ssp, read_ssp
+from tests.file_modes import plain_mode
 from tests.test_system import built, law_fmus  # noqa: F401 - the fixtures
 from tests.test_system_cli import _run
 from tests.test_system_loop import parts  # noqa: F401 - the fixture
 
-UMASK = 0o027
 SHORT = dict(law="FxNTSMC", params="paper", plant="reference", via="fmu", duration_s=0.05)
 
 
@@ -121,15 +121,6 @@ def test_the_cli_refuses_a_crafted_ssp_with_exit_2_and_one_line(built, tmp_path,
 
 # -- the files of a build --------------------------------------------------------------------
 
-@pytest.fixture
-def umask():
-    old = os.umask(UMASK)
-    try:
-        yield UMASK
-    finally:
-        os.umask(old)
-
-
 def _guid(fmu: Path) -> str:
     from fmpy import read_model_description
 
@@ -163,9 +154,7 @@ def test_two_builds_give_the_same_bytes_and_the_guid_follows_the_content(tmp_pat
 
 
 def test_the_system_files_follow_the_umask(tmp_path, umask, parts):  # noqa: F811
-    probe = tmp_path / "probe.txt"
-    probe.write_text("x")
-    plain = stat.S_IMODE(probe.stat().st_mode)
+    plain = plain_mode(tmp_path)
     assert plain == 0o640
     for path in build_system(Scenario(**SHORT), tmp_path / "out", **parts):
         assert stat.S_IMODE(path.stat().st_mode) == plain, path.name
