@@ -70,6 +70,15 @@ def _fmu_cache(tmp_path_factory):
     yield from _private_dir("FXSMC_FMU_CACHE", _shared_cache(tmp_path_factory, "fmu_cache"))
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _dry_runs(tmp_path_factory):
+    """The session's Snakemake dry runs (tests/workflow_plan.py), one directory for every
+    worker: a dry run several tests make is planned once."""
+    from tests.workflow_plan import CACHE_ENV
+
+    yield from _private_dir(CACHE_ENV, _shared_cache(tmp_path_factory, "dry_runs"))
+
+
 @pytest.fixture(scope="session")
 def run_cache(tmp_path_factory):
     """The session's closed-loop runs (tests/run_cache.py), one directory for every worker;

@@ -6,24 +6,23 @@ axis)."""
 from __future__ import annotations
 
 import json
-import os
-import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
 import yaml
 
+from tests.workflow_plan import planned_recordings, snakemake
+
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _smk(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--directory", str(cwd), *args]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
+    """Snakemake on the checkout's Snakefile in `cwd` (a dry run: once per session,
+    tests/workflow_plan.py)."""
+    return snakemake(["--snakefile", str(REPO / "Snakefile"), "--directory", str(cwd), *args],
+                     cwd=cwd)
 
 
 def _counts(out: str) -> dict[str, int]:
@@ -38,14 +37,7 @@ def _counts(out: str) -> dict[str, int]:
 
 def _planned_recordings(dry_run: str) -> int:
     """The run.mcap files among the outputs of the planned batch jobs (rules simulate_*)."""
-    rule, n = None, 0
-    for line in dry_run.splitlines():
-        m = re.match(r"^(?:local)?rule (\S+):", line)
-        if m:
-            rule = m.group(1)
-        elif rule and rule.startswith("simulate_") and line.strip().startswith("output:"):
-            n += line.count("/run.mcap")
-    return n
+    return len(planned_recordings(dry_run))
 
 
 def test_the_default_sweep_plans_the_study_before_the_report(tmp_path):

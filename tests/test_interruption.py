@@ -45,6 +45,7 @@ import yaml
 from mcap.reader import make_reader
 
 from cosim.recording import RUN_RECORD, RecordingError, read_metadata, read_run
+from tests.workflow_plan import jobs as announced_jobs
 
 # Every test here interrupts and resumes real workflows (~8 min in all): out of the default
 # suite, run by .ci/run.
@@ -172,28 +173,19 @@ class Jobs:
         return {o for j, (_, outs) in self.rules.items() if j not in self.finished for o in outs}
 
 
-_RULE_RE = re.compile(r"(?:local)?rule (\w+):")
 _FINISHED_RE = re.compile(r"Finished jobid: (\d+) \(Rule: (\w+)\)")
 
 
 def _jobs(text: str) -> Jobs:
-    """Parse the job blocks (``rule simulate:`` / ``    output: ...`` / ``    jobid: 4``) and
-    the ``Finished jobid: 4 (Rule: simulate)`` lines. Snakemake prints "Finished" only after
-    it has recorded the job's metadata, so a finished job here is a registered one."""
+    """The job blocks (``rule simulate:`` / ``    output: ...`` / ``    jobid: 4``, parsed
+    by tests/workflow_plan.py) and the ``Finished jobid: 4 (Rule: simulate)`` lines.
+    Snakemake prints "Finished" only after it has recorded the job's metadata, so a
+    finished job here is a registered one."""
     jobs = Jobs()
-    rule, outputs = None, []
+    for job in announced_jobs(text):
+        if job.jobid is not None:
+            jobs.rules[job.jobid] = (job.rule, list(job.outputs))
     for line in text.splitlines():
-        if m := _RULE_RE.fullmatch(line):
-            rule, outputs = m.group(1), []
-            continue
-        if rule is not None and line.startswith("    "):
-            key, _, value = line.strip().partition(": ")
-            if key == "output":
-                outputs = [v.strip() for v in value.split(",")]
-            elif key == "jobid":
-                jobs.rules[int(value)] = (rule, outputs)
-            continue
-        rule = None
         if m := _FINISHED_RE.fullmatch(line.strip()):
             jobs.finished.add(int(m.group(1)))
     return jobs

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.workflow_plan import planned_outputs
+
 REPO = Path(__file__).resolve().parents[1]
 CLI = "from fxsmc.cli import main; raise SystemExit(main())"
 
@@ -201,7 +203,7 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     # (an edit of the text: Snakemake takes a newer file with the recorded checksum as unchanged)
     law_file = site / "toy_pd_law.py"
     law_file.write_text(law_file.read_text() + "# tuned\n")
-    plan = _planned_outputs(snakemake(dry).stdout)
+    plan = planned_outputs(snakemake(dry).stdout)
     assert {"fmu", "fmu_fmi3"} <= set(plan), plan
     assert sorted(o for o in plan["fmu"] + plan["fmu_fmi3"] if o.endswith(".fmu")) == [
         "results/plugin/fmus/ToyPD.fmu", "results/plugin/fmus/fmi3/ToyPD.fmu"]
@@ -211,20 +213,6 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     assert sorted(o.split("/")[3] + "/" + o.split("/")[6] for o in runs) == [
         "ToyPD/s0.2", "ToyPD/s0.4"], plan
     assert _tracked_state() == before
-
-
-def _planned_outputs(out: str) -> dict[str, list[str]]:
-    """A dry run's jobs: rule -> every output of its jobs (a job's first output first)."""
-    plan, rule = {}, None
-    for line in out.splitlines():
-        head = line.strip()
-        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
-            rule = head.split()[1][:-1]
-        elif rule and head.startswith("output:"):
-            plan.setdefault(rule, []).extend(
-                o.strip() for o in head[len("output:"):].split(","))
-            rule = None
-    return plan
 
 
 CONTRACT_PROBE = r'''

@@ -3,26 +3,24 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
 from cosim.sweep import SweepError, expand, load_config
+from tests.workflow_plan import snakemake
 
 REPO = Path(__file__).resolve().parents[1]
-SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
 def _smk(*args: str, cwd: Path, config: Path) -> subprocess.CompletedProcess:
-    cmd = [*SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(cwd),
-           *args, "--configfile", str(config)]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
+    """Snakemake on the checkout's Snakefile in `cwd` (a dry run: once per session,
+    tests/workflow_plan.py)."""
+    return snakemake(["--snakefile", str(REPO / "Snakefile"), "--directory", str(cwd), *args,
+                      "--configfile", str(config)], cwd=cwd)
 
 
 def _planned_jobs(out: str) -> dict[str, int]:

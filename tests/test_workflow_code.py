@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.workflow_plan import jobs
+
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
@@ -85,22 +87,9 @@ def _smk(copy: Path, *args: str, env: dict | None = None) -> subprocess.Complete
     return subprocess.run(cmd, capture_output=True, text=True, cwd=copy, env=env)
 
 
-def planned_jobs(out: str) -> set[tuple[str, str]]:
-    """The jobs of a dry run: (rule, its outputs) for each 'rule X:' block."""
-    jobs, rule = set(), None
-    for line in out.splitlines():
-        head = line.strip()
-        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
-            if rule is not None:
-                jobs.add((rule, ""))  # a job without outputs (`all`)
-            rule = head.split()[1][:-1]
-        elif rule is not None and head.startswith("output:"):
-            jobs.add((rule, head[len("output:"):].strip()))
-            rule = None
-        elif rule is not None and head.startswith(("jobid:", "reason:")):
-            jobs.add((rule, ""))
-            rule = None
-    return jobs
+def planned_jobs(out: str) -> set[tuple[str, tuple[str, ...]]]:
+    """The jobs of a dry run: (rule, its outputs) for each job block (`all`: no outputs)."""
+    return {(job.rule, job.outputs) for job in jobs(out)}
 
 
 @pytest.fixture(scope="module")

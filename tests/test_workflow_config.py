@@ -4,15 +4,14 @@ config ends in one line per problem naming the config and the key, with no trace
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
 from cosim.sweep import SweepError, deep_merge, expand, load_config, typed, workflow_config
+from tests.workflow_plan import snakemake
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT = REPO / "workflows/config.yaml"
@@ -22,10 +21,10 @@ SCHEMA = yaml.safe_load(SCHEMA_PATH.read_text())
 
 
 def _smk(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--directory", str(cwd), "-n", *args]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
+    """A dry run of the checkout's Snakefile in `cwd` (once per session,
+    tests/workflow_plan.py)."""
+    return snakemake(["--snakefile", str(REPO / "Snakefile"), "--directory", str(cwd), "-n",
+                      *args], cwd=cwd)
 
 
 PROFILE_NOTICE = "Using workflow specific profile"  # Snakemake's line for profiles/default

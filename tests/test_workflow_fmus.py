@@ -4,9 +4,7 @@ the default target (issue 11, item 5)."""
 
 from __future__ import annotations
 
-import os
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -14,30 +12,21 @@ import pytest
 from lxml import etree
 
 from cosim.sweep import expand, load_config
+from tests.workflow_plan import planned_outputs, snakemake
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def _smk(cwd: Path, config: Path, *args: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--directory", str(cwd), *args, "--configfile", str(config)]
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd,
-                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+    """Snakemake on the checkout's Snakefile in `cwd` (a dry run: once per session,
+    tests/workflow_plan.py)."""
+    return snakemake(["--snakefile", str(REPO / "Snakefile"), "--directory", str(cwd), *args,
+                      "--configfile", str(config)], cwd=cwd)
 
 
 def _planned_outputs(out: str) -> dict[str, set[str]]:
-    """rule -> its jobs' outputs, from a dry run's 'rule X:' blocks."""
-    jobs: dict[str, set[str]] = {}
-    rule = None
-    for line in out.splitlines():
-        head = line.strip()
-        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
-            rule = head.split()[1][:-1]
-            jobs.setdefault(rule, set())
-        elif rule is not None and head.startswith("output:"):
-            jobs[rule] |= {p.strip() for p in head[len("output:"):].split(",")}
-            rule = None
-    return jobs
+    """rule -> its jobs' outputs, from a dry run's job blocks."""
+    return {rule: set(outs) for rule, outs in planned_outputs(out).items()}
 
 
 @pytest.mark.parametrize("config", ["smoke.yaml", "config.yaml"])
