@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import pytest
 import yaml
 
 import fxsmc.bench as bench
 import fxsmc.bench_sweep as bench_sweep
+from tests.workflow_plan import snakemake
 
 ISSUE_KEYS = {"floor_s", "run_fmu_s", "run_fmu_norec_s", "metrics_s", "sweep_1core_s",
               "sweep_2core_s", "results_mb", "peak_rss_mb"}
@@ -109,9 +108,8 @@ def test_the_progress_patterns_match_the_pinned_snakemakes_output(tmp_path):
         'rule single:\n    output: "results/runs/c/metrics.json"\n    shell: "touch {output}"\n'
         'rule gather:\n    input: rules.batch.output, rules.single.output\n'
         '    output: "done.txt"\n    shell: "cat {input} > {output}"\n')
-    r = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "1", "--quiet", "rules",
-                        "--directory", str(tmp_path), "--snakefile",
-                        str(tmp_path / "Snakefile")], capture_output=True, text=True)
+    r = snakemake(["--cores", "1", "--quiet", "rules", "--directory", str(tmp_path),
+                   "--snakefile", str(tmp_path / "Snakefile")], cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert bench_sweep._runs_done(tmp_path / "results") == 3
     jobs = [bench_sweep._JOBS_DONE.match(ln) for ln in r.stderr.splitlines()]
@@ -145,10 +143,9 @@ def _planned_run_files(cfg: dict, tmp_path) -> set[str]:
 
     cfgfile = tmp_path / "cfg.yaml"
     cfgfile.write_text(yaml.safe_dump(cfg))
-    r = subprocess.run([sys.executable, "-m", "snakemake", "-n", "--forceall", "--cores", "1",
-                        "--snakefile", str(bench_sweep.REPO / "Snakefile"), "--directory",
-                        str(tmp_path), "--configfile", str(cfgfile)],
-                       capture_output=True, text=True)
+    r = snakemake(["-n", "--forceall", "--cores", "1", "--snakefile",
+                   str(bench_sweep.REPO / "Snakefile"), "--directory", str(tmp_path),
+                   "--configfile", str(cfgfile)], cwd=tmp_path)
     assert r.returncode == 0, r.stderr[-2000:]
     return set(re.findall(r"[^\s,]+/run\.mcap", r.stdout))
 

@@ -10,7 +10,6 @@ an FMU that answers fmi2Discard mid-run must be taken the same way.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -19,6 +18,7 @@ import pytest
 import yaml
 
 from cosim.recording import read_metadata, read_run
+from tests.workflow_plan import snakemake
 
 REPO = Path(__file__).resolve().parents[1]
 BLOW_UP = ("--q0", "1e130,0,0", "--duration", "0.01", "--plant", "reference")
@@ -110,11 +110,9 @@ def test_workflow_lists_a_blown_up_fmu_run_as_failed(tmp_path):
                                      "ics": ["blowup"], "scales": [0.2]}}
     path = tmp_path / "blowup.yaml"
     path.write_text(yaml.safe_dump(cfg))
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--directory", str(tmp_path), "--cores", "1", "results/tables/table4.csv",
-           "--configfile", str(path)]
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path,
-                       env=dict(os.environ, PYTHONPATH=str(REPO)))
+    r = snakemake(["--snakefile", str(REPO / "Snakefile"), "--directory", str(tmp_path),
+                   "--cores", "1", "results/tables/table4.csv", "--configfile", str(path)],
+                  cwd=tmp_path)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     run = tmp_path / "results/runs/FxNTSMC/paper/blowup/s0.2"
     assert _status(run / "run.mcap")["status"] == "diverged"

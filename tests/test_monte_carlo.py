@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -36,6 +34,7 @@ from plant.perturbation import (
 )
 from plant.robot import TABLE2_ARM
 from plant.urdf import write_urdf
+from tests.workflow_plan import snakemake
 
 REPO = Path(__file__).resolve().parents[1]
 SCHEMA = REPO / "workflows/config.schema.yaml"
@@ -248,11 +247,10 @@ def test_the_default_config_has_the_study_and_it_expands():
 
 # ---------------------------------------------------------------------------- the workflow
 def _smk(workdir: Path, configfile: Path, *args: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"),
-           "--directory", str(workdir), "--configfile", str(configfile), *args]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=workdir, env=env,
-                          timeout=900)
+    """Snakemake on the checkout's Snakefile (tests/workflow_plan.py: forked, a dry run once
+    per session)."""
+    return snakemake(["--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
+                      "--configfile", str(configfile), *args], cwd=workdir, timeout=900)
 
 
 def _write_config(path: Path, samples: int) -> Path:

@@ -6,16 +6,15 @@ Without mc_sample_files() the file defines no rule and the report needs nothing.
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 
 from reports.monte_carlo import FIGURE_NAMES
 from tests import mc_samples as S
+from tests.workflow_plan import snakemake
 
 REPO = Path(__file__).resolve().parents[1]
 RULES = REPO / "workflows/rules/monte_carlo_report.smk"
@@ -52,10 +51,10 @@ rule all:
 
 
 def _smk(cwd: Path, *args: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "snakemake", "--snakefile", str(cwd / "Snakefile"),
-           "--directory", str(cwd), "--cores", "1", *args]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env)
+    """Snakemake on this directory's Snakefile (tests/workflow_plan.py: forked, a dry run
+    once per session)."""
+    return snakemake(["--snakefile", str(cwd / "Snakefile"), "--directory", str(cwd),
+                      "--cores", "1", *args], cwd=cwd)
 
 
 def test_the_rules_make_the_table_summary_and_figures(tmp_path):

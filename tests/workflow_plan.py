@@ -186,16 +186,18 @@ def dry_run_key(args: Sequence[str], cwd: Path, env: dict[str, str]) -> str | No
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def _run(args: Sequence[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
+def _run(args: Sequence[str], cwd: Path, env: dict[str, str], timeout: float | None = None
+         ) -> subprocess.CompletedProcess:
     """`python -m snakemake *args`: forked from this process when it can import what that
     command would (PYTHONPATH the checkout), else a new interpreter."""
     if env.get("PYTHONPATH") == str(REPO) and hasattr(os, "fork"):
-        return _forked(list(args), cwd, env)
+        return _forked(list(args), cwd, env, timeout)
     return subprocess.run([sys.executable, "-m", "snakemake", *args], capture_output=True,
-                          text=True, cwd=cwd, env=env)
+                          text=True, cwd=cwd, env=env, timeout=timeout)
 
 
-def _forked(args: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
+def _forked(args: list[str], cwd: Path, env: dict[str, str], timeout: float | None = None
+            ) -> subprocess.CompletedProcess:
     """Snakemake's command line (`snakemake.cli.main`) in a child forked from this process,
     with `cwd`, `env`, no stdin and its stdout and stderr in files: what `python -m
     snakemake` does, without importing Snakemake again (about 1 s of CPU each time). The
@@ -244,27 +246,48 @@ def _forked(args: list[str], cwd: Path, env: dict[str, str]) -> subprocess.Compl
                     sys.stdout.flush(), sys.stderr.flush()
                 finally:
                     os._exit(code)
-        _, status = os.waitpid(pid, 0)
+        status = _wait(pid, timeout, args)
         out.seek(0), err.seek(0)
         return subprocess.CompletedProcess([sys.executable, "-m", "snakemake", *args],
                                            os.waitstatus_to_exitcode(status),
                                            out.read().decode(), err.read().decode())
 
 
-def snakemake(args: Iterable[str], cwd: Path, env: dict[str, str] | None = None
-              ) -> subprocess.CompletedProcess:
+def _wait(pid: int, timeout: float | None, args: list[str]) -> int:
+    """The child's wait status; past `timeout` seconds it is killed (TimeoutExpired)."""
+    if timeout is None:
+        return os.waitpid(pid, 0)[1]
+    import signal
+    import time
+
+    end = time.monotonic() + timeout
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return status
+        if time.monotonic() > end:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            raise subprocess.TimeoutExpired(["snakemake", *args], timeout)
+        time.sleep(0.05)
+
+
+def snakemake(args: Iterable[str], cwd: Path, env: dict[str, str] | None = None,
+              timeout: float | None = None) -> subprocess.CompletedProcess:
     """`python -m snakemake *args` in `cwd` (env: os.environ with PYTHONPATH = the checkout
     unless given); a dry run in a fresh directory comes from the session's cache when
-    $FXSMC_TEST_DRY_RUNS names one (its stdout and stderr with `cwd` put back in)."""
+    $FXSMC_TEST_DRY_RUNS names one (its stdout and stderr with `cwd` put back in).
+    Forked from this process (`_forked`), Snakemake sees the modules as they are here: call
+    it with nothing of the project monkeypatched."""
     args, cwd = [str(a) for a in args], Path(cwd)
     env = dict(os.environ, PYTHONPATH=str(REPO)) if env is None else env
     cache = os.environ.get(CACHE_ENV)
     key = dry_run_key(args, cwd, env) if cache else None
     if key is None:
-        return _run(args, cwd, env)
+        return _run(args, cwd, env, timeout)
 
     def build(path: Path) -> None:
-        r = _run(args, cwd, env)
+        r = _run(args, cwd, env, timeout)
         fields = [r.returncode, r.stdout.replace(str(cwd), CWD_TOKEN),
                   r.stderr.replace(str(cwd), CWD_TOKEN)]
         atomic_write_bytes(path, pickle.dumps(fields))
