@@ -17,15 +17,13 @@ from __future__ import annotations
 import importlib.util
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from tests.workflow_plan import jobs
+from tests.workflow_plan import jobs, snakemake
 
 REPO = Path(__file__).resolve().parents[1]
-SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 # Installed into each job's interpreter (PYTHONPATH): at exit, the project files the job
 # imported (sys.modules) or opened (audit hook), one per line, in $FXSMC_TRACE_DIR.
@@ -82,9 +80,10 @@ def _copy_repo(dest: Path) -> None:
 
 
 def _smk(copy: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    cmd = [*SNAKEMAKE, "--configfile", "workflows/smoke.yaml", *args]
+    """Snakemake in the copy, importing the copy's code (tests/workflow_plan.py: forked when
+    no sitecustomize is on the path)."""
     env = env or dict(os.environ, PYTHONPATH=str(copy))
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=copy, env=env)
+    return snakemake(["--configfile", "workflows/smoke.yaml", *args], cwd=copy, env=env)
 
 
 def planned_jobs(out: str) -> set[tuple[str, tuple[str, ...]]]:

@@ -132,3 +132,34 @@ def test_the_key_follows_every_file_of_the_workflow(tmp_path):
         assert wp.workflow_key(copy) == key, rel
     (copy / "workflows/rules/new.smk").write_text("rule new:\n    output: 'x'\n")
     assert wp.workflow_key(copy) not in seen
+
+
+@pytest.mark.parametrize("shadow", [False, True])
+def test_a_forked_snakemake_imports_what_a_new_interpreter_would(tmp_path, shadow):
+    """Forked from the test's process (which imported the checkout's packages), Snakemake's
+    Snakefile imports the project from PYTHONPATH as `python -m snakemake` does: the
+    checkout's `filerules`, or a copy's when the copy is on PYTHONPATH; a sitecustomize on
+    the path means a new interpreter."""
+    import filerules
+
+    site = tmp_path / "site"
+    (site / "filerules").mkdir(parents=True)
+    (site / "filerules/__init__.py").write_text("WHO = 'the copy'\n")
+    (tmp_path / "Snakefile").write_text(
+        "import filerules\nprint('IMPORTED', filerules.__file__, getattr(filerules, 'WHO', "
+        "'the checkout'))\nrule all:\n    output: 'x'\n    shell: 'touch {output}'\n")
+    env = dict(os.environ, PYTHONPATH=str(site) if shadow else str(REPO))
+    args = ["--snakefile", str(tmp_path / "Snakefile"), "--directory", str(tmp_path), "-n"]
+    assert wp._can_fork(env)
+    forked = wp._run(args, tmp_path, env)
+    new = subprocess.run([sys.executable, "-m", "snakemake", *args], capture_output=True,
+                         text=True, cwd=tmp_path, env=env)
+    line = [ln for ln in forked.stdout.splitlines() if ln.startswith("IMPORTED")]
+    assert line == [ln for ln in new.stdout.splitlines() if ln.startswith("IMPORTED")]
+    who = "the copy" if shadow else "the checkout"
+    where = site / "filerules/__init__.py" if shadow else Path(filerules.__file__)
+    assert line == [f"IMPORTED {where} {who}"]
+    assert forked.returncode == new.returncode == 0
+    assert filerules.__file__ == str(REPO / "filerules/__init__.py")  # this process: unchanged
+    (site / "sitecustomize.py").write_text("")
+    assert not wp._can_fork(dict(env, PYTHONPATH=str(site)))

@@ -189,11 +189,45 @@ def dry_run_key(args: Sequence[str], cwd: Path, env: dict[str, str]) -> str | No
 def _run(args: Sequence[str], cwd: Path, env: dict[str, str], timeout: float | None = None
          ) -> subprocess.CompletedProcess:
     """`python -m snakemake *args`: forked from this process when it can import what that
-    command would (PYTHONPATH the checkout), else a new interpreter."""
-    if env.get("PYTHONPATH") == str(REPO) and hasattr(os, "fork"):
+    command would (`_can_fork`), else a new interpreter."""
+    if _can_fork(env):
         return _forked(list(args), cwd, env, timeout)
     return subprocess.run([sys.executable, "-m", "snakemake", *args], capture_output=True,
                           text=True, cwd=cwd, env=env, timeout=timeout)
+
+
+def _python_path(env: dict[str, str]) -> list[str]:
+    return [e for e in env.get("PYTHONPATH", "").split(os.pathsep) if e]
+
+
+def _can_fork(env: dict[str, str]) -> bool:
+    """Whether a child forked from here can be what a new interpreter with `env` is: its
+    PYTHONPATH names directories (the checkout, or a copy of it that `_import_from` puts
+    first) and none holds a sitecustomize or usercustomize, which only a new interpreter
+    runs at its start."""
+    entries = _python_path(env)
+    return hasattr(os, "fork") and bool(entries) and all(
+        Path(e).is_dir() and not (Path(e) / "sitecustomize.py").exists()
+        and not (Path(e) / "usercustomize.py").exists() for e in entries)
+
+
+def _import_from(entries: list[str]) -> None:
+    """In a forked child: import the project from `entries` (e.g. an edited copy of the
+    checkout) as a new interpreter with PYTHONPATH=`entries` would: they go first on
+    sys.path, and the modules this process imported from the checkout or from them are
+    forgotten (the installed libraries stay, as they are the same files)."""
+    import importlib
+
+    roots = [REPO.resolve(), *(Path(e).resolve() for e in entries)]
+    installed = Path(sys.prefix).resolve()  # a virtual environment may lie in the checkout
+    for name, module in list(sys.modules.items()):
+        file = getattr(module, "__file__", None)
+        path = Path(file).resolve() if file else None
+        if path and not path.is_relative_to(installed) and any(
+                path.is_relative_to(r) for r in roots):
+            del sys.modules[name]
+    sys.path[:0] = entries
+    importlib.invalidate_caches()
 
 
 def _forked(args: list[str], cwd: Path, env: dict[str, str], timeout: float | None = None
@@ -226,6 +260,8 @@ def _forked(args: list[str], cwd: Path, env: dict[str, str], timeout: float | No
                 os.chdir(cwd)
                 os.environ.clear()
                 os.environ.update(env)
+                if _python_path(env) != [str(REPO)]:
+                    _import_from(_python_path(env))
                 sys.argv = [main_file, *args]
                 try:
                     snakemake.cli.main(args)
