@@ -17,13 +17,13 @@ from __future__ import annotations
 import importlib.util
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from tests.workflow_plan import jobs, snakemake
+
 REPO = Path(__file__).resolve().parents[1]
-SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 # Installed into each job's interpreter (PYTHONPATH): at exit, the project files the job
 # imported (sys.modules) or opened (audit hook), one per line, in $FXSMC_TRACE_DIR.
@@ -80,27 +80,15 @@ def _copy_repo(dest: Path) -> None:
 
 
 def _smk(copy: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    cmd = [*SNAKEMAKE, "--configfile", "workflows/smoke.yaml", *args]
+    """Snakemake in the copy, importing the copy's code (tests/workflow_plan.py: forked when
+    no sitecustomize is on the path)."""
     env = env or dict(os.environ, PYTHONPATH=str(copy))
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=copy, env=env)
+    return snakemake(["--configfile", "workflows/smoke.yaml", *args], cwd=copy, env=env)
 
 
-def planned_jobs(out: str) -> set[tuple[str, str]]:
-    """The jobs of a dry run: (rule, its outputs) for each 'rule X:' block."""
-    jobs, rule = set(), None
-    for line in out.splitlines():
-        head = line.strip()
-        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
-            if rule is not None:
-                jobs.add((rule, ""))  # a job without outputs (`all`)
-            rule = head.split()[1][:-1]
-        elif rule is not None and head.startswith("output:"):
-            jobs.add((rule, head[len("output:"):].strip()))
-            rule = None
-        elif rule is not None and head.startswith(("jobid:", "reason:")):
-            jobs.add((rule, ""))
-            rule = None
-    return jobs
+def planned_jobs(out: str) -> set[tuple[str, tuple[str, ...]]]:
+    """The jobs of a dry run: (rule, its outputs) for each job block (`all`: no outputs)."""
+    return {(job.rule, job.outputs) for job in jobs(out)}
 
 
 @pytest.fixture(scope="module")
