@@ -6,6 +6,7 @@ axis)."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
