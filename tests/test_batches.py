@@ -211,9 +211,12 @@ def test_snakemake_schedules_only_the_batches_a_change_touches(tmp_path):
     assert len(sims) == 4 and all(len(outs) == 2 for outs in sims.values()), sims
 
 
-def test_the_implementation_studys_effect_runs_are_one_batch_per_law_and_set(tmp_path):
+def test_the_implementation_studys_effect_runs_are_one_batch_per_law_set_and_axis(tmp_path):
     """The default study's 48 effect runs, each in a folder of its own (paper-delay_steps1,
-    ...), in one job per law and set (4), beside the centre's folder batch: not 48 jobs."""
+    ...), in one job per law, set and axis (16 of 3 runs), beside the centre's folder batch:
+    not 48 jobs, and not one job whose runs every axis value touches."""
+    from cosim.sweep import expand, load_config
+
     cmd = [sys.executable, "-m", "snakemake", "-n", "--snakefile", str(REPO / "Snakefile"),
            "--directory", str(tmp_path), "--cores", "2", "--config",
            "only_studies=implementation"]
@@ -223,47 +226,66 @@ def test_the_implementation_studys_effect_runs_are_one_batch_per_law_and_set(tmp
     plan = {rule: outs for rule, outs in _planned(r.stdout).items()
             if rule.startswith("simulate_")}
     cases = ("FxNTSMC_paper", "FxNTSMC_equal_gain", "NFTSMC1_paper", "NFTSMC2_paper")
-    assert set(plan) == {f"simulate_{c}{s}" for c in cases for s in ("", "_effects")}, plan
+    axes = ("step_s", "delay_steps", "noise", "encoder_counts")
+    assert set(plan) == {f"simulate_{c}{s}" for c in cases
+                         for s in ("", *(f"_effects_{a}" for a in axes))}, plan
+    # each batch's runs are the runs of its axis (the sweep's own RunSpec.axes)
+    runs = expand(load_config(REPO / "workflows/config.yaml"))
+    on_axis = {}
+    for run in runs.values():
+        for _, axis, _ in run.axes:
+            if run.run_label != run.scenario.params:  # not the centre
+                on_axis.setdefault((run.law, run.scenario.params, axis), []).append(
+                    str(run.path("results")))
     for case in cases:
-        centre, effects = plan[f"simulate_{case}"], plan[f"simulate_{case}_effects"]
+        centre = plan[f"simulate_{case}"]
         assert len(centre) == 2 and all("/runs/" in o for o in centre), centre
-        mcaps = sorted(o for o in effects if o.endswith("/run.mcap"))
-        # 4 axes x 3 values besides the centre, each at its own path, each with its metrics
-        assert len(mcaps) == 12 and len(effects) == 24, effects
-        assert len({Path(o).parts[-4] for o in mcaps}) == 12  # 12 folders <set>-<effects>
         law, pset = case.split("_", 1)
-        label = pset.replace("_", "-")
-        assert all(Path(o).parts[-5] == law and Path(o).parts[-4].startswith(label + "-")
-                   for o in mcaps), mcaps
+        for axis in axes:
+            effects = plan[f"simulate_{case}_effects_{axis}"]
+            mcaps = sorted(o for o in effects if o.endswith("/run.mcap"))
+            # 3 values besides the centre, each at its own path, each with its metrics
+            assert len(mcaps) == 3 and len(effects) == 6, effects
+            assert mcaps == sorted(on_axis[law, pset.replace("_", "-"), axis]), mcaps
 
 
 @pytest.mark.slow  # three real workflow invocations: run by .ci/run
 def test_snakemake_reruns_only_the_effect_batch_a_change_touches(tmp_path):
-    """An implementation study of two laws: a missing effect run reruns its law's effect
-    batch only; a changed axis value reruns the effect batches, never the centres'."""
+    """An implementation study of two laws on four axes: a missing effect run reruns its
+    law's batch of its axis only; a changed delay value reruns the delay batches only, never
+    the h, noise or encoder batches nor the centres."""
     cfg = {"results": "results",
            "defaults": {"duration_s": 0.05, "via": "python", "plant": "reference"},
            "studies": {"implementation": {
                "laws": ["NFTSMC1", "NFTSMC2"], "params": ["paper"], "ics": ["paper"],
-               "scales": [0.2], "axes": {"delay_steps": [0, 1, 2],
-                                         "encoder_counts": [None, 4096]}}}}
+               "scales": [0.2], "substep_s": 0.0001,
+               "axes": {"step_s": [0.001, 0.002], "delay_steps": [0, 1, 2],
+                        "noise": [[0, 0], [1.0e-5, 1.0e-3]],
+                        "encoder_counts": [None, 4096]}}}}
     plan = _planned(_smk(tmp_path, cfg, "-n", *_targets(cfg)).stdout)
     sims = {k: len(v) for k, v in plan.items() if k.startswith("simulate_")}
-    assert sims == {"simulate_NFTSMC1_paper": 2, "simulate_NFTSMC1_paper_effects": 6,
-                    "simulate_NFTSMC2_paper": 2, "simulate_NFTSMC2_paper_effects": 6}, plan
+    axes = {"step_s": 1, "delay_steps": 2, "noise": 1, "encoder_counts": 1}  # runs besides
+    assert sims == {f"simulate_{law}_paper{s}": 2 * n for law in ("NFTSMC1", "NFTSMC2")
+                    for s, n in (("", 1), *((f"_effects_{a}", k) for a, k in axes.items()))
+                    }, plan
     _smk(tmp_path, cfg, *_targets(cfg))
     runs = sorted(str(p.relative_to(tmp_path)) for p in tmp_path.glob("results/runs/**/run.mcap"))
-    assert len(runs) == 8
-    centres = {r: (tmp_path / r).stat().st_mtime_ns for r in runs if "/paper/paper/" in r}
+    assert len(runs) == 12
     (tmp_path / "results/runs/NFTSMC2/paper-delay_steps2/paper/s0.2/run.mcap").unlink()
     plan = _planned(_smk(tmp_path, cfg, "-n", *_targets(cfg)).stdout)
     assert {k for k in plan if k.startswith("simulate_")} == {
-        "simulate_NFTSMC2_paper_effects"}, plan
-    assert sorted(o for o in plan["simulate_NFTSMC2_paper_effects"]
-                  if o.endswith("run.mcap")) == [r for r in runs if "/NFTSMC2/paper-" in r]
+        "simulate_NFTSMC2_paper_effects_delay_steps"}, plan
+    assert sorted(o for o in plan["simulate_NFTSMC2_paper_effects_delay_steps"]
+                  if o.endswith("run.mcap")) == [r for r in runs if "/NFTSMC2/paper-delay" in r]
+    _smk(tmp_path, cfg, *_targets(cfg))
+    times = {r: (tmp_path / r).stat().st_mtime_ns for r in runs}
     cfg["studies"]["implementation"]["axes"]["delay_steps"] = [0, 1, 5]
     plan = _planned(_smk(tmp_path, cfg, "-n", *_targets(cfg)).stdout)
     assert {k for k in plan if k.startswith("simulate_")} == {
-        "simulate_NFTSMC1_paper_effects", "simulate_NFTSMC2_paper_effects"}, plan
+        "simulate_NFTSMC1_paper_effects_delay_steps",
+        "simulate_NFTSMC2_paper_effects_delay_steps"}, plan
     _smk(tmp_path, cfg, *_targets(cfg))
-    assert {r: (tmp_path / r).stat().st_mtime_ns for r in centres} == centres
+    # every run off the delay axis untouched: the centres, h, noise and encoder runs
+    kept = {r: t for r, t in times.items() if "-delay_steps" not in r}
+    assert len(kept) == 8
+    assert {r: (tmp_path / r).stat().st_mtime_ns for r in kept} == kept

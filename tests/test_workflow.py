@@ -70,13 +70,14 @@ def test_dry_runs(tmp_path, config, n_simulate):
     expected = len(runs)
     assert len(_planned_runs(r.stdout)) == expected == (n_simulate or expected)
     # one batch job per folder results/runs/<law>/<params>/, the one-run folders of the
-    # implementation effects of a law and set together (none holds more than 12 runs)
+    # implementation effects of a law, set and axis together (none holds more than 12 runs)
     from cosim.labels import set_label
 
     def group(key):
         law, label = key.split("/")[:2]
         base = set_label(runs[key].scenario.params, runs[key].scenario.param_overrides)
-        return (law, label) if label == base else (law, base, "effects")
+        axes = tuple(sorted({axis for _, axis, _ in runs[key].axes}))
+        return (law, label) if label == base else (law, base, "effects", axes)
 
     folders = {group(k) for k in runs}
     assert _simulate_jobs(jobs) == len(folders) < expected or expected == len(folders) == 2

@@ -1,6 +1,6 @@
 # The runs' batches (their rules: simulate.smk, which includes this file): which runs
-# share a job (the runs of one folder; the runs with implementation effects of one law and
-# set across their one-run folders), and each batch job's inputs and parameters.
+# share a job (the runs of one folder; the runs with implementation effects of one law, set
+# and axis across their one-run folders), and each batch job's inputs and parameters.
 import re
 
 from cosim.labels import set_label
@@ -12,12 +12,17 @@ def batch_folder(key):
     """The batch group of a run: (law, its folder's label), except for a run with effects
     on (cosim.labels.effects_label: a label that is its set's label followed by '-<effect>
     <value>...', the implementation study's one-run folders paper-delay_steps1, ...), which
-    joins the other effect runs of its law and set: (law, '<set label>-effects')."""
+    joins the other effect runs of its law, set and axis: (law, '<set label>-effects-<axis>')
+    (RunSpec.axes; a run on several axes, a centre with a study's own effects, is
+    '-effects-centre'; one on none, a study's effects without axes, '-effects'), so that a
+    changed value of one axis reruns that axis' runs only."""
     r = RUNS[key]
     law, params = key.split("/")[:2]
     base = set_label(r.scenario.params, r.scenario.param_overrides)
     if params != base and params.startswith(f"{base}-"):
-        return law, f"{base}-effects"
+        axes = sorted({axis for _, axis, _ in r.axes})
+        suffix = "" if not axes else f"-{axes[0]}" if len(axes) == 1 else "-centre"
+        return law, f"{base}-effects{suffix}"
     return law, params
 
 

@@ -8,9 +8,10 @@
 # `batch_runs` of them (config, default 12) in the order of their keys (batches.smk); its
 # rule is simulate_<law>_<params> (and _<k> when a folder holds more). Runs with
 # implementation effects on (cosim/implementation.py: one run per folder <set>-<effects>,
-# e.g. paper-delay_steps1) are batched across those folders, per law and set: rule
-# simulate_<law>_<set>_effects (the default study's 48 runs in 4 jobs, not 48). A changed or
-# missing run reruns its batch only; a run added to (or removed from) a batch of more than
+# e.g. paper-delay_steps1) are batched across those folders, per law, set and axis: rule
+# simulate_<law>_<set>_effects_<axis> (the default study's 48 runs in 16 jobs of 3, not 48;
+# a changed value of one axis reruns that axis' batches, not the other axes' nor the
+# centres: tests/test_batches.py). A changed or missing run reruns its batch only; a run added to (or removed from) a batch of more than
 # `batch_runs` runs shifts the chunks after it, whose runs then rerun too (same files);
 # changing `batch_runs` reruns every batch.
 # And the Monte Carlo samples (workflows/rules/monte_carlo.smk): ten per job, the sampled

@@ -30,8 +30,8 @@ set-resources:
 # validation are one cluster job (per FMI version), and the tables, figures and report
 # (small, and each waiting for the one before) a last one. The runs are batched by the
 # workflow itself (a batch of up to `batch_runs` runs of one law and set is one job, its
-# rule simulate_<law>_<set>, or simulate_<law>_<set>_effects for the runs with implementation
-# effects, its runtime asked for by the rule): each batch one cluster job.
+# rule simulate_<law>_<set>, or simulate_<law>_<set>_effects_<axis> for the runs with
+# implementation effects, its runtime asked for by the rule): each batch one cluster job.
 # A run's metrics are written by its batch job.
 groups:
   fmu: fmu
