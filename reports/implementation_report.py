@@ -170,10 +170,45 @@ def _pct(v) -> str:
     return "∞" if math.isinf(float(v)) else f"{fmt_number(100 * float(v))} %"
 
 
-# Jacobi against our d = 1 run on one plant: "closely" means every metric within this
-# (tests/test_effects_jacobi.py holds 4 % over 2 s for NFTSMC1)
+# What the physics predicts for fmpy's Jacobi run against our d = 1 run on one plant
+# (tests/test_effects_jacobi.py's docstring). A law without state: step for step the same
+# run but for the torque over the first steps (the law evaluated on fmpy's zero inputs),
+# which the sliding mode then carries; "as predicted" when every metric is within
+# JACOBI_AGREES of d = 1, a tolerance of about twice the largest measured difference
+# (JACOBI_MEASURED). A law with state (FxNTSMC's observer): no agreement predicted, fmpy
+# reads its outputs after its step, with the state already advanced by it.
 JACOBI_AGREES = 0.05
+JACOBI_MEASURED = ("20 s on the reference plant, Table 4's window: NFTSMC1 1.4 %, NFTSMC2 "
+                   "2.4 % (both e_z RMSE); 2 s, window [0.5, 2] s: NFTSMC1 2.7 %")
+# the delay told apart from the schedule: the delay's effect on the metrics other than the
+# observer's more than twice the Jacobi run's distance to the nearer of d = 0 and d = 1
+DELAY_APART = 2.0
 PLANT_NAMES = {"pybullet": "PyBullet", "reference": "reference (RK4)"}
+
+
+def jacobi_rules() -> dict[str, str]:
+    """The rules `_jacobi_summary` applies, as the report prints them beside its summaries:
+    {stateless, stateful, delay}."""
+    tol = f"{100 * JACOBI_AGREES:g} %"
+    return {
+        "stateless": "a law without state is predicted to give fmpy's Jacobi run step for "
+        "step as our d = 1 run, but for the torque over the first steps (the law evaluated "
+        f"on fmpy's zero inputs): identical but for the first step's torque; tolerance "
+        f"{tol} on every metric, chosen from the measured values ({JACOBI_MEASURED})",
+        "stateful": "a law with state (FxNTSMC's observer): no agreement predicted, because "
+        "fmpy reads the law's outputs after its step, with its state already advanced by it",
+        "delay": "for a law with state, when d = 1 moves the metrics other than the "
+        "observer's RMSE from d = 0 by "
+        f"no more than {DELAY_APART:g}× the Jacobi run's distance to the nearer of d = 0 and "
+        f"d = 1 on those metrics (δ ≤ {DELAY_APART:g} min(Jacobi vs d = 1, Jacobi vs d = 0)),"
+        " these runs do not tell the delay apart"}
+
+
+def has_state(d: pd.DataFrame) -> bool:
+    """Whether the case's law has a state, read from its metrics: an observer RMSE (the
+    only state of the project's laws, FxNTSMC's observer; a stateless law has none)."""
+    obs = d[d["metric"].str.startswith("observer_rmse")]
+    return bool(obs[["d0", "d1"]].notna().any().any())
 
 
 def _worst(d: pd.DataFrame, col: str, exclude: str | None = None) -> tuple[str, float]:
@@ -188,48 +223,40 @@ def _worst(d: pd.DataFrame, col: str, exclude: str | None = None) -> tuple[str, 
     return str(d.loc[i, "metric"]), float(vals[i])
 
 
-_SCHEDULE = ("the law's first step on fmpy's zero inputs, and its outputs read after its "
-             "step, with its state already advanced by it")
-
-
 def _jacobi_summary(case: str, d: pd.DataFrame) -> str:
-    """What the same-plant runs say: Jacobi against d = 1 (expected to agree closely, within
-    JACOBI_AGREES: a one-step delay is what the Jacobi master does) and against d = 0, and
-    where they do not agree, what differs (the observer, read after the law's step; the
-    schedule)."""
+    """What the same-plant runs say, by the rules of `jacobi_rules`: Jacobi against d = 1
+    and d = 0, the prediction for the law (with or without state) and, for a law with state,
+    whether these runs tell the delay apart."""
     k1, v1 = _worst(d, "jacobi_vs_d1")
     k0, v0 = _worst(d, "jacobi_vs_d0")
     kd, vd = _worst(d, "rel_diff")
+    tol = f"{100 * JACOBI_AGREES:g} %"
     text = (f"{case}, reference plant: d = 1 moves the metrics from d = 0 by up to {_pct(vd)} "
             f"({kd}); the Jacobi run is within {_pct(v1)} of d = 1 (worst {k1}) and "
             f"{_pct(v0)} of d = 0 (worst {k0})")
-    if v1 <= JACOBI_AGREES:
-        return f"{text}: they agree closely, as a one-step delay predicts."
-    text += (f": not the close agreement (within {100 * JACOBI_AGREES:g} %) a one-step delay "
-             "alone predicts.")
-    if v0 < v1:
-        text = f"{text[:-1]}; the Jacobi run is nearer d = 0 than d = 1."
-    if not k1.startswith("observer_rmse"):
-        return f"{text} What differs besides the delay is the schedule: {_SCHEDULE}."
-    obs = d[d["metric"] == k1].iloc[0]
+    nearer = "d = 0" if v0 < v1 else "d = 1"
+    if not has_state(d):
+        if v1 <= JACOBI_AGREES:
+            return (f"{text}: as predicted for a law without state, identical to d = 1 but "
+                    f"for the first step's torque (within {tol}).")
+        return (f"{text}: not the agreement within {tol} predicted for a law without state; "
+                f"the Jacobi run is nearer {nearer}.")
+    text += (": for a law with state no agreement is predicted (fmpy reads its outputs after "
+             f"its step); the Jacobi run is nearer {nearer}.")
     kt, vt = _worst(d, "jacobi_vs_d1", exclude="observer_rmse")
     kt0, vt0 = _worst(d, "jacobi_vs_d0", exclude="observer_rmse")
     ktd, vtd = _worst(d, "rel_diff", exclude="observer_rmse")
-    text += (f" The observer's RMSE differs ({k1}: Jacobi {fmt_number(obs['jacobi'])}, "
-             f"d = 0 {fmt_number(obs['d0'])}, d = 1 {fmt_number(obs['d1'])}): fmpy reads the "
-             "law's outputs after its step, with the observer's state already advanced by "
-             "it, where our loop reads them before (the schedule of the law's state, not the "
-             "delay).")
-    if vt <= JACOBI_AGREES:
-        return (f"{text} Every other metric agrees with d = 1 (within {_pct(vt)}, worst {kt}; "
-                f"d = 0: {_pct(vt0)}, worst {kt0}).")
-    text += (f" The other metrics are within {_pct(vt)} of d = 1 (worst {kt}) and "
-             f"{_pct(vt0)} of d = 0 (worst {kt0}), and the delay itself moves them by up to "
-             f"{_pct(vtd)} ({ktd})")
-    if vtd <= 2 * max(vt, vt0):
-        return (f"{text}: here the schedule's other differences ({_SCHEDULE}) are as large "
-                "as the delay's effect, so these runs do not tell the delay apart.")
-    return f"{text}."
+    if (kt, kt0) != (k1, k0):  # the observer's RMSE is the worst of one: shown apart
+        obs = d[d["metric"] == (k1 if k1.startswith("observer_rmse") else k0)].iloc[0]
+        text += (f" The observer's RMSE ({obs['metric']}): Jacobi {fmt_number(obs['jacobi'])}, "
+                 f"d = 0 {fmt_number(obs['d0'])}, d = 1 {fmt_number(obs['d1'])}; the other "
+                 f"metrics are within {_pct(vt)} of d = 1 (worst {kt}) and {_pct(vt0)} of "
+                 f"d = 0 (worst {kt0}), the nearer {'d = 0' if vt0 < vt else 'd = 1'}.")
+    text += (f" d = 1 moves the metrics other than the observer's RMSE by up to {_pct(vtd)} "
+             f"({ktd})")
+    if vtd <= DELAY_APART * min(vt, vt0):
+        return f"{text}: these runs do not tell the delay apart."
+    return f"{text}: more than {DELAY_APART:g}× the nearer distance, the delay told apart."
 
 
 def delay_explanation(delay: pd.DataFrame | None) -> tuple[list[dict], list[str]]:
@@ -266,13 +293,14 @@ def delay_explanation(delay: pd.DataFrame | None) -> tuple[list[dict], list[str]
 def implementation_section(config: dict, table_csv: str | Path, figures_dir: str | Path
                            ) -> dict:
     """The template's `implementation` entry: {configured, present, tables, figures,
-    verdicts, robustness_rule, chattering_rule, delay (rows), delay_summaries, system_present
-    (a Jacobi run beside the study's), table_name, intro (`intro`)}."""
+    verdicts, robustness_rule, chattering_rule, delay (rows), delay_summaries, jacobi_rules
+    (the rules of the summaries), system_present (a Jacobi run beside the study's),
+    table_name, intro (`intro`)}."""
     out = {"configured": implementation_configured(config), "present": False, "tables": [],
            "figures": [], "verdicts": [], "robustness_rule": ROBUSTNESS_RULE,
            "chattering_rule": CHATTERING_RULE, "delay": [], "delay_summaries": [],
            "system_present": False, "table_name": TABLE_NAME, "intro": intro(config),
-           "jacobi_agrees": f"{100 * JACOBI_AGREES:g} %"}
+           "jacobi_rules": jacobi_rules()}
     if not out["configured"]:
         return out
     path = Path(table_csv).with_name(TABLE_NAME)

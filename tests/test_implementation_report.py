@@ -193,15 +193,15 @@ def test_the_delay_table_is_d1_against_d0_on_every_metric(tmp_path):
     assert {"rmse_e2", "settle_s[3]", "peak_tau[1]", "observer_rmse[2]"} <= set(fx["metric"])
 
 
-def _reference(root: Path, cases=CASES, jacobi=lambda law, d1: d1) -> dict:
+def _reference(root: Path, cases=CASES, jacobi=lambda law, d1: d1, d0=(1e-4, 1000.0),
+               d1=(2e-4, 700.0)) -> dict:
     """The same-plant runs of the Jacobi comparison, as reference_delay_cases gives them:
     d = 0, d = 1 and the Jacobi run on the reference plant; jacobi(law, d1 metrics) ->
-    the Jacobi run's metrics."""
+    the Jacobi run's metrics; d0, d1: (rmse, chattering) of those runs (`_metrics`)."""
     out = {}
     for law, pset in cases:
         files = {}
-        for name, m in (("d0", _metrics(law, pset, 1e-4, 1000.0)),
-                        ("d1", _metrics(law, pset, 2e-4, 700.0))):
+        for name, m in (("d0", _metrics(law, pset, *d0)), ("d1", _metrics(law, pset, *d1))):
             files[name] = m
         files["jacobi"] = jacobi(law, json.loads(json.dumps(files["d1"])))
         case = root / "system" / law / pset
@@ -260,11 +260,72 @@ def test_the_report_states_the_expected_agreement_and_the_measured_one(tmp_path)
     nft = next(r for r in ref if r["case"] == "NFTSMC1, paper")
     assert nft["jacobi_d1"] == "0 %" and nft["jacobi_d0"] != "—"
     nft = next(s for s in summaries if s.startswith("NFTSMC1, paper"))
-    assert "within 0 % of d = 1" in nft and "agree closely" in nft
+    assert "within 0 % of d = 1" in nft
+    assert "as predicted for a law without state, identical to d = 1 but for the first " \
+        "step's torque (within 5 %)" in nft
     fx = next(s for s in summaries if s.startswith("FxNTSMC, paper"))
-    assert "not the close agreement (within 5 %)" in fx
-    assert "observer_rmse[1]: Jacobi 0.200, d = 0 0.0400, d = 1 0.0400" in fx
-    assert "Every other metric agrees with d = 1 (within 0 %" in fx
+    assert "for a law with state no agreement is predicted" in fx and "predicted for a law " \
+        "without" not in fx
+    assert "observer's RMSE (observer_rmse[1]): Jacobi 0.200, d = 0 0.0400, d = 1 0.0400" in fx
+    assert "the other metrics are within 0 % of d = 1" in fx
+
+
+def _summary(tmp_path, law, jacobi, d0=(1e-4, 1000.0), d1=(2e-4, 700.0)) -> str:
+    """The Jacobi summary of one case (law, paper) from the runs `_reference` writes."""
+    from reports.implementation_report import delay_explanation
+
+    rows = write_study(tmp_path, lambda law, pset, axis, i: (1e-6, 100.0, "completed"))
+    ref = _reference(tmp_path, cases=[(law, "paper")], jacobi=jacobi, d0=d0, d1=d1)
+    _, summaries = delay_explanation(delay_frame(rows, ref))
+    assert len(summaries) == 1
+    return summaries[0]
+
+
+def _chattering(total):
+    def jacobi(law, m):
+        m["chattering"] = [total * f for f in (0.5, 0.3, 0.2)]  # _metrics' joint shares
+        return m
+    return jacobi
+
+
+@pytest.mark.parametrize("jacobi, within", [((367.5, 220.5, 147.0), True),  # 5 % exactly
+                                            ((367.6, 220.5, 147.0), False)])
+def test_a_stateless_law_is_predicted_within_5_percent_of_d1(tmp_path, jacobi, within):
+    """NFTSMC1 (no state): the Jacobi run is predicted to be d = 1 but for the first step's
+    torque; d = 1's chattering per joint is 350, 210, 140 (`_metrics` of 700)."""
+    def fn(law, m):
+        m["chattering"] = list(jacobi)
+        return m
+
+    s = _summary(tmp_path, "NFTSMC1", fn)
+    assert ("as predicted for a law without state" in s) is within, s
+    assert ("not the agreement within 5 % predicted for a law without state" in s) \
+        is not within, s
+    assert "law with state" not in s and "tell the delay apart" not in s
+
+
+def test_a_law_with_state_near_d0_is_no_agreement_predicted(tmp_path):
+    """FxNTSMC-like (the 20 s paper case): the RMSEs alike, the Jacobi run's chattering 20 %
+    off d = 1 and within 5 % of d = 0; the summary predicts no agreement, says it is nearer
+    d = 0, and the delay (20 %) is more than twice the nearer distance (4 %): told apart."""
+    s = _summary(tmp_path, "FxNTSMC", _chattering(960.0), d0=(1e-4, 1000.0),
+                 d1=(1e-4, 800.0))
+    assert "the Jacobi run is within 20.0 % of d = 1 (worst chattering[1]) and 4.00 % of " \
+        "d = 0" in s
+    assert "for a law with state no agreement is predicted" in s
+    assert "nearer d = 0" in s and "agree" not in s.replace("no agreement", "")
+    assert "d = 1 moves the metrics other than the observer's RMSE by up to 20.0 % " \
+        "(chattering[1])" in s
+    assert "the delay told apart" in s and "do not tell" not in s
+
+
+def test_the_delay_rule_twice_the_nearer_distance(tmp_path):
+    """The Jacobi run 10 % from d = 0 and 13 % from d = 1, which are 3 % apart: the schedule's
+    differences exceed the delay's, these runs do not tell the delay apart."""
+    s = _summary(tmp_path, "FxNTSMC", _chattering(1100.0), d0=(1e-4, 1000.0),
+                 d1=(1e-4, 970.0))
+    assert "other than the observer's RMSE by up to 3.00 %" in s
+    assert s.endswith("these runs do not tell the delay apart."), s
 
 
 def test_the_report_section(tmp_path):
@@ -289,6 +350,13 @@ def test_the_report_section(tmp_path):
                and r["plant"] == "reference (RK4)")
     assert jac["jacobi_d1"] == "0 %" and s["system_present"]
     assert len(s["delay_summaries"]) == 1
+    # the rules of the summaries beside them: the tolerance with the values it is chosen
+    # from, no prediction for a law with state, the delay rule
+    rules = s["jacobi_rules"]
+    assert "tolerance 5 %" in rules["stateless"] and "NFTSMC1 1.4 %" in rules["stateless"]
+    assert "no agreement predicted" in rules["stateful"]
+    assert "2 min(Jacobi vs d = 1, Jacobi vs d = 0)" in rules["delay"]
+    assert "do not tell the delay apart" in rules["delay"]
     assert implementation_section({"studies": {}}, tables / "table4.csv", tmp_path)[
         "configured"] is False
 
@@ -386,3 +454,31 @@ def test_the_intro_says_the_configs_own_axis_values(tmp_path):
     md = (tables / "implementation.md").read_text()
     assert "d ∈ {0, 3}" in md and "s = 0.3, initial condition on-path, 5 s, h = 2 ms" in md
     assert "{0, 1, 2, 5}" not in md
+
+
+def test_the_report_prints_the_jacobi_rules_beside_the_summaries(tmp_path):
+    from html import unescape
+
+    from reports.report import build_report
+    from tests.test_report import write_sweep
+
+    sweep = write_sweep(tmp_path)
+    tables = sweep["csv"].parent
+    implementation_step(write_study(tmp_path / "study"), tables / "implementation.csv",
+                        tables / "implementation.md", tables / "implementation_delay.csv",
+                        sweep["figures"], tmp_path / "log.txt", reference=_reference(tmp_path))
+    out = tmp_path / "report.html"
+    build_report(table_csv=sweep["csv"], figures_dir=sweep["figures"],
+                 provenance={"git_commit": "abc", "versions": {}, "host": "h"}, delta_rms={},
+                 config={"studies": {"implementation": {"laws": ["FxNTSMC"]},
+                                     "fmi_system": {}}}, out_html=out)
+    html = unescape(out.read_text())
+    html = html[html.index('id="impl-jacobi"'):html.index('id="impl-table"')]
+    assert html.count('class="impl-jacobi-summary"') == len(CASES)
+    last = html.rindex('class="impl-jacobi-summary"')
+    for rule in ("Jacobi rule, law without state:", "Jacobi rule, law with state:",
+                 "Delay rule:", "do not tell the delay apart"):
+        assert html.index(rule) > last, rule
+    # the text above the table says what the summaries say, per kind of law
+    assert "For a law with state (FxNTSMC's observer) no agreement with d = 1 is predicted" \
+        in " ".join(html.split())
