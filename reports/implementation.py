@@ -31,16 +31,19 @@ from reports.tables import LAW_ORDER, joint_indices
 STUDY = "implementation"
 PROPOSED = "FxNTSMC"
 BASELINES = ("NFTSMC1", "NFTSMC2")
-# axis -> (title, x label, how a value reads, the effect it stands for)
+# axis -> (title, x label, the effect it stands for); the x labels without values, true for
+# any config (`axis_labels` adds the study's own)
 AXES = {
-    "step_s": ("controller period h", "controller period h (ms), plant substep 0.1 ms",
-               "sampling"),
-    "delay_steps": ("measurement-to-torque delay d", "delay d (controller steps of 1 ms)",
-                    "delay"),
-    "noise": ("sensor noise", "σ_q (rad); σ_dq = 100 σ_q (rad/s)", "noise"),
+    "step_s": ("controller period h", "controller period h (ms)", "sampling"),
+    "delay_steps": ("measurement-to-torque delay d", "delay d (controller steps)", "delay"),
+    "noise": ("sensor noise", "σ_q (rad)", "noise"),
     "encoder_counts": ("encoder", "encoder counts per revolution N (q in steps of 2π/N, "
                        "dq from its difference)", "encoder"),
 }
+# the scenario keys a study may set for every run of its own (cosim.sweep's
+# STUDY_SCENARIO_KEYS, which this layer does not import; a test holds them equal)
+STUDY_KEYS = ("step_s", "substep_s", "delay_steps", "noise_q", "noise_dq", "noise_seed",
+              "encoder_counts")
 # the metrics' window, as the rules and captions name it (reports.metrics: from 2 s to the
 # end of the run, at most 20 s)
 WINDOW_TEXT = "Table 4's window ([2, 20] s for 20 s runs)"
@@ -157,6 +160,55 @@ def _robustness(runs: pd.DataFrame) -> tuple[str, str]:
         if worst > RMSE_BAND_RAD and centre["rmse_worst"] > RMSE_BAND_RAD:
             ev += "; the centre alone is already above the band: the effect does not decide this"
     return (HOLDS if worst <= RMSE_BAND_RAD else PARTLY), ev
+
+
+def centre_fields(config: dict | None) -> dict:
+    """The study's centre from the config, as its runs get it (cosim.sweep: `defaults`, then
+    the study's own STUDY_KEYS; its substep_s held on the h axis only): {step_s (s),
+    substeps, held_substep_s (s or None), delay_steps, noise_q (rad), noise_dq (rad/s),
+    noise_seed, encoder_counts (None: no encoder)}."""
+    config = config or {}
+    spec = (config.get("studies") or {}).get(STUDY) or {}
+    d = {**(config.get("defaults") or {}), **{k: spec[k] for k in STUDY_KEYS if k in spec}}
+    return {"step_s": float(d.get("step_s", 1e-3)), "substeps": int(d.get("substeps", 10)),
+            "held_substep_s": spec.get("substep_s"), "delay_steps": int(d.get("delay_steps", 0)),
+            "noise_q": float(d.get("noise_q", 0.0)), "noise_dq": float(d.get("noise_dq", 0.0)),
+            "noise_seed": d.get("noise_seed", 0), "encoder_counts": d.get("encoder_counts")}
+
+
+def centre_effects(c: dict) -> list[str]:
+    """The effects on at the centre (`centre_fields`), as text: [] for the paper case."""
+    out = []
+    if c["delay_steps"]:
+        out.append(f"d = {c['delay_steps']}")
+    if c["noise_q"] or c["noise_dq"]:
+        out.append(f"noise (σ_q, σ_dq) = ({_short(c['noise_q'])} rad, "
+                   f"{_short(c['noise_dq'])} rad/s)")
+    if c["encoder_counts"] is not None:
+        out.append(f"an encoder of N = {c['encoder_counts']}")
+    return out
+
+
+def axis_labels(config: dict | None, df: pd.DataFrame | None = None) -> dict[str, str]:
+    """axis -> the figure's x label with the study's own values: the h axis' held substep
+    (or substep count), the delay's step h, the noise's σ_dq / σ_q when one ratio holds for
+    every noisy run of `df` (the frame); AXES' labels without values for what neither
+    gives."""
+    labels = {a: AXES[a][1] for a in AXES}
+    if config is not None:
+        c = centre_fields(config)
+        sub = c["held_substep_s"]
+        labels["step_s"] += (f", plant substep {_short(1e3 * float(sub))} ms" if sub is not None
+                             else f", {c['substeps']} plant substeps per step")
+        labels["delay_steps"] = f"delay d (controller steps of {_short(1e3 * c['step_s'])} ms)"
+    if df is not None and not df.empty:
+        noisy = df[(df["axis"] == "noise") & (df["value"] > 0)]
+        ratios = (noisy["noise_dq"] / noisy["value"]).to_numpy(dtype=float)
+        if len(ratios) and all(math.isclose(r, ratios[0], rel_tol=1e-9) for r in ratios):
+            labels["noise"] += f"; σ_dq = {_short(ratios[0])} σ_q (rad/s)"
+        elif len(ratios):
+            labels["noise"] += "; σ_dq (rad/s) per run in the table"
+    return labels
 
 
 def _short(v: float) -> str:

@@ -76,10 +76,12 @@ def _break_mark(ax, special: float, others: np.ndarray, log: bool) -> None:
                     va="center", fontsize=11, xytext=(dx * 400, 0), textcoords="offset points")
 
 
-def axis_figure(df: pd.DataFrame, axis: str, stem) -> list[Path]:
-    """The figure of one axis (see the module docstring)."""
+def axis_figure(df: pd.DataFrame, axis: str, stem, xlabel: str | None = None) -> list[Path]:
+    """The figure of one axis (see the module docstring); `xlabel`: the x label with the
+    study's values (reports.implementation.axis_labels), else AXES' without them."""
     d = df[df["axis"] == axis]
-    title, xlabel, _ = AXES[axis]
+    title, label_without_values, _ = AXES[axis]
+    xlabel = xlabel or label_without_values
     x_all, spec = positions(axis, d["value"].to_numpy(dtype=float))
     d = d.assign(_x=x_all)
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.9), layout="constrained")
@@ -114,17 +116,20 @@ def axis_figure(df: pd.DataFrame, axis: str, stem) -> list[Path]:
         axes[0].plot([], [], marker="x", ms=9, mew=2, color="k", ls="none",
                      label="did not complete (cross at the top, law's colour)")
     n_stop = len(stopped)
-    fig.suptitle(f"Beyond the paper: {title}, one effect at a time around the paper case"
+    fig.suptitle(f"Beyond the paper: {title}, one effect at a time around the study's centre"
                  + (f" ({n_stop} run{'s' if n_stop != 1 else ''} did not complete)"
                     if n_stop else ""))
     legend_below(fig, axes[0], ncol=3)
     return save(fig, stem)
 
 
-def all_figures(df: pd.DataFrame, outdir: str | Path) -> list[Path]:
-    """One figure per axis the frame has, `<outdir>/implementation_<axis>.{png,svg}`."""
+def all_figures(df: pd.DataFrame, outdir: str | Path, labels: dict[str, str] | None = None
+                ) -> list[Path]:
+    """One figure per axis the frame has, `<outdir>/implementation_<axis>.{png,svg}`;
+    `labels`: axis -> x label (reports.implementation.axis_labels)."""
     out = []
     for axis in AXES:
         if not df.empty and (df["axis"] == axis).any():
-            out += axis_figure(df, axis, Path(outdir) / figure_stem(axis))
+            out += axis_figure(df, axis, Path(outdir) / figure_stem(axis),
+                               (labels or {}).get(axis))
     return out

@@ -27,6 +27,8 @@ from reports.implementation import (
     _short,
     _value_text,
     case_label,
+    centre_effects,
+    centre_fields,
     implementation_verdicts,
 )
 from reports.numbers import fmt_column, fmt_number
@@ -50,7 +52,8 @@ COMMON_CAPTION = ("Left: the worst joint's RMSE over Table 4's window ([2, 20] s
                   "the same window, summed over the "
                   "joints). A line per law and set (FxNTSMC's equal-gain set dotted, open "
                   "markers); a run that did not complete is a cross at the top of both "
-                  "panels in its law's colour. Every other field is the paper case's.")
+                  "panels in its law's colour. Every other field is the centre's "
+                  "({centre}, {step} {centre_effects}).")
 
 
 def _set_of(values: list[str]) -> str:
@@ -77,6 +80,7 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
     other values reads true): {centre: "s = 0.2, the paper's p(0), 20 s", cases:
     "FxNTSMC (paper, equal-gain), NFTSMC1 (paper) and NFTSMC2 (paper)", axes: [one clause
     per configured axis, in AXES order], step: "h = 1 ms" (the centre's period),
+    centre_effects: "without any effect", or the effects a study sets for all its runs,
     step_caption: the h axis' caption, example: a run's folder under results/runs/ (from
     `df`'s paths)}."""
     spec = (config.get("studies") or {}).get(STUDY) or {}
@@ -96,10 +100,12 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
         ([f"s = {scales[0]}" if len(scales) == 1 else f"s ∈ {_set_of(scales)}"]
          if scales else []) + ics
         + ([f"{_short(float(defaults['duration_s']))} s"] if "duration_s" in defaults else []))
-    h0 = float(defaults.get("step_s", 1e-3))
+    c = centre_fields(config)
+    h0 = c["step_s"]
+    on = centre_effects(c)
     sub = spec.get("substep_s")
     held = (f"the plant's substep held at {_short(1e3 * float(sub))} ms" if sub is not None
-            else f"{int(defaults.get('substeps', 10))} plant substeps per controller step")
+            else f"{c['substeps']} plant substeps per controller step")
     clauses = {
         "step_s": lambda v: (f"the controller period h ∈ "
                              f"{_set_of([_short(1e3 * float(h)) for h in v])} ms with {held}"),
@@ -110,7 +116,7 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
             "white Gaussian noise on the measured q and dq, (σ_q, σ_dq) ∈ "
             + _set_of(["0" if not (float(a) or float(b)) else
                        f"({_sci(float(a))}, {_sci(float(b))})" for a, b in v])
-            + f" rad, rad/s (seed {spec.get('noise_seed', defaults.get('noise_seed', 0))})"),
+            + f" rad, rad/s (seed {c['noise_seed']})"),
         "encoder_counts": lambda v: (
             f"an encoder of N ∈ {_set_of([_counts_text(n) for n in v])} counts per "
             "revolution (q quantised to 2π/N rad, dq the backward difference of the "
@@ -124,15 +130,19 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
         example = "/".join(parts[parts.index("runs") + 1:]) + "/" if "runs" in parts else ""
     step_caption = (clauses["step_s"](axes["step_s"]) if "step_s" in axes else "")
     return {"centre": centre, "cases": cases_text, "step": f"h = {_short(1e3 * h0)} ms",
-            "seed": spec.get("noise_seed", defaults.get("noise_seed", 0)),
+            "centre_effects": ("with " + ", ".join(on)) if on else "without any effect",
+            "seed": c["noise_seed"],
             "axes": [clauses[a](axes[a]) for a in AXES if a in axes and a in clauses],
             "n_axes": len(axes), "example": example,
             "step_caption": step_caption[:1].upper() + step_caption[1:]}
 
 
 def _caption(axis: str, intro: dict) -> str:
+    common = COMMON_CAPTION
+    for key in ("centre", "step", "centre_effects"):
+        common = common.replace("{" + key + "}", intro[key])
     return CAPTIONS[axis].replace("{step_caption}", intro["step_caption"]).replace(
-        "{seed}", str(intro["seed"]))
+        "{seed}", str(intro["seed"])) + " " + common
 
 
 def implementation_configured(config: dict) -> bool:
@@ -323,8 +333,7 @@ def implementation_section(config: dict, table_csv: str | Path, figures_dir: str
         if src is not None:
             out["figures"].append({"id": f"impl-{axis.replace('_', '-')}",
                                    "title": f"Beyond the paper: {AXES[axis][0]}",
-                                   "caption": f"{_caption(axis, out['intro'])} "
-                                              f"{COMMON_CAPTION}",
+                                   "caption": _caption(axis, out["intro"]),
                                    "src": src})
     delay_path = Path(table_csv).with_name(DELAY_NAME)
     delay = pd.read_csv(delay_path) if delay_path.is_file() else None

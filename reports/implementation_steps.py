@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 
 from filerules import append_log, atomic_write_text
-from reports.implementation import implementation_frame, implementation_markdown
+from reports.implementation import axis_labels, implementation_frame, implementation_markdown
 
 # one row per law, set, plant and metric: d0, d1 (and jacobi) are runs on that one plant
 DELAY_COLUMNS = ["law", "params", "metric", "d0", "d1", "rel_diff", "plant", "jacobi",
@@ -75,7 +75,8 @@ def implementation_step(rows: list[dict] | str, csv: str, md: str, delay_csv: st
                         outdir: str, log: str, config: dict | None = None,
                         reference: dict | str | None = None) -> None:
     """rows: cosim.implementation.study_rows (or that list as JSON text, as the rule
-    passes it); config: the workflow's, for its `figures: {dpi: N}`; reference: the
+    passes it); config: the workflow's, for its `figures: {dpi: N}` and the study's centre
+    (the intro of implementation.md, the figures' x labels); reference: the
     same-plant runs of the Jacobi comparison (`delay_frame`)."""
     from reports.figures import configure
     from reports.implementation_figures import all_figures
@@ -90,7 +91,7 @@ def implementation_step(rows: list[dict] | str, csv: str, md: str, delay_csv: st
     described = config and ((config.get("studies") or {}).get("implementation"))
     atomic_write_text(md, implementation_markdown(df, intro(config, df) if described else None))
     atomic_write_text(delay_csv, delay_frame(rows, reference).to_csv(index=False))
-    written = all_figures(df, outdir)
+    written = all_figures(df, outdir, axis_labels(config if described else None, df))
     stopped = int((df["status"] != "completed").sum()) if len(df) else 0
     append_log(log, f"{len(df)} (run, axis) rows ({stopped} not completed) -> {csv}, {md}, "
                     f"{delay_csv}; {len(written)} figure files -> {outdir}")

@@ -482,3 +482,74 @@ def test_the_report_prints_the_jacobi_rules_beside_the_summaries(tmp_path):
     # the text above the table says what the summaries say, per kind of law
     assert "For a law with state (FxNTSMC's observer) no agreement with d = 1 is predicted" \
         in " ".join(html.split())
+
+
+def test_the_figures_labels_and_captions_say_the_configs_own_values(tmp_path, monkeypatch):
+    """The x labels, the captions and the intro's centre from the study's config and data:
+    the default config's substep, step and noise ratio, and another config's (a study that
+    sets its own h and a delay for every run: its centre is not 'without any effect')."""
+    import yaml
+
+    import reports.implementation_figures as F
+    from reports.implementation_report import implementation_section
+
+    labels = {}
+    real_save = F.save
+
+    def spy(fig, stem):
+        labels[Path(stem).name.removeprefix("implementation_")] = fig.axes[0].get_xlabel()
+        return real_save(fig, stem)
+
+    monkeypatch.setattr(F, "save", spy)
+
+    def run(config, ratio=None):
+        rows = write_study(tmp_path / "study")
+        for r in rows:
+            if ratio and r["axis"] == "noise" and r["value"][0]:
+                r["value"] = [r["value"][0], ratio * r["value"][0]]
+        out = tmp_path / "tables"
+        implementation_step(rows, out / "implementation.csv", out / "implementation.md",
+                            out / "implementation_delay.csv", tmp_path / "figures",
+                            tmp_path / "log.txt", config=config)
+        s = implementation_section(config, out / "table4.csv", tmp_path / "figures")
+        return dict(labels), {f["id"]: f["caption"] for f in s["figures"]}, s["intro"]
+
+    default = yaml.safe_load((Path(__file__).resolve().parents[1] / "workflows/config.yaml")
+                             .read_text())
+    got, captions, intro = run(default)
+    assert got["step_s"] == "controller period h (ms), plant substep 0.1 ms"
+    assert got["delay_steps"] == "delay d (controller steps of 1 ms)"
+    assert got["noise"] == "σ_q (rad); σ_dq = 100 σ_q (rad/s)"
+    assert captions["impl-delay-steps"].endswith(
+        "Every other field is the centre's (s = 0.2, the paper's p(0) = (−1.6, −1, −0.5) rad, "
+        "20 s, h = 1 ms without any effect).")
+    other = {"defaults": {"duration_s": 5.0, "step_s": 0.001, "substeps": 4},
+             "studies": {"implementation": {
+                 "laws": ["NFTSMC2"], "params": ["paper"], "ics": ["paper"], "scales": [0.3],
+                 "step_s": 0.004, "delay_steps": 1, "noise_seed": 7,
+                 "axes": {"step_s": [0.004, 0.008], "noise": [[0.0, 0.0], [1e-5, 1.2e-3]],
+                          "encoder_counts": [None, 1000]}}}}
+    got, captions, intro = run(other, ratio=120.0)
+    assert got["step_s"] == "controller period h (ms), 4 plant substeps per step"
+    assert got["delay_steps"] == "delay d (controller steps of 4 ms)"
+    assert got["noise"] == "σ_q (rad); σ_dq = 120 σ_q (rad/s)"
+    assert (intro["step"], intro["centre_effects"]) == ("h = 4 ms", "with d = 1")
+    for caption in captions.values():
+        assert caption.endswith("Every other field is the centre's (s = 0.3, the paper's p(0) "
+                                "= (−1.6, −1, −0.5) rad, 5 s, h = 4 ms with d = 1).")
+        assert "paper case" not in caption and "0.1 ms" not in caption
+    # noise values of more than one ratio: the label says where they are
+    from reports.implementation import axis_labels, implementation_frame
+
+    rows = write_study(tmp_path / "study")
+    for k, r in enumerate(r for r in rows if r["axis"] == "noise" and r["value"][0]):
+        r["value"] = [r["value"][0], (10.0 + k) * r["value"][0]]
+    assert axis_labels(other, implementation_frame(rows))["noise"] == (
+        "σ_q (rad); σ_dq (rad/s) per run in the table")
+
+
+def test_the_reports_study_keys_are_the_sweeps():
+    from cosim.sweep import STUDY_SCENARIO_KEYS
+    from reports.implementation import STUDY_KEYS
+
+    assert STUDY_KEYS == STUDY_SCENARIO_KEYS
