@@ -104,14 +104,14 @@ def test_a_short_study_end_to_end(tmp_path):
 
 
 def test_the_jacobi_comparison_adds_the_d1_runs_on_the_reference_plant_only(tmp_path):
-    """With the fmi_system study: one job per law and set of the study runs its d = 1 case
+    """With the fmi_system study: one job runs the study's d = 1 case of every law and set
     on the reference plant beside the Jacobi run; d = 0 there is system_master's (8 jobs as
     without the study), and the table job reads all three."""
     r = _smk("-n", "--cores", "1", "--config", "only_studies=implementation,fmi_system",
              cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     counts = _counts(r.stdout)
-    assert counts["implementation_reference_delay"] == 4 and counts["system_master"] == 8
+    assert counts["implementation_reference_delay"] == 1 and counts["system_master"] == 8
     made = set(re.findall(r"results/system/(\S+?)/master-delay_steps1\.mcap", r.stdout))
     assert made == {"FxNTSMC/paper", "FxNTSMC/equal-gain", "NFTSMC1/paper", "NFTSMC2/paper"}
     r = _smk("-n", "--cores", "1", "--config", "only_studies=implementation", cwd=tmp_path)

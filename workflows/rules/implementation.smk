@@ -24,28 +24,38 @@ IMPL_TABLES = dict(csv=f"{RES}/tables/implementation.csv",
 IMPL_OUTPUTS = list(IMPL_TABLES.values()) + IMPL_FIGURES if IMPL_ROWS else []
 
 if IMPL_REFERENCE_RUNS:
+    # our master with d = 1 on the plant model of the Jacobi run: every case in one job (one
+    # process, as a batch of simulate.smk: each file what the run makes alone; a 20 s run on
+    # the RK4 reference plant costs ~16 s, a job's start ~1.6 s). A change of one case, or of
+    # one law's FMU, reruns the four cases (~1 CPU min).
+    _REF_LAWS = sorted({s["law"] for s in IMPL_REFERENCE_RUNS.values()})
+    _REF_FILES = {case: f"{RES}/system/{case}/master-delay_steps1" for case in IMPL_REFERENCE_RUNS}
 
-    # our master with d = 1 on the plant model of the Jacobi run (one job per case, as
-    # system_master: a 20 s run on the RK4 reference plant costs ~16 s)
     rule implementation_reference_delay:
         input:
             urdf=f"{RES}/robot/arm3.urdf",
-            fmu=f"{RES}/fmus/{{law}}.fmu",
-            validation=f"{RES}/fmus/{{law}}.validation.txt",
-            code=code_of("simulate"),
+            code=code_of("simulate_batch"),
+            **{f"fmu_{law}": f"{RES}/fmus/{law}.fmu" for law in _REF_LAWS},
+            **{f"validation_{law}": f"{RES}/fmus/{law}.validation.txt" for law in _REF_LAWS},
         output:
-            mcap=f"{RES}/system/{{law}}/{{params}}/master-delay_steps1.mcap",
-            json=f"{RES}/system/{{law}}/{{params}}/master-delay_steps1.metrics.json",
+            [f"{stem}.mcap" for stem in _REF_FILES.values()]
+            + [f"{stem}.metrics.json" for stem in _REF_FILES.values()],
         params:
-            scenario=lambda wc: json.dumps(IMPL_REFERENCE_RUNS[f"{wc.law}/{wc.params}"],
-                                           sort_keys=True),
+            runs=json.dumps([{"scenario": IMPL_REFERENCE_RUNS[case], "mcap": f"{stem}.mcap",
+                              "metrics": f"{stem}.metrics.json",
+                              "log": f"{RES}/logs/system/{case}/master-delay_steps1.log"}
+                             for case, stem in _REF_FILES.items()], sort_keys=True),
+            fmus={law: f"{RES}/fmus/{law}.fmu" for law in _REF_LAWS},
             encoding=config.get("recording", {}).get("encoding", "ros1"),
         conda:
             "../envs/fxsmc.yaml"
         log:
-            f"{RES}/logs/system/{{law}}/{{params}}/master-delay_steps1.log",
+            [f"{RES}/logs/system/{case}/master-delay_steps1.log" for case in _REF_FILES],
+        resources:
+            runtime=5 + 2 * len(_REF_FILES),  # minutes on a cluster node
+        threads: 1
         script:
-            "../scripts/simulate.py"
+            "../scripts/simulate_batch.py"
 
 
 if IMPL_ROWS:
