@@ -106,6 +106,36 @@ def test_the_workflow_config_accepts_its_name_and_checks_its_parameters(site, tm
     assert any("ToyPD.Kp = -1" in p for p in got["problems"]), got["problems"]
 
 
+def test_the_fmi_system_and_jacobi_jobs_of_a_plugin_law_have_its_code_as_input(site, tmp_path):
+    """A plug-in law in the implementation and fmi_system studies: its module is an input of
+    the jobs that run or bind it (system_build, system_master, implementation_reference_delay
+    beside the batches), so that editing it reruns them."""
+    (tmp_path / "mine.yaml").write_text(
+        "results: results\n"
+        "defaults: {duration_s: 0.5, step_s: 0.001, substeps: 10, plant: pybullet, via: fmu}\n"
+        "studies:\n"
+        "  implementation: {laws: [ToyPD], params: [paper], ics: [paper], scales: [0.2],\n"
+        "                   axes: {delay_steps: [0, 1]}}\n"
+        "  fmi_system: {laws: [ToyPD], params: [paper], ics: [paper], scales: [0.2]}\n")
+    r = _py(site, "-m", "snakemake", "-n", "--snakefile", str(REPO / "Snakefile"),
+            "--directory", str(tmp_path), "--configfile", "mine.yaml", "--cores", "1",
+            cwd=tmp_path)
+    assert r.returncode == 0, (r.stdout + r.stderr)[-3000:]
+    inputs, rule = {}, None  # rule -> the input files of its planned jobs
+    for line in r.stdout.splitlines():
+        head = line.strip()
+        if head.startswith(("rule ", "localrule ")) and head.endswith(":"):
+            rule = head.split()[1][:-1]
+        elif rule and head.startswith("input:"):
+            inputs.setdefault(rule, set()).update(
+                o.strip() for o in head[len("input:"):].split(","))
+    law = str(site / "toy_pd_law.py")
+    for rule in ("system_build", "system_master", "implementation_reference_delay",
+                 "simulate_ToyPD_paper_effects_delay_steps"):
+        assert any(os.path.realpath(f) == os.path.realpath(law) for f in inputs[rule]), (
+            rule, sorted(inputs.get(rule, ())))
+
+
 PLUGIN_CONFIG = """\
 # two short runs of the plug-in law beside one of a paper law
 results: results/plugin

@@ -34,7 +34,9 @@ if IMPL_REFERENCE_RUNS:
     rule implementation_reference_delay:
         input:
             urdf=f"{RES}/robot/arm3.urdf",
-            code=code_of("simulate_batch"),
+            # and a plug-in law's own files (common.smk's law_code)
+            code=code_of("simulate_batch") + sorted({f for law in _REF_LAWS
+                                                     for f in law_code(law)}),
             **{f"fmu_{law}": f"{RES}/fmus/{law}.fmu" for law in _REF_LAWS},
             **{f"validation_{law}": f"{RES}/fmus/{law}.validation.txt" for law in _REF_LAWS},
         output:

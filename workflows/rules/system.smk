@@ -21,6 +21,7 @@ if SYSTEM_CASES:
             fmu=f"{RES}/fmus/{{law}}.fmu",
             validation=f"{RES}/fmus/{{law}}.validation.txt",
             code=code_of("system_build"),
+            law_code=lambda wc: law_code(wc.law),  # its parameter class writes the .ssv
         output:
             ssp=f"{RES}/system/{{law}}/{{params}}/{{law}}.ssp",
             fmu=f"{RES}/system/{{law}}/{{params}}/{{law}}-system.fmu",
@@ -66,6 +67,7 @@ if SYSTEM_CASES:
             fmu=f"{RES}/fmus/{{law}}.fmu",
             validation=f"{RES}/fmus/{{law}}.validation.txt",
             code=code_of("simulate"),
+            law_code=lambda wc: law_code(wc.law),  # a plug-in law's own files (common.smk)
         output:
             mcap=f"{RES}/system/{{law}}/{{params}}/master.mcap",
             json=f"{RES}/system/{{law}}/{{params}}/master.metrics.json",  # from memory
