@@ -553,3 +553,17 @@ def test_the_reports_study_keys_are_the_sweeps():
     from reports.implementation import STUDY_KEYS
 
     assert STUDY_KEYS == STUDY_SCENARIO_KEYS
+
+
+def test_architecture_names_the_delay_tables_columns_and_rows():
+    """implementation_delay.csv's contract: ARCHITECTURE.md names its columns in order and
+    its rows (one per law, set, plant and metric; the Jacobi columns on the reference rows)."""
+    from reports.implementation_steps import DELAY_COLUMNS
+
+    doc = " ".join((Path(__file__).resolve().parents[1] / "ARCHITECTURE.md").read_text()
+                   .split())
+    at = doc.index("`results/tables/implementation_delay.csv`")
+    text = doc[at:doc.index("## Invariants", at)]
+    assert "columns " + ", ".join(f"`{c}`" for c in DELAY_COLUMNS) in text
+    assert "one row per law, set, plant and metric" in text
+    assert "the reference rows carry the Jacobi columns" in text
