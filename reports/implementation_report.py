@@ -27,6 +27,8 @@ from reports.implementation import (
     _short,
     _value_text,
     case_label,
+    centre_effects,
+    centre_fields,
     implementation_verdicts,
 )
 from reports.numbers import fmt_column, fmt_number
@@ -50,7 +52,8 @@ COMMON_CAPTION = ("Left: the worst joint's RMSE over Table 4's window ([2, 20] s
                   "the same window, summed over the "
                   "joints). A line per law and set (FxNTSMC's equal-gain set dotted, open "
                   "markers); a run that did not complete is a cross at the top of both "
-                  "panels in its law's colour. Every other field is the paper case's.")
+                  "panels in its law's colour. Every other field is the centre's "
+                  "({centre}, {step} {centre_effects}).")
 
 
 def _set_of(values: list[str]) -> str:
@@ -77,6 +80,7 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
     other values reads true): {centre: "s = 0.2, the paper's p(0), 20 s", cases:
     "FxNTSMC (paper, equal-gain), NFTSMC1 (paper) and NFTSMC2 (paper)", axes: [one clause
     per configured axis, in AXES order], step: "h = 1 ms" (the centre's period),
+    centre_effects: "without any effect", or the effects a study sets for all its runs,
     step_caption: the h axis' caption, example: a run's folder under results/runs/ (from
     `df`'s paths)}."""
     spec = (config.get("studies") or {}).get(STUDY) or {}
@@ -96,10 +100,12 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
         ([f"s = {scales[0]}" if len(scales) == 1 else f"s ∈ {_set_of(scales)}"]
          if scales else []) + ics
         + ([f"{_short(float(defaults['duration_s']))} s"] if "duration_s" in defaults else []))
-    h0 = float(defaults.get("step_s", 1e-3))
+    c = centre_fields(config)
+    h0 = c["step_s"]
+    on = centre_effects(c)
     sub = spec.get("substep_s")
     held = (f"the plant's substep held at {_short(1e3 * float(sub))} ms" if sub is not None
-            else f"{int(defaults.get('substeps', 10))} plant substeps per controller step")
+            else f"{c['substeps']} plant substeps per controller step")
     clauses = {
         "step_s": lambda v: (f"the controller period h ∈ "
                              f"{_set_of([_short(1e3 * float(h)) for h in v])} ms with {held}"),
@@ -110,7 +116,7 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
             "white Gaussian noise on the measured q and dq, (σ_q, σ_dq) ∈ "
             + _set_of(["0" if not (float(a) or float(b)) else
                        f"({_sci(float(a))}, {_sci(float(b))})" for a, b in v])
-            + f" rad, rad/s (seed {spec.get('noise_seed', defaults.get('noise_seed', 0))})"),
+            + f" rad, rad/s (seed {c['noise_seed']})"),
         "encoder_counts": lambda v: (
             f"an encoder of N ∈ {_set_of([_counts_text(n) for n in v])} counts per "
             "revolution (q quantised to 2π/N rad, dq the backward difference of the "
@@ -124,15 +130,19 @@ def intro(config: dict, df: pd.DataFrame | None = None) -> dict:
         example = "/".join(parts[parts.index("runs") + 1:]) + "/" if "runs" in parts else ""
     step_caption = (clauses["step_s"](axes["step_s"]) if "step_s" in axes else "")
     return {"centre": centre, "cases": cases_text, "step": f"h = {_short(1e3 * h0)} ms",
-            "seed": spec.get("noise_seed", defaults.get("noise_seed", 0)),
+            "centre_effects": ("with " + ", ".join(on)) if on else "without any effect",
+            "seed": c["noise_seed"],
             "axes": [clauses[a](axes[a]) for a in AXES if a in axes and a in clauses],
             "n_axes": len(axes), "example": example,
             "step_caption": step_caption[:1].upper() + step_caption[1:]}
 
 
 def _caption(axis: str, intro: dict) -> str:
+    common = COMMON_CAPTION
+    for key in ("centre", "step", "centre_effects"):
+        common = common.replace("{" + key + "}", intro[key])
     return CAPTIONS[axis].replace("{step_caption}", intro["step_caption"]).replace(
-        "{seed}", str(intro["seed"]))
+        "{seed}", str(intro["seed"])) + " " + common
 
 
 def implementation_configured(config: dict) -> bool:
@@ -170,10 +180,45 @@ def _pct(v) -> str:
     return "∞" if math.isinf(float(v)) else f"{fmt_number(100 * float(v))} %"
 
 
-# Jacobi against our d = 1 run on one plant: "closely" means every metric within this
-# (tests/test_effects_jacobi.py holds 4 % over 2 s for NFTSMC1)
+# What the physics predicts for fmpy's Jacobi run against our d = 1 run on one plant
+# (tests/test_effects_jacobi.py's docstring). A law without state: step for step the same
+# run but for the torque over the first steps (the law evaluated on fmpy's zero inputs),
+# which the sliding mode then carries; "as predicted" when every metric is within
+# JACOBI_AGREES of d = 1, a tolerance of about twice the largest measured difference
+# (JACOBI_MEASURED). A law with state (FxNTSMC's observer): no agreement predicted, fmpy
+# reads its outputs after its step, with the state already advanced by it.
 JACOBI_AGREES = 0.05
+JACOBI_MEASURED = ("20 s on the reference plant, Table 4's window: NFTSMC1 1.4 %, NFTSMC2 "
+                   "2.4 % (both e_z RMSE); 2 s, window [0.5, 2] s: NFTSMC1 2.7 %")
+# the delay told apart from the schedule: the delay's effect on the metrics other than the
+# observer's more than twice the Jacobi run's distance to the nearer of d = 0 and d = 1
+DELAY_APART = 2.0
 PLANT_NAMES = {"pybullet": "PyBullet", "reference": "reference (RK4)"}
+
+
+def jacobi_rules() -> dict[str, str]:
+    """The rules `_jacobi_summary` applies, as the report prints them beside its summaries:
+    {stateless, stateful, delay}."""
+    tol = f"{100 * JACOBI_AGREES:g} %"
+    return {
+        "stateless": "a law without state is predicted to give fmpy's Jacobi run step for "
+        "step as our d = 1 run, but for the torque over the first steps (the law evaluated "
+        f"on fmpy's zero inputs): identical but for the first step's torque; tolerance "
+        f"{tol} on every metric, chosen from the measured values ({JACOBI_MEASURED})",
+        "stateful": "a law with state (FxNTSMC's observer): no agreement predicted, because "
+        "fmpy reads the law's outputs after its step, with its state already advanced by it",
+        "delay": "for a law with state, when d = 1 moves the metrics other than the "
+        "observer's RMSE from d = 0 by "
+        f"no more than {DELAY_APART:g}× the Jacobi run's distance to the nearer of d = 0 and "
+        f"d = 1 on those metrics (δ ≤ {DELAY_APART:g} min(Jacobi vs d = 1, Jacobi vs d = 0)),"
+        " these runs do not tell the delay apart"}
+
+
+def has_state(d: pd.DataFrame) -> bool:
+    """Whether the case's law has a state, read from its metrics: an observer RMSE (the
+    only state of the project's laws, FxNTSMC's observer; a stateless law has none)."""
+    obs = d[d["metric"].str.startswith("observer_rmse")]
+    return bool(obs[["d0", "d1"]].notna().any().any())
 
 
 def _worst(d: pd.DataFrame, col: str, exclude: str | None = None) -> tuple[str, float]:
@@ -188,48 +233,40 @@ def _worst(d: pd.DataFrame, col: str, exclude: str | None = None) -> tuple[str, 
     return str(d.loc[i, "metric"]), float(vals[i])
 
 
-_SCHEDULE = ("the law's first step on fmpy's zero inputs, and its outputs read after its "
-             "step, with its state already advanced by it")
-
-
 def _jacobi_summary(case: str, d: pd.DataFrame) -> str:
-    """What the same-plant runs say: Jacobi against d = 1 (expected to agree closely, within
-    JACOBI_AGREES: a one-step delay is what the Jacobi master does) and against d = 0, and
-    where they do not agree, what differs (the observer, read after the law's step; the
-    schedule)."""
+    """What the same-plant runs say, by the rules of `jacobi_rules`: Jacobi against d = 1
+    and d = 0, the prediction for the law (with or without state) and, for a law with state,
+    whether these runs tell the delay apart."""
     k1, v1 = _worst(d, "jacobi_vs_d1")
     k0, v0 = _worst(d, "jacobi_vs_d0")
     kd, vd = _worst(d, "rel_diff")
+    tol = f"{100 * JACOBI_AGREES:g} %"
     text = (f"{case}, reference plant: d = 1 moves the metrics from d = 0 by up to {_pct(vd)} "
             f"({kd}); the Jacobi run is within {_pct(v1)} of d = 1 (worst {k1}) and "
             f"{_pct(v0)} of d = 0 (worst {k0})")
-    if v1 <= JACOBI_AGREES:
-        return f"{text}: they agree closely, as a one-step delay predicts."
-    text += (f": not the close agreement (within {100 * JACOBI_AGREES:g} %) a one-step delay "
-             "alone predicts.")
-    if v0 < v1:
-        text = f"{text[:-1]}; the Jacobi run is nearer d = 0 than d = 1."
-    if not k1.startswith("observer_rmse"):
-        return f"{text} What differs besides the delay is the schedule: {_SCHEDULE}."
-    obs = d[d["metric"] == k1].iloc[0]
+    nearer = "d = 0" if v0 < v1 else "d = 1"
+    if not has_state(d):
+        if v1 <= JACOBI_AGREES:
+            return (f"{text}: as predicted for a law without state, identical to d = 1 but "
+                    f"for the first step's torque (within {tol}).")
+        return (f"{text}: not the agreement within {tol} predicted for a law without state; "
+                f"the Jacobi run is nearer {nearer}.")
+    text += (": for a law with state no agreement is predicted (fmpy reads its outputs after "
+             f"its step); the Jacobi run is nearer {nearer}.")
     kt, vt = _worst(d, "jacobi_vs_d1", exclude="observer_rmse")
     kt0, vt0 = _worst(d, "jacobi_vs_d0", exclude="observer_rmse")
     ktd, vtd = _worst(d, "rel_diff", exclude="observer_rmse")
-    text += (f" The observer's RMSE differs ({k1}: Jacobi {fmt_number(obs['jacobi'])}, "
-             f"d = 0 {fmt_number(obs['d0'])}, d = 1 {fmt_number(obs['d1'])}): fmpy reads the "
-             "law's outputs after its step, with the observer's state already advanced by "
-             "it, where our loop reads them before (the schedule of the law's state, not the "
-             "delay).")
-    if vt <= JACOBI_AGREES:
-        return (f"{text} Every other metric agrees with d = 1 (within {_pct(vt)}, worst {kt}; "
-                f"d = 0: {_pct(vt0)}, worst {kt0}).")
-    text += (f" The other metrics are within {_pct(vt)} of d = 1 (worst {kt}) and "
-             f"{_pct(vt0)} of d = 0 (worst {kt0}), and the delay itself moves them by up to "
-             f"{_pct(vtd)} ({ktd})")
-    if vtd <= 2 * max(vt, vt0):
-        return (f"{text}: here the schedule's other differences ({_SCHEDULE}) are as large "
-                "as the delay's effect, so these runs do not tell the delay apart.")
-    return f"{text}."
+    if (kt, kt0) != (k1, k0):  # the observer's RMSE is the worst of one: shown apart
+        obs = d[d["metric"] == (k1 if k1.startswith("observer_rmse") else k0)].iloc[0]
+        text += (f" The observer's RMSE ({obs['metric']}): Jacobi {fmt_number(obs['jacobi'])}, "
+                 f"d = 0 {fmt_number(obs['d0'])}, d = 1 {fmt_number(obs['d1'])}; the other "
+                 f"metrics are within {_pct(vt)} of d = 1 (worst {kt}) and {_pct(vt0)} of "
+                 f"d = 0 (worst {kt0}), the nearer {'d = 0' if vt0 < vt else 'd = 1'}.")
+    text += (f" d = 1 moves the metrics other than the observer's RMSE by up to {_pct(vtd)} "
+             f"({ktd})")
+    if vtd <= DELAY_APART * min(vt, vt0):
+        return f"{text}: these runs do not tell the delay apart."
+    return f"{text}: more than {DELAY_APART:g}× the nearer distance, the delay told apart."
 
 
 def delay_explanation(delay: pd.DataFrame | None) -> tuple[list[dict], list[str]]:
@@ -266,13 +303,14 @@ def delay_explanation(delay: pd.DataFrame | None) -> tuple[list[dict], list[str]
 def implementation_section(config: dict, table_csv: str | Path, figures_dir: str | Path
                            ) -> dict:
     """The template's `implementation` entry: {configured, present, tables, figures,
-    verdicts, robustness_rule, chattering_rule, delay (rows), delay_summaries, system_present
-    (a Jacobi run beside the study's), table_name, intro (`intro`)}."""
+    verdicts, robustness_rule, chattering_rule, delay (rows), delay_summaries, jacobi_rules
+    (the rules of the summaries), system_present (a Jacobi run beside the study's),
+    table_name, intro (`intro`)}."""
     out = {"configured": implementation_configured(config), "present": False, "tables": [],
            "figures": [], "verdicts": [], "robustness_rule": ROBUSTNESS_RULE,
            "chattering_rule": CHATTERING_RULE, "delay": [], "delay_summaries": [],
            "system_present": False, "table_name": TABLE_NAME, "intro": intro(config),
-           "jacobi_agrees": f"{100 * JACOBI_AGREES:g} %"}
+           "jacobi_rules": jacobi_rules()}
     if not out["configured"]:
         return out
     path = Path(table_csv).with_name(TABLE_NAME)
@@ -295,8 +333,7 @@ def implementation_section(config: dict, table_csv: str | Path, figures_dir: str
         if src is not None:
             out["figures"].append({"id": f"impl-{axis.replace('_', '-')}",
                                    "title": f"Beyond the paper: {AXES[axis][0]}",
-                                   "caption": f"{_caption(axis, out['intro'])} "
-                                              f"{COMMON_CAPTION}",
+                                   "caption": _caption(axis, out["intro"]),
                                    "src": src})
     delay_path = Path(table_csv).with_name(DELAY_NAME)
     delay = pd.read_csv(delay_path) if delay_path.is_file() else None
