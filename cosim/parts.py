@@ -159,6 +159,12 @@ def check_parts(scenario: Scenario) -> None:
     if any(getattr(scenario, k) is not None for k in DISTURBANCE_VECTORS + DISTURBANCE_SCALARS):
         disturbance_for(scenario, arm.n_dof)
     given = [k for k in CIRCLE_FIELDS if getattr(scenario, k) is not None]
+    if scenario.reference == "circle" and not given:
+        # the paper's circle drifts along X: past 20 s it is a reference of its own, checked
+        # over the whole duration (it leaves the arm's reach at t = 199.7 s), as is another
+        # IK branch; each named by its field when it does not hold
+        given = [k for k, own in (("duration_s", scenario.duration_s > PAPER_DURATION_S),
+                                  ("ik_branch", scenario.ik_branch != "nearest")) if own]
     if given:
         try:
             reference_for(scenario, arm)

@@ -331,7 +331,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.fmu is not None:
         if scenario.via != "fmu":
             raise UsageError("--fmu: only with --via fmu")
-        _check_fmu(args.fmu, scenario)
+        from fxsmc.fmu_options import check_law_fmu
+
+        check_law_fmu("--fmu", args.fmu, scenario)
     from fmus.spec import FMUSpecError
 
     try:
@@ -349,35 +351,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {scenario.law} ({what}), {scenario.n_steps} steps in "
           f"{result.wall_s:.2f} s ({rate:.3g}x real time)")
     return EXIT_OK
-
-
-def _check_fmu(fmu: str, scenario) -> None:
-    """--fmu must be a readable FMU of the scenario's law for as many joints as the arm."""
-    from cosim.parts import arm_for
-
-    path = Path(fmu)
-    if not path.is_file():
-        raise UsageError(f"--fmu {fmu}: no such file")
-    try:
-        from fmpy import read_model_description
-
-        md = read_model_description(str(path))
-    except Exception as exc:  # fmpy raises what zipfile/lxml raise: any is "not an FMU"
-        raise UsageError(f"--fmu {fmu}: not an FMU ({str(exc).splitlines()[0]})") from None
-    if str(md.fmiVersion).startswith("3"):  # one array variable `tau` with a Dimension
-        from fmus.fmi3 import element_count
-
-        n_fmu = sum(element_count(v) for v in md.modelVariables
-                    if v.causality == "output" and v.name == "tau")
-    else:                                   # scalars tau[1] ... tau[n]
-        n_fmu = sum(1 for v in md.modelVariables
-                    if v.causality == "output" and v.name.startswith("tau["))
-    n = arm_for(scenario).n_dof
-    if n_fmu != n:
-        raise UsageError(f"--fmu {fmu}: an FMU for {n_fmu} joints; the arm has {n} (build "
-                         f"one with `fxsmc fmu build --urdf`)")
-    if md.modelName != scenario.law:
-        raise UsageError(f"--fmu {fmu}: a {md.modelName} FMU; --law is {scenario.law}")
 
 
 def _cmd_metrics(args: argparse.Namespace) -> int:

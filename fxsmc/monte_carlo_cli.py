@@ -50,6 +50,14 @@ def add_parser(sub) -> None:
     p.set_defaults(func=cmd_monte_carlo)
 
 
+def _mapping(path: Path, where: str, value) -> None:
+    if value is not None and not isinstance(value, dict):
+        kind = {"str": "text", "list": "a list", "int": "a number", "float": "a number",
+                "bool": "true/false"}.get(type(value).__name__, type(value).__name__)
+        raise UsageError(f"--config {path}: {where} is {kind}, not a mapping of keys (as in "
+                         f"workflows/config.yaml)")
+
+
 def _config(args: argparse.Namespace) -> dict:
     from cosim.monte_carlo import MONTE_CARLO_STUDY
     from cosim.sweep import load_config
@@ -64,6 +72,14 @@ def _config(args: argparse.Namespace) -> dict:
     except Exception as exc:  # yaml's errors: the file is not a config
         raise UsageError(f"--config {path}: not a YAML config "
                          f"({str(exc).splitlines()[0]})") from None
+    # a YAML file that is a string or a list, or a key that is one, is not a config: say so
+    # rather than fail on .get
+    _mapping(path, "the file", cfg)
+    cfg = cfg or {}
+    _mapping(path, "studies", cfg.get("studies"))
+    _mapping(path, f"studies.{MONTE_CARLO_STUDY}",
+             (cfg.get("studies") or {}).get(MONTE_CARLO_STUDY))
+    _mapping(path, "defaults", cfg.get("defaults"))
     study = dict(((cfg or {}).get("studies") or {}).get(MONTE_CARLO_STUDY) or {})
     if not study:
         raise UsageError(f"--config {path}: no studies.{MONTE_CARLO_STUDY}")

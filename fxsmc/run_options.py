@@ -19,7 +19,7 @@ from __future__ import annotations
 import argparse
 
 from cosim.scenario import DISTURBANCE_MODELS
-from fxsmc.usage import UsageError, _floats
+from fxsmc.usage import SCENARIO_FLAGS, UsageError, _floats
 
 # flag -> (Scenario field, per joint / 3 values / a scalar, help)
 VECTORS = {
@@ -84,10 +84,15 @@ def scenario_fields(args: argparse.Namespace, n: int) -> dict:
 def check(scenario) -> None:
     """UsageError naming the flags if the circle is out of the arm's reach."""
     from cosim.parts import check_parts
+    from plant.trajectory import CirclePath
 
     try:
         check_parts(scenario)
     except ValueError as exc:
         fields, _, rule = str(exc).partition(": ")
-        flags = ", ".join(FLAGS.get(f.strip(), f.strip()) for f in fields.split(","))
-        raise UsageError(f"{flags}: {rule}") from None
+        flags = ", ".join(SCENARIO_FLAGS.get(f.strip(), f.strip()) for f in fields.split(","))
+        if fields == "duration_s":  # the paper's circle, run past 20 s
+            flags = (f"--duration {scenario.duration_s:g}: the paper's circle drifts along X "
+                     f"at {CirclePath().x_rate_mps:g} m/s;")
+            rule = rule.replace("the point", "it leaves the arm's reach: the point", 1)
+        raise UsageError(f"{flags}{'' if flags.endswith(';') else ':'} {rule}") from None
