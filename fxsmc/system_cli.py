@@ -139,10 +139,12 @@ def _cmd_build(args: argparse.Namespace) -> int:
         raise _Usage(str(exc)) from None
     _check_out(args.out)
     scenario = scenario_from_args(args)
-    for opt in ("plant_fmu", "reference_fmu"):
-        v = getattr(args, opt)
-        if v is not None and not Path(v).is_file():
-            raise _Usage(f"--{opt.replace('_', '-')} {v}: no such file")
+    from fxsmc.fmu_options import check_component_fmu
+
+    for kind in ("plant", "reference"):  # a file of the kind named, before any build
+        v = getattr(args, f"{kind}_fmu")
+        if v is not None:
+            check_component_fmu(f"--{kind}-fmu", v, kind)
     try:
         ssp, fmu = build_system(scenario, args.out, plant_fmu=args.plant_fmu,
                                 reference_fmu=args.reference_fmu,

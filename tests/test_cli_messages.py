@@ -92,3 +92,26 @@ def test_run_longer_than_the_paper_circle_stays_in_reach(tmp_path, capsys):
                     out=out)
     assert "t = 199.7" in line
     assert "--circle-drift" not in line.partition(":")[0]  # the flag the user gave, only
+
+
+# -- item 10: the wrong kind of FMU -------------------------------------------------------
+
+@pytest.mark.parametrize("option, given, kind, whose", [
+    ("--reference-fmu", "Plant.fmu", "reference", "the plant's: modelName Plant"),
+    ("--plant-fmu", "NFTSMC2.fmu", "plant", "a law's: modelName NFTSMC2"),
+    ("--plant-fmu", "Reference.fmu", "plant", "the reference's: modelName Reference"),
+])
+def test_system_build_names_the_wrong_kind_of_fmu(tmp_path, capsys, fmus_dir, option, given,
+                                                   kind, whose):
+    out = tmp_path / "sb"
+    line = _refused(capsys, ["system", "build", "--law", "FxNTSMC", "--duration", "0.5",
+                             option, str(fmus_dir / given), "--out", str(out)],
+                    f"{option} {fmus_dir / given}: not a {kind} FMU", whose, out=out)
+    assert ".fxsmc-system-" not in line and "component '" not in line
+
+
+def test_run_fmu_of_the_plant_is_not_a_law_fmu(tmp_path, capsys, fmus_dir):
+    out = tmp_path / "o.mcap"
+    line = _refused(capsys, ["run", "--fmu", str(fmus_dir / "Plant.fmu"), "--out", str(out)],
+                    "not a law FMU", "the plant's: modelName Plant", out=out)
+    assert "0 joints" not in line
