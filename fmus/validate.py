@@ -26,16 +26,13 @@ Checks (each reported as passed or with its problems):
 from __future__ import annotations
 
 import math
-import platform
-import re
-import shutil
-import subprocess
 import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
 
+from fmus.python_check import no_python_check, python_symbols  # noqa: F401 (for callers)
 from fmus.session import FMUSession
 
 
@@ -120,6 +117,18 @@ def _fxsmc_params(md):
 
 def check_fmu(path: str | Path) -> ValidationReport:
     """Run every check on the FMU at `path`; never raises for a bad FMU."""
+    import os
+
+    # fmpy changes into the binary's folder to load it and stays there when loading fails;
+    # that folder is deleted with the check's temporary copy, so restore the working folder
+    cwd = os.getcwd()
+    try:
+        return _check_fmu(path)
+    finally:
+        os.chdir(cwd)
+
+
+def _check_fmu(path: str | Path) -> ValidationReport:
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
@@ -235,56 +244,9 @@ def _smoke_run3(md, unzipdir: str) -> Check:
     return c
 
 
-# A Python-hosted FMU (pythonfmu and the like) links no libpython: it leaves the Python C
-# API's symbols undefined and takes them from the process that loads it, so it runs only
-# inside a Python host. Its undefined dynamic symbols give it away.
-_PYTHON_SYMBOL = re.compile(r"^_?Py[A-Z_]")
-
-
-def python_symbols(lib: Path) -> tuple[list[str] | None, str]:
-    """(undefined dynamic symbols of `lib` from the Python C API, how they were read).
-
-    None (and the reason) when no tool to list them is on PATH.
-    """
-    nm = shutil.which("nm")
-    if nm is None:
-        return None, "nm not available"
-    out = subprocess.run([nm, "-D", "--undefined-only", str(lib)], capture_output=True,
-                         text=True)
-    if out.returncode != 0:
-        return None, f"nm -D failed: {(out.stderr or out.stdout).strip()}"
-    names = [ln.split()[-1].partition("@")[0] for ln in out.stdout.splitlines() if ln.strip()]
-    return sorted({n for n in names if _PYTHON_SYMBOL.match(n)}), "nm -D --undefined-only"
-
-
 def _ldd_check(report: ValidationReport, lib: Path) -> None:
     c = Check("no Python needed")
-    ldd = shutil.which("ldd")
-    notes = []
-    ran_ldd = platform.system() == "Linux" and ldd is not None
-    if not ran_ldd:
-        notes.append("ldd not available")
-    else:
-        out = subprocess.run([ldd, str(lib)], capture_output=True, text=True)
-        text = out.stdout + out.stderr
-        deps = [ln.split()[0] for ln in out.stdout.splitlines() if ln.strip()]
-        if "python" in text.lower():
-            c.problems.append(f"the binary links Python: {text.strip()}")
-        if "not found" in text:
-            c.problems.append(f"unresolved libraries: {text.strip()}")
-        notes.append("ldd: " + ", ".join(deps))
-    symbols, how = python_symbols(lib)
-    if symbols is None:
-        notes.append(how)
-    elif symbols:
-        shown = ", ".join(symbols[:8]) + (f" and {len(symbols) - 8} more" if len(symbols) > 8
-                                           else "")
-        c.problems.append(f"the binary needs {len(symbols)} symbols of the Python C API from "
-                          f"its host ({shown}): it runs only inside a Python process")
-    else:
-        notes.append("no undefined Py* symbols")
-    c.skipped = not ran_ldd and symbols is None  # nothing could be looked at
-    c.note = "; ".join(notes)
+    c.problems, c.note, c.skipped = no_python_check(lib)
     report.checks.append(c)
 
 

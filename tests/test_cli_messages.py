@@ -115,3 +115,22 @@ def test_run_fmu_of_the_plant_is_not_a_law_fmu(tmp_path, capsys, fmus_dir):
     line = _refused(capsys, ["run", "--fmu", str(fmus_dir / "Plant.fmu"), "--out", str(out)],
                     "not a law FMU", "the plant's: modelName Plant", out=out)
     assert "0 joints" not in line
+
+
+# -- item 11: a check that could not run is not [ok] --------------------------------------
+
+def test_validate_counts_a_check_that_could_not_run_as_failed(tmp_path, capsys, fmus_dir):
+    bad = tmp_path / "badso.fmu"
+    _rewrite(fmus_dir / "NFTSMC2.fmu", bad,
+             lambda n, b: bytes(len(b)) if n.endswith(".so") else b)
+    assert main(["fmu", "validate", str(bad)]) == 2
+    lines = capsys.readouterr().out.splitlines()
+    i = next(k for k, ln in enumerate(lines) if "no Python needed" in ln)
+    assert lines[i].strip().startswith("[FAIL]"), lines[i]
+    detail = lines[i + 1]
+    assert "could not check" in detail and "nm -D" in detail, detail
+    assert "\n" not in detail and len(detail) < 300
+    # the good FMU's check still runs and passes
+    assert main(["fmu", "validate", str(fmus_dir / "NFTSMC2.fmu")]) == 0
+    out = capsys.readouterr().out
+    assert "[ok]   no Python needed: ldd: " in out and "could not" not in out
