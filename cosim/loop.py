@@ -267,9 +267,8 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                     break
                 vmax = max(map(abs, dq_list))
                 if vmax > vmax_allowed:
-                    status, reason = STATUS_DIVERGED, (
-                        f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = "
-                        f"{scenario.max_velocity_rps:g} at t = {t_k + h:.6g} s")
+                    status, reason = STATUS_DIVERGED, _velocity_reason(
+                        vmax, plant, dq0, scenario.max_velocity_rps, t_k + h)
                     break
                 if bar is not None and k % 200 == 0:
                     bar.update(min(200, K - bar.n))
@@ -342,6 +341,23 @@ RECORDED_GROUPS: dict[str, tuple[str, ...]] = {
 }
 # ... and with an implementation effect on (cosim.sensor), what the law stepped on
 MEASURED_GROUP: dict[str, tuple[str, ...]] = {"/measured": ("q_m", "dq_m")}
+
+
+def _velocity_reason(vmax: float, plant, dq0, bound: float, t: float) -> str:
+    """Why a run stopped on |dq| > bound, truthfully: a plant that clamps the joint
+    velocity (PyBullet) shows its cap, not the velocity the arm would have had; an initial
+    velocity already past the bound is named."""
+    cap = getattr(plant, "max_joint_velocity_rps", None)
+    if cap is not None and vmax >= cap:
+        text = (f"|dq| reached {cap:g} rad/s, the plant's cap on joint velocity (PyBullet "
+                f"clamps it there; unclamped it is larger), past max_velocity_rps = "
+                f"{bound:g} at t = {t:.6g} s")
+    else:
+        text = f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = {bound:g} at t = {t:.6g} s"
+    v0 = float(np.max(np.abs(dq0))) if len(dq0) else 0.0
+    if v0 > bound:
+        text += f" (the initial |dq(0)| = {v0:.4g} rad/s is past it already)"
+    return text
 
 
 def write_run(result: RunResult, path: str | Path, *, host=None,

@@ -108,6 +108,14 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
     for name in ics:
         if name in BUILTIN_ICS:
             problems.append(f"initial_conditions.{name}: '{name}' is built in; pick another name")
+    # the defaults alone, once: a bad default is named as defaults.<key>, not again by every
+    # study that inherits it (_inherited drops those)
+    try:
+        Scenario.from_dict(dict(defaults), where="defaults")
+        default_problems: set[str] = set()
+    except ScenarioError as exc:
+        problems += exc.problems
+        default_problems = {p.removeprefix("defaults.") for p in exc.problems}
     q_ref = None
     runs: dict[str, RunSpec] = {}
     for study, spec in (config.get("studies") or {}).items():
@@ -163,10 +171,12 @@ def expand(config: dict[str, Any]) -> dict[str, RunSpec]:
                             scenario = Scenario.from_dict(kw, where=where)
                             _check_params(scenario)
                         except ScenarioError as exc:
-                            problems += exc.problems
+                            problems += [p for p in exc.problems if not _inherited(
+                                p, where, default_problems, kw, defaults)]
                             continue
                         except ValueError as exc:
-                            problems.append(f"{where}: {exc}")
+                            problems.append(_gain_source(str(exc), where, law, gains.get(law),
+                                                         variant))
                             continue
                         label = set_label(param_set, overrides) + _effects_label(
                             scenario, {**spec, **point.fields}, defaults)
@@ -227,6 +237,27 @@ def _gain_problems(gains: dict[str, Any]) -> tuple[list[str], dict[str, dict]]:
                                 f"{nearest(name, known)}; its parameters: {', '.join(known)} "
                                 "(the uncertainty scale is each study's own)")
     return problems, good
+
+
+def _inherited(problem: str, where: str, default_problems: set[str], kw: dict,
+               defaults: dict) -> bool:
+    """A study's problem that is a default's, already named as defaults.<key>."""
+    rest = problem.removeprefix(f"{where}.")
+    key = rest.partition(":")[0]
+    return (rest in default_problems and key in defaults
+            and kw.get(key) is defaults[key])
+
+
+def _gain_source(message: str, where: str, law: str, gains: dict | None,
+                 variant: dict) -> str:
+    """A parameter rule's message ("NFTSMC2.K2 = -1 violates ...") named by the key the
+    user wrote: gains.<law>.<name> when the value is the config's gains', else the study."""
+    import re
+
+    m = re.match(rf"{re.escape(law)}\.(\w+)(?:\[\d+\])? = ", message)
+    if m and m.group(1) in (gains or {}) and m.group(1) not in variant:
+        return f"gains.{law}.{m.group(1)}: {message[len(law) + 1:]}"
+    return f"{where}: {message}"
 
 
 def _check_params(scenario: Scenario) -> None:

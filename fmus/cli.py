@@ -58,6 +58,10 @@ def register(sub) -> None:
     b.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                    help="2: FMI 2.0, scalars q[1] .. (default); 3: FMI 3.0, per-joint arrays "
                         "q, tau, ... with a Dimension")
+    # not options of a build: an FMU's gains are parameters its importer sets; said so
+    # rather than "did you mean --out?"
+    b.add_argument("--set", "--scale", nargs="?", action=_NotABuildOption,
+                   help=argparse.SUPPRESS)
     b.set_defaults(func=_cmd_build)
 
     v = actions.add_parser(
@@ -67,6 +71,15 @@ def register(sub) -> None:
                     "summary. Exit 0 if clean, 2 with the problems.")
     v.add_argument("fmu", metavar="FMU", help="the .fmu file")
     v.set_defaults(func=_cmd_validate)
+
+
+class _NotABuildOption(argparse.Action):
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string}: fxsmc fmu build has no {option_string}: the FMU's "
+                     "gains (and uncertainty_scale) are tunable parameters that the "
+                     "importing tool sets at instantiation; --params picks their start "
+                     "values (fmus/README.md, 'Parameters and their rules'); for one run: "
+                     f"`fxsmc run {option_string}` or `fxsmc system build {option_string}`")
 
 
 def _fail(action: str, message: str) -> int:
@@ -138,6 +151,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from fmus.validate import check_fmu
 
     path = Path(args.fmu)
+    if path.is_dir():
+        return _fail("validate", f"{path} is a directory; give the .fmu file")
     if not path.is_file():
         return _fail("validate", f"{path}: no such file")
     report = check_fmu(path)

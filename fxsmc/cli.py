@@ -23,6 +23,7 @@ from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
     check_out,
     parse_overrides,
     scenario_usage_error,
+    warnings_as_ours,
 )
 
 # `fxsmc run`'s defaults: the fields of Scenario (the paper's experiment), read, not restated.
@@ -363,6 +364,8 @@ def _cmd_metrics(args: argparse.Namespace) -> int:
     if not window[0] < window[1]:
         raise UsageError(f"--window {args.window!r}: need T0 < T1")
     path = Path(args.mcap)
+    if path.is_dir():
+        raise UsageError(f"{path} is a directory; give a recording such as {path}/run.mcap")
     if not path.is_file():
         raise UsageError(f"{path}: no such file")
     try:
@@ -374,17 +377,30 @@ def _cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    # the command as the user typed it: "fxsmc system build", not "fxsmc system"
+    name = " ".join(["fxsmc", args.command, *(getattr(args, a) for a in
+                                                ("system_command", "fmu_command")
+                                                if getattr(args, a, None))])
+    caught, show = warnings_as_ours(name)
+    with caught:
+        warnings.showwarning = show
+        return _main(args, name)
+
+
+def _main(args: argparse.Namespace, name: str) -> int:
     try:
         rc = int(args.func(args))
         sys.stdout.flush()  # a closed pipe shows here, not at exit where it cannot be caught
         return rc
     except UsageError as exc:
-        print(f"fxsmc {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print(f"fxsmc {args.command}: interrupted", file=sys.stderr)
+        print(f"{name}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         # the reader went away (`fxsmc metrics run.mcap | head`): not an error of ours; the

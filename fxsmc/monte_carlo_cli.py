@@ -16,6 +16,7 @@ line per sample on stderr.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -107,6 +108,8 @@ def cmd_monte_carlo(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} is a file; give a folder")
     check_out("--out", out)
+    if args.duration is not None and not math.isfinite(args.duration):
+        raise UsageError(f"--duration {args.duration:g}: must be finite")
     if args.duration is not None and not args.duration >= TABLE4_WINDOW_S[0] + 0.002:
         raise UsageError(f"--duration {args.duration:g}: the metrics window starts at "
                          f"{TABLE4_WINDOW_S[0]:g} s; give at least "

@@ -170,9 +170,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from fmus.system.model import SystemSpecError
 
     path, out = Path(args.system), Path(args.out)
-    if out.is_dir() or out.suffix != ".mcap":
+    if out.is_dir():
+        raise _Usage(f"--out {out} is a directory; give a file such as {out}/run.mcap")
+    if out.suffix != ".mcap":
         raise _Usage(f"--out {out}: give a file name ending in .mcap")
     _check_out(out)
+    if path.is_dir():
+        raise _Usage(f"{path} is a directory; give the .ssp or the system .fmu in it")
     if not path.is_file():
         raise _Usage(f"{path}: no such file")
     if path.suffix not in (".ssp", ".fmu"):

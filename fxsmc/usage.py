@@ -4,6 +4,7 @@ parsing of comma-separated numbers (`--q0 a,b,c`, `--set NAME=VALUE`, `--window 
 from __future__ import annotations
 
 import math
+import sys
 
 
 class UsageError(Exception):
@@ -25,7 +26,8 @@ def _floats(option: str, text: str, n: int | None = None) -> list[float]:
     except ValueError:
         raise UsageError(f"{option} {text!r}: expected comma-separated numbers") from None
     if n is not None and len(vals) != n:
-        raise UsageError(f"{option} {text!r}: expected {n} numbers, got {len(vals)}")
+        want = "one number" if n == 1 else f"{n} numbers"
+        raise UsageError(f"{option} {text!r}: expected {want}, got {len(vals)}")
     if not all(math.isfinite(v) for v in vals):
         raise UsageError(f"{option} {text!r}: every value must be finite")
     return vals
@@ -71,3 +73,20 @@ def scenario_usage_error(exc) -> UsageError:
         key, _, rule = prob.partition(":")
         msgs.append(f"{SCENARIO_FLAGS.get(key, '--' + key)}:{rule}")
     return UsageError("; ".join(msgs))
+
+
+def warnings_as_ours(name: str):
+    """(a warnings.catch_warnings() context, a showwarning that prints each warning as one
+    line of ours, each text once: "fxsmc run: warning: ...", not Python's
+    "<string>:14: ParameterWarning: ..." once per parameter set made)."""
+    import warnings
+
+    seen: set[str] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        text = (str(message).strip().splitlines() or [category.__name__])[0]
+        if text not in seen:
+            seen.add(text)
+            print(f"{name}: warning: {text}", file=sys.stderr)
+
+    return warnings.catch_warnings(), show

@@ -94,6 +94,9 @@ class PyBulletPlant(JointState):
         loop with a warning; True: required; False: always the Python loop).
     """
 
+    # |dq| (rad/s) PyBullet clamps each joint to (the workaround): cosim.loop names it
+    max_joint_velocity_rps = _MAX_JOINT_VELOCITY_RPS
+
     def __init__(
         self,
         urdf_path: str | Path,

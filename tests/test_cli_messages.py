@@ -134,3 +134,102 @@ def test_validate_counts_a_check_that_could_not_run_as_failed(tmp_path, capsys, 
     assert main(["fmu", "validate", str(fmus_dir / "NFTSMC2.fmu")]) == 0
     out = capsys.readouterr().out
     assert "[ok]   no Python needed: ldd: " in out and "could not" not in out
+
+
+# -- item 12: unclear messages ------------------------------------------------------------
+
+def test_directories_are_called_directories(tmp_path, capsys):
+    d = tmp_path / "adir"
+    d.mkdir()
+    (tmp_path / "dir.mcap").mkdir()
+    (tmp_path / "X.fmu").mkdir()
+    _refused(capsys, ["metrics", str(d)], f"{d} is a directory")
+    _refused(capsys, ["fmu", "validate", str(tmp_path / "X.fmu")], "is a directory")
+    _refused(capsys, ["system", "run", str(d), "--out", str(tmp_path / "r.mcap")],
+             f"{d} is a directory")
+    _refused(capsys, ["run", "--fmu", str(d), "--out", str(tmp_path / "r.mcap")],
+             f"--fmu {d} is a directory")
+    _refused(capsys, ["system", "run", str(tmp_path / "s.ssp"), "--out",
+                      str(tmp_path / "dir.mcap")], "dir.mcap is a directory")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["X.fmu", "adir", "dir.mcap"]
+    assert not any(d.iterdir())
+
+
+def test_monte_carlo_duration_nan_must_be_finite(tmp_path, capsys):
+    for bad in ("nan", "inf"):
+        _refused(capsys, ["monte-carlo", "--samples", "1", "--duration", bad, "--out",
+                          str(tmp_path / "mc")], f"--duration {bad}: must be finite",
+                 out=tmp_path / "mc")
+
+
+@pytest.mark.parametrize("flag", ["--set", "--scale"])
+def test_fmu_build_has_no_set_and_says_how_gains_are_set(tmp_path, capsys, flag):
+    with pytest.raises(SystemExit) as info:
+        main(["fmu", "build", "--law", "FxNTSMC", flag, "beta=2" if flag == "--set" else "0.3",
+              "--out", str(tmp_path / "f")])
+    err = capsys.readouterr().err
+    assert info.value.code == 2
+    assert f"fxsmc fmu build has no {flag}" in err and "tunable parameters" in err
+    assert "fmus/README.md" in err and "did you mean" not in err
+    assert not (tmp_path / "f").exists()
+
+
+def test_workflow_config_errors_name_the_key_the_user_wrote():
+    import copy
+
+    from cosim.sweep import SweepError, check_config, load_config
+    from filerules import REPO_ROOT
+
+    cfg = load_config(REPO_ROOT / "workflows" / "smoke.yaml")
+    schema = REPO_ROOT / "workflows" / "config.schema.yaml"
+    nan = copy.deepcopy(cfg)
+    nan.setdefault("defaults", {})["duration_s"] = float("nan")
+    gain = copy.deepcopy(cfg)
+    gain.setdefault("gains", {}).setdefault("NFTSMC2", {})["K2"] = -1
+    for bad, key in ((nan, "defaults.duration_s:"), (gain, "gains.NFTSMC2.K2:")):
+        with pytest.raises(SweepError) as info:
+            check_config(bad, schema)
+        assert [p.partition(" ")[0] for p in info.value.problems] == [key], info.value.problems
+
+
+def test_one_number_is_one_number(tmp_path, capsys):
+    line = _refused(capsys, ["run", "--set", "beta=1,2", "--out", str(tmp_path / "r.mcap")])
+    assert "expected one number, got 2" in line and "1 numbers" not in line
+
+
+def test_warnings_are_one_line_of_ours(tmp_path, capfd):
+    out = tmp_path / "w.mcap"
+    rc = main(["run", "--duration", "0.01", "--set", "lam=100", "--via", "python",
+               "--plant", "reference", "--out", str(out), "--no-progress"])
+    err = capfd.readouterr().err
+    assert rc == 0, err
+    lines = err.strip().splitlines()
+    assert lines and all(ln.startswith("fxsmc run: warning: FxNTSMC: (kappa1[") for ln in lines)
+    assert len(lines) == len(set(lines)) == 3  # one per joint, each once
+    assert "<string>" not in err and "ParameterWarning" not in err
+
+
+def test_interrupt_names_the_subcommand(tmp_path, capsys, monkeypatch):
+    import fxsmc.system_cli
+
+    def stop(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fxsmc.system_cli, "_cmd_build", stop)
+    rc = main(["system", "build", "--law", "FxNTSMC", "--out", str(tmp_path / "sb")])
+    assert rc == 130
+    assert capsys.readouterr().err.strip() == "fxsmc system build: interrupted"
+
+
+def test_the_diverged_reason_says_the_true_velocity_or_the_cap(tmp_path, capsys):
+    """PyBullet clamps |dq| at its cap: --dq0 1e9 is not reported as |dq| = 1e+06."""
+    rc = main(["run", "--duration", "0.01", "--dq0", "1e9,0,0", "--via", "python",
+               "--out", str(tmp_path / "a.mcap"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 3, err
+    assert "|dq| = 1e+06" not in err and "the plant's cap on joint velocity" in err
+    assert "|dq(0)| = 1e+09 rad/s" in err
+    rc = main(["run", "--duration", "0.01", "--dq0", "2000,0,0", "--via", "python",
+               "--out", str(tmp_path / "b.mcap"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 3 and "|dq| = 1419 rad/s exceeds max_velocity_rps = 1000" in err, err
