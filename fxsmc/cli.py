@@ -22,6 +22,7 @@ from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
     _floats,
     check_out,
     parse_overrides,
+    scenario_summary,
     scenario_usage_error,
     warnings_as_ours,
 )
@@ -343,8 +344,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except FMUSpecError as exc:  # a law the FMUs cannot describe (a plug-in's unit, output)
         raise UsageError(f"--via fmu: {exc}") from None
     rate = scenario.duration_s / result.wall_s if result.wall_s > 0 else float("inf")
-    what = ", ".join([scenario.params, *(f"{k}={v:g}" for k, v in
-                                         scenario.param_overrides.items())])
+    what = scenario_summary(scenario)  # the set, its overrides, every other flag given
     if not result.completed:
         print(f"fxsmc run: {scenario.law} ({what}) diverged: {result.reason}; partial run "
               f"written to {out}", file=sys.stderr)

@@ -151,7 +151,10 @@ def _cmd_build(args: argparse.Namespace) -> int:
                                 fmi_version=args.fmi_version)
     except SystemSpecError as exc:
         raise _Usage(str(exc)) from None
-    print(f"wrote {ssp} and {fmu}: {scenario.law} ({scenario.params}), "
+    from fxsmc.usage import scenario_summary
+
+    what = scenario_summary(scenario, skip=("plant", "step_s"))  # the effects too
+    print(f"wrote {ssp} and {fmu}: {scenario.law} ({what}), "
           f"{scenario.duration_s:g} s, step {scenario.step_s:g} s")
     return EXIT_OK
 

@@ -90,3 +90,37 @@ def warnings_as_ours(name: str):
             print(f"{name}: warning: {text}", file=sys.stderr)
 
     return warnings.catch_warnings(), show
+
+
+# Fields a summary line leaves out: named otherwise (the law, the set and its overrides; the
+# arm by --urdf), shown by the line itself (the steps), or not a change of the experiment
+# (via: the same torques; the sampled robot of a Monte Carlo sample is its own line).
+_SUMMARY_SKIP = {"law", "params", "param_overrides", "duration_s", "via", "robot",
+                 "reference", "urdf_text", "plant_urdf_text", "friction_factors",
+                 "tau_ext_factors", "tau_ext_phase_offset_rad", "max_velocity_rps"}
+
+
+def scenario_summary(scenario, skip=()) -> str:
+    """What a run is in a summary line: the set, its --set overrides, then every flag whose
+    value is not Scenario's default, as the flag and its value: "paper, beta=3,
+    --circle-radius 0.15, --delay-steps 2"; "paper" for the paper's experiment. `skip`:
+    fields the command's own line shows or does not take (system build: plant, step_s)."""
+    import dataclasses
+    import re
+
+    parts = [scenario.params, *(f"{k}={v:g}" for k, v in scenario.param_overrides.items())]
+    if scenario.urdf_text is not None:
+        m = re.search(r"<robot\s+name=\"([^\"]*)\"", scenario.urdf_text)
+        parts.append(f"--urdf (arm {m.group(1) if m else '?'})")
+    for f in dataclasses.fields(scenario):
+        value = getattr(scenario, f.name)
+        default = (f.default_factory() if f.default is dataclasses.MISSING  # type: ignore[misc]
+                   else f.default)
+        if (f.name in _SUMMARY_SKIP or f.name in skip or value == default
+                or (f.name == "ic" and value == "custom")  # --q0 says it
+                or (f.name == "substeps" and scenario.substep_s is not None)):  # --substep
+            continue
+        text = (",".join(f"{x:g}" for x in value) if isinstance(value, tuple) else
+                f"{value:g}" if isinstance(value, float) else str(value))
+        parts.append(f"{SCENARIO_FLAGS.get(f.name, '--' + f.name.replace('_', '-'))} {text}")
+    return ", ".join(parts)

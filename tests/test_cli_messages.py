@@ -233,3 +233,72 @@ def test_the_diverged_reason_says_the_true_velocity_or_the_cap(tmp_path, capsys)
                "--out", str(tmp_path / "b.mcap"), "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 3 and "|dq| = 1419 rad/s exceeds max_velocity_rps = 1000" in err, err
+
+
+# -- item 14: summary lines say what ran --------------------------------------------------
+
+RUN_FLAGS = [
+    ["--circle-radius", "0.15"], ["--circle-omega", "0.8"], ["--circle-drift=-0.005"],
+    ["--circle-center", "0.8,0.2,0.7"], ["--tau-ext-cubic=0,0,0"],
+    ["--friction-coulomb", "0,0,0"], ["--friction-viscous", "1,1,1"],
+    ["--tau-ext-modulated", "0,0,0"], ["--tau-ext-omega", "5"], ["--tau-ext-phase", "0"],
+    ["--disturbance-model", "none"], ["--disturbance-scale", "2"],
+    ["--ik-branch", "front-up"], ["--plant", "reference"], ["--scale", "0.3"],
+    ["--ic", "on-path"], ["--q0=-1.6,-1,-0.4"], ["--dq0", "0.1,0,0"], ["--step", "0.002"],
+    ["--substeps", "5"], ["--delay-steps", "2"], ["--noise-q", "1e-4"],
+    ["--noise-dq", "1e-3"], ["--noise-seed", "3"], ["--encoder-counts", "65536"],
+    ["--substep", "1e-4"],
+]
+
+
+def _run_scenario(*flags):
+    from fxsmc.cli import _scenario_from_args, build_parser
+
+    args = build_parser().parse_args(["run", "--out", "x.mcap", *flags])
+    return _scenario_from_args(args)
+
+
+@pytest.mark.parametrize("flags", RUN_FLAGS, ids=lambda f: f[0].partition("=")[0])
+def test_the_run_summary_names_each_flag_that_changes_the_experiment(flags):
+    from fxsmc.usage import scenario_summary
+
+    flag = flags[0].partition("=")[0]
+    summary = scenario_summary(_run_scenario(*flags))
+    assert summary.startswith("paper, ") and flag in summary, summary
+    assert summary.count("--") == 1, summary  # that flag only
+
+
+def test_the_run_summary_without_flags_is_todays(tmp_path, capsys):
+    from fxsmc.usage import scenario_summary
+
+    assert scenario_summary(_run_scenario()) == "paper"
+    assert scenario_summary(_run_scenario("--set", "beta=3")) == "paper, beta=3"
+    out = tmp_path / "r.mcap"
+    assert main(["run", "--duration", "0.01", "--via", "python", "--circle-radius", "0.15",
+                 "--delay-steps", "2", "--set", "beta=3", "--out", str(out),
+                 "--no-progress"]) == 0
+    line = capsys.readouterr().out
+    assert f"wrote {out}: FxNTSMC (paper, beta=3, --circle-radius 0.15, --delay-steps 2), " \
+           "10 steps" in line, line
+
+
+def test_the_system_build_summary_names_the_effects(tmp_path, capsys):
+    from fxsmc.cli import build_parser
+    from fxsmc.system_cli import scenario_from_args
+    from fxsmc.usage import scenario_summary
+
+    def summary(*flags):
+        args = build_parser().parse_args(["system", "build", "--law", "NFTSMC2", "--out",
+                                          "sb", *flags])
+        return scenario_summary(scenario_from_args(args), skip=("plant", "step_s"))
+
+    assert summary() == "paper"
+    got = summary("--delay-steps", "2", "--noise-q", "1e-4", "--encoder-counts", "65536",
+                  "--substep", "1e-4")
+    assert got == ("paper, --substep 0.0001, --delay-steps 2, --noise-q 0.0001, "
+                   "--encoder-counts 65536"), got
+    out = tmp_path / "sb"
+    assert main(["system", "build", "--law", "NFTSMC2", "--duration", "0.5", "--delay-steps",
+                 "2", "--out", str(out)]) == 0
+    line = capsys.readouterr().out
+    assert "NFTSMC2 (paper, --delay-steps 2), 0.5 s, step 0.001 s" in line, line
