@@ -36,13 +36,15 @@ def register(sub) -> None:
     actions.required = True
 
     b = actions.add_parser(
-        "build", help="build DIR/<LAW>.fmu, DIR/Plant.fmu or DIR/Reference.fmu",
+        "build", help="build DIR/<LAW>.fmu, DIR/Plant.fmu, DIR/Reference.fmu or DIR/Sensor.fmu",
         description="Generate C from the CasADi functions of a law (--law), of the arm's "
                     "true dynamics with the paper's disturbance (--component plant) or of "
                     "the Section 4 reference (--component reference: the circle and its "
-                    "closed-form IK on the Table 2 arm, joint sines on other arms), wrap it "
-                    "in the FMI 2.0 or 3.0 glue, compile it ($CC or cc) and write "
-                    "DIR/<LAW>.fmu, DIR/Plant.fmu or DIR/Reference.fmu (binary for this "
+                    "closed-form IK on the Table 2 arm, joint sines on other arms) or of "
+                    "the measurement chain and torque delay between plant and law "
+                    "(--component sensor: noise, encoder, delay), wrap it in the FMI 2.0 or "
+                    "3.0 glue, compile it ($CC or cc) and write DIR/<LAW>.fmu, "
+                    "DIR/Plant.fmu, DIR/Reference.fmu or DIR/Sensor.fmu (binary for this "
                     "platform plus "
                     "sources/ for `fmpy compile` elsewhere).")
     what = b.add_mutually_exclusive_group(required=True)

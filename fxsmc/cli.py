@@ -187,7 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "cost, full runs via the FMU and via python with and without recording, "
                     "the default sweep on 1 and 2 cores, peak memory. Prints ratios to the "
                     "floor; medians of --repeats runs. The sweep takes several minutes; "
-                    "--sweep-studies paper_case times a 6-run subset.")
+                    "--sweep-studies paper_case times a subset: the paper case, each law "
+                    "and set once.")
     p.add_argument("--json", metavar="PATH", help="also write the figures as JSON")
     p.add_argument("--repeats", type=int, default=3, metavar="N", help="runs per figure (3)")
     p.add_argument("--no-sweep", action="store_true", help="skip the sweep timings")

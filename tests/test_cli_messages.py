@@ -302,3 +302,46 @@ def test_the_system_build_summary_names_the_effects(tmp_path, capsys):
                  "2", "--out", str(out)]) == 0
     line = capsys.readouterr().out
     assert "NFTSMC2 (paper, --delay-steps 2), 0.5 s, step 0.001 s" in line, line
+
+
+# -- item 15 (help and wording) -----------------------------------------------------------
+
+def _help(capsys, argv) -> str:
+    with pytest.raises(SystemExit):
+        main([*argv, "--help"])
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_bench_help_says_what_the_paper_case_subset_is(capsys):
+    from cosim.sweep import expand, load_config
+    from filerules import REPO_ROOT
+
+    text = _help(capsys, ["bench"])
+    assert "6-run" not in text and "each law and set once" in text
+    cfg = load_config(REPO_ROOT / "workflows" / "config.yaml")
+    spec = cfg["studies"]["paper_case"]
+    assert len(spec["ics"]) == len(spec["scales"]) == 1  # what "once" says
+    cfg["studies"] = {"paper_case": spec}
+    assert len(expand(cfg)) == len(spec["laws"]) * len(spec["params"])
+
+
+def test_fmu_build_help_names_every_component(capsys):
+    from fmus.cli import COMPONENTS
+
+    text = _help(capsys, ["fmu", "build"])
+    for stem in COMPONENTS.values():
+        assert f"DIR/{stem}.fmu" in text, stem
+
+
+def test_the_report_counts_one_recorded_run_in_the_singular():
+    from filerules import REPO_ROOT
+
+    template = (REPO_ROOT / "reports" / "templates" / "report.html.j2").read_text()
+    import jinja2
+
+    line = next(ln for ln in template.splitlines() if "recorded run" in ln)
+    start = line.index("from ")
+    piece = line[start:line.index(".", start) + 1]
+    render = jinja2.Environment().from_string(piece).render
+    assert render(n_runs=1) == "from 1 recorded run."
+    assert render(n_runs=8) == "from 8 recorded runs."
