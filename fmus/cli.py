@@ -36,13 +36,15 @@ def register(sub) -> None:
     actions.required = True
 
     b = actions.add_parser(
-        "build", help="build DIR/<LAW>.fmu, DIR/Plant.fmu or DIR/Reference.fmu",
+        "build", help="build DIR/<LAW>.fmu, DIR/Plant.fmu, DIR/Reference.fmu or DIR/Sensor.fmu",
         description="Generate C from the CasADi functions of a law (--law), of the arm's "
                     "true dynamics with the paper's disturbance (--component plant) or of "
                     "the Section 4 reference (--component reference: the circle and its "
-                    "closed-form IK on the Table 2 arm, joint sines on other arms), wrap it "
-                    "in the FMI 2.0 or 3.0 glue, compile it ($CC or cc) and write "
-                    "DIR/<LAW>.fmu, DIR/Plant.fmu or DIR/Reference.fmu (binary for this "
+                    "closed-form IK on the Table 2 arm, joint sines on other arms) or of "
+                    "the measurement chain and torque delay between plant and law "
+                    "(--component sensor: noise, encoder, delay), wrap it in the FMI 2.0 or "
+                    "3.0 glue, compile it ($CC or cc) and write DIR/<LAW>.fmu, "
+                    "DIR/Plant.fmu, DIR/Reference.fmu or DIR/Sensor.fmu (binary for this "
                     "platform plus "
                     "sources/ for `fmpy compile` elsewhere).")
     what = b.add_mutually_exclusive_group(required=True)
@@ -58,6 +60,10 @@ def register(sub) -> None:
     b.add_argument("--fmi-version", type=int, choices=(2, 3), default=2,
                    help="2: FMI 2.0, scalars q[1] .. (default); 3: FMI 3.0, per-joint arrays "
                         "q, tau, ... with a Dimension")
+    # not options of a build: an FMU's gains are parameters its importer sets; said so
+    # rather than "did you mean --out?"
+    b.add_argument("--set", "--scale", nargs="?", action=_NotABuildOption,
+                   help=argparse.SUPPRESS)
     b.set_defaults(func=_cmd_build)
 
     v = actions.add_parser(
@@ -67,6 +73,15 @@ def register(sub) -> None:
                     "summary. Exit 0 if clean, 2 with the problems.")
     v.add_argument("fmu", metavar="FMU", help="the .fmu file")
     v.set_defaults(func=_cmd_validate)
+
+
+class _NotABuildOption(argparse.Action):
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(f"{option_string}: fxsmc fmu build has no {option_string}: the FMU's "
+                     "gains (and uncertainty_scale) are tunable parameters that the "
+                     "importing tool sets at instantiation; --params picks their start "
+                     "values (fmus/README.md, 'Parameters and their rules'); for one run: "
+                     f"`fxsmc run {option_string}` or `fxsmc system build {option_string}`")
 
 
 def _fail(action: str, message: str) -> int:
@@ -138,6 +153,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from fmus.validate import check_fmu
 
     path = Path(args.fmu)
+    if path.is_dir():
+        return _fail("validate", f"{path} is a directory; give the .fmu file")
     if not path.is_file():
         return _fail("validate", f"{path}: no such file")
     report = check_fmu(path)

@@ -22,7 +22,9 @@ from fxsmc.usage import (  # noqa: F401 (UsageError: also for callers)
     _floats,
     check_out,
     parse_overrides,
+    scenario_summary,
     scenario_usage_error,
+    warnings_as_ours,
 )
 
 # `fxsmc run`'s defaults: the fields of Scenario (the paper's experiment), read, not restated.
@@ -279,7 +281,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.fmu is not None:
         if scenario.via != "fmu":
             raise UsageError("--fmu: only with --via fmu")
-        _check_fmu(args.fmu, scenario)
+        from fxsmc.fmu_options import check_law_fmu
+
+        check_law_fmu("--fmu", args.fmu, scenario)
     from fmus.spec import FMUSpecError
 
     try:
@@ -288,8 +292,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except FMUSpecError as exc:  # a law the FMUs cannot describe (a plug-in's unit, output)
         raise UsageError(f"--via fmu: {exc}") from None
     rate = scenario.duration_s / result.wall_s if result.wall_s > 0 else float("inf")
-    what = ", ".join([scenario.params, *(f"{k}={v:g}" for k, v in
-                                         scenario.param_overrides.items())])
+    what = scenario_summary(scenario)  # the set, its overrides, every other flag given
     if not result.completed:
         print(f"fxsmc run: {scenario.law} ({what}) diverged: {result.reason}; partial run "
               f"written to {out}", file=sys.stderr)
@@ -297,35 +300,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"wrote {out}: {scenario.law} ({what}), {scenario.n_steps} steps in "
           f"{result.wall_s:.2f} s ({rate:.3g}x real time)")
     return EXIT_OK
-
-
-def _check_fmu(fmu: str, scenario) -> None:
-    """--fmu must be a readable FMU of the scenario's law for as many joints as the arm."""
-    from cosim.parts import arm_for
-
-    path = Path(fmu)
-    if not path.is_file():
-        raise UsageError(f"--fmu {fmu}: no such file")
-    try:
-        from fmpy import read_model_description
-
-        md = read_model_description(str(path))
-    except Exception as exc:  # fmpy raises what zipfile/lxml raise: any is "not an FMU"
-        raise UsageError(f"--fmu {fmu}: not an FMU ({str(exc).splitlines()[0]})") from None
-    if str(md.fmiVersion).startswith("3"):  # one array variable `tau` with a Dimension
-        from fmus.fmi3 import element_count
-
-        n_fmu = sum(element_count(v) for v in md.modelVariables
-                    if v.causality == "output" and v.name == "tau")
-    else:                                   # scalars tau[1] ... tau[n]
-        n_fmu = sum(1 for v in md.modelVariables
-                    if v.causality == "output" and v.name.startswith("tau["))
-    n = arm_for(scenario).n_dof
-    if n_fmu != n:
-        raise UsageError(f"--fmu {fmu}: an FMU for {n_fmu} joints; the arm has {n} (build "
-                         f"one with `fxsmc fmu build --urdf`)")
-    if md.modelName != scenario.law:
-        raise UsageError(f"--fmu {fmu}: a {md.modelName} FMU; --law is {scenario.law}")
 
 
 def _cmd_metrics(args: argparse.Namespace) -> int:
@@ -338,6 +312,8 @@ def _cmd_metrics(args: argparse.Namespace) -> int:
     if not window[0] < window[1]:
         raise UsageError(f"--window {args.window!r}: need T0 < T1")
     path = Path(args.mcap)
+    if path.is_dir():
+        raise UsageError(f"{path} is a directory; give a recording such as {path}/run.mcap")
     if not path.is_file():
         raise UsageError(f"{path}: no such file")
     try:
@@ -349,17 +325,30 @@ def _cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    # the command as the user typed it: "fxsmc system build", not "fxsmc system"
+    name = " ".join(["fxsmc", args.command, *(getattr(args, a) for a in
+                                                ("system_command", "fmu_command")
+                                                if getattr(args, a, None))])
+    caught, show = warnings_as_ours(name)
+    with caught:
+        warnings.showwarning = show
+        return _main(args, name)
+
+
+def _main(args: argparse.Namespace, name: str) -> int:
     try:
         rc = int(args.func(args))
         sys.stdout.flush()  # a closed pipe shows here, not at exit where it cannot be caught
         return rc
     except UsageError as exc:
-        print(f"fxsmc {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print(f"fxsmc {args.command}: interrupted", file=sys.stderr)
+        print(f"{name}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         # the reader went away (`fxsmc metrics run.mcap | head`): not an error of ours; the

@@ -139,17 +139,22 @@ def _cmd_build(args: argparse.Namespace) -> int:
         raise _Usage(str(exc)) from None
     _check_out(args.out)
     scenario = scenario_from_args(args)
-    for opt in ("plant_fmu", "reference_fmu"):
-        v = getattr(args, opt)
-        if v is not None and not Path(v).is_file():
-            raise _Usage(f"--{opt.replace('_', '-')} {v}: no such file")
+    from fxsmc.fmu_options import check_component_fmu
+
+    for kind in ("plant", "reference"):  # a file of the kind named, before any build
+        v = getattr(args, f"{kind}_fmu")
+        if v is not None:
+            check_component_fmu(f"--{kind}-fmu", v, kind)
     try:
         ssp, fmu = build_system(scenario, args.out, plant_fmu=args.plant_fmu,
                                 reference_fmu=args.reference_fmu,
                                 fmi_version=args.fmi_version)
     except SystemSpecError as exc:
         raise _Usage(str(exc)) from None
-    print(f"wrote {ssp} and {fmu}: {scenario.law} ({scenario.params}), "
+    from fxsmc.usage import scenario_summary
+
+    what = scenario_summary(scenario, skip=("plant", "step_s"))  # the effects too
+    print(f"wrote {ssp} and {fmu}: {scenario.law} ({what}), "
           f"{scenario.duration_s:g} s, step {scenario.step_s:g} s")
     return EXIT_OK
 
@@ -168,9 +173,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from fmus.system.model import SystemSpecError
 
     path, out = Path(args.system), Path(args.out)
-    if out.is_dir() or out.suffix != ".mcap":
+    if out.is_dir():
+        raise _Usage(f"--out {out} is a directory; give a file such as {out}/run.mcap")
+    if out.suffix != ".mcap":
         raise _Usage(f"--out {out}: give a file name ending in .mcap")
     _check_out(out)
+    if path.is_dir():
+        raise _Usage(f"{path} is a directory; give the .ssp or the system .fmu in it")
     if not path.is_file():
         raise _Usage(f"{path}: no such file")
     if path.suffix not in (".ssp", ".fmu"):
