@@ -78,6 +78,26 @@ class PaperDisturbance:
                             + self.modulated_nms[i] * s) * v + self.cubic_nm[i] * qi * qi * qi))
         return out
 
+    def applied(self, t: float, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """tau - self(t, q, dq) (N m) for float arrays of shape (n,), bit for bit: the same
+        operations in the same order per element, on Python floats (the cube by pow, as
+        numpy's `q**3`), about 3x faster than the arrays for n = 3 (the reference plant's
+        RK4 calls it four times per substep; tests/test_plants.py compares the two)."""
+        s = math.sin(self.omega_rps * t + self.phase_rad)
+        k = self.scale
+        out = []
+        for c, v, m, cube, qi, x, ti in zip(self.coulomb_nm, self.viscous_nms,
+                                            self.modulated_nms, self.cubic_nm, q.tolist(),
+                                            dq.tolist(), tau.tolist(), strict=True):
+            # np.sign: -1, 0 (also for -0.0), 1, and NaN for NaN
+            sgn = 1.0 if x > 0.0 else (-1.0 if x < 0.0 else (0.0 if x == 0.0 else x))
+            try:
+                q3 = qi ** 3
+            except OverflowError:  # numpy gives inf there (a diverging run stays one)
+                q3 = math.copysign(math.inf, qi)
+            out.append(ti - k * (c * sgn + (v + m * s) * x + cube * q3))
+        return np.array(out)
+
     def __call__(self, t: float, q, dq) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         dq = np.asarray(dq, dtype=float)

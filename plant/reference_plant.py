@@ -25,6 +25,7 @@ from plant._common import (
     check_vector,
     load_pinocchio,
 )
+from plant.disturbance import PaperDisturbance
 from plant.robot import GRAVITY_MPS2
 
 
@@ -53,7 +54,11 @@ class ReferencePlant(JointState):
         self.t = float(t0)
 
     def _tau_applied(self, t: float, q, dq, tau) -> np.ndarray:
-        return tau if self.disturbance is None else tau - self.disturbance(t, q, dq)
+        if self.disturbance is None:
+            return tau
+        if isinstance(self.disturbance, PaperDisturbance):  # the same values, faster
+            return self.disturbance.applied(t, q, dq, tau)
+        return tau - self.disturbance(t, q, dq)
 
     def _acc(self, t: float, q, dq, tau) -> np.ndarray:
         return pin.aba(self._model, self._data, q, dq, self._tau_applied(t, q, dq, tau))

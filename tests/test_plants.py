@@ -348,3 +348,45 @@ def test_first_only_accelerations_match_all(arm3_urdf):
         a.step([0.0] * 3, 1e-3, 1, accelerations="some")
     a.close()
     b.close()
+
+
+def test_the_disturbances_fast_path_is_its_arrays_bit_for_bit():
+    """PaperDisturbance.applied (the reference plant's hot path, Python floats) against
+    tau - d(t, q, dq) on numpy arrays: the same bits for random states, for the zeros
+    (also -0.0), large values, a NaN, and a Monte Carlo sample's factors."""
+    from plant.disturbance import with_factors
+
+    rng = np.random.default_rng(22)
+    dists = [paper_disturbance(), paper_disturbance(0.37),
+             with_factors(paper_disturbance(), friction=(0.8, 1.1, 1.3),
+                          tau_ext=(1.2, 0.7, 0.9), phase_offset_rad=0.4)]
+    special = [0.0, -0.0, 1e-300, -1e-300, 1e150, -3.7e100, float("nan")]
+    for d in dists:
+        for _ in range(3000):
+            t = float(rng.uniform(0, 20))
+            q, dq, tau = (rng.standard_normal(3) * 10.0 ** rng.integers(-3, 3) for _ in range(3))
+            if rng.random() < 0.2:
+                dq[rng.integers(3)] = rng.choice(special)
+                q[rng.integers(3)] = rng.choice(special)
+            with np.errstate(over="ignore", invalid="ignore"):
+                want = tau - d(t, q, dq)
+            got = d.applied(t, q, dq, tau)
+            assert got.dtype == want.dtype and got.tobytes() == want.tobytes(), (t, q, dq)
+
+
+def test_the_reference_plant_on_the_fast_path_keeps_its_states(arm3_urdf):
+    """The reference plant with its PaperDisturbance (fast path) and with the same
+    disturbance behind a plain callable (the arrays): the same states and applied
+    torques, bit for bit, over 300 steps of a varying torque."""
+    d = paper_disturbance()
+    plants = [ReferencePlant(arm3_urdf, disturbance=d),
+              ReferencePlant(arm3_urdf, disturbance=lambda t, q, dq: d(t, q, dq))]
+    for p in plants:
+        p.reset(np.array(PAPER_Q0), np.zeros(3))
+    for k in range(300):
+        tau = np.array([5 * np.sin(0.01 * k), 30.0 - 0.1 * k, -2.0])
+        for p in plants:
+            p.step(tau, 1e-3, 10)
+        a, b = plants
+        assert a.q.tobytes() == b.q.tobytes() and a.dq.tobytes() == b.dq.tobytes(), k
+        assert a.last_tau_applied.tobytes() == b.last_tau_applied.tobytes(), k
