@@ -19,10 +19,42 @@ def _joint_rmse_norm(df: pd.DataFrame) -> pd.Series:
     return np.sqrt((df[cols] ** 2).sum(axis=1))
 
 
+NOT_COMPLETED = "no completed run: see Failed runs"
+
+
+def _message(stem, title: str, text: str) -> list[Path]:
+    """A figure that says why it has nothing to plot (the file still appears: the workflow
+    and the report expect it), instead of empty axes."""
+    fig, ax = plt.subplots(figsize=(7, 1.4))
+    ax.axis("off")
+    ax.text(0.5, 0.5, text, ha="center", va="center", fontsize=10)
+    fig.suptitle(title)
+    return save(fig, stem)
+
+
+def _nothing_to_plot(table: pd.DataFrame, studies: tuple[str, ...], stem, title: str,
+                     completed: pd.DataFrame | None = None) -> list[Path] | None:
+    """The message figure when none of `studies` ran ('Not run') or none of their runs
+    completed (`completed`: the completed runs the figure would draw, default those of
+    the studies); None when there is something to plot."""
+    ran = pd.concat([in_study(table, s) for s in studies])
+    if ran.empty:
+        return _message(stem, title, f"Not run (the config has no `{studies[0]}` study)")
+    if completed is None:
+        completed = ran[ran["status"] == "completed"]
+    if completed.empty:
+        return _message(stem, title, NOT_COMPLETED)
+    return None
+
+
 def rmse_vs_scale(table: pd.DataFrame, stem) -> list[Path]:
     """RMSE (joint-error norm and tool-point norm) against the uncertainty scale s."""
+    title = "RMSE over [2, 20] s against the model uncertainty (paper gains)"
     d = in_study(table, "uncertainty")
     d = d[d["status"] == "completed"].copy()
+    said = _nothing_to_plot(table, ("uncertainty",), stem, title)
+    if said is not None:
+        return said
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), layout="constrained")
     for law in controllers.LAWS:
         r = d[d["law"] == law].sort_values("scale")
@@ -37,7 +69,7 @@ def rmse_vs_scale(table: pd.DataFrame, stem) -> list[Path]:
         ax.set_yscale("log")
         ax.set_xlabel("uncertainty scale s (nominal model = (1 − s) × true)")
         ax.set_ylabel(lab)
-    fig.suptitle("RMSE over [2, 20] s against the model uncertainty (paper gains)")
+    fig.suptitle(title)
     legend_below(fig, axes[0])
     return save(fig, stem)
 
@@ -52,6 +84,13 @@ def settle_vs_initial_error(table: pd.DataFrame, stem) -> list[Path]:
     phase has no constant bound, Eq. 35), one line per distinct value.
     """
     settle_cols = [c for c in table.columns if c.startswith("settle_s_")]
+    title = "Settling time (|e_i| ≤ 1e-3 rad for good) against the initial error"
+    # no settling columns: no run of the table has metrics
+    done = table[table["status"] == "completed"] if settle_cols else table.iloc[0:0]
+    said = _nothing_to_plot(table, ("initial_condition", "initial_condition_equal_gain"),
+                            stem, title, completed=done)
+    if said is not None:
+        return said
     set_col = "param_set" if "param_set" in table else "params"
     series = []
     for law in controllers.LAWS:
@@ -96,7 +135,7 @@ def settle_vs_initial_error(table: pd.DataFrame, stem) -> list[Path]:
     ax.set_ylim(bottom=0)
     ax.set_xlabel("initial joint error ‖e_1(0)‖ (rad)")
     ax.set_ylabel("settling time, max over joints (s)")
-    fig.suptitle("Settling time (|e_i| ≤ 1e-3 rad for good) against the initial error")
+    fig.suptitle(title)
     legend_below(fig, ax, ncol=3)
     return save(fig, stem)
 
@@ -106,6 +145,10 @@ def beta_sensitivity(table: pd.DataFrame, stem) -> list[Path]:
     d = pd.concat([in_study(table, "beta"), in_study(table, "paper_case")])
     d = d.drop_duplicates(subset=["law", "params", "ic", "scale"])
     d = d[(d["law"] == "FxNTSMC") & (d["status"] == "completed")].copy()
+    title = "FxNTSMC: sensitivity to β"
+    said = _nothing_to_plot(table, ("beta",), stem, title, completed=d)
+    if said is not None:
+        return said
 
     def beta_of(label: str) -> float:
         for part in label.split("-"):
@@ -131,6 +174,6 @@ def beta_sensitivity(table: pd.DataFrame, stem) -> list[Path]:
     axes[1].set_ylabel("chattering, sum over joints (N m/s)")
     for ax in axes:
         ax.set_xlabel("β (the paper gives only β > 2)")
-    fig.suptitle("FxNTSMC: sensitivity to β")
+    fig.suptitle(title)
     legend_below(fig, axes[0])
     return save(fig, stem)

@@ -136,6 +136,14 @@ def add_paper_ratios(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def _stopped_cells(r) -> str:
+    """The value cells of a run that did not complete: its status and reason in the first
+    (the reason's '|', as in '|dq| = ...', escaped: it would split the Markdown row),
+    '—' in the others."""
+    reason = str(r["reason"]).replace("|", "\\|")
+    return " | ".join([f"{r['status']}: {reason}"] + ["—"] * (len(TABLE4_COLUMNS) - 1))
+
+
 def table4_markdown(df: pd.DataFrame) -> str:
     """The paper's Table 4 next to ours for the paper case, one block per parameter set;
     each of our rows followed by its ours/paper ratio. One number format per column."""
@@ -169,7 +177,7 @@ def table4_markdown(df: pd.DataFrame) -> str:
                 labels.append(None)
             elif row.iloc[0]["status"] != "completed":
                 texts[len(labels)] = (f"| {law} | ours ({row.iloc[0]['params']}) | "
-                                      f"{row.iloc[0]['status']}: {row.iloc[0]['reason']} |")
+                                      + _stopped_cells(row.iloc[0]) + " |")
                 labels.append(None)
             else:
                 r = row.iloc[0]
@@ -203,7 +211,7 @@ def table4_markdown(df: pd.DataFrame) -> str:
         shown = iter(fmt_columns([[r[c] for c in TABLE4_COLUMNS] for _, r in done.iterrows()]))
         for _, r in branch.iterrows():
             vals = (" | ".join(next(shown)) if r["status"] == "completed"
-                    else f"{r['status']}: {r['reason']}")
+                    else _stopped_cells(r))
             lines.append(f"| {r['law']} | {r['params']} | {vals} |")
         lines.append("")
     return "\n".join(lines)
