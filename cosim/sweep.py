@@ -238,10 +238,33 @@ def _check_params(scenario: Scenario) -> None:
 
 def check_config(config: Any, schema_path: str | Path) -> dict[str, RunSpec]:
     """Schema first (all problems at once), then the typed scenarios; the runs if all is well."""
-    problems = schema_problems(config, schema_path)
+    problems = schema_problems(config, schema_path) or results_problems(config)
     if problems:
         raise SweepError(problems)
     return expand(config)
+
+
+def results_problems(config: dict[str, Any]) -> list[str]:
+    """The `results:` folder, before any job: not inside a source folder (the CLI's rule for
+    --out, `filerules.source_folder_problem`), and neither it nor a folder above it an
+    existing file (a relative path is taken from the working directory, the workflow's)."""
+    from filerules import source_folder_problem
+
+    results = config.get("results")
+    if not isinstance(results, str):
+        return []  # the schema's to say
+    problem = source_folder_problem("results", results)
+    if problem is not None:
+        return [problem.replace("(results results/", "(results=results/")]
+    path = Path(results).absolute()
+    for folder in (path, *path.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                what = "is a file" if folder == path else f"is under the file {folder}"
+                return [f"results {results}: {what}, not a folder; give a folder for the "
+                        "workflow's outputs"]
+            break
+    return []
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
