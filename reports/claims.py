@@ -137,7 +137,8 @@ def claim_convergence(df: pd.DataFrame) -> Verdict:
                    for r, t in zip(rows, times, strict=True))
         out[pset] = (len(times), sum(t is None for t in times), late,
                      max((t for t in times if t is not None), default=None))
-    finite = bool((df[df["law"] == "FxNTSMC"]["status"] == "completed").all())
+    fx = df[df["law"] == "FxNTSMC"]
+    finite = bool((fx["status"] == "completed").all())
 
     def txt(pset):
         n, never, late, worst = out[pset]
@@ -152,7 +153,9 @@ def claim_convergence(df: pd.DataFrame) -> Verdict:
         slow = f", the slowest after {fmt_number(worst)} s"
         return f"{pset}: {settled}{slow}" + (f" ({late} after the limit)" if late else "")
 
-    sing = ("every FxNTSMC run stayed finite (no singularity)" if finite else
+    # no FxNTSMC run: nothing to say about its singularity (an empty .all() is True)
+    sing = ("no FxNTSMC run, singularity not tested" if fx.empty else
+            "every FxNTSMC run stayed finite (no singularity)" if finite else
             "some FxNTSMC run stopped (see Failed runs)")
     ev = (f"{txt('paper')}; {txt('equal-gain')} (limit: each run's Eq. 23 bound, "
           f"{_bounds_text(used)}, + 2 s); {sing}.")

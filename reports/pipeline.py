@@ -92,6 +92,8 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str,
         runs = {k.split("/")[0]: _frames(mcaps[k]) for k in keys if k not in skipped}
         if not runs:
             _placeholder_figures(out, pset, skipped)
+            if pset == "paper":
+                _observer_placeholders(out, mcaps)
             continue
         suffix = "" if pset == "paper" else "_equal-gain"
         # the figures' `pset` is only their title: the set with the laws' overrides
@@ -102,7 +104,7 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str,
                 OF.fig3_velocity(runs["FxNTSMC"], out / "fig3", pset=fx)
                 OF.fig4_uncertainty(runs["FxNTSMC"], out / "fig4", pset=fx)
             else:
-                _placeholder_figures_named(out, ["fig3", "fig4"], "FxNTSMC/paper")
+                _observer_placeholders(out, mcaps)
         F.fig5_path3d(runs, out / f"fig5{suffix}", pset=shown)
         F.fig6_cartesian_errors(runs, out / f"fig6{suffix}", pset=shown)
         F.fig7_joint_errors(runs, out / f"fig7{suffix}", pset=shown)
@@ -110,7 +112,9 @@ def paper_figures_step(mcaps: dict[str, str], outdir: str, log: str,
         _log(log, f"figures 5-8 for {shown}: {sorted(runs)}")
 
 
-def _placeholder_figures_named(out: Path, names: list[str], what: str) -> None:
+def _placeholder_figures_named(out: Path, names: list[str], what: str,
+                               text: str | None = None) -> None:
+    """Figures that say why they are empty: `what` did not complete, or `text`."""
     import matplotlib.pyplot as plt
 
     from reports import figures as F
@@ -118,9 +122,18 @@ def _placeholder_figures_named(out: Path, names: list[str], what: str) -> None:
     for name in names:
         fig, ax = plt.subplots(figsize=(6, 1.5))
         ax.axis("off")
-        ax.text(0.5, 0.5, f"no completed run of {what} to plot (see Failed runs)",
+        ax.text(0.5, 0.5, text or f"no completed run of {what} to plot (see Failed runs)",
                 ha="center", va="center", fontsize=9)
         F.save(fig, out / name)
+
+
+FXNTSMC_NOT_RUN = "FxNTSMC/paper: not run (the paper case has no FxNTSMC run)"
+
+
+def _observer_placeholders(out: Path, mcaps: dict[str, str]) -> None:
+    """Figures 3 and 4 without a completed FxNTSMC/paper run: it stopped, or never ran."""
+    _placeholder_figures_named(out, ["fig3", "fig4"], "FxNTSMC/paper",
+                               text=None if "FxNTSMC/paper" in mcaps else FXNTSMC_NOT_RUN)
 
 
 def _placeholder_figures(out: Path, pset: str, skipped: list[str]) -> None:

@@ -155,3 +155,32 @@ def test_a_workflow_whose_runs_all_stop_reports_them(tmp_path, defaults):
     # nothing half-written: no temporary files left beside the outputs
     left = [p for p in (tmp_path / "res").rglob("*") if ".tmp" in p.name]
     assert not left, left
+
+
+def test_a_verdict_claims_nothing_of_runs_that_do_not_exist():
+    """No FxNTSMC run at all: the convergence verdict is not tested and its evidence does
+    not say the (absent) runs stayed finite."""
+    from reports.claims import UNKNOWN, claim_convergence
+
+    v = claim_convergence(_diverged())
+    assert v.verdict == UNKNOWN
+    assert "stayed finite" not in v.evidence and "not tested" in v.evidence, v.evidence
+
+
+@pytest.mark.parametrize("ran", [True, False], ids=["stopped", "not-run"])
+def test_observer_figures_say_whether_fxntsmc_stopped_or_never_ran(tmp_path, monkeypatch, ran):
+    from reports import figures as F
+    from reports import pipeline
+
+    drawn = {}
+    monkeypatch.setattr(F, "save", lambda fig, stem: drawn.__setitem__(Path(stem).name, fig))
+    monkeypatch.setattr(pipeline, "_completed", lambda path: False)
+    mcaps = {"NFTSMC2/paper": "n.mcap", **({"FxNTSMC/paper": "f.mcap"} if ran else {})}
+    pipeline.paper_figures_step(mcaps, str(tmp_path), str(tmp_path / "log"))
+    for name in ("fig3", "fig4"):
+        text = _texts(drawn[name])
+        if ran:
+            assert "no completed run of FxNTSMC/paper" in text and "Failed runs" in text
+        else:
+            assert "not run" in text and "Failed runs" not in text, text
+    assert "NFTSMC2/paper" in _texts(drawn["fig5"])
