@@ -230,13 +230,17 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
     if monte_carlo["verdict"] is not None:
         verdicts.append(monte_carlo["verdict"])
     failed = df[df["status"] != "completed"]
+    from reports.case_labels import case_labels
+    from reports.tables import in_study
     mrows, mgroups = metrics_rows(df)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
                              autoescape=jinja2.select_autoescape(["html", "j2"]))
     text = env.get_template(_TEMPLATE.name).render(
         table4_header=[f"RMSE({c[5:]}) [{u}]" for c, u in zip(TABLE4_COLUMNS, TABLE4_UNITS,
                                                                 strict=True)],
-        table4=table4_rows(df), table4_branch=table4_rows(df, "ik_branch", with_paper=False),
+        table4=table4_rows(df),
+        case=case_labels(in_study(df, "paper_case"), Path(table_csv).parent.parent),
+        table4_branch=table4_rows(df, "ik_branch", with_paper=False),
         figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
         failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",
                  "status": r["status"], "reason": r["reason"]} for _, r in failed.iterrows()],

@@ -3,7 +3,8 @@
 table4.csv has one row per run: law, params, ic, scale, rmse_ex, rmse_ey, rmse_ez, rmse_e1,
 rmse_e2, rmse_e3 (the contract; rmse_e4... for a larger arm), sliding_bound_s, the other
 metrics flattened per joint (settle_s_1, peak_tau_1, chattering_1, observer_rmse_1,
-initial_error_1, ...), status, reason, param_set, studies, path, initial_error_norm, and
+initial_error_1, ...), window_start_s and window_end_s (the samples the metrics used),
+status, reason, param_set, studies, path, initial_error_norm, and
 for the paper-case runs ours/paper of each Table 4 column (paper_ratio_rmse_ex, ...).
 table4.md puts the paper's Table 4 beside ours for the paper case (s = 0.2, p(0) of the
 paper, both parameter sets).
@@ -76,6 +77,8 @@ def _flatten(m: dict) -> dict:
         if isinstance(vals, list):
             for i, v in enumerate(vals):
                 row[f"{key}_{i + 1}"] = v
+    window = m.get("window_s")  # the samples the metrics used (None: a run that stopped)
+    row["window_start_s"], row["window_end_s"] = window if window else (None, None)
     row["status"] = m.get("status")
     row["reason"] = m.get("reason", "")
     return row
@@ -150,9 +153,13 @@ def table4_markdown(df: pd.DataFrame) -> str:
     head = "| law | source | " + " | ".join(
         c.replace("rmse_", "RMSE(") + ")" for c in TABLE4_COLUMNS) + " |"
     sep = "|" + "---|" * (len(TABLE4_COLUMNS) + 2)
-    lines = ["# Table 4: RMSE over [2, 20] s (m for e_x, e_y, e_z; rad for e_1, e_2, e_3)", "",
-             "Paper case (the `paper_case` study): s = 0.2, p(0) = (-1.6, -1, -0.5) rad, "
-             "20 s, h = 1 ms.", ""]
+    from reports.case_labels import case_labels
+
+    said = case_labels(in_study(df, "paper_case"))  # what the paper case ran, its window
+    lines = [f"# Table 4: RMSE over {said.window_text} (m for e_x, e_y, e_z; rad for e_1, "
+             "e_2, e_3)", "", said.md_line, ""]
+    if said.warning:
+        lines += [f"**{said.warning}**", ""]
     case = in_study(df, "paper_case")
     # the paper's laws always; a law the paper does not have (CTC) when it was run
     laws = [law for law in LAW_ORDER

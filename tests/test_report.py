@@ -221,7 +221,8 @@ def test_markdown_lists_the_diverged_run_with_its_reason(tmp_path):
     import pandas as pd
 
     md = table4_markdown(pd.read_csv(sweep["csv"]))
-    assert "| FxNTSMC | ours (paper) | diverged: |dq|" in md
+    # the reason's '|' escaped: one Markdown cell, not a split row
+    assert "| FxNTSMC | ours (paper) | diverged: \\|dq\\|" in md
 
 
 def test_contents_anchors_resolve_and_config_is_folded(tmp_path):

@@ -1,0 +1,106 @@
+"""The report's labels describe what ran (NEWUSER_FINDINGS item 3): Table 4's heading and
+the paper-case line come from the paper case's recorded scenario and the window its metrics
+used; a window that is not Table 4's [2, 20] s says the ratios compare different windows;
+studies that were not run say 'Not run'. The default config's words are unchanged."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from html import unescape
+from pathlib import Path
+
+import pytest
+
+from cosim.scenario import Scenario
+from reports.metrics import metrics_from_mcap
+from reports.tables import in_study, write_tables
+from tests.run_cache import cached_recording
+
+ROOT = Path(__file__).resolve().parents[1]
+HOST = {"hostname": "test", "wall_clock_utc": "fixed"}
+DEFAULT_HTML = ("Paper case: s = 0.2, p(0) = (−1.6, −1, −0.5) rad, ṗ(0) = 0, 20 s, h = 1 ms, "
+                "PyBullet plant with 10 substeps.")
+DEFAULT_MD = ("Paper case (the `paper_case` study): s = 0.2, p(0) = (-1.6, -1, -0.5) rad, "
+              "20 s, h = 1 ms.")
+
+
+def _text(html: str) -> str:
+    return re.sub(r"\s+", " ", unescape(re.sub(r"<[^>]+>", " ", html)))
+
+
+def _sweep(tmp_path: Path, recordings: dict[str, Path]) -> Path:
+    """results/ of the paper case from real recordings ('<law>/<set>' -> mcap): each run's
+    metrics.json beside its run.mcap, then the tables as the workflow writes them."""
+    files, runs = [], {}
+    for key, mcap in recordings.items():
+        law, pset = key.split("/")
+        d = tmp_path / "results/runs" / law / pset / "paper/s0.2"
+        d.mkdir(parents=True)
+        shutil.copy(mcap, d / "run.mcap")
+        m = metrics_from_mcap(d / "run.mcap")
+        (d / "metrics.json").write_text(json.dumps(m))
+        files.append(d / "metrics.json")
+        runs[f"{law}/{pset}/paper/s0.2"] = ["paper_case"]
+    csv = tmp_path / "results/tables/table4.csv"
+    write_tables(files, csv, tmp_path / "results/tables/table4.md", runs)
+    return csv
+
+
+@pytest.fixture(scope="module")
+def short_run(run_cache):
+    """NFTSMC2, paper set, 2.1 s (Table 4's window holds its last 0.1 s)."""
+    sc = Scenario(law="NFTSMC2", params="paper", duration_s=2.1, via="python")
+    return cached_recording(run_cache, sc, HOST)
+
+
+def test_a_short_paper_case_is_labelled_with_its_own_window(tmp_path, short_run):
+    import pandas as pd
+
+    from reports.case_labels import case_labels
+
+    csv = _sweep(tmp_path, {"NFTSMC2/paper": short_run})
+    said = case_labels(in_study(pd.read_csv(csv), "paper_case"))
+    assert said.window == (2.0, 2.1) and not said.table4_window
+    assert "2.1 s" in said.html_line and "20 s" not in said.html_line
+    assert said.warning and "[2, 2.1] s, not Table 4's [2, 20] s" in said.warning
+    md = (tmp_path / "results/tables/table4.md").read_text()
+    assert md.startswith("# Table 4: RMSE over [2, 2.1] s")
+    assert said.md_line in md and said.warning in md and "20 s" not in said.md_line
+
+
+def test_the_report_heading_of_a_short_paper_case(tmp_path, short_run):
+    from reports.report import build_report
+
+    csv = _sweep(tmp_path, {"NFTSMC2/paper": short_run})
+    out = tmp_path / "report.html"
+    build_report(table_csv=csv, figures_dir=tmp_path / "results/figures",
+                 provenance={"git_commit": "abc", "versions": {}, "host": "h"},
+                 delta_rms={}, config={"results": "results", "studies": {}}, out_html=out)
+    html = out.read_text(encoding="utf-8")
+    section = _text(html[html.index('<h2 id="table4">'):html.index('<div class="scroll">')])
+    assert "(t ∈ [2, 2.1] s)" in section and "(t ∈ [2, 20] s)" not in section
+    assert "not Table 4's [2, 20] s: the ratios ours/paper compare different windows" in section
+    assert "Paper case: s = 0.2, p(0) = (−1.6, −1, −0.5) rad, ṗ(0) = 0, 2.1 s, h = 1 ms, " \
+           "PyBullet plant with 10 substeps." in section
+
+
+def test_the_default_words_where_the_default_ran(tmp_path, run_cache):
+    """The default paper case (20 s, h = 1 ms, PyBullet with 10 substeps, via the FMU): the
+    words the report and table4.md printed before they were read from the recordings."""
+    import pandas as pd
+
+    from reports.case_labels import case_labels
+
+    sc = Scenario(law="FxNTSMC", params="paper", plant="pybullet")  # tests/test_closed_loop.py's
+    csv = _sweep(tmp_path, {"FxNTSMC/paper": cached_recording(run_cache, sc, HOST)})
+    # read from another directory: the recordings found under the csv's results folder
+    df = pd.read_csv(csv)
+    df["path"] = [p.replace(str(tmp_path), "elsewhere") for p in df["path"]]
+    said = case_labels(in_study(df, "paper_case"), csv.parent.parent)
+    assert said.html_line == DEFAULT_HTML and said.md_line == DEFAULT_MD
+    assert said.window_text == "[2, 20] s" and said.warning is None and said.table4_window
+    md = (tmp_path / "results/tables/table4.md").read_text()
+    assert md.startswith("# Table 4: RMSE over [2, 20] s (m for e_x")
+    assert DEFAULT_MD in md and "not Table 4's" not in md
