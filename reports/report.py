@@ -58,6 +58,12 @@ FIGURES: tuple[tuple[str, str, str], ...] = (
      "(the paper gives only β > 2)."),
 )
 
+# The sweep figures' studies: a config without any of them gets "Not run" in the figure's
+# place, as the Monte Carlo and implementation sections say, instead of an empty plot.
+FIGURE_STUDIES = {"rmse_vs_scale": ("uncertainty",),
+                  "settle_vs_ic": ("initial_condition", "initial_condition_equal_gain"),
+                  "beta_sensitivity": ("beta",)}
+
 _TEMPLATE = Path(__file__).with_name("templates") / "report.html.j2"
 
 
@@ -219,19 +225,24 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
     df = pd.read_csv(table_csv)
     figures_dir = Path(figures_dir)
     fmus = fmu_provenance(figures_dir.parent / "fmus" if fmu_dir is None else fmu_dir)
+    from reports.tables import in_study
+
     figs = []
     for stem, title, caption in FIGURES:
+        entry = {"id": stem.replace("_", "-"), "title": title, "caption": caption}
+        studies = FIGURE_STUDIES.get(stem, ())
+        if studies and all(in_study(df, s).empty for s in studies):
+            figs.append({**entry, "src": None, "not_run": studies[0]})
+            continue
         src = _img(figures_dir / f"{stem}.png")
         if src is not None:
-            figs.append({"id": stem.replace("_", "-"), "title": title, "caption": caption,
-                         "src": src})
+            figs.append({**entry, "src": src})
     verdicts = all_verdicts(df, delta_rms)
     monte_carlo = monte_carlo_section(config, table_csv, figures_dir)
     if monte_carlo["verdict"] is not None:
         verdicts.append(monte_carlo["verdict"])
     failed = df[df["status"] != "completed"]
     from reports.case_labels import case_labels
-    from reports.tables import in_study
     mrows, mgroups = metrics_rows(df)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
                              autoescape=jinja2.select_autoescape(["html", "j2"]))

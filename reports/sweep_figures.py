@@ -37,7 +37,9 @@ def _nothing_to_plot(table: pd.DataFrame, studies: tuple[str, ...], stem, title:
     """The message figure when none of `studies` ran ('Not run') or none of their runs
     completed (`completed`: the completed runs the figure would draw, default those of
     the studies); None when there is something to plot."""
-    ran = pd.concat([in_study(table, s) for s in studies])
+    # a table without the studies column (runs given directly): all its runs count
+    ran = (pd.concat([in_study(table, s) for s in studies]) if "studies" in table
+           else table)
     if ran.empty:
         return _message(stem, title, f"Not run (the config has no `{studies[0]}` study)")
     if completed is None:

@@ -104,3 +104,23 @@ def test_the_default_words_where_the_default_ran(tmp_path, run_cache):
     md = (tmp_path / "results/tables/table4.md").read_text()
     assert md.startswith("# Table 4: RMSE over [2, 20] s (m for e_x")
     assert DEFAULT_MD in md and "not Table 4's" not in md
+
+
+def test_studies_that_did_not_run_say_not_run(tmp_path, short_run):
+    """A config with the paper case only: the uncertainty, initial-condition and β figures
+    say 'Not run' (as Monte Carlo and the implementation study do), with no image."""
+    from reports.report import build_report
+
+    csv = _sweep(tmp_path, {"NFTSMC2/paper": short_run})
+    out = tmp_path / "report.html"
+    build_report(table_csv=csv, figures_dir=tmp_path / "results/figures",
+                 provenance={"git_commit": "abc", "versions": {}, "host": "h"},
+                 delta_rms={}, config={"results": "results", "studies": {}}, out_html=out)
+    html = out.read_text(encoding="utf-8")
+    for fig, study in (("rmse-vs-scale", "uncertainty"), ("settle-vs-ic", "initial_condition"),
+                       ("beta-sensitivity", "beta")):
+        i = html.index(f'<figure id="{fig}">')
+        block = html[i:html.index("</figure>", i)]
+        assert "<img" not in block
+        assert "Not run: this" in block and f"no <code>{study}</code> study" in block, block
+    assert "Not run" in _text(html[html.index('<h2 id="monte-carlo">'):])
