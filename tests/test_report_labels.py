@@ -124,3 +124,36 @@ def test_studies_that_did_not_run_say_not_run(tmp_path, short_run):
         assert "<img" not in block
         assert "Not run: this" in block and f"no <code>{study}</code> study" in block, block
     assert "Not run" in _text(html[html.index('<h2 id="monte-carlo">'):])
+
+
+@pytest.mark.slow
+def test_a_small_config_through_the_workflow_is_labelled_as_it_ran(tmp_path):
+    """One law, 2.1 s, the paper case only, through the checkout's Snakefile: the report
+    and table4.md say 2.1 s and the window [2, 2.1] s, warn that the ratios compare other
+    windows, and the studies that did not run say so."""
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "small.yaml"
+    cfg.write_text(
+        f"results: {tmp_path / 'res'}\n"
+        "defaults: {duration_s: 2.1, step_s: 0.001, substeps: 10, plant: pybullet, "
+        "via: fmu, disturbance_scale: 1.0}\n"
+        "gains: {FxNTSMC: {}, NFTSMC1: {}, NFTSMC2: {}, CTC: {}}\n"
+        "initial_conditions: {}\n"
+        "studies:\n"
+        "  paper_case: {laws: [NFTSMC2], params: [paper], ics: [paper], scales: [0.2]}\n")
+    r = subprocess.run([sys.executable, "-m", "snakemake", "--cores", "1", "--configfile",
+                        str(cfg), "-s", str(ROOT / "Snakefile"), "-d", str(tmp_path / "wd"),
+                        "--quiet"], capture_output=True, text=True, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    html = _text((tmp_path / "res/report/report.html").read_text(encoding="utf-8"))
+    assert "Table 4: the paper's RMSE and ours (t ∈ [2, 2.1] s)" in html
+    assert ("Paper case: s = 0.2, p(0) = (−1.6, −1, −0.5) rad, ṗ(0) = 0, 2.1 s, h = 1 ms, "
+            "PyBullet plant with 10 substeps.") in html
+    assert "the ratios ours/paper compare different windows" in html
+    assert "no uncertainty study" in html and "no beta study" in html
+    assert "FxNTSMC/paper" not in html or "not run" in html
+    md = (tmp_path / "res/tables/table4.md").read_text()
+    assert md.startswith("# Table 4: RMSE over [2, 2.1] s")
+    assert "2.1 s, h = 1 ms" in md and "compare different windows" in md
