@@ -155,7 +155,8 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
                 ax.scatter(_jitter(pts.size, k), pts, s=9, color=color, alpha=0.6,
                            marker=MARKERS.get(law, "o"), label=law, zorder=3)
             _median_marker(ax, k, v, color)
-            ticks.append(f"{law}\n{int(ok.sum())} of {len(g)} with a value")
+            # three short lines: "30 of 30 with a value" on one ran into its neighbours
+            ticks.append(f"{law}\n{int(ok.sum())} of {len(g)}\nwith a value")
             div = (g["status"] != "completed").to_numpy()
             masks = {"diverged": div, "never settled": ~ok & ~div}
             for r, name in enumerate(rows):
@@ -184,7 +185,10 @@ def distributions(df: pd.DataFrame, pset: str, stem) -> list[Path]:
     mains[1].set_title("boxes: runs that settled; ◆: all runs, never settled = ∞",
                        fontsize=7.5, loc="left")
     _title(fig, f"Monte Carlo: tracking over {d['sample'].nunique()} sampled robots", pset, d)
-    handles, labels = mains[1].get_legend_handles_labels()
+    # every law drawn, also one with no point in a panel (none settled: only its strip)
+    handles = [Line2D([], [], marker=MARKERS.get(law, "o"), color=COLORS.get(law, "k"),
+                      ls="none", ms=4, alpha=0.6) for law in laws]
+    labels = list(laws)
     handles.append(Line2D([], [], marker="D", color="k", ls="none", ms=5))
     labels.append("median of all runs, as in the summary table (∞: more than half without "
                   "a value)")

@@ -120,7 +120,7 @@ def test_unsettled_runs_are_counted_and_an_infinite_median_is_said(tmp_path, dra
     texts = [t.get_text() for ax in fig.axes for t in ax.texts]
     assert "median ∞" in texts and "5 of 8 (62 %)" in texts
     ticks = [t.get_text() for t in fig.axes[-1].get_xticklabels()]
-    assert "FxNTSMC\n3 of 8 with a value" in ticks
+    assert "FxNTSMC\n3 of 8\nwith a value" in ticks
 
 
 def test_rmse_axis_is_linear_over_a_small_span_and_log_over_decades():
@@ -161,3 +161,28 @@ def test_bins_count_robots_not_runs(tmp_path, drawn):
     success_vs_perturbation(df, "paper", "x")
     counts = sorted({t.get_text() for t in drawn[-1].axes[0].texts})
     assert counts == ["n = 6"]
+
+
+def test_distributions_tick_labels_apart_and_every_law_in_the_legend(tmp_path, drawn):
+    """30 runs per law, FxNTSMC and CTC never settling (NEWUSER_FINDINGS item 15): the
+    counts under the laws' names do not run into each other, and the legend names every
+    law drawn, also those without a point in the settling panel."""
+    from reports.monte_carlo_figures import distributions
+
+    special = {(law, i): {"never": (2,), **({"level": 0.04} if law == "CTC" else {})}
+               for law in ("FxNTSMC", "CTC") for i in range(30)}
+    df = MC.samples_frame(S.write_study(tmp_path, n=30, laws=("NFTSMC1", "NFTSMC2",
+                                                              "FxNTSMC", "CTC"),
+                                        special=special))
+    distributions(df, "paper", "x")
+    fig = drawn[-1]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in fig.axes[-2:]:
+        boxes = [t.get_window_extent(renderer) for t in ax.get_xticklabels() if t.get_text()]
+        assert len(boxes) == 4
+        for a, b in zip(boxes[:-1], boxes[1:], strict=True):
+            assert a.x1 < b.x0, (a, b)
+    (legend,) = fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert {"NFTSMC1", "NFTSMC2", "FxNTSMC", "CTC"} <= set(labels), labels
