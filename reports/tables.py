@@ -164,6 +164,17 @@ def table4_markdown(df: pd.DataFrame) -> str:
     # the paper's laws always; a law the paper does not have (CTC) when it was run
     laws = [law for law in LAW_ORDER
             if law in TABLE4 or (not case.empty and (case["law"] == law).any())]
+    # ours/paper in one format per column over both sets' blocks (as the report's table):
+    # "1.15e1" in one block and "11.5" in the other read as different kinds of number
+    done = case[case["status"] == "completed"]
+    keys = [(pset, law) for pset in ("paper", "equal-gain") for law in laws
+            if law in TABLE4 and not done[(done["law"] == law)
+                                          & (done["param_set"] == pset)].empty]
+    ratio_rows = []
+    for pset, law in keys:
+        r = done[(done["law"] == law) & (done["param_set"] == pset)].iloc[0]
+        ratio_rows.append([paper_ratio(law, c, r[c]) for c in TABLE4_COLUMNS])
+    ratio_of = dict(zip(keys, fmt_columns(ratio_rows), strict=True))
     for pset in ("paper", "equal-gain"):
         lines += [f"## Parameter set `{pset}`", "", head, sep]
         numbers, labels, ratios, texts = [], [], [], {}
@@ -171,8 +182,8 @@ def table4_markdown(df: pd.DataFrame) -> str:
             paper = TABLE4.get(law)
             if paper is None:  # a law the paper does not have (CTC): a row of "—"
                 paper = (None,) * len(TABLE4_COLUMNS)
-                texts[len(labels)] = (f"| {law} | paper: {NOT_IN_PAPER} | "
-                                      + " | ".join("—" for _ in paper) + " |")
+                texts[len(labels)] = (f"| {law} | paper | {NOT_IN_PAPER} | "
+                                      + " | ".join("—" for _ in paper[1:]) + " |")
                 labels.append(None)
             else:
                 labels.append((law, "paper"))
@@ -191,11 +202,9 @@ def table4_markdown(df: pd.DataFrame) -> str:
                 labels.append((law, f"ours ({r['params']})"))
                 numbers.append([r[c] for c in TABLE4_COLUMNS])
                 if law in TABLE4:
-                    ratios.append((len(labels) - 1, law,
-                                   [paper_ratio(law, c, r[c]) for c in TABLE4_COLUMNS]))
+                    ratios.append((len(labels) - 1, ratio_of[(pset, law)]))
         shown = iter(fmt_columns(numbers))
-        ratio_text = dict(zip([i for i, _, _ in ratios],
-                              fmt_columns([v for _, _, v in ratios]), strict=True))
+        ratio_text = dict(ratios)
         for i, lab in enumerate(labels):
             if lab is None:
                 lines.append(texts[i])

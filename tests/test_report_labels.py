@@ -157,3 +157,38 @@ def test_a_small_config_through_the_workflow_is_labelled_as_it_ran(tmp_path):
     md = (tmp_path / "res/tables/table4.md").read_text()
     assert md.startswith("# Table 4: RMSE over [2, 2.1] s")
     assert "2.1 s, h = 1 ms" in md and "compare different windows" in md
+
+
+def _case_frame(ratio_scale: dict[str, float]):
+    """Paper-case rows of table4.csv whose RMSEs are the paper's times `ratio_scale[set]`,
+    and a CTC run (not in the paper)."""
+    import pandas as pd
+
+    from reports.paper_values import TABLE4, TABLE4_COLUMNS
+
+    rows = []
+    for pset, k in ratio_scale.items():
+        for law in (*TABLE4, "CTC"):
+            vals = TABLE4.get(law, TABLE4["NFTSMC2"])
+            rows.append({"law": law, "params": pset, "param_set": pset, "ic": "paper",
+                         "scale": 0.2, "status": "completed", "reason": "",
+                         "studies": "paper_case",
+                         **{c: k * v for c, v in zip(TABLE4_COLUMNS, vals, strict=True)}})
+    return pd.DataFrame(rows)
+
+
+def test_table4_md_ratios_in_one_format_per_column_over_both_sets():
+    """The paper set's ratios need scientific notation (1e6), the equal-gain set's alone
+    would not (11.5): each column keeps one format over both blocks; and the row of a law
+    the paper does not have keeps the columns: 'paper' as its source."""
+    from reports.tables import table4_markdown
+
+    md = table4_markdown(_case_frame({"paper": 2.0e6, "equal-gain": 11.5}))
+    ratios = [ln.split(" | ")[2:] for ln in md.splitlines() if "| ours/paper |" in ln]
+    assert len(ratios) == 6
+    for cells in ratios:
+        assert all("e" in c for c in cells), cells  # 1.15e1, not 11.5
+    ctc = [ln for ln in md.splitlines() if ln.startswith("| CTC | paper |")]
+    assert len(ctc) == 2  # one per set's block
+    for ln in ctc:
+        assert ln.count("|") == 9 and "| not in the paper |" in ln and "paper:" not in ln
