@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from reports.figures import COLORS, _cols, envelope, plt, save, title
+from reports.numbers import fmt_number
 
 ERROR_FROM_S = 0.5  # the error panel's y range ignores the observer's first 0.5 s
 WINDOW_S = (2.0, 20.0)  # Table 4's window, for the error's RMS
@@ -63,9 +64,12 @@ def _estimate_figure(t, true, est, stem, *, unit: str, names: tuple[str, str, st
         ax_e.set_ylabel(f"error\n({unit})")
         if win.sum() > 1:
             rms = float(np.sqrt(np.mean(err[win, i] ** 2)))
-            end = min(WINDOW_S[1], float(t[win][-1]))  # a shorter run: its own end
+            # the recording's last sample is the start of the run's last step: the window
+            # ends one step later, at 20 s (a shorter run: its own end), as Table 4 says
+            h = float(t[1] - t[0])
+            end = min(WINDOW_S[1], float(f"{float(t[win][-1]) + h:.9g}"))
             ax_e.set_title(f"{names[2]}, joint {i + 1}: RMS over [{WINDOW_S[0]:g}, "
-                           f"{end:g}] s = {rms:.3g} {unit}", fontsize=8, loc="left")
+                           f"{end:g}] s = {fmt_number(rms)} {unit}", fontsize=8, loc="left")
     axes[-1].set_xlabel("t (s)")
     title(fig, text, pset)
     handles = [h for ax in axes[:2] for h in ax.get_legend_handles_labels()[0]]

@@ -183,7 +183,11 @@ def test_observer_figures_have_an_error_panel_below_each_joint(drawn, monkeypatc
         assert np.array_equal(line.get_ydata(), mean)  # the error's own samples, per 50 ms
         assert np.allclose(mean, err[: len(tb) * 50, i].reshape(-1, 50).mean(axis=1))
         rms = float(np.sqrt(np.mean(err[win, i] ** 2)))
-        assert f"{rms:.3g}" in panel.get_title(loc="left")
+        # the window as the captions and Table 4 give it (the last sample, 19.999 s, is the
+        # start of the step that ends at 20 s), the RMS in the tables' format (0.0430)
+        from reports.numbers import fmt_number
+
+        assert f"RMS over [2, 20] s = {fmt_number(rms)} " in panel.get_title(loc="left")
         lo, hi = panel.get_ylim()
         assert hi - lo < 20 * rms  # the error's own scale, not the signal's
 
