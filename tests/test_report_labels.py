@@ -192,3 +192,14 @@ def test_table4_md_ratios_in_one_format_per_column_over_both_sets():
     assert len(ctc) == 2  # one per set's block
     for ln in ctc:
         assert ln.count("|") == 9 and "| not in the paper |" in ln and "paper:" not in ln
+
+
+def test_readme_and_deviations_give_the_six_joint_arms_divergence_times_alike():
+    """The generated arm's runs with the paper's disturbance: one range of divergence
+    times in the report's deviations and in the README (they said 0.6–3.1 s and 3 s)."""
+    from reports.deviations import DEVIATIONS
+
+    (row,) = [d for d in DEVIATIONS if d[0] == "Friction and external torque on another arm"]
+    (said,) = re.findall(r"diverged within ([\d.]+–[\d.]+ s)", row[3])
+    readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text(encoding="utf-8"))
+    assert f"diverged every run within {said}" in readme
