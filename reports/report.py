@@ -225,10 +225,14 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
     df = pd.read_csv(table_csv)
     figures_dir = Path(figures_dir)
     fmus = fmu_provenance(figures_dir.parent / "fmus" if fmu_dir is None else fmu_dir)
+    from reports.case_labels import case_labels
     from reports.tables import in_study
 
+    case = case_labels(in_study(df, "paper_case"), Path(table_csv).parent.parent)
     figs = []
     for stem, title, caption in FIGURES:
+        if stem in ("fig3", "fig4"):  # the paper case's window, as their panels say
+            caption = caption.replace("[2, 20] s", case.window_text)
         entry = {"id": stem.replace("_", "-"), "title": title, "caption": caption}
         studies = FIGURE_STUDIES.get(stem, ())
         if studies and all(in_study(df, s).empty for s in studies):
@@ -242,7 +246,6 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
     if monte_carlo["verdict"] is not None:
         verdicts.append(monte_carlo["verdict"])
     failed = df[df["status"] != "completed"]
-    from reports.case_labels import case_labels
     mrows, mgroups = metrics_rows(df)
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(_TEMPLATE.parent),
                              autoescape=jinja2.select_autoescape(["html", "j2"]))
@@ -250,7 +253,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
         table4_header=[f"RMSE({c[5:]}) [{u}]" for c, u in zip(TABLE4_COLUMNS, TABLE4_UNITS,
                                                                 strict=True)],
         table4=table4_rows(df),
-        case=case_labels(in_study(df, "paper_case"), Path(table_csv).parent.parent),
+        case=case,
         table4_branch=table4_rows(df, "ik_branch", with_paper=False),
         figures=figs, verdicts=verdicts, deviations=DEVIATIONS,
         failed=[{"key": f"{r['law']}/{r['params']}/{r['ic']}/s{r['scale']:g}",

@@ -84,6 +84,8 @@ def test_the_report_heading_of_a_short_paper_case(tmp_path, short_run):
     assert "not Table 4's [2, 20] s: the ratios ours/paper compare different windows" in section
     assert "Paper case: s = 0.2, p(0) = (−1.6, −1, −0.5) rad, ṗ(0) = 0, 2.1 s, h = 1 ms, " \
            "PyBullet plant with 10 substeps." in section
+    captions = _text(html[html.index('<h2 id="figures">'):html.index('<h2 id="animation">')])
+    assert "RMS over [2, 20] s" not in captions
 
 
 def test_the_default_words_where_the_default_ran(tmp_path, run_cache):
