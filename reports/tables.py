@@ -3,7 +3,8 @@
 table4.csv has one row per run: law, params, ic, scale, rmse_ex, rmse_ey, rmse_ez, rmse_e1,
 rmse_e2, rmse_e3 (the contract; rmse_e4... for a larger arm), sliding_bound_s, the other
 metrics flattened per joint (settle_s_1, peak_tau_1, chattering_1, observer_rmse_1,
-initial_error_1, ...), status, reason, param_set, studies, path, initial_error_norm, and
+initial_error_1, ...), window_start_s and window_end_s (the samples the metrics used),
+status, reason, param_set, studies, path, initial_error_norm, and
 for the paper-case runs ours/paper of each Table 4 column (paper_ratio_rmse_ex, ...).
 table4.md puts the paper's Table 4 beside ours for the paper case (s = 0.2, p(0) of the
 paper, both parameter sets).
@@ -76,6 +77,8 @@ def _flatten(m: dict) -> dict:
         if isinstance(vals, list):
             for i, v in enumerate(vals):
                 row[f"{key}_{i + 1}"] = v
+    window = m.get("window_s")  # the samples the metrics used (None: a run that stopped)
+    row["window_start_s"], row["window_end_s"] = window if window else (None, None)
     row["status"] = m.get("status")
     row["reason"] = m.get("reason", "")
     return row
@@ -136,19 +139,42 @@ def add_paper_ratios(df: pd.DataFrame) -> pd.DataFrame:
     return df
 
 
+def _stopped_cells(r) -> str:
+    """The value cells of a run that did not complete: its status and reason in the first
+    (the reason's '|', as in '|dq| = ...', escaped: it would split the Markdown row),
+    '—' in the others."""
+    reason = str(r["reason"]).replace("|", "\\|")
+    return " | ".join([f"{r['status']}: {reason}"] + ["—"] * (len(TABLE4_COLUMNS) - 1))
+
+
 def table4_markdown(df: pd.DataFrame) -> str:
     """The paper's Table 4 next to ours for the paper case, one block per parameter set;
     each of our rows followed by its ours/paper ratio. One number format per column."""
     head = "| law | source | " + " | ".join(
         c.replace("rmse_", "RMSE(") + ")" for c in TABLE4_COLUMNS) + " |"
     sep = "|" + "---|" * (len(TABLE4_COLUMNS) + 2)
-    lines = ["# Table 4: RMSE over [2, 20] s (m for e_x, e_y, e_z; rad for e_1, e_2, e_3)", "",
-             "Paper case (the `paper_case` study): s = 0.2, p(0) = (-1.6, -1, -0.5) rad, "
-             "20 s, h = 1 ms.", ""]
+    from reports.case_labels import case_labels
+
+    said = case_labels(in_study(df, "paper_case"))  # what the paper case ran, its window
+    lines = [f"# Table 4: RMSE over {said.window_text} (m for e_x, e_y, e_z; rad for e_1, "
+             "e_2, e_3)", "", said.md_line, ""]
+    if said.warning:
+        lines += [f"**{said.warning}**", ""]
     case = in_study(df, "paper_case")
     # the paper's laws always; a law the paper does not have (CTC) when it was run
     laws = [law for law in LAW_ORDER
             if law in TABLE4 or (not case.empty and (case["law"] == law).any())]
+    # ours/paper in one format per column over both sets' blocks (as the report's table):
+    # "1.15e1" in one block and "11.5" in the other read as different kinds of number
+    done = case[case["status"] == "completed"]
+    keys = [(pset, law) for pset in ("paper", "equal-gain") for law in laws
+            if law in TABLE4 and not done[(done["law"] == law)
+                                          & (done["param_set"] == pset)].empty]
+    ratio_rows = []
+    for pset, law in keys:
+        r = done[(done["law"] == law) & (done["param_set"] == pset)].iloc[0]
+        ratio_rows.append([paper_ratio(law, c, r[c]) for c in TABLE4_COLUMNS])
+    ratio_of = dict(zip(keys, fmt_columns(ratio_rows), strict=True))
     for pset in ("paper", "equal-gain"):
         lines += [f"## Parameter set `{pset}`", "", head, sep]
         numbers, labels, ratios, texts = [], [], [], {}
@@ -156,8 +182,8 @@ def table4_markdown(df: pd.DataFrame) -> str:
             paper = TABLE4.get(law)
             if paper is None:  # a law the paper does not have (CTC): a row of "—"
                 paper = (None,) * len(TABLE4_COLUMNS)
-                texts[len(labels)] = (f"| {law} | paper: {NOT_IN_PAPER} | "
-                                      + " | ".join("—" for _ in paper) + " |")
+                texts[len(labels)] = (f"| {law} | paper | {NOT_IN_PAPER} | "
+                                      + " | ".join("—" for _ in paper[1:]) + " |")
                 labels.append(None)
             else:
                 labels.append((law, "paper"))
@@ -169,18 +195,16 @@ def table4_markdown(df: pd.DataFrame) -> str:
                 labels.append(None)
             elif row.iloc[0]["status"] != "completed":
                 texts[len(labels)] = (f"| {law} | ours ({row.iloc[0]['params']}) | "
-                                      f"{row.iloc[0]['status']}: {row.iloc[0]['reason']} |")
+                                      + _stopped_cells(row.iloc[0]) + " |")
                 labels.append(None)
             else:
                 r = row.iloc[0]
                 labels.append((law, f"ours ({r['params']})"))
                 numbers.append([r[c] for c in TABLE4_COLUMNS])
                 if law in TABLE4:
-                    ratios.append((len(labels) - 1, law,
-                                   [paper_ratio(law, c, r[c]) for c in TABLE4_COLUMNS]))
+                    ratios.append((len(labels) - 1, ratio_of[(pset, law)]))
         shown = iter(fmt_columns(numbers))
-        ratio_text = dict(zip([i for i, _, _ in ratios],
-                              fmt_columns([v for _, _, v in ratios]), strict=True))
+        ratio_text = dict(ratios)
         for i, lab in enumerate(labels):
             if lab is None:
                 lines.append(texts[i])
@@ -203,7 +227,7 @@ def table4_markdown(df: pd.DataFrame) -> str:
         shown = iter(fmt_columns([[r[c] for c in TABLE4_COLUMNS] for _, r in done.iterrows()]))
         for _, r in branch.iterrows():
             vals = (" | ".join(next(shown)) if r["status"] == "completed"
-                    else f"{r['status']}: {r['reason']}")
+                    else _stopped_cells(r))
             lines.append(f"| {r['law']} | {r['params']} | {vals} |")
         lines.append("")
     return "\n".join(lines)
