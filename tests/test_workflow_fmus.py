@@ -77,12 +77,17 @@ def test_each_simulating_job_waits_for_its_own_laws_fmi2_build_only(tmp_path):
         if top[0] not in ("runs", "monte_carlo", "system") or rule == "system_table":
             continue
         law = top[1]
+        # a job that simulates several laws (the reference plant's d = 1 runs of the
+        # implementation study, one job for its cases) takes exactly those laws' FMUs
+        job_laws = sorted({o.removeprefix(f"{res}/").split("/")[1] for o in outputs})
         fmus = sorted(p for p in inputs if p.startswith(f"{res}/fmus/"))
-        own = [f"{res}/fmus/{law}.fmu", f"{res}/fmus/{law}.validation.txt"]
+        own = sorted(f"{res}/fmus/{x}{ext}" for x in job_laws
+                     for ext in (".fmu", ".validation.txt"))
         assert fmus == ([] if rule == "system_runs" else own), (rule, outputs[0], fmus)
         checked.add(rule if not rule.startswith("simulate_") else f"simulate: {law}")
     laws = {r.law for r in expand(load_config(path)).values()}
     assert checked == {"monte_carlo_batch", "system_build", "system_master", "system_runs",
+                       "implementation_reference_delay",
                        *(f"simulate: {law}" for law in laws)}
 
 
