@@ -40,6 +40,13 @@ MONTE_CARLO_STUDY = "monte_carlo"
 BASE_ICS = ("paper", "on-path")
 
 
+# Samples per law and set, at most: generous but finite, refused up front (the CLI, the
+# workflow's config check). A 20 s sample costs about 8 s of CPU (README, Performance:
+# 7.4 CPU s a 20 s run, plus the job's share); 10^6 samples for each of the 4 laws x 2 sets
+# are 6.4e7 CPU s, a week of 100 cores: more than that is a mistake, not a study.
+MAX_SAMPLES = 1_000_000
+
+
 class MonteCarloError(ValueError):
     """A bad Monte Carlo study; one message per problem, each naming its key."""
 
@@ -110,6 +117,9 @@ def _study(config: dict[str, Any]) -> tuple[MonteCarloStudy | None, list[str]]:
     n = spec.get("samples")
     if isinstance(n, bool) or not isinstance(n, int) or n <= 0:
         problems.append(f"{_where('samples')}: must be an integer >= 1, got {n!r}")
+    elif n > MAX_SAMPLES:
+        problems.append(f"{_where('samples')}: {n} is more than {MAX_SAMPLES} per law and "
+                        f"set (a week of a 100-core cluster for the eight laws and sets)")
     seed = spec.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         problems.append(f"{_where('seed')}: must be an integer >= 0, got {seed!r}")

@@ -128,13 +128,11 @@ def sensor_parameters(scenario) -> dict[str, float | int] | None:
     """The Sensor FMU's parameters {name: value} for the scenario's measurement chain and
     delay (cosim.sensor), or None when every effect is off (`Scenario.effects_on`): then
     the system has no sensor: the same SSD and parameter set as before the effects existed."""
-    from fmus.sensor_fmu import MAX_DELAY_CAPACITY, seed_parts
+    from fmus.sensor_fmu import seed_parts
 
+    # a delay beyond the Sensor.fmu's capacity is no Scenario (cosim.scenario.MAX_DELAY_STEPS)
     if not scenario.effects_on:
         return None
-    if scenario.delay_steps > MAX_DELAY_CAPACITY:
-        raise SystemSpecError(f"--delay-steps {scenario.delay_steps}: the FMI system's "
-                              f"Sensor.fmu holds at most {MAX_DELAY_CAPACITY} steps of torque")
     # an FMI 2.0 Integer is 32-bit signed: the sensor's counts parameter cannot hold more
     if scenario.encoder_counts is not None and scenario.encoder_counts > 2**31 - 1:
         raise SystemSpecError(f"--encoder-counts {scenario.encoder_counts}: the FMI system's "

@@ -81,8 +81,9 @@ def test_with_every_effect_off_the_system_files_are_todays(tmp_path, parts):  # 
     (["--encoder-counts", "1"], "--encoder-counts: must be an integer >= 2"),
     (["--noise-seed", str(2 ** 63)], "--noise-seed: must be an integer in [0, 2^63)"),
     (["--substep", "3e-4"], "--substep: 0.0003 does not divide step_s 0.001"),
-    (["--delay-steps", "1001"], "--delay-steps 1001: the FMI system's Sensor.fmu holds at "
-                                "most 1000 steps"),
+    # the Scenario's rule (cosim.scenario.MAX_DELAY_STEPS: Sensor.fmu's capacity)
+    (["--delay-steps", "1001"], "--delay-steps: 1001 is more than 1000 (the torques "
+                                "Sensor.fmu holds"),
     # beyond an FMI Integer: refused before any FMU is built (was fmpy's traceback)
     (["--encoder-counts", str(2 ** 31)], "--encoder-counts 2147483648: the FMI system's "
                                          "Sensor.fmu takes at most 2147483647"),
