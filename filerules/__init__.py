@@ -12,6 +12,7 @@ importing the plant (tests/test_report_pipeline.py checks that by imports).
     cache_dir(env="FXSMC_FMU_CACHE", checkout="results/fmus/cache", user="fmus")
     build_once(path, build)              # a cached file built by one process, not by each
     append_log(log_path, "one line")
+    output_problem("--out", path)        # an output that cannot be written, before the work
 
 Outputs honour the umask like a plain `open(path, "w")`: the temporary file is created
 with mode 0o666 (0o777 for executables) and the umask applies; `tempfile.mkstemp` would
@@ -53,6 +54,30 @@ def source_folder_problem(option: str, path: str | os.PathLike) -> str | None:
         return None
     return (f"{option} {path}: inside the project's source folder {name}/; write outputs "
             f"elsewhere, e.g. under results/ ({option} results/{Path(path).name})")
+
+
+def output_problem(option: str, path: str | os.PathLike) -> str | None:
+    """The one-line refusal of an output `path` (a file or a folder to create) that
+    cannot be written, or None: inside a source folder, below a file (`afile/run.mcap`), or
+    in a folder where nothing can be created (/proc, no write permission). Asked before the
+    work, so that a run is not simulated for nothing; nothing is created to find out (a
+    hidden probe file in the nearest existing folder, removed at once)."""
+    problem = source_folder_problem(option, path)
+    if problem:
+        return problem
+    target = Path(path).absolute()
+    folder = target if target.is_dir() else target.parent  # a folder given: write into it
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        return f"{option} {path}: {folder} is a file, not a folder"
+    try:
+        probe, fd = create_temp(folder / (target.name or "out"))
+        os.close(fd)
+        probe.unlink()
+    except OSError as exc:
+        return f"{option} {path}: cannot write into {folder} ({exc.strerror or exc})"
+    return None
 
 
 TEMP_NAME = ".{name}.{token}.tmp"  # hidden, and never named like an output

@@ -86,13 +86,13 @@ def _cmd_build(args: argparse.Namespace) -> int:
         return _fail("build", f"--params {args.params} is for --law; the {args.component} "
                               f"FMU's parameters are its own (see its modelDescription)")
     params = args.params or "paper"
-    from filerules import source_folder_problem
+    from filerules import output_problem
 
-    if source_folder_problem("--out", out_dir):
-        return _fail("build", source_folder_problem("--out", out_dir))
     if out_dir.exists() and not out_dir.is_dir():
         return _fail("build", f"--out {out_dir} is a file; give a directory (the FMU is "
                               f"written as {out_dir}/{stem}.fmu)")
+    if output_problem("--out", out_dir):
+        return _fail("build", output_problem("--out", out_dir))
     if args.urdf is None:
         from plant.robot import TABLE2_ARM
         from plant.urdf import write_urdf

@@ -122,9 +122,9 @@ def scenario_from_args(args: argparse.Namespace):
 
 
 def _check_out(out) -> None:
-    from filerules import source_folder_problem
+    from filerules import output_problem
 
-    problem = source_folder_problem("--out", out)
+    problem = output_problem("--out", out)
     if problem:
         raise _Usage(problem)
 

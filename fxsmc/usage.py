@@ -11,10 +11,11 @@ class UsageError(Exception):
 
 
 def check_out(option: str, path) -> None:
-    """UsageError when an output `path` lies in one of the project's source folders."""
-    from filerules import source_folder_problem
+    """UsageError when an output `path` cannot be written (`filerules.output_problem`: a
+    source folder, a parent that is a file, a folder where nothing can be created)."""
+    from filerules import output_problem
 
-    problem = source_folder_problem(option, path)
+    problem = output_problem(option, path)
     if problem:
         raise UsageError(problem)
 
