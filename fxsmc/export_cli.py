@@ -12,8 +12,10 @@ mat (MATLAB 5, scipy.io.savemat): `t` (K x 1) and one K x n matrix per signal (`
 `tau`, ...), `units.<signal>` the unit strings, `topics.<signal>` its channel.
 parquet needs pyarrow (not a dependency of fxsmc: `pip install pyarrow`).
 The Foxglove-only channels (robot description, frames, scene) are not time series and are
-left out. Bad input (no such file, not an MCAP recording, an unknown format) is one line,
-exit 2, and nothing is written; the output is written atomically.
+left out. Without --format the --out name's suffix gives the format (else csv); a --format
+that the suffix contradicts (`--format mat --out x.csv`) is refused. Bad input (no such
+file, not an MCAP recording, an unknown format) is one line, exit 2, and nothing is
+written; the output is written atomically.
 """
 
 from __future__ import annotations
@@ -34,8 +36,9 @@ def add_parser(sub) -> None:
                     "`t [s]`, then one column per signal and joint with its unit, e.g. "
                     "`q[1] [rad]` (csv, parquet), or one matrix per signal (mat).")
     p.add_argument("mcap", metavar="RUN.mcap")
-    p.add_argument("--format", default="csv", metavar="FORMAT",
-                   help="csv (default), mat (MATLAB, via scipy) or parquet (needs pyarrow)")
+    p.add_argument("--format", metavar="FORMAT",
+                   help="csv, mat (MATLAB, via scipy) or parquet (needs pyarrow); default: "
+                        "the --out name's suffix (.csv, .mat, .parquet), else csv")
     p.add_argument("--out", required=True, metavar="FILE", help="file to write")
     p.set_defaults(func=cmd_export)
 
@@ -84,10 +87,17 @@ def cmd_export(args: argparse.Namespace) -> int:
     from cosim.recording import RecordingError, read_run
     from filerules import atomic_output
 
-    fmt = args.format.lower()
-    if fmt not in FORMATS:
-        raise UsageError(f"--format {args.format}: not one of {', '.join(FORMATS)}")
     src, out = Path(args.mcap), Path(args.out)
+    named = out.suffix.lower().lstrip(".")
+    if args.format is None:  # the name says it, else csv (the default it always was)
+        fmt = named if named in FORMATS else "csv"
+    else:
+        fmt = args.format.lower()
+        if fmt not in FORMATS:
+            raise UsageError(f"--format {args.format}: not one of {', '.join(FORMATS)}")
+        if named in FORMATS and named != fmt:
+            raise UsageError(f"--format {args.format} with --out {out.name}: a .{named} name "
+                             f"for a {fmt} file; name it {out.stem}.{fmt} or leave out --format")
     if not src.is_file():
         raise UsageError(f"{src}: no such file")
     if out.is_dir():

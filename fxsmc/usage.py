@@ -34,12 +34,16 @@ def _floats(option: str, text: str, n: int | None = None) -> list[float]:
 
 def parse_overrides(items: list[str]) -> dict[str, float]:
     """`--set NAME=VALUE` (repeatable) as {NAME: VALUE}: a finite number for a named
-    parameter; anything else is a UsageError naming the item."""
+    parameter; anything else is a UsageError naming the item, also a name given twice (one
+    flag is one override: the last silently winning would hide a typo)."""
     overrides = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
             raise UsageError(f"--set {item!r}: expected NAME=VALUE, e.g. --set beta=3")
+        if name.strip() in overrides:
+            raise UsageError(f"--set {name.strip()}: given twice ({name.strip()}="
+                             f"{overrides[name.strip()]:g} and {item}); give it once")
         overrides[name.strip()] = _floats(f"--set {name.strip()}", value, 1)[0]
     return overrides
 
