@@ -208,6 +208,9 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
     status, reason = STATUS_COMPLETED, ""
     wall0 = time.perf_counter()
     bar = _progress(K, scenario, progress)
+    # the bar moves every ~2000 substeps (every 200 steps of the paper's 10): a run of long
+    # steps (cosim.scenario.MAX_SUBSTEPS each, ~60 ms) shows its progress too
+    every = max(1, min(200, 2000 // scenario.substeps))
     with tempfile.TemporaryDirectory(prefix="fxsmc-") as tmp:
         urdf_path = Path(tmp) / "arm.urdf"
         urdf_path.write_text(plant_urdf, encoding="utf-8")
@@ -271,8 +274,8 @@ def simulate(scenario: Scenario, *, controller=None, progress: bool | None = Non
                         f"|dq| = {vmax:.4g} rad/s exceeds max_velocity_rps = "
                         f"{scenario.max_velocity_rps:g} at t = {t_k + h:.6g} s")
                     break
-                if bar is not None and k % 200 == 0:
-                    bar.update(min(200, K - bar.n))
+                if bar is not None and k % every == 0:
+                    bar.update(min(every, K - bar.n))
             else:
                 k_done = K
         finally:

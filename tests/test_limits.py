@@ -2,7 +2,7 @@
 memory, a plant step of too many substeps, a delay beyond the sensor's capacity or longer
 than the run, a Monte Carlo study too large for a cluster's week: refused up front in one
 line naming the value, exit 2, nothing written; the same rule for the CLI, the workflow's
-config check and the FMI system builder (cosim.scenario, cosim.monte_carlo)."""
+config check and the FMI system builder (cosim.run_limits through cosim.scenario, cosim.monte_carlo)."""
 
 from __future__ import annotations
 
@@ -107,7 +107,7 @@ def test_the_bytes_per_step_bound_what_the_loop_holds():
     The joint-sine reference: the circle's IK grid is a larger transient than 1 000 steps'
     rows. A coarse step keeps it short (the arrays per step do not depend on h); the RSS of a
     whole `fxsmc run` (its recording written too) grew by 0.62 KiB per step, 0.96 KiB with an
-    effect on (cosim/scenario.py)."""
+    effect on (cosim/run_limits.py)."""
     from cosim.loop import simulate
 
     def peak(k: int) -> int:
