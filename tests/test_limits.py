@@ -137,7 +137,8 @@ def _mc_config(samples: int) -> dict:
 def test_monte_carlo_refuses_a_study_beyond_the_cap(tmp_path, capsys):
     out = tmp_path / "mcb"
     _refused(["monte-carlo", "--law", "NFTSMC2", "--samples", "1000000000000", "--duration",
-              "2.1", "--out", str(out)], tmp_path, capsys, "samples", "1000000000000")
+              "2.1", "--out", str(out)], tmp_path, capsys, "--samples", "1000000000000",
+             str(MAX_SAMPLES))
     _refused(["monte-carlo", "--law", "NFTSMC2", "--samples", "2", "--duration", "1e12",
               "--out", str(out)], tmp_path, capsys, "duration_s", "1e+12")
 
