@@ -69,8 +69,10 @@ def _config(args: argparse.Namespace) -> dict:
         raise UsageError(f"--config {path}: no studies.{MONTE_CARLO_STUDY}")
     from cosim.monte_carlo import MAX_SAMPLES
 
-    if not 1 <= args.samples <= MAX_SAMPLES:  # the study's own rule, named by the flag
-        raise UsageError(f"--samples {args.samples}: must be 1 ... {MAX_SAMPLES} (per law "
+    if args.samples < 1:
+        raise UsageError(f"--samples {args.samples}: must be >= 1")
+    if args.samples > MAX_SAMPLES:  # the study's own rule, named by the flag
+        raise UsageError(f"--samples {args.samples}: must be at most {MAX_SAMPLES} (per law "
                          f"and set; more is a week of a 100-core cluster)")
     study["samples"] = args.samples
     for key, value in (("laws", args.law), ("params", args.params), ("seed", args.seed),

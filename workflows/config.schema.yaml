@@ -119,7 +119,7 @@ $defs:
   delay_steps:
     type: integer
     minimum: 0
-    description: "measurement-to-torque delay d in controller steps (0: none)"
+    description: "measurement-to-torque delay d in controller steps (0: none); at most Sensor.fmu's capacity and fewer than the run's steps (cosim/run_limits.py, checked with the config)"
   noise_q: {type: number, minimum: 0, description: "sigma of white Gaussian noise on the measured q, rad"}
   noise_dq: {type: number, minimum: 0, description: "sigma of white Gaussian noise on the measured dq, rad/s"}
   noise_seed:
@@ -258,7 +258,7 @@ properties:
             items: {$ref: "#/$defs/param_set"}
             minItems: 1
             uniqueItems: true
-          samples: {type: integer, minimum: 1, description: "N per law and set"}
+          samples: {type: integer, minimum: 1, description: "N per law and set; at most cosim.monte_carlo.MAX_SAMPLES (checked with the config, before any job)"}
           seed: {type: integer, minimum: 0}
           uncertainty_scale: {type: number, minimum: 0, exclusiveMaximum: 1}
           ic:
