@@ -2,7 +2,8 @@
 memory, a plant step of too many substeps, a delay beyond the sensor's capacity or longer
 than the run, a Monte Carlo study too large for a cluster's week: refused up front in one
 line naming the value, exit 2, nothing written; the same rule for the CLI, the workflow's
-config check and the FMI system builder (cosim.run_limits through cosim.scenario, cosim.monte_carlo)."""
+config check and the FMI system builder (cosim.run_limits through cosim.scenario,
+cosim.monte_carlo)."""
 
 from __future__ import annotations
 
