@@ -17,6 +17,14 @@ from typing import Any
 
 import controllers  # controllers.LAWS: the registry, read at each check
 from controllers.params import PARAM_SETS
+from cosim.run_limits import (  # noqa: F401 (the limits: also for callers, from here)
+    MAX_DELAY_STEPS,
+    MAX_SUBSTEPS,
+    MAX_TOTAL_SUBSTEPS,
+    RUN_MEMORY_BOUND_BYTES,
+    limit_problems,
+    run_bytes_per_step,
+)
 from plant.robot import MAX_VELOCITY_RPS
 from plant.trajectory import (
     DEFAULT_SUBSTEPS,
@@ -50,8 +58,6 @@ EFFECT_DEFAULTS: dict[str, Any] = {"substep_s": None, "delay_steps": 0, "noise_q
 NOISE_SEED_LIMIT = 1 << 63
 # step_s / substep_s must be an integer to this relative tolerance
 SUBSTEP_REL_TOL = 1e-9
-
-
 class ScenarioError(ValueError):
     """Invalid scenario; `problems` lists one message per problem (key path and rule)."""
 
@@ -258,6 +264,8 @@ def _problems(s: Scenario) -> list[str]:
         p.append(f"step_s: {s.step_s!r} is longer than duration_s {s.duration_s!r}")
     if isinstance(s.substeps, bool) or not isinstance(s.substeps, int) or s.substeps < 1:
         p.append(f"substeps: must be an integer >= 1, got {s.substeps!r}")
+    if not p:
+        p += limit_problems(s)
     for name in ("q0_rad", "dq0_rps"):
         v = getattr(s, name)
         if v is None:
@@ -327,6 +335,14 @@ def _effect_problems(s: Scenario) -> list[str]:
     if not _is_int(s.delay_steps) or s.delay_steps < 0:
         p.append(f"delay_steps: must be an integer >= 0 (controller steps), got "
                  f"{s.delay_steps!r}")
+    elif s.delay_steps > MAX_DELAY_STEPS:
+        p.append(f"delay_steps: {s.delay_steps} is more than {MAX_DELAY_STEPS} (the torques "
+                 f"Sensor.fmu holds; fxsmc run takes the same)")
+    elif (s.delay_steps and _is_number(s.duration_s) and _is_number(s.step_s)
+          and s.step_s > 0 and s.delay_steps >= s.duration_s / s.step_s - 0.5):
+        p.append(f"delay_steps: {s.delay_steps} is not shorter than the run's "
+                 f"{round(s.duration_s / s.step_s)} steps: the law's torque would never reach "
+                 f"the plant")
     for name, unit in (("noise_q", "rad"), ("noise_dq", "rad/s")):
         v = getattr(s, name)
         if not _is_number(v) or v < 0:
