@@ -62,11 +62,17 @@ def limit_problems(s) -> list[str]:
                  f"steps; a run holds at most {k_max} in memory ({per_step} bytes per step "
                  f"for {n} joints, {RUN_MEMORY_BOUND_BYTES / 1024 ** 3:g} GiB in all): a "
                  f"shorter run or a longer step")
-    if s.substeps > MAX_SUBSTEPS:
-        p.append(f"substeps: {s.substeps} per step is more than {MAX_SUBSTEPS} (one plant "
-                 f"call; a finer substep than h / {MAX_SUBSTEPS} is not physics)")
-    elif not p and round(k) * s.substeps > MAX_TOTAL_SUBSTEPS:
-        p.append(f"substeps: {s.substeps} x {round(k)} steps = {round(k) * s.substeps:.3g} "
-                 f"substeps in all, more than {MAX_TOTAL_SUBSTEPS:.0e} (about 17 h of one "
-                 f"core)")
+    # the substeps the run will take: a held substep_s sets them (Scenario.__post_init__
+    # does so only after these checks pass, so read it here from step_s / substep_s)
+    sub = getattr(s, "substep_s", None)
+    held = isinstance(sub, int | float) and not isinstance(sub, bool) and 0 < sub < float("inf")
+    substeps = max(1, round(s.step_s / sub)) if held else s.substeps
+    name = f"substep_s: {sub:g} s is {substeps} substeps of step_s {s.step_s:g} s" if held \
+        else f"substeps: {substeps}"
+    if substeps > MAX_SUBSTEPS:
+        p.append(f"{name} per step, more than {MAX_SUBSTEPS} (one plant call; a finer "
+                 f"substep than h / {MAX_SUBSTEPS} is not physics)")
+    elif not p and round(k) * substeps > MAX_TOTAL_SUBSTEPS:
+        p.append(f"{name} x {round(k)} steps = {round(k) * substeps:.3g} substeps in all, "
+                 f"more than {MAX_TOTAL_SUBSTEPS:.0e} (about 17 h of one core)")
     return p

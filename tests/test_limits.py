@@ -51,6 +51,9 @@ def _refused(argv: list[str], tmp_path: Path, capsys, *names: str) -> str:
     (["--duration", "0.5", "--substeps", "1000000000"], ["--substeps", "1000000000"]),
     # each within its own cap, together more substeps than a run may take
     (["--duration", "1500", "--substeps", str(MAX_SUBSTEPS)], ["--substeps", "substeps in all"]),
+    # a held substep sets the substeps itself: the same two caps
+    (["--duration", "0.05", "--substep", "1e-9"], ["--substep", "1e-09", "1000000 substeps"]),
+    (["--duration", "1500", "--substep", "1e-7"], ["--substep", "substeps in all"]),
     (["--duration", "0.5", "--delay-steps", "100000000"], ["--delay-steps", "100000000",
                                                            str(MAX_DELAY_STEPS)]),
     # within the cap but longer than the run: the law's torque never reaches the plant
@@ -60,6 +63,16 @@ def _refused(argv: list[str], tmp_path: Path, capsys, *names: str) -> str:
 def test_run_refuses_values_beyond_the_limits_before_any_work(tmp_path, capsys, extra, names):
     out = tmp_path / "run.mcap"
     _refused(["run", "--via", "python", "--out", str(out), *extra], tmp_path, capsys, *names)
+
+
+def test_a_held_substep_is_held_to_the_substep_caps():
+    """substep_s gives substeps = step_s / substep_s only once the scenario is valid: the caps
+    must read that count, not the default 10 still in the field while it is checked."""
+    with pytest.raises(ScenarioError, match="substep_s"):
+        Scenario(step_s=1e-3, substep_s=1e-9)
+    assert Scenario(step_s=1e-3, substep_s=1e-3 / MAX_SUBSTEPS).substeps == MAX_SUBSTEPS
+    with pytest.raises(ScenarioError, match="substep_s"):
+        Scenario(step_s=1e-3, substep_s=1e-3 / (MAX_SUBSTEPS + 1))
 
 
 def _scenario(argv: list[str]):
@@ -72,7 +85,9 @@ def test_values_just_under_each_cap_are_accepted():
     """Validation only (no run): the largest run, substeps, delay that the rules allow."""
     per_step = run_bytes_per_step(3)
     k_max = RUN_MEMORY_BOUND_BYTES // per_step
-    assert _scenario(["--duration", f"{k_max * 0.001:.3f}"]).n_steps == k_max
+    # (the paper's circle drifts out of reach after 200 s: a still circle for the longest run)
+    assert _scenario(["--duration", f"{k_max * 0.001:.3f}", "--circle-drift", "0"]
+                     ).n_steps == k_max
     with pytest.raises(ScenarioError, match="duration_s"):
         Scenario(duration_s=(k_max + 1) * 0.001)
     assert _scenario(["--duration", "1", "--substeps", str(MAX_SUBSTEPS)]).substeps == MAX_SUBSTEPS
