@@ -3,9 +3,10 @@
 table4.csv has one row per run: law, params, ic, scale, rmse_ex, rmse_ey, rmse_ez, rmse_e1,
 rmse_e2, rmse_e3 (the contract; rmse_e4... for a larger arm), sliding_bound_s, the other
 metrics flattened per joint (settle_s_1, peak_tau_1, chattering_1, observer_rmse_1,
-initial_error_1, ...), window_start_s and window_end_s (the samples the metrics used),
-status, reason, param_set, studies, path, initial_error_norm, and
-for the paper-case runs ours/paper of each Table 4 column (paper_ratio_rmse_ex, ...).
+initial_error_1, ...), status, reason, param_set, studies, path, initial_error_norm, and
+for the paper-case runs ours/paper of each Table 4 column (paper_ratio_rmse_ex, ...); then
+window_start_s and window_end_s (the samples the metrics used; added last, so that every
+earlier column keeps its place).
 table4.md puts the paper's Table 4 beside ours for the paper case (s = 0.2, p(0) of the
 paper, both parameter sets).
 """
@@ -105,7 +106,11 @@ def table4_frame(metrics_files: list[str | Path], runs: dict | None = None) -> p
     df["initial_error_norm"] = (df[e0].astype(float) ** 2).sum(axis=1, min_count=1) ** 0.5
     df["_order"] = df["law"].map(lambda law: LAW_ORDER.get(law, len(LAW_ORDER)))
     df = df.sort_values(["_order", "params", "ic", "scale"]).drop(columns="_order")
-    return add_paper_ratios(df.reset_index(drop=True))
+    df = add_paper_ratios(df.reset_index(drop=True))
+    return df[[c for c in df.columns if c not in WINDOW_COLUMNS] + list(WINDOW_COLUMNS)]
+
+
+WINDOW_COLUMNS = ("window_start_s", "window_end_s")  # table4.csv's last columns
 
 
 def in_study(df: pd.DataFrame, study: str) -> pd.DataFrame:

@@ -150,3 +150,23 @@ def test_the_figures_title_names_a_laws_overrides(tmp_path):
         f"{SET_TITLES['paper']}; NFTSMC2: paper-K26")
     assert set_title("paper", {"FxNTSMC/paper": fx, "NFTSMC2/paper": plain}) == (
         SET_TITLES["paper"])
+
+
+# table4.csv's columns as they stood before the window columns were added (2026-12-21): a
+# script that reads them by position keeps working; new columns come after them
+TABLE4_CSV_COLUMNS_BEFORE_WINDOW = (
+    "law,params,ic,scale,rmse_ex,rmse_ey,rmse_ez,rmse_e1,rmse_e2,rmse_e3,sliding_bound_s,"
+    "settle_s_1,settle_s_2,settle_s_3,peak_tau_1,peak_tau_2,peak_tau_3,chattering_1,"
+    "chattering_2,chattering_3,observer_rmse_1,observer_rmse_2,observer_rmse_3,"
+    "initial_error_1,initial_error_2,initial_error_3,status,reason,param_set,studies,path,"
+    "initial_error_norm,paper_ratio_rmse_ex,paper_ratio_rmse_ey,paper_ratio_rmse_ez,"
+    "paper_ratio_rmse_e1,paper_ratio_rmse_e2,paper_ratio_rmse_e3").split(",")
+
+
+def test_table4_csv_keeps_its_columns_in_place_and_adds_the_window_last(tmp_path):
+    m = metrics_from_mcap(_record(tmp_path, "run", law="FxNTSMC"))
+    df = table4_frame(_as_results(tmp_path, {"FxNTSMC/paper/paper/s0.2": m}))
+    cols = list(df.columns)
+    assert cols[:len(TABLE4_CSV_COLUMNS_BEFORE_WINDOW)] == TABLE4_CSV_COLUMNS_BEFORE_WINDOW
+    assert cols[len(TABLE4_CSV_COLUMNS_BEFORE_WINDOW):] == ["window_start_s", "window_end_s"]
+    assert (df.iloc[0]["window_start_s"], df.iloc[0]["window_end_s"]) == tuple(m["window_s"])
