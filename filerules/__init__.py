@@ -73,10 +73,12 @@ def output_problem(option: str, path: str | os.PathLike) -> str | None:
         return f"{option} {path}: {folder} is a file, not a folder"
     try:
         probe, fd = create_temp(folder / (target.name or "out"))
-        os.close(fd)
-        probe.unlink()
     except OSError as exc:
         return f"{option} {path}: cannot write into {folder} ({exc.strerror or exc})"
+    try:  # created: writing works; the probe goes whatever happens next
+        os.close(fd)
+    finally:
+        probe.unlink(missing_ok=True)
     return None
 
 

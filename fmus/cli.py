@@ -106,8 +106,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
     if out_dir.exists() and not out_dir.is_dir():
         return _fail("build", f"--out {out_dir} is a file; give a directory (the FMU is "
                               f"written as {out_dir}/{stem}.fmu)")
-    if output_problem("--out", out_dir):
-        return _fail("build", output_problem("--out", out_dir))
+    problem = output_problem("--out", out_dir)
+    if problem:
+        return _fail("build", problem)
     if args.urdf is None:
         from plant.robot import TABLE2_ARM
         from plant.urdf import write_urdf

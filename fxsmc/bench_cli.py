@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fxsmc.usage import UsageError
+from fxsmc.usage import UsageError, check_out
 
 
 def add_parser(sub) -> None:
@@ -42,6 +42,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         raise UsageError(f"--repeats {args.repeats}: must be >= 1")
     if args.json is not None and Path(args.json).is_dir():
         raise UsageError(f"--json {args.json} is a directory; give a file such as bench.json")
+    # checked before the benchmark's half hour, not when its figures are written
+    for option, path in (("--json", args.json), ("--full-dir", args.full_dir)):
+        if path is not None:
+            check_out(option, path)
     studies = None
     if args.sweep_studies is not None and args.no_sweep:
         raise UsageError("--sweep-studies: not with --no-sweep")

@@ -94,5 +94,8 @@ def check(scenario) -> None:
         if fields == "duration_s":  # the paper's circle, run past 20 s
             flags = (f"--duration {scenario.duration_s:g}: the paper's circle drifts along X "
                      f"at {CirclePath().x_rate_mps:g} m/s;")
-            rule = rule.replace("the point", "it leaves the arm's reach: the point", 1)
+            # out of reach, or through the shoulder's singular axis: say which
+            what = ("it passes the shoulder's singular axis" if "singular" in rule
+                    else "it leaves the arm's reach")
+            rule = rule.replace("the point", f"{what}: the point", 1)
         raise UsageError(f"{flags}{'' if flags.endswith(';') else ':'} {rule}") from None

@@ -231,6 +231,12 @@ def test_full_dir_is_refused_when_it_holds_anything_or_with_no_full(tmp_path, ca
         assert main(argv) == 2, argv
         err = capsys.readouterr().err
         assert named in err and "Traceback" not in err, err
+    for argv, named in ((["bench", "--json", "/proc/b.json"], "/proc/b.json"),
+                        (["bench", "--json", str(a_file / "b.json")], str(a_file)),
+                        (["bench", "--full-dir", str(a_file / "full")], str(a_file))):
+        assert main(argv) == 2, argv  # refused before the benchmark, not after its half hour
+        err = capsys.readouterr().err
+        assert named in err and "Traceback" not in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.txt", "used"]
     assert [p.name for p in used.iterdir()] == ["keep.txt"]
 

@@ -90,8 +90,17 @@ def test_run_longer_than_the_paper_circle_stays_in_reach(tmp_path, capsys):
     line = _refused(capsys, ["run", "--duration", "250", "--via", "python", "--out",
                              str(out), "--no-progress"], "--duration", "out of reach",
                     out=out)
-    assert "t = 199.7" in line
+    assert "t = 199.7" in line and "leaves the arm's reach" in line
     assert "--circle-drift" not in line.partition(":")[0]  # the flag the user gave, only
+
+
+def test_run_through_the_shoulder_singularity_says_so_not_out_of_reach(tmp_path, capsys):
+    """At t = 84.8 s the drifting circle passes the shoulder's axis (a singular point of the
+    IK, inside the reach): the line says that, not that the arm's reach is left."""
+    out = tmp_path / "long.mcap"
+    line = _refused(capsys, ["run", "--duration", "150", "--via", "python", "--out",
+                             str(out), "--no-progress"], "--duration", "singular", out=out)
+    assert "passes the shoulder's singular axis" in line and "reach" not in line
 
 
 # -- item 10: the wrong kind of FMU -------------------------------------------------------
