@@ -13,7 +13,11 @@ from __future__ import annotations
 
 import re
 
-from fmus.sensor_fmu import MAX_DELAY_CAPACITY as MAX_DELAY_STEPS  # noqa: F401 (the FMU's; fxsmc run's too)
+# The torque delay: Sensor.fmu's capacity, fmus.sensor_fmu.MAX_DELAY_CAPACITY, which fxsmc
+# run's loop keeps too (tests/test_limits.py: equal). Not imported from there: the scenario
+# is read by every workflow step (the URDF's, the reports'), which must not depend on the
+# FMU generator's files.
+MAX_DELAY_STEPS = 1000
 
 # A run keeps its per-step arrays in memory (cosim.loop.simulate: t and its float list,
 # q_d/dq_d/ddq_d, the rows of q and dq as small arrays, tau, ddq, the diagnostics, then the

@@ -196,7 +196,7 @@ def test_table4_lists_ctc_with_a_not_in_the_paper_row(tmp_path):
 
     df = frame(*[run(law, "paper") for law in ("NFTSMC1", "NFTSMC2", "FxNTSMC", "CTC")])
     md = table4_markdown(df)
-    assert "| CTC | paper: not in the paper | — | — | — | — | — | — |" in md
+    assert "| CTC | paper | not in the paper | — | — | — | — | — |" in md
     # one format per column: the paper's e-4 values make the column scientific
     assert "| CTC | ours (paper) | 1.00e-3 |" in md
     html_rows = [r for r in table4_rows(df) if r["law"] == "CTC"]

@@ -105,7 +105,7 @@ def test_the_workflow_config_accepts_its_name_and_checks_its_parameters(site, tm
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout.splitlines()[-1])
     assert got["runs"] == ["CTC/paper/paper/s0.2", "ToyPD/paper-Kp300/paper/s0.2"]
-    assert any("ToyPD.Kp = -1" in p for p in got["problems"]), got["problems"]
+    assert any("gains.ToyPD.Kp: Kp = -1" in p for p in got["problems"]), got["problems"]
 
 
 def test_the_fmi_system_and_jacobi_jobs_of_a_plugin_law_have_its_code_as_input(site, tmp_path):

@@ -114,8 +114,12 @@ def test_each_rule_depends_on_the_code_it_runs_and_no_more():
     # controllers/ may be reached: the laws' names and styles come from the one registry
     # (controllers.params, which names each law's module), and a change there reruns the
     # samples anyway
+    # cosim's recording reader may be reached (reports read recordings: Table 4's labels of
+    # the paper case read its run.mcap, and reports.tables is shared); nothing that simulates
+    readers = ("cosim/__init__.py", "cosim/recording/", "cosim/labels.py")
     assert not {f for c in code.values() for f in c
-                if f.startswith(("fmus/", "cosim/", "plant/_native"))}
+                if f.startswith(("fmus/", "cosim/", "plant/_native"))
+                and not f.startswith(readers)}
     report = {Path(f).relative_to(REPO).as_posix() for f in
               index.script_code(REPO / "workflows/scripts/report.py")}
     assert {"reports/monte_carlo_report.py", "reports/templates/monte_carlo.html.j2",

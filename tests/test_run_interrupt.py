@@ -72,9 +72,17 @@ def test_a_long_run_shows_progress_and_stops_on_ctrl_c(tmp_path):
         assert len(moved) >= 3, f"the bar did not move: {seen[-500:]!r}"
         os.killpg(proc.pid, signal.SIGINT)  # a terminal's Ctrl-C
         t_int = time.monotonic()
-        rest = _read(master, 10.0)
-        rc = proc.wait(timeout=30)
-        stopped_s = time.monotonic() - t_int
+        # read the terminal until the child has gone (an unread pty fills, and a child
+        # blocked writing its last line to it would never exit)
+        rest, stopped_s = "", None
+        while time.monotonic() - t_int < 60:
+            rest += _read(master, 0.5)
+            if proc.poll() is not None:
+                stopped_s = time.monotonic() - t_int
+                rest += _read(master, 0.5)
+                break
+        assert stopped_s is not None, f"still running 60 s after Ctrl-C: {rest[-500:]!r}"
+        rc = proc.wait(timeout=10)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
