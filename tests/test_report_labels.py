@@ -15,7 +15,9 @@ import pytest
 
 from cosim.scenario import Scenario
 from reports.metrics import metrics_from_mcap
+from reports.pipeline import FXNTSMC_NOT_RUN
 from reports.tables import in_study, write_tables
+from tests.report_figures import shown_figure_text
 from tests.run_cache import cached_recording
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -155,7 +157,10 @@ def test_a_small_config_through_the_workflow_is_labelled_as_it_ran(tmp_path):
             "PyBullet plant with 10 substeps.") in html
     assert "the ratios ours/paper compare different windows" in html
     assert "no uncertainty study" in html and "no beta study" in html
-    assert "FxNTSMC/paper" not in html or "not run" in html
+    # Figures 3-4 (FxNTSMC's observer) say FxNTSMC was not run, and only that
+    page = (tmp_path / "res/report/report.html").read_text(encoding="utf-8")
+    for stem in ("fig3", "fig4"):
+        assert shown_figure_text(page, tmp_path / "res/figures", stem) == FXNTSMC_NOT_RUN
     md = (tmp_path / "res/tables/table4.md").read_text()
     assert md.startswith("# Table 4: RMSE over [2, 2.1] s")
     assert "2.1 s, h = 1 ms" in md and "compare different windows" in md

@@ -15,6 +15,8 @@ import pandas as pd
 import pytest
 
 from reports import sweep_figures as SF
+from reports.pipeline import FXNTSMC_NOT_RUN
+from tests.report_figures import figure_block, shown_figure_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -151,7 +153,19 @@ def test_a_workflow_whose_runs_all_stop_reports_them(tmp_path, defaults):
     html = (tmp_path / "res/report/report.html").read_text(encoding="utf-8")
     failed = html[html.index('<h2 id="failed">'):html.index('<h2 id="deviations">')]
     assert "NFTSMC2/paper/paper/s0.2" in failed
-    assert "no completed run" in html or "Not run" in html
+    # each figure says what happened to it: the paper case's own figures that its one run
+    # stopped, Figures 3-4 that FxNTSMC never ran, the sweeps that their studies never ran
+    figs = tmp_path / "res/figures"
+    for stem in ("fig5", "fig6", "fig7", "fig8"):
+        assert shown_figure_text(html, figs, stem) == (
+            "no completed run of NFTSMC2/paper to plot (see Failed runs)"), stem
+    for stem in ("fig3", "fig4"):
+        assert shown_figure_text(html, figs, stem) == FXNTSMC_NOT_RUN, stem
+    for fig, study in (("rmse-vs-scale", "uncertainty"), ("settle-vs-ic", "initial_condition"),
+                       ("beta-sensitivity", "beta")):
+        block = " ".join(figure_block(html, fig).split())
+        assert "<img" not in block and "no completed run" not in block, block
+        assert f"Not run: this configuration has no <code>{study}</code> study." in block, block
     # nothing half-written: no temporary files left beside the outputs
     left = [p for p in (tmp_path / "res").rglob("*") if ".tmp" in p.name]
     assert not left, left
