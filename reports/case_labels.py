@@ -82,6 +82,14 @@ def _window(case: pd.DataFrame, duration) -> tuple[float, float] | None:
     return (t0, t1)
 
 
+def metrics_window_text(rows: pd.DataFrame) -> str:
+    """'[t0, t1] s': the window the completed rows' metrics used (table4.csv's
+    window_start_s/window_end_s, no recording read: `_window` without a duration), Table
+    4's [2, 20] s when they do not say."""
+    w = _window(rows, None) or TABLE4_WINDOW_S
+    return f"[{w[0]:g}, {w[1]:g}] s"
+
+
 def case_labels(case: pd.DataFrame, results_dir: str | Path | None = None) -> CaseLabels:
     """The paper case's labels from table4.csv's paper-case rows (`reports.tables.in_study`
     of "paper_case") and their recordings (results_dir: see `_scenarios`)."""

@@ -225,7 +225,7 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
     df = pd.read_csv(table_csv)
     figures_dir = Path(figures_dir)
     fmus = fmu_provenance(figures_dir.parent / "fmus" if fmu_dir is None else fmu_dir)
-    from reports.case_labels import case_labels
+    from reports.case_labels import case_labels, metrics_window_text
     from reports.tables import in_study
 
     case = case_labels(in_study(df, "paper_case"), Path(table_csv).parent.parent)
@@ -233,6 +233,9 @@ def build_report(*, table_csv: str | Path, figures_dir: str | Path, provenance: 
     for stem, title, caption in FIGURES:
         if stem in ("fig3", "fig4"):  # the paper case's window, as their panels say
             caption = caption.replace("[2, 20] s", case.window_text)
+        elif stem == "rmse_vs_scale":  # the study's own window, as the figure's title
+            caption = caption.replace("[2, 20] s", metrics_window_text(
+                in_study(df, "uncertainty").query("status == 'completed'")))
         entry = {"id": stem.replace("_", "-"), "title": title, "caption": caption}
         studies = FIGURE_STUDIES.get(stem, ())
         if studies and all(in_study(df, s).empty for s in studies):

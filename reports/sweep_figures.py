@@ -51,9 +51,13 @@ def _nothing_to_plot(table: pd.DataFrame, studies: tuple[str, ...], stem, title:
 
 def rmse_vs_scale(table: pd.DataFrame, stem) -> list[Path]:
     """RMSE (joint-error norm and tool-point norm) against the uncertainty scale s."""
-    title = "RMSE over [2, 20] s against the model uncertainty (paper gains)"
+    from reports.case_labels import metrics_window_text
+
     d = in_study(table, "uncertainty")
     d = d[d["status"] == "completed"].copy()
+    # the window the study's metrics used (a short run's is not Table 4's)
+    title = (f"RMSE over {metrics_window_text(d)} against the model uncertainty "
+             "(paper gains)")
     said = _nothing_to_plot(table, ("uncertainty",), stem, title)
     if said is not None:
         return said

@@ -210,3 +210,55 @@ def test_readme_and_deviations_give_the_six_joint_arms_divergence_times_alike():
     (said,) = re.findall(r"diverged within ([\d.]+–[\d.]+ s)", row[3])
     readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text(encoding="utf-8"))
     assert f"diverged every run within {said}" in readme
+
+
+def test_the_uncertainty_figure_says_the_window_its_metrics_used(tmp_path, short_run,
+                                                                  monkeypatch):
+    """A 2.1 s uncertainty study: the figure's title gives the window of table4.csv's
+    window_start_s/window_end_s (its metrics' samples), not Table 4's [2, 20] s."""
+    import pandas as pd
+
+    from reports import sweep_figures as SF
+
+    csv = _sweep(tmp_path, {"NFTSMC2/paper": short_run})
+    df = pd.read_csv(csv)
+    df["studies"] = "paper_case,uncertainty"
+    drawn = []
+    monkeypatch.setattr(SF, "save", lambda fig, stem: drawn.append(fig) or [])
+    SF.rmse_vs_scale(df, tmp_path / "x")
+    (fig,) = drawn
+    title = fig._suptitle.get_text()
+    t0, t1 = df["window_start_s"].iloc[0], df["window_end_s"].iloc[0]
+    assert t1 < 2.1 <= t0 + 0.1  # the metrics' window is the short run's: a test of its own
+    assert title.startswith(f"RMSE over [{t0:g}, {t1:g}] s against"), title
+    assert "20 s" not in title
+    # the default run's metrics (samples from 2 s to the last step's start, 19.999 s): Table
+    # 4's window, as the paper's figure caption says it
+    drawn.clear()
+    SF.rmse_vs_scale(df.assign(window_end_s=19.999), tmp_path / "y")
+    assert drawn[0]._suptitle.get_text().startswith("RMSE over [2, 20] s against")
+
+
+def test_the_report_caption_of_a_short_uncertainty_study(tmp_path, short_run):
+    """The report's caption of the uncertainty figure gives the same window as its title."""
+    import pandas as pd
+
+    from reports.report import build_report
+
+    csv = _sweep(tmp_path, {"NFTSMC2/paper": short_run})
+    df = pd.read_csv(csv)
+    df["studies"] = "paper_case,uncertainty"
+    df.to_csv(csv, index=False)
+    figs = tmp_path / "results/figures"
+    figs.mkdir(parents=True)
+    (figs / "rmse_vs_scale.png").write_bytes(b"png")  # embedded as is: any bytes do
+    out = tmp_path / "report.html"
+    build_report(table_csv=csv, figures_dir=figs,
+                 provenance={"git_commit": "abc", "versions": {}, "host": "h"},
+                 delta_rms={}, config={"results": "results", "studies": {}}, out_html=out)
+    html = out.read_text(encoding="utf-8")
+    i = html.index('<figure id="rmse-vs-scale">')
+    block = _text(html[i:html.index("</figure>", i)])
+    t0, t1 = df["window_start_s"].iloc[0], df["window_end_s"].iloc[0]
+    assert f"RMSE over [{t0:g}, {t1:g}] s against the uncertainty scale" in block, block
+    assert "20 s" not in block
