@@ -106,6 +106,21 @@ def planned_recordings(text: str) -> list[str]:
             for o in outs if o.endswith("/run.mcap")]
 
 
+def planned_inputs(text: str) -> dict[str, list[str]]:
+    """rule -> every input of its jobs, from the ``    input: a, b`` line of each job block
+    of a dry run (the jobs in the order announced; a job without inputs adds nothing)."""
+    plan: dict[str, list[str]] = {}
+    rule = None
+    for line in text.splitlines():
+        head = line.strip()
+        if m := _RULE_RE.fullmatch(head):
+            rule = m.group(1)
+            plan.setdefault(rule, [])
+        elif rule is not None and head.startswith("input:"):
+            plan[rule].extend(p.strip() for p in head[len("input:"):].split(","))
+    return plan
+
+
 # --------------------------------------------------------------------- the dry-run cache
 
 

@@ -4,6 +4,8 @@
 rule tables:
     input:
         metrics=all_metrics(),
+        # table4.md's heading (reports.case_labels) reads each paper-case recording's scenario
+        mcaps=[str(r.path(RES)) for r in RUNS.values() if "paper_case" in r.studies],
         code=code_of("tables"),
     output:
         csv=f"{RES}/tables/table4.csv",
