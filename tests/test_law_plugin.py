@@ -211,7 +211,7 @@ def test_an_installed_law_goes_through_the_whole_workflow_and_its_report(site, t
     row = toy[toy.scale == 0.2].iloc[0]
     assert (row.rmse_e1, row.peak_tau_1) == (m["rmse_e1"], m["peak_tau"][0])
     md = (res / "tables/table4.md").read_text()
-    assert "| ToyPD | paper: not in the paper |" in md and "| ToyPD | ours (paper-Kd50) |" in md
+    assert "| ToyPD | paper | not in the paper |" in md and "| ToyPD | ours (paper-Kd50) |" in md
     for name in ("fig5", "fig6", "fig7", "fig8", "rmse_vs_scale"):
         for ext in ("png", "svg"):
             assert (res / f"figures/{name}.{ext}").stat().st_size > 0
