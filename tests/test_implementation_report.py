@@ -361,7 +361,10 @@ def test_the_report_section(tmp_path):
         "configured"] is False
 
 
-def test_the_report_shows_the_section_or_says_it_was_not_run(tmp_path):
+def study_report(tmp_path: Path):
+    """A sweep and the study's tables and figures written under `tmp_path`: (the sweep's
+    files, the study's rows, the tables folder, render(config) -> the report's HTML built
+    from them with that config)."""
     from reports.report import build_report
     from tests.test_report import write_sweep
 
@@ -379,6 +382,11 @@ def test_the_report_shows_the_section_or_says_it_was_not_run(tmp_path):
                      delta_rms={}, config=config, out_html=out)
         return out.read_text()
 
+    return sweep, rows, tables, render
+
+
+def test_the_report_shows_the_section_or_says_it_was_not_run(tmp_path):
+    render = study_report(tmp_path)[3]
     html = render({"results": str(tmp_path / "results"),
                    "studies": {"implementation": {"laws": ["FxNTSMC"]}}})
     assert 'href="#implementation"' in html and '<h2 id="implementation">' in html
@@ -392,26 +400,14 @@ def test_the_report_shows_the_section_or_says_it_was_not_run(tmp_path):
 def test_the_intro_says_the_configs_own_axis_values(tmp_path):
     """The section's introduction from the study's config: the default config's values,
     and another config's, each read back from the rendered report."""
+    from html import unescape
+
     import yaml
 
-    from reports.report import build_report
-    from tests.test_report import write_sweep
-
-    sweep = write_sweep(tmp_path)
-    rows = write_study(tmp_path / "study")
-    tables = sweep["csv"].parent
-    implementation_step(rows, tables / "implementation.csv", tables / "implementation.md",
-                        tables / "implementation_delay.csv", sweep["figures"],
-                        tmp_path / "log.txt")
+    sweep, rows, tables, report = study_report(tmp_path)
 
     def render(config):
-        out = tmp_path / "report.html"
-        build_report(table_csv=sweep["csv"], figures_dir=sweep["figures"],
-                     provenance={"git_commit": "abc", "versions": {}, "host": "h"},
-                     delta_rms={}, config=config, out_html=out)
-        from html import unescape
-
-        text = out.read_text()
+        text = report(config)
         text = text[text.index('<h2 id="implementation">'):text.index('id="impl-verdicts"')]
         return " ".join(unescape(text).split())  # the template's line breaks as spaces
 
