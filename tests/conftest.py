@@ -100,3 +100,15 @@ def umask():
         yield UMASK
     finally:
         os.umask(old)
+
+
+@pytest.fixture(scope="session")
+def tiny_recording(tmp_path_factory):
+    """A 0.02 s recording of `fxsmc run` (the reference plant, in process): for the tests
+    of commands that read one (export, its outputs' checks)."""
+    from fxsmc.cli import main
+
+    out = tmp_path_factory.mktemp("rec") / "run.mcap"
+    assert main(["run", "--via", "python", "--plant", "reference", "--duration", "0.02",
+                 "--no-progress", "--out", str(out)]) == 0
+    return out

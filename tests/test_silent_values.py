@@ -32,11 +32,8 @@ def test_an_override_given_twice_is_refused(head, tmp_path, capsys):
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("rec") / "run.mcap"
-    assert main(["run", "--via", "python", "--plant", "reference", "--duration", "0.02",
-                 "--no-progress", "--out", str(out)]) == 0
-    return out
+def recording(tiny_recording) -> Path:
+    return tiny_recording
 
 
 @pytest.mark.parametrize("fmt, name", [("mat", "x.csv"), ("csv", "x.mat"),

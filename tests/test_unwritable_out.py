@@ -17,11 +17,8 @@ AFILE = "afile"  # an existing file, taken as a folder by the output's path
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("rec") / "run.mcap"
-    assert main(["run", "--via", "python", "--plant", "reference", "--duration", "0.02",
-                 "--no-progress", "--out", str(out)]) == 0
-    return out
+def recording(tiny_recording) -> Path:
+    return tiny_recording
 
 
 def _commands(out: str, recording: Path) -> dict[str, list[str]]:
